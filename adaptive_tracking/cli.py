@@ -1,0 +1,54 @@
+"""The `adaptive-tracking` command: a thin dispatcher over `adaptive_tracking.commands.*`.
+
+Each subcommand module defines `add_arguments(parser)` and `run(args) -> int` and imports its
+heavy dependencies (pinocchio, meshcat, yourdfpy, matplotlib) inside `run`, so `--help` is fast.
+User errors (`AdaptiveTrackingError`) print as one line on stderr with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from adaptive_tracking.exceptions import AdaptiveTrackingError
+
+# subcommand -> (module under adaptive_tracking.commands, one-line help)
+SUBCOMMANDS = {
+    "paper": ("paper", "reproduce the paper's section 4 (space robot, ABTTC vs AJAC)"),
+    "run": ("run", "run ABTTC or AJAC on any registered robot or URDF"),
+    "bench": ("bench", "robot x controller x scenario comparison table"),
+    "check-model": ("check_model", "verify regressors and Jacobians of a robot against Pinocchio"),
+    "serve": ("serve", "browse runs (index, replays, figures) over HTTP on loopback"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="adaptive-tracking",
+        description="Adaptive task-space trajectory tracking (ABTTC, AJAC) for robot arms.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, (module_name, help_text) in SUBCOMMANDS.items():
+        module = importlib.import_module(f"adaptive_tracking.commands.{module_name}")
+        sub_parser = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(sub_parser)
+        sub_parser.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except AdaptiveTrackingError as error:
+        print(f"adaptive-tracking {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"adaptive-tracking {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the `adaptive-tracking` CLI: one module each, `add_arguments` + `run`."""

@@ -1,0 +1,39 @@
+"""Specific errors of adaptive_tracking. Every user-facing failure raises one of these with a
+one-line message naming the offending file, frame, flag or value; the CLI prints it without a
+traceback and exits non-zero."""
+
+
+class AdaptiveTrackingError(Exception):
+    """Base class: a problem the user can fix, described in one line."""
+
+
+class RobotLoadError(AdaptiveTrackingError):
+    """The URDF is missing, malformed, or the robot name is unknown."""
+
+
+class FrameNotFoundError(AdaptiveTrackingError):
+    """The requested task frame is not in the model (the message lists the frames it has)."""
+
+
+class TaskSpecError(AdaptiveTrackingError):
+    """Bad task axes or gravity vector."""
+
+
+class GainError(AdaptiveTrackingError):
+    """A controller gain is non-positive, non-finite or of the wrong size."""
+
+
+class TrajectoryError(AdaptiveTrackingError):
+    """A trajectory is ill-formed, leaves the reachable workspace or passes a singularity."""
+
+
+class ParameterError(AdaptiveTrackingError):
+    """A parameter vector (estimate, true value, payload) has the wrong size or a bad value."""
+
+
+class SimulationDiverged(AdaptiveTrackingError):
+    """The closed loop produced a non-finite or exploding state (the log up to then is kept)."""
+
+
+class ServeError(AdaptiveTrackingError):
+    """The run browser cannot start (port taken, directory missing)."""
