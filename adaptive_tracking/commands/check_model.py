@@ -1,13 +1,237 @@
-"""Placeholder for the `check_model` subcommand; its owner replaces this module."""
+"""`adaptive-tracking check-model`: verify a robot's regressors and Jacobians against Pinocchio.
+
+The check a user runs on their own URDF before trusting a controller with it. It builds the
+generic control model (base dynamic and kinematic parameters) and compares, over fresh random
+states within the joint limits (a different seed from the one that chose the base parameters):
+
+    regressor_residual   max |Y_d(q, q', v, a) theta_d - (M a + C(q, q') v + g)|   N m (or N)
+                         reference: pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
+    kinematic_residual   max |Y_k(q, q') theta_k + J_0(q) q' - J(q) q'|            m/s
+                         reference: pin.computeFrameJacobian (LOCAL_WORLD_ALIGNED, task rows)
+    jacobian_residual    max |J_hat(q, theta_k nominal) - J(q)|                     m (per rad)
+
+theta_d, theta_k are the nominal URDF's own base parameters. Exit 0 when every residual is below
+1e-9 relative to the reference's magnitude (at least 1e-9 absolute), 1 otherwise; user errors
+(missing file, malformed URDF, unknown frame, bad axes or gravity) exit 2 with one line.
+"""
+
+from __future__ import annotations
 
 import argparse
+import contextlib
+import json
+import os
+import sys
+import tempfile
 
-from adaptive_tracking.exceptions import AdaptiveTrackingError
+from adaptive_tracking.exceptions import RobotLoadError
+
+RESIDUAL_TOLERANCE = 1e-9
+
+
+@contextlib.contextmanager
+def _native_stderr_held_back():
+    """Hold back what C++ libraries (urdfdom) write to file descriptor 2 while loading; replay it
+    only if loading succeeds (then it is a warning the user should see). On failure the one-line
+    AdaptiveTrackingError already names the problem, so the C++ noise is dropped."""
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no usable fd 2 (embedded interpreters): nothing to hold back
+        yield
+        return
+    with tempfile.TemporaryFile(mode="w+b") as held:
+        os.dup2(held.fileno(), 2)
+        succeeded = False
+        try:
+            yield
+            succeeded = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if succeeded:
+                held.seek(0)
+                text = held.read().decode(errors="replace")
+                if text:
+                    sys.stderr.write(text)
+                    sys.stderr.flush()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("robot", metavar="ROBOT", help="a registered robot name or a URDF path")
+    parser.add_argument("--frame", help="task frame (required for a URDF path)")
+    parser.add_argument("--task", help="task axes, e.g. xy or xyz (default: the robot's)")
+    parser.add_argument("--gravity", help="gravity gx,gy,gz in m/s^2 (default: the robot's)")
+    parser.add_argument(
+        "--kinematics",
+        choices=("structured", "full"),
+        default="structured",
+        help="structured: only translation components non-zero in the URDF are unknown "
+        "(default); full: every component",
+    )
+    parser.add_argument(
+        "--unknown-tool-offset",
+        action="store_true",
+        help="make all three components of the task frame's offset unknown",
+    )
+    parser.add_argument("--states", type=int, default=50,
+                        help="fresh random states to check (default 50)")
+    parser.add_argument("--samples", type=int, default=300,
+                        help="random states used to choose the base parameters (default 300)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the base-parameter samples; the check uses seed + 1")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def check_model(
+    robot: str,
+    frame: str | None = None,
+    task: str | None = None,
+    gravity: str | None = None,
+    kinematics: str = "structured",
+    unknown_tool_offset: bool = False,
+    states: int = 50,
+    samples: int = 300,
+    seed: int = 0,
+) -> dict:
+    """Build the control model of `robot` and measure its residuals; returns the report dict."""
+    import numpy as np
+    import pinocchio as pin
+
+    from adaptive_tracking.exceptions import ParameterError
+    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.robots import load, sample_configurations
+
+    if states < 1:
+        raise ParameterError(f"--states must be at least 1, got {states}")
+    if samples < 1:
+        raise ParameterError(f"--samples must be at least 1, got {samples}")
+    with _native_stderr_held_back():
+        loaded = load(robot, frame=frame, task=task, gravity=gravity)
+    spec = loaded.spec
+    try:
+        control = PinocchioControlModel(
+            loaded, kinematics=kinematics, unknown_tool_offset=unknown_tool_offset,
+            samples=samples, seed=seed,
+        )
+        model = loaded.model
+        data = model.createData()
+        theta_d = control.nominal_dynamic_parameters()
+        theta_k = control.nominal_kinematic_parameters()
+        rng = np.random.default_rng(seed + 1)
+        worst = {"regressor": 0.0, "kinematic": 0.0, "jacobian": 0.0}
+        scale = {"regressor": 0.0, "kinematic": 0.0, "jacobian": 0.0}
+        for q in sample_configurations(model, states, seed=seed + 1):
+            dq, v, a = rng.standard_normal((3, model.nv))
+            inertia = pin.crba(model, data, q).reshape(model.nv, model.nv)
+            inertia = np.triu(inertia) + np.triu(inertia, 1).T
+            coriolis = pin.computeCoriolisMatrix(model, data, q, dq).reshape(model.nv, model.nv)
+            gravity_torque = pin.computeGeneralizedGravity(model, data, q)
+            torque = inertia @ a + coriolis @ v + gravity_torque
+            frame_jacobian = pin.computeFrameJacobian(
+                model, data, q, loaded.frame_id, pin.LOCAL_WORLD_ALIGNED
+            ).reshape(6, model.nv)[:3][loaded.task_rows]
+            velocity = frame_jacobian @ dq
+            predicted_torque = control.dynamic_regressor(q, dq, v, a) @ theta_d
+            predicted_velocity = (
+                control.kinematic_regressor(q, dq) @ theta_k + control.known_jacobian(q) @ dq
+            )
+            estimated_jacobian = control.jacobian(q, theta_k)
+            for key, reference, value in (
+                ("regressor", torque, predicted_torque),
+                ("kinematic", velocity, predicted_velocity),
+                ("jacobian", frame_jacobian, estimated_jacobian),
+            ):
+                worst[key] = max(worst[key], float(np.abs(value - reference).max()))
+                scale[key] = max(scale[key], float(np.abs(reference).max()))
+    except (RuntimeError, ValueError) as error:
+        # Pinocchio reports model problems as RuntimeError/ValueError: one line, no traceback.
+        text = str(error).strip().splitlines()
+        raise RobotLoadError(
+            f"{spec.urdf_path}: Pinocchio failed on this model ({text[0] if text else type(error).__name__})"
+        ) from error
+
+    passed = all(worst[k] <= RESIDUAL_TOLERANCE * max(1.0, scale[k]) for k in worst)
+    return {
+        "robot": spec.name,
+        "urdf": str(spec.urdf_path),
+        "frame": spec.task_frame,
+        "task_axes": spec.task_axes,
+        "gravity": list(spec.gravity),
+        "kinematics": kinematics,
+        "unknown_tool_offset": bool(unknown_tool_offset),
+        "joints": int(model.nv),
+        "states": int(states),
+        "dynamic_full_parameters": int(control.dynamic.n_full),
+        "dynamic_base_parameters": int(control.n_dynamic),
+        "kinematic_full_parameters": int(control.kinematic.n_full),
+        "kinematic_base_parameters": int(control.n_kinematic),
+        "regressor_residual": worst["regressor"],
+        "kinematic_residual": worst["kinematic"],
+        "jacobian_residual": worst["jacobian"],
+        "residual_scales": {
+            "regressor": scale["regressor"],
+            "kinematic": scale["kinematic"],
+            "jacobian": scale["jacobian"],
+        },
+        "passed": passed,
+        "dynamic_parameters": dict(zip(control.dynamic_parameter_names, theta_d.tolist())),
+        "kinematic_parameters": dict(zip(control.kinematic_parameter_names, theta_k.tolist())),
+    }
+
+
+def format_report(report: dict) -> str:
+    """Human-readable table of a `check_model` report."""
+    lines = [
+        f"check-model {report['robot']}: frame {report['frame']}, task {report['task_axes']}, "
+        f"gravity {','.join(f'{g:g}' for g in report['gravity'])} m/s^2, "
+        f"{report['joints']} joints, kinematics {report['kinematics']}"
+        + (" (+ unknown tool offset)" if report["unknown_tool_offset"] else ""),
+        f"  urdf {report['urdf']}",
+        "",
+        f"  {'parameters':<34}{'full':>6}{'base':>6}",
+        f"  {'dynamic (inertial)':<34}{report['dynamic_full_parameters']:>6}"
+        f"{report['dynamic_base_parameters']:>6}",
+        f"  {'kinematic (translations)':<34}{report['kinematic_full_parameters']:>6}"
+        f"{report['kinematic_base_parameters']:>6}",
+        "",
+        f"  residuals over {report['states']} fresh random states (max abs; reference scale)",
+    ]
+    rows = (
+        ("Y_d theta_d vs M a + C v + g", "regressor_residual", "regressor", "N m"),
+        ("Y_k theta_k + J_0 q' vs J q'", "kinematic_residual", "kinematic", "m/s"),
+        ("J_hat(theta_k) vs frame Jacobian", "jacobian_residual", "jacobian", "m"),
+    )
+    for label, key, scale_key, unit in rows:
+        lines.append(
+            f"  {label:<34}{report[key]:>10.2e} {unit:<4} (scale {report['residual_scales'][scale_key]:.3g})"
+        )
+    lines.append(f"  {'result':<34}{'PASS' if report['passed'] else 'FAIL'}")
+    for title, key, unit in (
+        ("base dynamic parameters (nominal)", "dynamic_parameters", ""),
+        ("base kinematic parameters (nominal)", "kinematic_parameters", " m"),
+    ):
+        lines += ["", f"  {title}"]
+        for name, value in report[key].items():
+            lines.append(f"    {name:<40}{value:>14.6g}{unit}")
+    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise AdaptiveTrackingError("not implemented yet")
+    report = check_model(
+        args.robot,
+        frame=args.frame,
+        task=args.task,
+        gravity=args.gravity,
+        kinematics=args.kinematics,
+        unknown_tool_offset=args.unknown_tool_offset,
+        states=args.states,
+        samples=args.samples,
+        seed=args.seed,
+    )
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(format_report(report))
+    return 0 if report["passed"] else 1
+

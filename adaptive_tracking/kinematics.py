@@ -1,0 +1,348 @@
+"""Kinematic regressor and estimated Jacobian of a task frame of any Pinocchio model.
+
+The unknown kinematic parameters theta_k are translations (m): the placement of every joint on
+the task frame's support, in its parent joint's frame (from the root), then the task frame's own
+offset from its parent joint. The frame's world position is
+
+    p = sum_i R_parent(i) t_i + (prismatic sliding terms) + R_jf t_frame
+
+so its velocity is affine in the translations:
+
+    x' = Y_k(q, q') theta_k + J_0(q) q'       (task axes only)
+
+where the column block of translation t_i is skew(w_p) R_p (R_p, w_p: world rotation and world
+angular velocity of the parent joint's frame; rotations never depend on translations) and J_0 is
+the Jacobian with every placement translation set to zero (the prismatic joints' own sliding;
+zero for an all-revolute arm).
+
+Modes: "structured" makes unknown only the components that are non-zero in the nominal model
+(the paper's assumption: known directions, unknown lengths; 3 parameters for the space robot);
+"full" makes every component unknown. `unknown_tool_offset=True` makes all three components of
+the frame offset unknown in either mode (a tool of unknown geometry). Components outside the
+unknown set are known to be zero. The identifiable (base) subset is chosen by the same pivoted QR
+as the dynamic regressor, sorted ascending, with theta_base = E theta_full.
+
+Estimated kinematics J(q, theta_base) is evaluated on a model copy whose placement translations
+are the base-consistent full vector (base entries = theta_base, dependent entries = 0), which
+gives the same J for every q because the dependent columns are combinations of the base ones.
+Its rate along q' and theta' needs no joint acceleration: J is affine in theta, so
+d/dt J = (dJ/dq) q' + (J(q, theta') - J_0(q)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from adaptive_tracking.dynamics import joint_tree_signature, pivoted_qr_base_columns
+from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.robots import sample_configurations
+
+KINEMATIC_MODES = ("structured", "full")
+_AXIS_NAMES = ("x", "y", "z")
+# A nominal translation component at or below this (m) counts as structurally zero.
+STRUCTURAL_ZERO = 1e-12
+# Joint placement rotations of a "same structure" model must agree to this.
+_ROTATION_TOLERANCE = 1e-9
+
+
+class KinematicRegressor:
+    """Y_k, J_0, J(q, theta) and its rate for one task frame and task axes of a constant model.
+
+    Built once (sampling + pivoted QR); the per-step methods reuse preallocated Data and model
+    copies, so one instance must not be used from several threads at once.
+    Units: q in rad or m, q' per s, theta in m, velocities in m/s.
+    """
+
+    def __init__(
+        self,
+        model,
+        frame_id: int,
+        task_rows,
+        mode: str = "structured",
+        unknown_tool_offset: bool = False,
+        samples: int = 300,
+        seed: int = 0,
+    ) -> None:
+        import pinocchio as pin
+
+        if mode not in KINEMATIC_MODES:
+            raise ParameterError(
+                f"bad kinematics mode {mode!r}: use one of {', '.join(KINEMATIC_MODES)}"
+            )
+        if not 0 <= frame_id < model.nframes:
+            raise ParameterError(f"frame id {frame_id} is not in the model ({model.nframes} frames)")
+        self._pin = pin
+        self.model = model
+        self.data = model.createData()
+        self.frame_id = int(frame_id)
+        self.task_rows = np.asarray(task_rows, dtype=int)
+        self.mode = mode
+        self.unknown_tool_offset = bool(unknown_tool_offset)
+        self.n = int(model.nv)
+        self.m = int(self.task_rows.size)
+        # Rows of the 6 x n frame Jacobian to return: a plain slice (a view, no copy) when the
+        # task axes are consecutive (x, xy, xyz, yz...), else the index array.
+        first = int(self.task_rows[0]) if self.m else 0
+        consecutive = np.array_equal(self.task_rows, np.arange(first, first + self.m))
+        self._rows = slice(first, first + self.m) if consecutive else self.task_rows
+        self._signature = joint_tree_signature(model)
+        self._world_aligned = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+        frame = model.frames[self.frame_id]
+        self.parent_joint = int(frame.parentJoint)
+        # Slots: the joints on the support (root first), then the frame offset (slot -1).
+        self.support_joints = [int(j) for j in list(model.supports[self.parent_joint])[1:]]
+        self.slot_names = [model.names[j] for j in self.support_joints] + [frame.name]
+        self.slot_parents = np.array(
+            [int(model.parents[j]) for j in self.support_joints] + [self.parent_joint], dtype=int
+        )
+        nominal = self._slot_translations(model, self.frame_id)
+
+        unknown_mask = np.ones_like(nominal, dtype=bool) if mode == "full" else (
+            np.abs(nominal) > STRUCTURAL_ZERO
+        )
+        if self.unknown_tool_offset:
+            unknown_mask[-1, :] = True
+        slots, components = np.nonzero(unknown_mask)
+        self.full_slots = slots.astype(int)
+        self.full_components = components.astype(int)
+        self.n_full = int(slots.size)
+        self.full_parameter_names: list[str] = [
+            self._parameter_name(s, c) for s, c in zip(self.full_slots, self.full_components)
+        ]
+        self._unknown_mask = unknown_mask
+
+        # Constant model copies: J_0 (all translations zero), the estimate and the rate term.
+        self._zero_model = self._copy_with_zero_translations(model)
+        self._zero_data = self._zero_model.createData()
+        self._estimate_model = self._copy_with_zero_translations(model)
+        self._estimate_data = self._estimate_model.createData()
+        self._rate_model = self._copy_with_zero_translations(model)
+        self._rate_data = self._rate_model.createData()
+        self._zero_jacobian = np.zeros((self.m, self.n))
+        # Joints that translate their child (prismatic, helical) make J_0 non-zero; detect them
+        # numerically so every joint type Pinocchio offers is covered.
+        self._has_prismatic = True  # so known_jacobian really computes while probing
+        probes = sample_configurations(model, 3, seed=seed + 1)
+        self._has_prismatic = any(np.abs(self.known_jacobian(q)).max() > 0.0 for q in probes)
+
+        # Base (identifiable) set from seeded random states within the limits.
+        if self.n_full:
+            rng = np.random.default_rng(seed)
+            configurations = sample_configurations(model, samples, seed=seed)
+            stacked = np.vstack(
+                [self._full_regressor(q, rng.standard_normal(self.n)) for q in configurations]
+            )
+            self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
+        else:
+            self.base_indices = np.zeros(0, dtype=int)
+            self.dependent_indices = np.zeros(0, dtype=int)
+            self.E = np.zeros((0, 0))
+        self.n_base = int(self.base_indices.size)
+        self.parameter_names: list[str] = [self.full_parameter_names[i] for i in self.base_indices]
+        base_slots = self.full_slots[self.base_indices]
+        self._base_components = self.full_components[self.base_indices]
+        # Per step only the parents of base slots matter (the root's parent, universe, is fixed).
+        self._needed_parents = sorted({int(self.slot_parents[s]) for s in base_slots})
+        parent_position = {p: k for k, p in enumerate(self._needed_parents)}
+        self._base_parent_position = np.array(
+            [parent_position[int(self.slot_parents[s])] for s in base_slots], dtype=int
+        )
+        # Held references into self.data (internal references, valid as long as the Data lives;
+        # it never resizes), so the per-step path does no container lookups.
+        self._held_rotations = [self.data.oMi[p] for p in self._needed_parents]
+        self._held_velocities = [self.data.v[p] for p in self._needed_parents]
+        # Flat indices of Y_k's entries (task row r, base parameter i) in the stacked blocks
+        # (parent position, row, component), so one take() assembles the regressor.
+        self._regressor_take = (
+            9 * self._base_parent_position[None, :]
+            + 3 * self.task_rows[:, None]
+            + self._base_components[None, :]
+        )
+        # (w @ _skew_map).reshape(3, 3) == skew(w), batched over the parents
+        self._skew_map = np.zeros((3, 9))
+        for axis, (row, column) in enumerate(((2, 1), (0, 2), (1, 0))):
+            self._skew_map[axis, 3 * row + column] = 1.0
+            self._skew_map[axis, 3 * column + row] = -1.0
+        # Slots the estimate writes per call (those holding a base parameter), with held
+        # references to the placements in each model copy.
+        written = sorted(set(int(s) for s in base_slots))
+        row_of_slot = {slot: row for row, slot in enumerate(written)}
+        self._base_rows = np.array([row_of_slot[int(s)] for s in base_slots], dtype=int)
+        self._translation_buffer = np.zeros((len(written), 3))
+        self._estimate_placements = self._held_placements(self._estimate_model, written)
+        self._rate_placements = self._held_placements(self._rate_model, written)
+
+    def _held_placements(self, model, slots: list[int]) -> list:
+        last = len(self.support_joints)
+        return [
+            model.frames[self.frame_id].placement if slot == last
+            else model.jointPlacements[self.support_joints[slot]]
+            for slot in slots
+        ]
+
+    # ------------------------------------------------------------------ set-up helpers
+
+    def _parameter_name(self, slot: int, component: int) -> str:
+        kind = "offset" if slot == len(self.support_joints) else "placement"
+        return f"{self.slot_names[slot]}.{kind}_{_AXIS_NAMES[component]}"
+
+    def _slot_translations(self, model, frame_id: int) -> np.ndarray:
+        """Translations of the support joints' placements and of the frame offset, (slots, 3)."""
+        rows = [np.array(model.jointPlacements[j].translation) for j in self.support_joints]
+        rows.append(np.array(model.frames[frame_id].placement.translation))
+        return np.vstack(rows)
+
+    def _copy_with_zero_translations(self, model):
+        copy = model.copy()
+        for j in self.support_joints:
+            copy.jointPlacements[j].translation = np.zeros(3)
+        copy.frames[self.frame_id].placement.translation = np.zeros(3)
+        return copy
+
+    def _full_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Y_k over the full unknown set, (m, n_full); used at set-up and in tests."""
+        pin, model, data = self._pin, self.model, self.data
+        pin.forwardKinematics(model, data, q, dq)
+        # Straight from the definition (world omega, cross products); the per-step regressor
+        # uses an equivalent faster form, and the tests compare the two.
+        blocks = np.zeros((len(self.slot_names), 3, 3))
+        for slot, parent in enumerate(self.slot_parents):
+            if parent == 0:
+                continue
+            rotation = data.oMi[int(parent)].rotation
+            omega = rotation @ data.v[int(parent)].angular
+            blocks[slot] = np.cross(omega, rotation.T).T
+        full = blocks[self.full_slots, :, self.full_components]  # (n_full, 3)
+        return full.T[self.task_rows]
+
+    def full_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Y_k(q, q') over the full unknown set, shape (m, n_full)."""
+        return self._full_regressor(np.asarray(q, float), np.asarray(dq, float))
+
+    # ------------------------------------------------------------------ per-step path
+
+    def regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Y_k(q, q') over the base parameters, shape (m, n_base):
+        x' = Y_k theta_base + J_0(q) q' (m/s)."""
+        self._pin.forwardKinematics(self.model, self.data, q, dq)
+        rotations = np.array([held.rotation for held in self._held_rotations])  # (k, 3, 3)
+        local_omega = np.array([held.angular for held in self._held_velocities])  # (k, 3)
+        # skew(w_p) R_p with w_p = R_p w_local:  skew(R w) R = R skew(w) R^T R = R skew(w)
+        blocks = rotations @ (local_omega @ self._skew_map).reshape(-1, 3, 3)
+        return blocks.reshape(-1)[self._regressor_take]
+
+    def known_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J_0(q), shape (m, n): the Jacobian with all placement translations zero (only
+        prismatic joints contribute)."""
+        if not self._has_prismatic:
+            return self._zero_jacobian.copy()
+        jacobian = self._pin.computeFrameJacobian(
+            self._zero_model, self._zero_data, q, self.frame_id, self._world_aligned
+        )
+        return jacobian.reshape(6, self.n)[self._rows]
+
+    def _write_estimate(self, placements: list, theta_base: np.ndarray) -> None:
+        """Base-consistent placements into a model copy (held `placements`): base entries =
+        theta_base, dependent entries = 0 (the copy's other translations are zero already)."""
+        translations = self._translation_buffer  # non-base entries stay 0; setters copy
+        translations[self._base_rows, self._base_components] = theta_base
+        for placement, translation in zip(placements, translations):
+            placement.translation = translation
+
+    def _check_theta(self, theta: np.ndarray, name: str) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (self.n_base,):
+            raise ParameterError(
+                f"{name} has shape {theta.shape}; expected ({self.n_base},) kinematic parameters"
+            )
+        return theta
+
+    def jacobian(self, q: np.ndarray, theta_base: np.ndarray) -> np.ndarray:
+        """J(q, theta_base), shape (m, n), task rows of the frame's LOCAL_WORLD_ALIGNED Jacobian."""
+        theta_base = self._check_theta(theta_base, "theta_k")
+        model, data = self._estimate_model, self._estimate_data
+        self._write_estimate(self._estimate_placements, theta_base)
+        jacobian = self._pin.computeFrameJacobian(model, data, q, self.frame_id, self._world_aligned)
+        return jacobian.reshape(6, self.n)[self._rows]
+
+    def jacobian_and_rate(
+        self, q: np.ndarray, dq: np.ndarray, theta_base: np.ndarray, dtheta_base: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(J(q, theta), d/dt J along q' and theta'), both (m, n); one pass for both."""
+        theta_base = self._check_theta(theta_base, "theta_k")
+        dtheta_base = self._check_theta(dtheta_base, "theta_k rate")
+        pin, model, data = self._pin, self._estimate_model, self._estimate_data
+        self._write_estimate(self._estimate_placements, theta_base)
+        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+        pin.updateFramePlacement(model, data, self.frame_id)
+        n, rows = self.n, self._rows
+        # every Pinocchio call returns a fresh array, so views of them can be returned and
+        # updated in place
+        jacobian = pin.getFrameJacobian(model, data, self.frame_id, self._world_aligned)
+        jacobian = jacobian.reshape(6, n)[rows]
+        rate = pin.getFrameJacobianTimeVariation(model, data, self.frame_id, self._world_aligned)
+        rate = rate.reshape(6, n)[rows]
+        # dJ/dtheta . theta' = J(q, theta') - J_0(q)   (J is affine in theta)
+        self._write_estimate(self._rate_placements, dtheta_base)
+        parameter_rate = pin.computeFrameJacobian(
+            self._rate_model, self._rate_data, q, self.frame_id, self._world_aligned
+        ).reshape(6, n)[rows]
+        rate += parameter_rate
+        if self._has_prismatic:
+            rate -= self.known_jacobian(q)
+        return jacobian, rate
+
+    def jacobian_rate(
+        self, q: np.ndarray, dq: np.ndarray, theta_base: np.ndarray, dtheta_base: np.ndarray
+    ) -> np.ndarray:
+        """d/dt J(q, theta) along q' and theta' (no joint acceleration), shape (m, n), 1/s."""
+        return self.jacobian_and_rate(q, dq, theta_base, dtheta_base)[1]
+
+    # ------------------------------------------------------------------ parameters
+
+    def full_parameters(self, model=None, frame_id: int | None = None) -> np.ndarray:
+        """Full unknown translations (m) of `model`'s placements and frame offset, (n_full,).
+
+        `model` must have the same joint tree and joint placement rotations as the nominal one,
+        and the frame must hang on the same joint. Raises ParameterError if a component outside
+        the unknown set is non-zero (the regressor could not represent that model).
+        """
+        model = self.model if model is None else model
+        frame_id = self.frame_id if frame_id is None else int(frame_id)
+        if joint_tree_signature(model) != self._signature:
+            raise ParameterError(
+                "the model's joint tree (names, types, parents, DoFs) differs from the nominal model's"
+            )
+        if not 0 <= frame_id < model.nframes:
+            raise ParameterError(f"frame id {frame_id} is not in the model ({model.nframes} frames)")
+        frame = model.frames[frame_id]
+        if int(frame.parentJoint) != self.parent_joint:
+            raise ParameterError(
+                f"frame {frame.name!r} hangs on joint {model.names[frame.parentJoint]!r}, but the "
+                f"task frame hangs on {self.model.names[self.parent_joint]!r}"
+            )
+        for j in self.support_joints:
+            difference = model.jointPlacements[j].rotation - self.model.jointPlacements[j].rotation
+            if np.abs(difference).max() > _ROTATION_TOLERANCE:
+                raise ParameterError(
+                    f"the placement rotation of joint {model.names[j]!r} differs from the nominal "
+                    "model's: kinematic parameters cover translations only"
+                )
+        translations = self._slot_translations(model, frame_id)
+        outside = (~self._unknown_mask) & (np.abs(translations) > STRUCTURAL_ZERO)
+        if outside.any():
+            listed = ", ".join(
+                f"{self._parameter_name(slot, component)} = {translations[slot, component]:.6g} m"
+                for slot, component in zip(*np.nonzero(outside))
+            )
+            raise ParameterError(
+                f"the model (task frame {frame.name!r}) has non-zero translation component(s) "
+                f"outside the unknown set: {listed} (use kinematics='full' or "
+                "unknown_tool_offset=True)"
+            )
+        return translations[self.full_slots, self.full_components]
+
+    def base_parameters(self, model=None, frame_id: int | None = None) -> np.ndarray:
+        """Identifiable parameters theta_base = E theta_full of `model` (default: nominal), m."""
+        return self.E @ self.full_parameters(model, frame_id)
