@@ -11,9 +11,11 @@ the package's installed-file metadata, never through a hard-coded path.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import os
 import sys
+import tempfile
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
@@ -266,16 +268,51 @@ def resolve_robot(
 # --------------------------------------------------------------------------- loading
 
 
+@contextlib.contextmanager
+def _native_stderr_captured(sink: list[str]):
+    """Capture what C++ libraries (urdfdom) write to file descriptor 2 while loading, so a
+    malformed file gives one line of ours instead of a page of theirs; the text is appended to
+    `sink` for the caller to judge."""
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no usable fd 2 (embedded interpreters): nothing to capture
+        yield
+        return
+    with tempfile.TemporaryFile(mode="w+b") as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.seek(0)
+            sink.append(held.read().decode(errors="replace"))
+
+
 def _build_pinocchio_model(urdf_path: Path):
     import pinocchio as pin
 
     if not urdf_path.is_file():
         raise RobotLoadError(f"URDF file not found: {urdf_path}")
+    native_messages: list[str] = []
     try:
-        return pin.buildModelFromUrdf(str(urdf_path))
+        with _native_stderr_captured(native_messages):
+            model = pin.buildModelFromUrdf(str(urdf_path))
     except (ValueError, RuntimeError, OSError) as error:
-        first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise RobotLoadError(f"{urdf_path}: not a valid URDF ({first_line})") from error
+        detail = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        if str(urdf_path) in detail:  # Pinocchio's message repeats the path: keep ours only
+            detail = "urdfdom could not parse it"
+        raise RobotLoadError(f"{urdf_path}: not a valid URDF ({detail})") from error
+    native = "".join(native_messages).strip()
+    # urdfdom accepts some broken elements (an unparsable <inertial> becomes a zero inertia)
+    # and only says so on stderr: a model silently missing a link's mass must not be used.
+    if "Could not parse" in native or "Error" in native:
+        first = next(line.strip() for line in native.splitlines() if line.strip())
+        raise RobotLoadError(f"{urdf_path}: not a valid URDF ({first})")
+    if native:
+        print(native, file=sys.stderr)
+    return model
 
 
 def find_frame(model, name: str) -> int:

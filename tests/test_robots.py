@@ -109,3 +109,28 @@ def test_samples_stay_within_limits_and_are_finite_for_infinite_limits():
     assert np.all(samples <= low + 0.8 * span + 1e-12)
     # Deterministic for a seed.
     np.testing.assert_array_equal(samples, robots.sample_configurations(model, 200, seed=3, margin=0.1))
+
+
+def test_urdf_with_unparsable_inertial_is_refused_not_loaded_massless(tmp_path):
+    # urdfdom only warns and builds the link with zero inertia: that robot must not be used.
+    path = tmp_path / "bad_inertial.urdf"
+    path.write_text(
+        "<robot name='r'><link name='a'/><link name='b'><inertial><mass value='abc'/>"
+        "<inertia ixx='1' iyy='1' izz='1' ixy='0' ixz='0' iyz='0'/></inertial></link>"
+        "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/>"
+        "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"
+    )
+    with pytest.raises(RobotLoadError, match="bad_inertial.urdf: not a valid URDF .*mass"):
+        robots.load(str(path), frame="b")
+
+
+def test_cli_survives_a_closed_pipe():
+    import subprocess
+    import sys
+
+    process = subprocess.run(
+        f"{sys.executable} -m adaptive_tracking check-model ur5 --states 2 | head -1",
+        shell=True, capture_output=True, text=True, timeout=120,
+    )
+    assert "Traceback" not in process.stderr
+    assert process.stdout.startswith("check-model ur5")

@@ -18,43 +18,11 @@ theta_d, theta_k are the nominal URDF's own base parameters. Exit 0 when every r
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
-import sys
-import tempfile
 
 from adaptive_tracking.exceptions import RobotLoadError
 
 RESIDUAL_TOLERANCE = 1e-9
-
-
-@contextlib.contextmanager
-def _native_stderr_held_back():
-    """Hold back what C++ libraries (urdfdom) write to file descriptor 2 while loading; replay it
-    only if loading succeeds (then it is a warning the user should see). On failure the one-line
-    AdaptiveTrackingError already names the problem, so the C++ noise is dropped."""
-    sys.stderr.flush()
-    try:
-        saved = os.dup(2)
-    except OSError:  # no usable fd 2 (embedded interpreters): nothing to hold back
-        yield
-        return
-    with tempfile.TemporaryFile(mode="w+b") as held:
-        os.dup2(held.fileno(), 2)
-        succeeded = False
-        try:
-            yield
-            succeeded = True
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            if succeeded:
-                held.seek(0)
-                text = held.read().decode(errors="replace")
-                if text:
-                    sys.stderr.write(text)
-                    sys.stderr.flush()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -106,8 +74,7 @@ def check_model(
         raise ParameterError(f"--states must be at least 1, got {states}")
     if samples < 1:
         raise ParameterError(f"--samples must be at least 1, got {samples}")
-    with _native_stderr_held_back():
-        loaded = load(robot, frame=frame, task=task, gravity=gravity)
+    loaded = load(robot, frame=frame, task=task, gravity=gravity)
     spec = loaded.spec
     try:
         control = PinocchioControlModel(
