@@ -1,0 +1,584 @@
+"""Scene helpers shared by replays and the live view: the robot's visual model, its meshes as
+compact meshcat geometry, body poses over time, path lines, text labels, the camera, and a
+meshcat "window" that records commands with no server at all.
+
+Design:
+- A robot is drawn as one scene node per *moving body* (a joint that carries visual geometry);
+  its visual geometries are static children placed relative to the joint frame. Animating a
+  robot therefore means animating one transform per moving body, nothing else.
+- Visual geometry only (never collision). Meshes come from Pinocchio's loaded geometry (coal
+  BVH, already scaled) and are sent as float32/uint32 buffers, optionally simplified by vertex
+  clustering (`mesh_resolution`, metres), which keeps replays light.
+- The space robot (a spec with `display_urdf_path`) is drawn as the physical free-floating
+  robot: models and configurations come from `adaptive_tracking.space_robot`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from adaptive_tracking.exceptions import RobotLoadError
+from adaptive_tracking.robots import AXIS_INDEX, RobotSpec
+
+# Distinguishable colours (0xRRGGBB) for runs shown together; the desired path is green.
+RUN_COLORS = (0xD62728, 0x1F77B4, 0x9467BD, 0xFF7F0E, 0x8C564B, 0xE377C2)
+DESIRED_COLOR = 0x2CA02C
+DEFAULT_MESH_RESOLUTION = 0.002  # m: vertex-clustering cell for visual meshes (None: full)
+
+
+# --------------------------------------------------------------------------- recorder
+
+
+class SceneRecorder:
+    """A meshcat window that records commands instead of sending them to a server.
+
+    `meshcat.Visualizer(window=SceneRecorder())` accepts the usual calls (set_object,
+    set_transform, set_property, delete); the last state per path is kept in a
+    `meshcat.servers.tree.SceneTree` exactly like meshcat's own server does, and
+    `commands()` returns the msgpack-encoded commands that rebuild the scene.
+    """
+
+    def __init__(self) -> None:
+        from meshcat.servers.tree import SceneTree
+
+        self.tree = SceneTree()
+        self.animation: bytes | None = None
+        self.web_url = None
+        self.server_proc = None
+
+    def send(self, command) -> None:
+        self.send_lowered(command.lower())
+
+    def send_lowered(self, data: dict) -> None:
+        """Record an already lowered command (a dict with `type` and `path`)."""
+        import umsgpack
+        from meshcat.servers.tree import SceneTree, find_node
+
+        packed = umsgpack.packb(data)
+        kind = data["type"]
+        path = [p for p in str(data.get("path", "")).split("/") if p]
+        if kind == "set_animation":
+            self.animation = packed
+            return
+        if kind == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                parent.pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+            return
+        node = find_node(self.tree, path)
+        if kind == "set_object":
+            node.object = packed
+            node.properties = []
+        elif kind == "set_transform":
+            node.transform = packed
+        elif kind == "set_property":
+            node.properties.append(packed)
+        else:
+            raise ValueError(f"unsupported meshcat command {kind!r}")
+
+    def commands(self) -> list[bytes]:
+        """Commands in scene-tree order (objects, properties, transforms), animation last."""
+        from meshcat.servers.tree import walk
+
+        out: list[bytes] = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                out.append(node.object)
+            out.extend(node.properties)
+            if node.transform is not None:
+                out.append(node.transform)
+        if self.animation is not None:
+            out.append(self.animation)
+        return out
+
+
+def import_meshcat():
+    """`import meshcat`, without the DeprecationWarning its server module raises on import
+    (pyzmq's `zmq.eventloop.ioloop`), which would otherwise reach every command's output."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.visualizer  # noqa: F401  (imports meshcat.servers.zmqserver)
+    return meshcat
+
+
+def recording_visualizer():
+    """(meshcat.Visualizer, SceneRecorder): a visualizer that needs no server."""
+    meshcat = import_meshcat()
+
+    recorder = SceneRecorder()
+    return meshcat.Visualizer(window=recorder), recorder
+
+
+# --------------------------------------------------------------------------- geometry types
+
+
+def _geometry_classes():
+    import meshcat.geometry as mg
+
+    class TextTexture(mg.Texture):
+        """meshcat's `_text` texture (drawn on a canvas by the viewer; black text)."""
+
+        def __init__(self, text: str, font_size: int = 72, font_face: str = "sans-serif"):
+            super().__init__()
+            self.text, self.font_size, self.font_face = text, font_size, font_face
+
+        def lower(self, object_data):
+            return {"uuid": self.uuid, "type": "_text", "text": self.text,
+                    "font_size": self.font_size, "font_face": self.font_face}
+
+    class Plane(mg.Geometry):
+        """three.js PlaneGeometry in the local xy plane, normal +z. Sizes in m."""
+
+        def __init__(self, width: float, height: float):
+            super().__init__()
+            self.width, self.height = width, height
+
+        def lower(self, object_data):
+            return {"uuid": self.uuid, "type": "PlaneGeometry", "width": self.width,
+                    "height": self.height, "widthSegments": 1, "heightSegments": 1}
+
+    return TextTexture, Plane
+
+
+def color_int(rgba) -> int:
+    rgb = np.clip(np.asarray(rgba, dtype=float)[:3], 0.0, 1.0)
+    r, g, b = (int(round(255 * c)) for c in rgb)
+    return (r << 16) | (g << 8) | b
+
+
+def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, resolution: float | None):
+    """Vertex clustering: snap vertices to a grid of `resolution` m, merge each cell's vertices
+    into their mean and drop triangles that collapse. Returns (vertices (V,3) float32,
+    faces (F,3) uint32). `resolution=None` keeps the mesh as is."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if resolution and len(vertices):
+        cells = np.floor(vertices / resolution).astype(np.int64)
+        _, cluster, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+        cluster = cluster.ravel()
+        merged = np.zeros((counts.size, 3))
+        np.add.at(merged, cluster, vertices)
+        merged /= counts[:, None]
+        remapped = cluster[faces]
+        keep = ((remapped[:, 0] != remapped[:, 1]) & (remapped[:, 1] != remapped[:, 2])
+                & (remapped[:, 0] != remapped[:, 2]))
+        remapped = remapped[keep]
+        # Two triangles on the same three vertices (either winding) are one too many.
+        _, first = np.unique(np.sort(remapped, axis=1), axis=0, return_index=True)
+        faces = remapped[np.sort(first)]
+        vertices = merged
+    return vertices.astype(np.float32), faces.astype(np.uint32)
+
+
+_MESH_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def mesh_buffers(geometry_object, resolution: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V,3) and faces (F,3) of a mesh geometry object (coal BVH, already scaled),
+    cached per mesh file, scale and resolution (panda draws finger.dae twice; bench and paper
+    write many replays of the same robot in one process)."""
+    key = None
+    if geometry_object.meshPath:
+        key = (geometry_object.meshPath, tuple(np.round(geometry_object.meshScale, 9)), resolution)
+        if key in _MESH_CACHE:
+            return _MESH_CACHE[key]
+    geometry = geometry_object.geometry
+    faces = np.array([[tri[0], tri[1], tri[2]] for tri in
+                      (geometry.tri_indices(k) for k in range(geometry.num_tris))],
+                     dtype=np.int64).reshape(-1, 3)
+    buffers = simplify_mesh(np.asarray(geometry.vertices()), faces, resolution)
+    if key is not None:
+        _MESH_CACHE[key] = buffers
+    return buffers
+
+
+def meshcat_geometry(geometry_object, resolution: float | None):
+    """(meshcat geometry, intrinsic 4x4 placement) for a Pinocchio visual geometry object, or
+    None when the shape has no meshcat counterpart."""
+    import meshcat.geometry as mg
+
+    geometry = geometry_object.geometry
+    kind = type(geometry).__name__
+    intrinsic = np.eye(4)
+    if kind == "Box":
+        return mg.Box(list(2.0 * np.asarray(geometry.halfSide))), intrinsic
+    if kind == "Sphere":
+        return mg.Sphere(float(geometry.radius)), intrinsic
+    if kind in ("Cylinder", "Capsule", "Cone"):
+        # meshcat's cylinder axis is local y, URDF/coal's is z: rotate by +90 deg about x.
+        intrinsic[:3, :3] = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+        height = 2.0 * float(geometry.halfLength)
+        radius = float(geometry.radius)
+        if kind == "Capsule":
+            height += 2.0 * radius
+        if kind == "Cone":
+            return mg.Cylinder(height, radiusTop=0.0, radiusBottom=radius), intrinsic
+        return mg.Cylinder(height, radius=radius), intrinsic
+    if hasattr(geometry, "tri_indices") and hasattr(geometry, "num_tris"):
+        vertices, faces = mesh_buffers(geometry_object, resolution)
+        if len(faces) == 0:
+            return None
+        quantized = quantized_mesh(vertices, faces, resolution)
+        if quantized is None:
+            return mg.TriangularMeshGeometry(vertices, faces), intrinsic
+        mesh, quantum = quantized
+        intrinsic[:3, :3] *= quantum  # int16 coordinates -> metres, on the static child node
+        return mesh, intrinsic
+    return None
+
+
+def quantized_mesh(vertices: np.ndarray, faces: np.ndarray, resolution: float | None):
+    """(meshcat geometry with int16 positions and uint16 indices, quantum in m), or None when
+    the mesh does not fit (over 65535 vertices, or too large for int16 at a tenth of
+    `resolution`). Quantum: a twentieth of `resolution` (10 um without clustering). Halves the bytes of float32/uint32 buffers and compresses far better; the
+    node carrying the mesh scales it back by the quantum (uniform, so normals stay right)."""
+    import meshcat.geometry as mg
+    import umsgpack
+
+    if len(vertices) == 0 or len(vertices) > 65535:
+        return None
+    # A twentieth of the clustering cell (0.1 mm at the default 2 mm) is invisible and keeps
+    # the integers small, which is what makes them compress.
+    finest = float(np.max(np.abs(vertices))) / 32767.0
+    quantum = max(finest, 0.05 * resolution if resolution else 1e-5)
+    if finest == 0.0 or finest > 0.1 * (resolution or 1e-3):
+        return None
+    positions = np.round(vertices / quantum).astype(np.int16)
+    indices = np.asarray(faces, dtype=np.uint16)
+
+    class QuantizedMesh(mg.Geometry):
+        def lower(self, object_data):
+            # msgpack-lite's typed-array extension types: 0x13 Int16Array, 0x14 Uint16Array.
+            return {"uuid": self.uuid, "type": "BufferGeometry", "data": {
+                "attributes": {"position": {
+                    "itemSize": 3, "type": "Int16Array", "normalized": False,
+                    "array": umsgpack.Ext(0x13, positions.tobytes())}},
+                "index": {"itemSize": 1, "type": "Uint16Array", "normalized": False,
+                          "array": umsgpack.Ext(0x14, indices.tobytes())}}}
+
+    return QuantizedMesh(), quantum
+
+
+# --------------------------------------------------------------------------- display robot
+
+
+@dataclass
+class DisplayRobot:
+    """The model drawn for a robot: a Pinocchio model with its VISUAL geometry model, the
+    moving bodies (joint ids carrying geometry) and how to map the control model's
+    configuration q (n,) to this model's configuration (nq,)."""
+
+    spec: RobotSpec
+    model: object  # pin.Model
+    visual: object  # pin.GeometryModel (VISUAL)
+    moving_joints: list[int]
+    floating: bool = False
+    data: object = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.data is None:
+            self.data = self.model.createData()
+
+    def configurations(self, q: np.ndarray) -> np.ndarray:
+        """Control-model configurations (T, n) -> display configurations (T, nq)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if self.floating:
+            from adaptive_tracking import space_robot
+
+            return np.atleast_2d(np.asarray(space_robot.floating_configuration(q), dtype=float))
+        if q.shape[1] != self.model.nq:
+            raise ValueError(
+                f"{self.spec.name}: q has {q.shape[1]} columns, the robot has {self.model.nq} joints"
+            )
+        return q
+
+    def body_poses(self, q_display: np.ndarray) -> np.ndarray:
+        """World placements (T, B, 4, 4) of the moving bodies for display configurations."""
+        import pinocchio as pin
+
+        q_display = np.atleast_2d(q_display)
+        poses = np.empty((len(q_display), len(self.moving_joints), 4, 4))
+        for k, qk in enumerate(q_display):
+            pin.forwardKinematics(self.model, self.data, qk)
+            for b, joint in enumerate(self.moving_joints):
+                poses[k, b] = self.data.oMi[joint].homogeneous
+        return poses
+
+    def joint_name(self, joint: int) -> str:
+        return str(self.model.names[joint])
+
+
+def _floating_models(urdf_path):
+    try:
+        from adaptive_tracking import space_robot
+
+        return space_robot.floating_robot_models(urdf_path)
+    except (ImportError, AttributeError) as error:
+        raise RobotLoadError(
+            "drawing the space robot needs adaptive_tracking.space_robot.floating_robot_models "
+            f"and floating_configuration ({error})"
+        ) from error
+
+
+def stick_figure(model) -> object:
+    """A visual GeometryModel for a URDF whose meshes cannot be loaded: a sphere at every
+    joint and a rod from each joint to its children, sized by the robot's link lengths."""
+    import coal
+    import pinocchio as pin
+
+    visual = pin.GeometryModel()
+    offsets = [np.asarray(model.jointPlacements[j].translation) for j in range(1, model.njoints)]
+    offsets += [np.asarray(f.placement.translation) for f in model.frames
+                if f.type == pin.FrameType.BODY]
+    longest = max((float(np.linalg.norm(o)) for o in offsets), default=0.1)
+    radius = max(0.005, 0.06 * longest)
+    color = np.array([0.55, 0.6, 0.7, 1.0])
+
+    def rod(name, parent, start, end):
+        vector = np.asarray(end) - np.asarray(start)
+        length = float(np.linalg.norm(vector))
+        if length < 1e-6:
+            return
+        z = vector / length
+        helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
+        x = np.cross(helper, z)
+        x /= np.linalg.norm(x)
+        rotation = np.column_stack([x, np.cross(z, x), z])
+        placement = pin.SE3(rotation, (np.asarray(start) + np.asarray(end)) / 2.0)
+        visual.addGeometryObject(pin.GeometryObject(
+            name, parent, placement, coal.Cylinder(0.6 * radius, length), "", np.ones(3),
+            False, color))
+
+    for j in range(1, model.njoints):
+        visual.addGeometryObject(pin.GeometryObject(
+            f"joint_{model.names[j]}", j, pin.SE3.Identity(), coal.Sphere(radius), "",
+            np.ones(3), False, color))
+        rod(f"rod_{model.names[j]}", int(model.parents[j]), np.zeros(3),
+            model.jointPlacements[j].translation)
+    for frame in model.frames:
+        if frame.type == pin.FrameType.BODY and frame.parentJoint > 0:
+            rod(f"rod_{frame.name}", int(frame.parentJoint), np.zeros(3), frame.placement.translation)
+    return visual
+
+
+def display_robot(spec: RobotSpec) -> DisplayRobot:
+    """Build the visual model drawn for `spec` (built once per call; cheap: ~0.5 s for panda).
+    A URDF whose visual meshes cannot be found is drawn as a stick figure (with a warning)."""
+    import sys
+
+    import pinocchio as pin
+
+    floating = spec.display_urdf_path is not None
+    if floating:
+        model, visual = _floating_models(spec.display_urdf_path)
+    else:
+        urdf = Path(spec.urdf_path)
+        if not urdf.is_file():
+            raise RobotLoadError(f"URDF file not found: {urdf}")
+        try:
+            model = pin.buildModelFromUrdf(str(urdf))
+        except (ValueError, RuntimeError, OSError) as error:
+            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise RobotLoadError(f"{urdf}: not a valid URDF ({first})") from error
+        try:
+            visual = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL,
+                                           package_dirs=[str(p) for p in spec.package_dirs])
+        except (ValueError, RuntimeError, OSError) as error:
+            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            print(f"warning: {urdf}: visual geometry unavailable ({first}); drawing a stick "
+                  "figure", file=sys.stderr)
+            visual = stick_figure(model)
+        if spec.locked_joints:
+            ids = [model.getJointId(j) for j in spec.locked_joints if model.existJointName(j)]
+            model, visuals = pin.buildReducedModel(model, [visual], ids, pin.neutral(model))
+            visual = visuals[0]
+    carrying = sorted({int(g.parentJoint) for g in visual.geometryObjects})
+    moving = [j for j in carrying if j > 0]
+    return DisplayRobot(spec=spec, model=model, visual=visual, moving_joints=moving,
+                        floating=floating)
+
+
+def _node_name(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text) or "_"
+
+
+def draw_robot(vis, robot: DisplayRobot, resolution: float | None = DEFAULT_MESH_RESOLUTION,
+               opacity: float = 1.0) -> dict[int, object]:
+    """Add the robot's visual geometry under `vis` (one child node per body). Returns
+    {joint id: visualizer of the body node}; joint 0 (the fixed world) is included when it
+    carries geometry."""
+    import meshcat.geometry as mg
+
+    nodes: dict[int, object] = {}
+    used_names: set[str] = set()
+    for index, geometry_object in enumerate(robot.visual.geometryObjects):
+        joint = int(geometry_object.parentJoint)
+        if joint not in nodes:
+            nodes[joint] = vis[_node_name(robot.joint_name(joint))]
+        converted = meshcat_geometry(geometry_object, resolution)
+        if converted is None:
+            continue
+        geometry, intrinsic = converted
+        name = _node_name(geometry_object.name)
+        while name in used_names:
+            name += f"_{index}"
+        used_names.add(name)
+        rgba = np.asarray(geometry_object.meshColor, dtype=float)
+        alpha = float(rgba[3]) * opacity if rgba.size == 4 else opacity
+        material = mg.MeshLambertMaterial(color=color_int(rgba), opacity=alpha)
+        child = nodes[joint][name]
+        child.set_object(geometry, material)
+        child.set_transform(geometry_object.placement.homogeneous @ intrinsic)
+    return nodes
+
+
+# --------------------------------------------------------------------------- paths, labels
+
+
+def task_points_3d(robot: DisplayRobot | None, spec: RobotSpec, points: np.ndarray,
+                   fill: np.ndarray | None = None) -> np.ndarray:
+    """Task-space points (T, m) on the spec's task axes -> (T, 3) world points; the axes the
+    task leaves out are taken from `fill` (T, 3) when given, else 0."""
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    out = np.zeros((len(points), 3)) if fill is None else np.array(fill, dtype=float, copy=True)
+    for column, axis in enumerate(spec.task_axes):
+        out[:, AXIS_INDEX[axis]] = points[:, column]
+    return out
+
+
+def frame_positions(robot: DisplayRobot, q_display: np.ndarray) -> np.ndarray | None:
+    """World position (T, 3) in m of the spec's task frame in the drawn model, for display
+    configurations (T, nq); None when the drawn model lacks the frame. Used for the axes a
+    planar task leaves out when paths are drawn in 3D."""
+    import pinocchio as pin
+
+    from adaptive_tracking.robots import find_frame
+
+    name = robot.spec.task_frame
+    if not robot.model.existFrame(name):
+        return None
+    frame = find_frame(robot.model, name)
+    q_display = np.atleast_2d(q_display)
+    out = np.empty((len(q_display), 3))
+    for k, qk in enumerate(q_display):
+        pin.forwardKinematics(robot.model, robot.data, qk)
+        out[k] = pin.updateFramePlacement(robot.model, robot.data, frame).translation
+    return out
+
+
+def draw_line(vis, points: np.ndarray, color: int) -> None:
+    """A polyline through points (T, 3) in m."""
+    import meshcat.geometry as mg
+
+    finite = np.asarray(points, dtype=float)
+    finite = finite[np.all(np.isfinite(finite), axis=1)]
+    if len(finite) < 2:
+        return
+    vis.set_object(mg.Line(mg.PointsGeometry(finite.T.astype(np.float32)),
+                           mg.LineBasicMaterial(color=color)))
+
+
+def draw_label(vis, text: str, position, size: float, top_view: bool) -> None:
+    """A text plane at `position` (m): lying flat for top views, else upright facing +x."""
+    import meshcat.geometry as mg
+
+    TextTexture, Plane = _geometry_classes()
+    material = mg.MeshBasicMaterial(map=TextTexture(text), transparent=True, opacity=1.0,
+                                    color=0xFFFFFF)
+    vis.set_object(mg.Mesh(Plane(size, size), material))
+    placement = np.eye(4)
+    if not top_view:
+        # local x (text's right) -> world +y, local y (text's up) -> world +z, normal -> +x
+        placement[:3, :3] = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    placement[:3, 3] = position
+    vis.set_transform(placement)
+
+
+def frame_scene(vis, root, center, extent: float, top_view: bool, floor: bool) -> None:
+    """Frame the scene: shift `root` (the node holding all runs) so `center` (m) sits at the
+    world origin, where meshcat's orbit controls look (they always aim at the world origin;
+    moving the camera's parent does not move their target), and place the camera at a
+    distance that shows `extent` (m). meshcat's own grid and axes are hidden (they would cut
+    through the shifted scene); `floor` draws a grid on the true floor (z = 0) instead."""
+    import meshcat.geometry as mg
+
+    center = np.asarray(center, dtype=float)
+    shift = np.eye(4)
+    shift[:3, 3] = -center
+    root.set_transform(shift)
+    vis["/Grid"].set_property("visible", False)
+    vis["/Axes"].set_property("visible", False)
+    # meshcat's gradient background renders wrongly once its colours change; the page's CSS
+    # background shows through the transparent canvas instead.
+    vis["/Background"].set_property("visible", False)
+    # meshcat's camera has a 75 degree vertical field of view: at distance d it shows about
+    # 1.5 d vertically and 2 d across a landscape window.
+    # The extent spans body origins and paths; the bodies' geometry reaches further: pad it.
+    distance = 0.65 * extent + 0.5 if top_view else 1.1 * extent + 0.3
+    world = np.array([0.0, -0.3, 1.0]) if top_view else np.array([1.0, 0.3, 0.5])
+    world = distance * world / np.linalg.norm(world)
+    # The camera sits in meshcat's y-up "rotated" frame: world (X, Y, Z) -> (X, Z, -Y).
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(world[0]), float(world[2]), float(-world[1])])
+    if floor:
+        half = 0.75 * extent + 0.2
+        step = next(s for s in (0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0) if 2 * half / s <= 24)
+        ticks = np.arange(-np.ceil(half / step), np.ceil(half / step) + 1) * step
+        xs = np.round(center[0] / step) * step + ticks
+        ys = np.round(center[1] / step) * step + ticks
+        segments = []
+        for x in xs:
+            segments += [[x, ys[0], 0.0], [x, ys[-1], 0.0]]
+        for y in ys:
+            segments += [[xs[0], y, 0.0], [xs[-1], y, 0.0]]
+        root["floor"].set_object(mg.LineSegments(
+            mg.PointsGeometry(np.asarray(segments, dtype=np.float32).T),
+            mg.LineBasicMaterial(color=0x9AA4B2)))
+
+
+def is_planar_top_view(spec: RobotSpec) -> bool:
+    """Planar tasks (no z axis) are seen best from above."""
+    return "z" not in spec.task_axes
+
+
+def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4) as (x, y, z, w), with the
+    sign kept continuous along the first axis so interpolation never takes the long way."""
+    import pinocchio as pin
+
+    flat = rotations.reshape(-1, 3, 3)
+    quats = np.array([pin.Quaternion(R).coeffs() for R in flat]).reshape(rotations.shape[:-2] + (4,))
+    if quats.ndim >= 2 and len(quats) > 1:
+        for k in range(1, len(quats)):
+            flip = np.sum(quats[k] * quats[k - 1], axis=-1) < 0
+            quats[k][flip] *= -1.0
+    return quats
+
+
+def reach_extent(points: np.ndarray) -> float:
+    """Diameter-like size (m) of a cloud of points (N, 3)."""
+    points = np.asarray(points, dtype=float)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    if len(points) == 0:
+        return 1.0
+    return float(max(np.max(np.ptp(points, axis=0)), 0.1))
+
+
+def sanitize(text: str) -> str:
+    """A scene-path-safe name for a label."""
+    return _node_name(text)
+
+
+__all__ = [
+    "SceneRecorder", "recording_visualizer", "DisplayRobot", "display_robot", "draw_robot",
+    "draw_line", "draw_label", "frame_scene", "frame_positions", "task_points_3d", "simplify_mesh",
+    "quaternions_xyzw", "RUN_COLORS", "DESIRED_COLOR", "DEFAULT_MESH_RESOLUTION",
+]
