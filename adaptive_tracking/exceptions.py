@@ -37,3 +37,8 @@ class SimulationDiverged(AdaptiveTrackingError):
 
 class ServeError(AdaptiveTrackingError):
     """The run browser cannot start (port taken, directory missing)."""
+
+
+class SingularJacobianError(SimulationDiverged):
+    """The estimated Jacobian J_hat became singular, so its right inverse does not exist
+    (use the damped inverse, or keep the trajectory away from singularities)."""

@@ -1,13 +1,73 @@
-"""Placeholder for the `paper` subcommand; its owner replaces this module."""
+"""`adaptive-tracking paper`: reproduce the paper's section 4 (space robot, ABTTC vs AJAC).
+
+    adaptive-tracking paper [--case {1,2}] [--controller abttc|ajac|both] [--model urdf|analytic]
+                            [--duration 40] [--dt 0.001] [--rate HZ] [--out DIR] [--view]
+
+Without --case both cases run, into DIR/case1 and DIR/case2. Each case directory gets
+metrics.json, log_<controller>.npz, PNG figures (cf. Figs. 3-9) and replay.html.
+"""
+
+from __future__ import annotations
 
 import argparse
+import math
+from pathlib import Path
 
-from adaptive_tracking.exceptions import AdaptiveTrackingError
+from adaptive_tracking.exceptions import ParameterError
+
+
+def _positive_float(flag: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} {text!r} is not a number") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be a positive number")
+        return value
+
+    return parse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("--case", type=int, choices=(1, 2), default=None,
+                        help="1: no disturbance, 2: the disturbance of eq. 57 (default: both)")
+    parser.add_argument("--controller", choices=("abttc", "ajac", "both"), default="both",
+                        help="which controller(s) to run (default: both)")
+    parser.add_argument("--model", choices=("urdf", "analytic"), default="urdf",
+                        help="controller's model: generic URDF regressors (default) or the "
+                             "paper's analytic parameterization")
+    parser.add_argument("--duration", type=_positive_float("--duration"), default=40.0,
+                        help="simulated time in s (default 40, as the paper)")
+    parser.add_argument("--dt", type=_positive_float("--dt"), default=1e-3,
+                        help="RK4 step in s (default 0.001)")
+    parser.add_argument("--rate", type=_positive_float("--rate"), default=None,
+                        help="run the controllers as digital controllers at this rate in Hz "
+                             "(zero-order hold, plant sub-stepped); default: continuous")
+    parser.add_argument("--out", type=Path, default=Path("paper_runs"),
+                        help="output directory (default ./paper_runs)")
+    parser.add_argument("--view", action="store_true",
+                        help="stream the simulation to a meshcat viewer on 127.0.0.1")
+    parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
 
 
 def run(args: argparse.Namespace) -> int:
-    raise AdaptiveTrackingError("not implemented yet")
+    from adaptive_tracking.experiments.paper import run_case
+
+    if args.dt > 0.05:
+        raise ParameterError(f"--dt {args.dt} s is too coarse for the paper's dynamics (use <= 0.05)")
+    if args.duration < args.dt:
+        raise ParameterError(f"--duration {args.duration} s is shorter than one step --dt {args.dt}")
+    controllers = ("abttc", "ajac") if args.controller == "both" else (args.controller,)
+    cases = (args.case,) if args.case is not None else (1, 2)
+    out: Path = args.out
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {out} exists and is not a directory")
+    for case in cases:
+        case_dir = out if args.case is not None else out / f"case{case}"
+        run_case(case, case_dir, controllers=controllers, model_path=args.model,
+                           duration=args.duration, dt=args.dt, view=args.view,
+                           replay=not args.no_replay, rate=args.rate)
+        print()
+    print(f"outputs in {out.resolve()}")
+    return 0

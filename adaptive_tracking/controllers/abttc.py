@@ -1,0 +1,236 @@
+"""ABTTC: the paper's Adaptive Backstepping Trajectory Tracking Controller (eqs. 7-31, corrected as
+in READING.md), generic over any `ControlModel`.
+
+    z1     = x - x_d                                               (7)
+    s      = x' - x_d' + alpha z1           true sliding vector    (10)
+    s_hat  = J_hat q' - x_d' + alpha z1                            (11)
+    phi    = J_hat^+ (x_d' - alpha z1)      virtual control        (16)
+    z2     = q' - phi                                              (8)
+    theta_k_hat' = Gamma_k Y_k^T (z1 + 2 beta s) - diag(mu) theta_k_hat,  mu' = -Gamma_k^-1 mu   (17)
+    phi'   = (d/dt J_hat^+)(x_d' - alpha z1) + J_hat^+ (x_d'' - alpha (x' - x_d'))   (Remark 5:
+             d/dt J_hat from q' and theta_k_hat' only, no joint acceleration)
+    tau    = -J_hat^T z1 - beta J_hat^T s_hat - eta z2 + Y_d(q, q', phi, phi') theta_d_hat  (27)
+    theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat,  nu' = -Gamma_d^-1 nu          (30)
+
+Lyapunov function (eqs. 14 + 25), tilde = true - estimate:
+    V2 = 1/2 z1.z1 + 1/2 th_k~^T Gamma_k^-1 th_k~ + th_k^T diag(mu) th_k
+       + 1/2 z2^T M z2 + 1/2 th_d~^T Gamma_d^-1 th_d~ + th_d^T diag(nu) th_d
+with V2' <= -alpha|z1|^2 - beta|s|^2 - eta|z2|^2 - beta|Y_k th_k~|^2 + z2.tau_d.
+
+Gains may be diagonal (per task axis: alpha, beta; per joint: eta; per parameter: Gamma_k, mu,
+Gamma_d, nu): every step of the proof holds with diagonal matrices. An optional null-space posture
+term is added to phi for redundant arms; J_hat phi = x_d' - alpha z1 still holds, so does V2'.
+
+State layout: [theta_k_hat (nk), mu (nk), theta_d_hat (nd), nu (nd)].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from adaptive_tracking.controllers.base import (
+    Controller,
+    jacobian_and_rate_of,
+    Measurement,
+    NullSpacePosture,
+    Reference,
+    parameter_vector,
+)
+from adaptive_tracking.gains import ABTTCGains, guaranteed_l2_gain
+from adaptive_tracking.inverse import RightInverse
+
+
+class ABTTC(Controller):
+    """Adaptive backstepping task-space tracking controller of the paper.
+
+    model: a ControlModel; gains: ABTTCGains (default Table 2); theta_k0, theta_d0: initial
+    estimates theta_k_hat(0) (m), theta_d_hat(0) (model's base parameters); inverse: how
+    J_hat^+ is formed (RightInverse, or DampedRightInverse near singularities); posture: an
+    optional NullSpacePosture for redundant arms.
+    """
+
+    name = "abttc"
+
+    def __init__(
+        self,
+        model,
+        gains: ABTTCGains | None = None,
+        theta_k0=None,
+        theta_d0=None,
+        inverse=None,
+        posture: NullSpacePosture | None = None,
+    ) -> None:
+        super().__init__(model)
+        self.gains = gains if gains is not None else ABTTCGains()
+        resolved = self.gains.resolve(model)
+        self.alpha = resolved.alpha
+        self.beta = resolved.beta
+        self.eta = resolved.eta
+        self.gamma_k = resolved.gamma_k
+        self.gamma_d = resolved.gamma_d
+        self.mu0 = resolved.mu0
+        self.nu0 = resolved.nu0
+        self.two_beta = 2.0 * self.beta
+        self.inv_gamma_k = 1.0 / self.gamma_k
+        self.inv_gamma_d = 1.0 / self.gamma_d
+        self.minus_gamma_d = -self.gamma_d
+        self.mu_decay = -self.inv_gamma_k  # mu' = -Gamma_k^-1 mu
+        self.nu_decay = -self.inv_gamma_d  # nu' = -Gamma_d^-1 nu
+        nk, nd = self.n_kinematic, self.n_dynamic
+        self.theta_k0 = parameter_vector("theta_k0", theta_k0, nk)
+        self.theta_d0 = parameter_vector("theta_d0", theta_d0, nd)
+        self.inverse = inverse if inverse is not None else RightInverse()
+        if posture is not None:
+            posture.check(self.n)
+        self.posture = posture
+        # State slices: [theta_k_hat, mu, theta_d_hat, nu].
+        self._k = slice(0, nk)
+        self._mu = slice(nk, 2 * nk)
+        self._d = slice(2 * nk, 2 * nk + nd)
+        self._nu = slice(2 * nk + nd, 2 * nk + 2 * nd)
+        self.state_size = 2 * nk + 2 * nd
+        self._jacobian_and_rate = jacobian_and_rate_of(model)
+
+    # ------------------------------------------------------------------ state
+
+    def initial_state(self) -> np.ndarray:
+        return np.concatenate([self.theta_k0, self.mu0, self.theta_d0, self.nu0])
+
+    def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        return {
+            "theta_k_hat": state[self._k],
+            "mu": state[self._mu],
+            "theta_d_hat": state[self._d],
+            "nu": state[self._nu],
+        }
+
+    def describe(self) -> dict:
+        return {
+            "controller": self.name,
+            "gains": self.gains.as_dict(),
+            "inverse": self.inverse.describe() if hasattr(self.inverse, "describe") else repr(self.inverse),
+            "posture": None if self.posture is None else {
+                "q_rest": self.posture.q_rest.tolist(),
+                "k0": np.asarray(self.posture.k0).tolist(),
+            },
+            "guaranteed_l2_gain_rho1": guaranteed_l2_gain(self.gains, 1.0),
+        }
+
+    # ------------------------------------------------------------------ equation groups
+
+    def tracking_errors(self, measurement: Measurement, reference: Reference):
+        """Eqs. 7 and 10: z1 = x - x_d, z1' = x' - x_d' (measured), s = z1' + alpha z1."""
+        z1 = measurement.x - reference.x
+        dz1 = measurement.dx - reference.dx
+        s = dz1 + self.alpha * z1
+        return z1, dz1, s
+
+    def kinematic_update(self, Y_k, z1, s, theta_k_hat, mu):
+        """Eq. 17: theta_k_hat' = Gamma_k Y_k^T (z1 + 2 beta s) - diag(mu) theta_k_hat,
+        mu' = -Gamma_k^-1 mu."""
+        dtheta_k = self.gamma_k * Y_k.T.dot(z1 + self.two_beta * s) - mu * theta_k_hat
+        dmu = self.mu_decay * mu
+        return dtheta_k, dmu
+
+    def virtual_control(self, J_hat, J_hat_rate, z1, dz1, reference: Reference, q, dq):
+        """Eq. 16 and its rate (Remark 5): phi = J_hat^+ w, w = x_d' - alpha z1, and
+        phi' = (d/dt J_hat^+) w + J_hat^+ w', w' = x_d'' - alpha z1'; plus the null-space
+        posture term and its rate when one is set. Returns (phi, phi', w)."""
+        factorization = self.inverse.factor(J_hat, J_hat_rate)
+        alpha = self.alpha
+        w = reference.dx - alpha * z1
+        phi, dphi = factorization.apply_with_rate(w, reference.ddx - alpha * dz1)
+        if self.posture is not None:
+            extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
+            phi = phi + extra
+            dphi = dphi + extra_rate
+        return phi, dphi, w
+
+    @staticmethod
+    def estimated_sliding(J_hat, dq, w):
+        """Eq. 11: s_hat = J_hat q' - x_d' + alpha z1 = J_hat q' - w (= J_hat z2, Remark 1)."""
+        return J_hat.dot(dq) - w
+
+    def control_torque(self, J_hat, z1, s_hat, z2, Y_d, theta_d_hat):
+        """Eq. 27: tau = -J_hat^T z1 - beta J_hat^T s_hat - eta z2 + Y_d(q, q', phi, phi') theta_d_hat."""
+        return Y_d.dot(theta_d_hat) - J_hat.T.dot(z1 + self.beta * s_hat) - self.eta * z2
+
+    def dynamic_update(self, Y_d, z2, theta_d_hat, nu):
+        """Eq. 30: theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat, nu' = -Gamma_d^-1 nu."""
+        dtheta_d = self.minus_gamma_d * Y_d.T.dot(z2) - nu * theta_d_hat
+        dnu = self.nu_decay * nu
+        return dtheta_d, dnu
+
+    # ------------------------------------------------------------------ step
+
+    def output(self, t, measurement, reference, state):
+        """tau (eq. 27) and the state rate [theta_k_hat', mu', theta_d_hat', nu'] (eqs. 17, 30),
+        the equation groups in the order the derivation builds them."""
+        model = self.model
+        q, dq = measurement.q, measurement.dq
+        theta_k_hat = state[self._k]
+        mu = state[self._mu]
+        theta_d_hat = state[self._d]
+        nu = state[self._nu]
+
+        z1, dz1, s = self.tracking_errors(measurement, reference)
+        Y_k = model.kinematic_regressor(q, dq)
+        dtheta_k, dmu = self.kinematic_update(Y_k, z1, s, theta_k_hat, mu)
+
+        J_hat, J_hat_rate = self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k)
+        phi, dphi, w = self.virtual_control(J_hat, J_hat_rate, z1, dz1, reference, q, dq)
+        z2 = dq - phi  # eq. 8
+        s_hat = self.estimated_sliding(J_hat, dq, w)
+
+        Y_d = model.dynamic_regressor(q, dq, phi, dphi)
+        tau = self.control_torque(J_hat, z1, s_hat, z2, Y_d, theta_d_hat)
+        dtheta_d, dnu = self.dynamic_update(Y_d, z2, theta_d_hat, nu)
+        return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu))
+
+    # ------------------------------------------------------------------ analysis
+
+    def signals(self, measurement: Measurement, reference: Reference, state: np.ndarray) -> dict:
+        """z1, s, s_hat, z2 and phi at this instant (no rates): for logs, Lyapunov and Theorem 2."""
+        q, dq = measurement.q, measurement.dq
+        theta_k_hat = state[self._k]
+        z1, dz1, s = self.tracking_errors(measurement, reference)
+        J_hat = self.model.jacobian(q, theta_k_hat)
+        factorization = self.inverse.factor(J_hat)
+        w = reference.dx - self.alpha * z1
+        phi = factorization.apply(w)
+        if self.posture is not None:
+            phi = phi + self.posture.term(factorization, q)
+        return {
+            "z1": z1,
+            "s": s,
+            "s_hat": self.estimated_sliding(J_hat, dq, w),
+            "z2": dq - phi,
+            "phi": phi,
+        }
+
+    def lyapunov(self, state, measurement, reference, mass_matrix, theta_k_true, theta_d_true):
+        """V2 of eqs. 14 + 25 (needs the true M(q), theta_k, theta_d: monitoring only)."""
+        signals = self.signals(measurement, reference, state)
+        z1, z2 = signals["z1"], signals["z2"]
+        theta_k_true = np.asarray(theta_k_true, dtype=float)
+        theta_d_true = np.asarray(theta_d_true, dtype=float)
+        tk = theta_k_true - state[self._k]
+        td = theta_d_true - state[self._d]
+        mu = state[self._mu]
+        nu = state[self._nu]
+        return float(
+            0.5 * z1 @ z1
+            + 0.5 * tk @ (self.inv_gamma_k * tk)
+            + theta_k_true @ (mu * theta_k_true)
+            + 0.5 * z2 @ (mass_matrix @ z2)
+            + 0.5 * td @ (self.inv_gamma_d * td)
+            + theta_d_true @ (nu * theta_d_true)
+        )
+
+    def theorem1_bound(self, v2_initial: float) -> float:
+        """Theorem 1 (ii): int |z1|^2 dt <= V2(0) / alpha, with the smallest alpha (m^2 s)."""
+        return float(v2_initial) / float(np.min(self.alpha))
+
+    def guaranteed_l2_gain(self, rho=1.0) -> float | None:
+        """Eq. 47: the L2 gain gamma these gains guarantee for outputs weighted by rho."""
+        return guaranteed_l2_gain(self.gains, rho)

@@ -1,0 +1,170 @@
+"""AJAC: the Approximate (adaptive) Jacobian tracking controller of Cheah, Liu and Slotine (2006),
+the paper's baseline (its ref. [9]), generic over any `ControlModel`, as in READING.md.
+
+    dx = x - x_d,  dx' = x' - x_d'
+    x_r'  = x_d' - alpha dx,                 x_r'' = x_d'' - alpha dx'
+    q_r'  = J_hat^+ x_r',                    q_r'' = J_hat^+ x_r'' + (d/dt J_hat^+) x_r'
+    s     = q' - q_r'
+    tau   = -J_hat^T (K_v dx' + K_p dx) - K s + Y_d(q, q', q_r', q_r'') theta_d_hat
+    theta_k_hat' = +L_k Y_k^T(q, q') (K_v dx' + K_p dx)
+    theta_d_hat' = -L_d Y_d^T s
+
+Lyapunov function and its rate (no disturbance):
+    V  = 1/2 s^T M s + 1/2 th_d~^T L_d^-1 th_d~ + 1/2 th_k~^T L_k^-1 th_k~ + 1/2 dx^T (K_p + alpha K_v) dx
+    V' = -s^T K s - dx'^T K_v dx' - dx^T alpha K_p dx
+
+All gains may be diagonal (alpha, K_v, K_p per task axis; K per joint; L_k, L_d per parameter).
+The same optional null-space posture term as ABTTC may be added to q_r' (J_hat s is unchanged).
+
+State layout: [theta_k_hat (nk), theta_d_hat (nd)].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from adaptive_tracking.controllers.base import (
+    Controller,
+    jacobian_and_rate_of,
+    Measurement,
+    NullSpacePosture,
+    Reference,
+    parameter_vector,
+)
+from adaptive_tracking.gains import AJACGains
+from adaptive_tracking.inverse import RightInverse
+
+
+class AJAC(Controller):
+    """Approximate-Jacobian adaptive tracking controller (baseline)."""
+
+    name = "ajac"
+
+    def __init__(
+        self,
+        model,
+        gains: AJACGains | None = None,
+        theta_k0=None,
+        theta_d0=None,
+        inverse=None,
+        posture: NullSpacePosture | None = None,
+    ) -> None:
+        super().__init__(model)
+        self.gains = gains if gains is not None else AJACGains()
+        resolved = self.gains.resolve(model)
+        self.alpha = resolved.alpha
+        self.k_v = resolved.k_v
+        self.k_p = resolved.k_p
+        self.k = resolved.k
+        self.l_k = resolved.l_k
+        self.l_d = resolved.l_d
+        self.inv_l_k = 1.0 / self.l_k
+        self.inv_l_d = 1.0 / self.l_d
+        self.minus_l_d = -self.l_d
+        nk, nd = self.n_kinematic, self.n_dynamic
+        self.theta_k0 = parameter_vector("theta_k0", theta_k0, nk)
+        self.theta_d0 = parameter_vector("theta_d0", theta_d0, nd)
+        self.inverse = inverse if inverse is not None else RightInverse()
+        if posture is not None:
+            posture.check(self.n)
+        self.posture = posture
+        self._k = slice(0, nk)
+        self._d = slice(nk, nk + nd)
+        self.state_size = nk + nd
+        self._jacobian_and_rate = jacobian_and_rate_of(model)
+
+    def initial_state(self) -> np.ndarray:
+        return np.concatenate([self.theta_k0, self.theta_d0])
+
+    def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        return {"theta_k_hat": state[self._k], "theta_d_hat": state[self._d]}
+
+    def describe(self) -> dict:
+        return {
+            "controller": self.name,
+            "gains": self.gains.as_dict(),
+            "inverse": self.inverse.describe() if hasattr(self.inverse, "describe") else repr(self.inverse),
+            "posture": None if self.posture is None else {
+                "q_rest": self.posture.q_rest.tolist(),
+                "k0": np.asarray(self.posture.k0).tolist(),
+            },
+        }
+
+    # ------------------------------------------------------------------ equation groups
+
+    def task_errors(self, measurement: Measurement, reference: Reference):
+        """dx = x - x_d, dx' = x' - x_d', and the task feedback e = K_v dx' + K_p dx."""
+        dx = measurement.x - reference.x
+        ddx = measurement.dx - reference.dx
+        return dx, ddx, self.k_v * ddx + self.k_p * dx
+
+    def reference_velocity(self, J_hat, J_hat_rate, dx, ddx, reference: Reference, q, dq):
+        """x_r' = x_d' - alpha dx, x_r'' = x_d'' - alpha dx', q_r' = J_hat^+ x_r',
+        q_r'' = J_hat^+ x_r'' + (d/dt J_hat^+) x_r' (plus the null-space posture term)."""
+        factorization = self.inverse.factor(J_hat, J_hat_rate)
+        xr_dot = reference.dx - self.alpha * dx
+        xr_ddot = reference.ddx - self.alpha * ddx
+        qr_dot, qr_ddot = factorization.apply_with_rate(xr_dot, xr_ddot)
+        if self.posture is not None:
+            extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
+            qr_dot = qr_dot + extra
+            qr_ddot = qr_ddot + extra_rate
+        return qr_dot, qr_ddot
+
+    def kinematic_update(self, Y_k, feedback):
+        """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx)."""
+        return self.l_k * Y_k.T.dot(feedback)
+
+    def control_torque(self, J_hat, feedback, s, Y_d, theta_d_hat):
+        """tau = -J_hat^T (K_v dx' + K_p dx) - K s + Y_d(q, q', q_r', q_r'') theta_d_hat."""
+        return Y_d.dot(theta_d_hat) - J_hat.T.dot(feedback) - self.k * s
+
+    def dynamic_update(self, Y_d, s):
+        """theta_d_hat' = -L_d Y_d^T s."""
+        return self.minus_l_d * Y_d.T.dot(s)
+
+    # ------------------------------------------------------------------ step
+
+    def output(self, t, measurement, reference, state):
+        """tau and the state rate [theta_k_hat', theta_d_hat'] of the AJAC law."""
+        model = self.model
+        q, dq = measurement.q, measurement.dq
+        theta_k_hat = state[self._k]
+        theta_d_hat = state[self._d]
+
+        dx, ddx, feedback = self.task_errors(measurement, reference)
+        Y_k = model.kinematic_regressor(q, dq)
+        dtheta_k = self.kinematic_update(Y_k, feedback)
+        J_hat, J_hat_rate = self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k)
+        qr_dot, qr_ddot = self.reference_velocity(J_hat, J_hat_rate, dx, ddx, reference, q, dq)
+        s = dq - qr_dot
+        Y_d = model.dynamic_regressor(q, dq, qr_dot, qr_ddot)
+        tau = self.control_torque(J_hat, feedback, s, Y_d, theta_d_hat)
+        dtheta_d = self.dynamic_update(Y_d, s)
+        return tau, np.concatenate((dtheta_k, dtheta_d))
+
+    # ------------------------------------------------------------------ analysis
+
+    def signals(self, measurement: Measurement, reference: Reference, state: np.ndarray) -> dict:
+        """dx, dx', s and q_r' at this instant (no rates)."""
+        q, dq = measurement.q, measurement.dq
+        dx, ddx, _ = self.task_errors(measurement, reference)
+        J_hat = self.model.jacobian(q, state[self._k])
+        factorization = self.inverse.factor(J_hat)
+        qr_dot = factorization.apply(reference.dx - self.alpha * dx)
+        if self.posture is not None:
+            qr_dot = qr_dot + self.posture.term(factorization, q)
+        return {"dx": dx, "ddx": ddx, "s": dq - qr_dot, "qr_dot": qr_dot}
+
+    def lyapunov(self, state, measurement, reference, mass_matrix, theta_k_true, theta_d_true):
+        """V = 1/2 s^T M s + 1/2 th_d~ L_d^-1 th_d~ + 1/2 th_k~ L_k^-1 th_k~ + 1/2 dx (K_p + alpha K_v) dx."""
+        signals = self.signals(measurement, reference, state)
+        s, dx = signals["s"], signals["dx"]
+        tk = np.asarray(theta_k_true, dtype=float) - state[self._k]
+        td = np.asarray(theta_d_true, dtype=float) - state[self._d]
+        return float(
+            0.5 * s @ (mass_matrix @ s)
+            + 0.5 * td @ (self.inv_l_d * td)
+            + 0.5 * tk @ (self.inv_l_k * tk)
+            + 0.5 * dx @ ((self.k_p + self.alpha * self.k_v) * dx)
+        )

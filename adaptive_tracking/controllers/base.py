@@ -1,0 +1,152 @@
+"""What every controller shares: the measurement it receives, the reference it tracks, and the
+pure step interface the simulator integrates.
+
+A controller knows only a `ControlModel` (structure, regressors, estimated kinematics) and its own
+estimates; it never sees the truth. `output(t, measurement, reference, state)` returns the joint
+torque and the time derivative of the controller state, and mutates nothing, so the simulator
+can integrate the controller state together with the plant (RK4) or sample it (digital).
+`lyapunov(...)` evaluates the controller's Lyapunov function; the simulator passes the truth
+(true inertia matrix and parameters) to it, for monitoring only.
+
+Units: q in rad (or m), q' in rad/s, x in m, x' in m/s, x'' in m/s^2, tau in N m (or N).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.inverse import Factorization
+
+
+@dataclass(slots=True)
+class Measurement:
+    """What the controller measures: joint position q (n,), velocity q' (n,) from encoders, and
+    the task position x (m,) and velocity x' (m,) of the TRUE task frame (camera).
+    Not frozen (a frozen dataclass costs 5x more to build, and one is built per evaluation);
+    treat it as read-only."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    x: np.ndarray
+    dx: np.ndarray
+
+
+@dataclass(slots=True)
+class Reference:
+    """Desired task position x_d (m,), velocity x_d' and acceleration x_d''."""
+
+    x: np.ndarray
+    dx: np.ndarray
+    ddx: np.ndarray
+
+
+@dataclass(frozen=True)
+class NullSpacePosture:
+    """Secondary task for redundant arms: add (I - J^+ J) k0 (q_rest - q) to the reference joint
+    velocity. J_hat times it is 0, so J_hat phi = x_d' - alpha z1 still holds and every proof is
+    kept; its rate (with p' = -k0 q') enters phi'. k0 in 1/s (scalar or per joint)."""
+
+    q_rest: np.ndarray
+    k0: float | np.ndarray = 1.0
+
+    def __post_init__(self) -> None:
+        q_rest = np.asarray(self.q_rest, dtype=float).ravel()
+        k0 = np.asarray(self.k0, dtype=float)
+        if not np.all(np.isfinite(q_rest)):
+            raise ParameterError(f"null-space posture q_rest={self.q_rest!r} is not finite")
+        if not np.all(np.isfinite(k0)) or np.any(k0 < 0):
+            raise ParameterError(f"null-space posture gain k0={self.k0!r} must be finite and >= 0")
+        object.__setattr__(self, "q_rest", q_rest)
+        object.__setattr__(self, "k0", k0 if k0.ndim else float(k0))
+
+    def check(self, n: int) -> None:
+        if self.q_rest.size != n:
+            raise ParameterError(f"null-space posture q_rest has {self.q_rest.size} entries, robot has {n} joints")
+        if np.ndim(self.k0) and np.size(self.k0) != n:
+            raise ParameterError(f"null-space posture k0 has {np.size(self.k0)} entries, robot has {n} joints")
+
+    def term_with_rate(
+        self, factorization: Factorization, q: np.ndarray, dq: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """((I - J^+ J) p, its rate) for p = k0 (q_rest - q), p' = -k0 q'."""
+        return factorization.nullspace_with_rate(self.k0 * (self.q_rest - q), -self.k0 * dq)
+
+    def term(self, factorization: Factorization, q: np.ndarray) -> np.ndarray:
+        p = self.k0 * (self.q_rest - q)
+        return p - factorization.apply(factorization.J @ p)
+
+
+def jacobian_and_rate_of(model):
+    """(J, J') in one call: the model's own `jacobian_and_rate` when it has one (one pass over
+    the kinematics), else `jacobian` then `jacobian_rate`."""
+    combined = getattr(model, "jacobian_and_rate", None)
+    if combined is not None:
+        return combined
+
+    def separate(q, dq, theta_k, dtheta_k):
+        return model.jacobian(q, theta_k), model.jacobian_rate(q, dq, theta_k, dtheta_k)
+
+    return separate
+
+
+def parameter_vector(name: str, value, size: int) -> np.ndarray:
+    """A finite float vector of exactly `size` entries, or ParameterError naming it."""
+    try:
+        array = np.array(value, dtype=float).ravel()
+    except (TypeError, ValueError) as error:
+        raise ParameterError(f"{name}={value!r} is not a vector of numbers") from error
+    if array.size != size:
+        raise ParameterError(f"{name} has {array.size} entries, the model has {size}")
+    if not np.all(np.isfinite(array)):
+        raise ParameterError(f"{name}={array.tolist()} is not finite")
+    return array
+
+
+class Controller(ABC):
+    """Interface the simulator uses. Subclasses define the state layout and the laws."""
+
+    name: str = "controller"
+
+    def __init__(self, model) -> None:
+        for attribute in ("n", "m", "n_kinematic", "n_dynamic"):
+            if not hasattr(model, attribute):
+                raise ParameterError(f"{type(model).__name__} is not a ControlModel (no {attribute!r})")
+        self.model = model
+        self.n = int(model.n)
+        self.m = int(model.m)
+        self.n_kinematic = int(model.n_kinematic)
+        self.n_dynamic = int(model.n_dynamic)
+
+    @abstractmethod
+    def initial_state(self) -> np.ndarray:
+        """Controller state at t = 0 (estimates and auxiliary signals), a fresh array."""
+
+    @abstractmethod
+    def output(
+        self, t: float, measurement: Measurement, reference: Reference, state: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(tau (n,) in N m, state' (same shape as state)); pure."""
+
+    @abstractmethod
+    def lyapunov(
+        self,
+        state: np.ndarray,
+        measurement: Measurement,
+        reference: Reference,
+        mass_matrix: np.ndarray,
+        theta_k_true: np.ndarray,
+        theta_d_true: np.ndarray,
+    ) -> float:
+        """The controller's Lyapunov function at this instant (needs the truth: monitoring only)."""
+
+    @abstractmethod
+    def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        """Named views of the state; always holds 'theta_k_hat' and 'theta_d_hat'."""
+
+    def describe(self) -> dict:
+        """JSON-safe description (name, gains) for logs and metrics."""
+        return {"controller": self.name}

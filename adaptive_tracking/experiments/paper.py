@@ -1,0 +1,296 @@
+"""The paper's section 4 reproduced: the 2-link space robot tracking x_d = 1.8 (cos t, sin t) with
+ABTTC (Table 2 gains) and AJAC (ref. [9] gains), case 1 without and case 2 with the disturbance
+tau_d of eq. 57.
+
+The TRUE plant is always `urdf/space_robot_2link.urdf` (the dynamically equivalent fixed-base 3R
+arm of the free-floating robot, Table 1 values) integrated by Pinocchio. What the controllers
+know depends on `model`:
+
+    "analytic"  SpaceRobotAnalyticModel: the paper's own parameterization (3 kinematic, 6
+                dynamic parameters), initial estimates exactly eq. 55.
+    "urdf"      PinocchioControlModel of the same URDF, generic regressors (3 structured
+                kinematic parameters = the paper's (V0, V1, V2); 7 base dynamic parameters).
+                theta_k_hat(0) is eq. 55 (the same parameters); theta_d_hat(0) is eq. 55's
+                (3, 1, 1, 20, 4, 1) mapped onto the 7 base parameters by least squares on the
+                regressors over random states (space_robot.fit_paper_initial_estimates), whose
+                relative residual is recorded: the paper's t2 and t3 are independent while the
+                URDF's base parameters tie t2/t3 = V1/V0, so the map is not exact.
+
+`run_case(...)` runs one case for the chosen controllers and writes into `out_dir`:
+metrics.json ({"abttc": {...}, "ajac": {...}}), log_<controller>.npz, PNG figures, and
+replay.html when the replay module is available.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from adaptive_tracking.exceptions import ParameterError
+
+CONTROLLERS = ("abttc", "ajac")
+MODEL_PATHS = ("urdf", "analytic")
+CASES = (1, 2)
+ROBOT_NAME = "space_robot_2link"
+
+
+@dataclass
+class PaperSetup:
+    """Everything one paper run needs: plant (truth), controller model, initial estimates, truth
+    in the controller model's parameterization, trajectory, disturbance, gains."""
+
+    loaded: object
+    plant: object
+    control_model: object
+    model_path: str
+    theta_k0: np.ndarray
+    theta_d0: np.ndarray
+    truth: object
+    trajectory: object
+    disturbance: object
+    q0: np.ndarray
+    dq0: np.ndarray
+    abttc_gains: object
+    ajac_gains: object
+    meta: dict = field(default_factory=dict)
+
+    def controller(self, name: str):
+        from adaptive_tracking.controllers import ABTTC, AJAC
+
+        if name == "abttc":
+            return ABTTC(self.control_model, self.abttc_gains, self.theta_k0, self.theta_d0)
+        if name == "ajac":
+            return AJAC(self.control_model, self.ajac_gains, self.theta_k0, self.theta_d0)
+        raise ParameterError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
+
+
+def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
+    """Build the section-4 experiment for `case` (1 or 2) with the controller model `model_path`."""
+    from adaptive_tracking import robots
+    from adaptive_tracking.disturbances import PaperDisturbance
+    from adaptive_tracking.gains import ABTTCGains, AJACGains
+    from adaptive_tracking.simulation import Plant, Truth
+    from adaptive_tracking.space_robot import (
+        PAPER_EXPERIMENT,
+        TABLE1,
+        SpaceRobotAnalyticModel,
+        fit_paper_initial_estimates,
+        paper_dynamic_parameters,
+        paper_kinematic_parameters,
+    )
+    from adaptive_tracking.trajectories import Circle
+
+    if case not in CASES:
+        raise ParameterError(f"--case {case!r}: the paper has cases 1 (no disturbance) and 2 (disturbance)")
+    if model_path not in MODEL_PATHS:
+        raise ParameterError(f"--model {model_path!r}: use one of {', '.join(MODEL_PATHS)}")
+    experiment = PAPER_EXPERIMENT
+    loaded = robots.load(ROBOT_NAME)
+    plant = Plant.from_loaded(loaded)
+    meta: dict = {"model": model_path}
+    if model_path == "analytic":
+        control_model = SpaceRobotAnalyticModel()
+        theta_k0 = np.array(experiment.theta_k_hat0, dtype=float)
+        theta_d0 = np.array(experiment.theta_d_hat0, dtype=float)
+        truth = Truth(paper_kinematic_parameters(TABLE1), paper_dynamic_parameters(TABLE1))
+        meta["parameter_names"] = {"theta_k": control_model.kinematic_parameter_names,
+                                   "theta_d": control_model.dynamic_parameter_names}
+    else:
+        from adaptive_tracking.pinocchio_model import PinocchioControlModel
+
+        control_model = PinocchioControlModel(loaded)
+        fitted = fit_paper_initial_estimates(control_model)
+        theta_k0, theta_d0 = fitted.theta_k_hat0, fitted.theta_d_hat0
+        truth = Truth(
+            control_model.true_kinematic_parameters(plant.model, loaded.frame_id),
+            control_model.true_dynamic_parameters(plant.model),
+        )
+        meta["parameter_names"] = {"theta_k": control_model.kinematic_parameter_names,
+                                   "theta_d": control_model.dynamic_parameter_names}
+        meta["initial_estimate_fit"] = {
+            "method": "least squares of Y_d(urdf) theta = Y_d(paper) theta_paper over random "
+                      "states (space_robot.fit_paper_initial_estimates, seed 0)",
+            "theta_k_hat0": theta_k0.tolist(),
+            "theta_d_hat0": theta_d0.tolist(),
+            "kinematic_residual": float(fitted.kinematic_residual),
+            "dynamic_residual": float(fitted.dynamic_residual),
+        }
+    trajectory = Circle(center=experiment.circle_center, radius=experiment.circle_radius,
+                        omega=experiment.circle_angular_rate)
+    disturbance = PaperDisturbance() if case == 2 else None
+    abttc_gains = ABTTCGains(alpha=experiment.alpha, beta=experiment.beta, eta=experiment.eta,
+                             gamma_k=experiment.gamma_k, gamma_d=experiment.gamma_d,
+                             mu0=experiment.mu0, nu0=experiment.nu0)
+    ajac_gains = AJACGains(alpha=experiment.ajac_alpha, k_v=experiment.ajac_k_v,
+                           k_p=experiment.ajac_k_p, k=experiment.ajac_k,
+                           l_k=experiment.ajac_l_k, l_d=experiment.ajac_l_d)
+    spec = loaded.spec
+    meta.update({
+        "robot": spec.name,
+        "urdf_path": str(spec.urdf_path),
+        "display_urdf_path": str(spec.display_urdf_path) if spec.display_urdf_path else None,
+        "task_frame": spec.task_frame,
+        "task_axes": spec.task_axes,
+        "case": case,
+        "true_theta_k": np.asarray(truth.theta_k).tolist(),
+        "true_theta_d": np.asarray(truth.theta_d).tolist(),
+    })
+    return PaperSetup(
+        loaded=loaded, plant=plant, control_model=control_model, model_path=model_path,
+        theta_k0=np.asarray(theta_k0, dtype=float), theta_d0=np.asarray(theta_d0, dtype=float),
+        truth=truth, trajectory=trajectory, disturbance=disturbance,
+        q0=np.array(experiment.q0, dtype=float), dq0=np.array(experiment.dq0, dtype=float),
+        abttc_gains=abttc_gains, ajac_gains=ajac_gains, meta=meta,
+    )
+
+
+def run_controller(setup: PaperSetup, name: str, duration: float, dt: float = 1e-3,
+                   log_every: float = 0.01, observer=None, rate: float | None = None):
+    """Simulate one controller on the setup (continuous, or sampled at `rate` Hz); returns
+    (controller, SimulationResult)."""
+    from adaptive_tracking.simulation import simulate
+
+    controller = setup.controller(name)
+    meta = dict(setup.meta)
+    result = simulate(
+        setup.plant, controller, setup.trajectory, duration, dt=dt,
+        mode="continuous" if rate is None else "sampled", rate=rate,
+        disturbance=setup.disturbance, truth=setup.truth, q0=setup.q0, dq0=setup.dq0,
+        log_every=log_every, observer=observer, meta=meta,
+    )
+    return controller, result
+
+
+def comparison_table(metrics: dict, title: str = "") -> str:
+    """A plain-text table of the main metrics, one column per controller."""
+    rows = [
+        ("settle time 1 cm (s)", "settle_time_1cm", "{:.2f}"),
+        ("settle time 1 mm (s)", "settle_time_1mm", "{:.2f}"),
+        ("ISE int|z1|^2 (m^2 s)", "ise", "{:.4g}"),
+        ("max |z1|, 2nd half (m)", "max_error_tail", "{:.3g}"),
+        ("RMS |z1|, 2nd half (m)", "rms_error_tail", "{:.3g}"),
+        ("final |z1| (m)", "final_error", "{:.3g}"),
+        ("max |tau| (N m)", "max_torque", "{:.4g}"),
+        ("diverged at (s)", "diverged_at", "{:.3f}"),
+        ("Lyapunov max increase", "lyapunov_max_increase", "{:.3g}"),
+        ("Theorem 1 bound V2(0)/alpha", "theorem1_bound", "{:.4g}"),
+        ("guaranteed L2 gain (rho=1)", "guaranteed_l2_gain", "{:.4f}"),
+        ("wall time (s)", "wall_time_s", "{:.2f}"),
+    ]
+    names = [n for n in metrics if n in CONTROLLERS]
+    width = max(len(r[0]) for r in rows) + 2
+    lines = [title] if title else []
+    lines.append("".ljust(width) + "".join(n.upper().rjust(14) for n in names))
+    for label, key, fmt in rows:
+        cells = []
+        for n in names:
+            value = metrics[n].get(key)
+            if value is None:
+                cells.append("-".rjust(14))
+            elif isinstance(value, bool):
+                cells.append(str(value).rjust(14))
+            else:
+                cells.append(fmt.format(value).rjust(14))
+        lines.append(label.ljust(width) + "".join(cells))
+    return "\n".join(lines)
+
+
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def write_paper_replay(out_dir: Path, spec, results: dict) -> Path | None:
+    """DIR/replay.html with the runs side by side, if the replay module is available; a
+    failure prints a warning and returns None (the metrics are already written)."""
+    try:
+        from adaptive_tracking.viz import replay as replay_module
+    except ImportError as error:
+        _warn(f"no replay written (adaptive_tracking.viz.replay unavailable: {error})")
+        return None
+    try:
+        runs = [
+            replay_module.ReplayRun(label=name.upper(), robot=spec, t=r.t, q=r.q, x=r.x, x_d=r.x_d)
+            for name, r in results.items()
+        ]
+        if hasattr(replay_module, "side_by_side"):
+            runs = replay_module.side_by_side(runs)
+        else:
+            runs = [replay_module.ReplayRun(run.label, run.robot, run.t, run.q, run.x, run.x_d,
+                                            offset=(5.0 * k, 0.0, 0.0)) for k, run in enumerate(runs)]
+        return replay_module.write_replay(out_dir / "replay.html", runs)
+    except Exception as error:  # noqa: BLE001 - a replay failure must not lose the run's outputs
+        _warn(f"replay.html not written ({type(error).__name__}: {error})")
+        return None
+
+
+def _open_live_view(stack: contextlib.ExitStack, setup: PaperSetup):
+    """A LiveView of the robot (H4's viz.live) entered on `stack`, or None with a warning when
+    it cannot start: the run itself goes on."""
+    try:
+        from adaptive_tracking.viz.live import LiveView
+
+        one_lap = np.linspace(0.0, 2.0 * np.pi / abs(setup.trajectory.omega), 200)
+        return stack.enter_context(
+            LiveView(setup.loaded.spec, desired_path=setup.trajectory.positions(one_lap)))
+    except Exception as error:  # noqa: BLE001 - the simulation does not need the viewer
+        _warn(f"live view unavailable ({type(error).__name__}: {error})")
+        return None
+
+
+def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urdf",
+             duration: float = 40.0, dt: float = 1e-3, log_every: float = 0.01,
+             view: bool = False, figures: bool = True, replay: bool = True,
+             rate: float | None = None, echo=print) -> dict:
+    """Run one case for `controllers`, write the outputs into `out_dir`, return the metrics dict."""
+    from adaptive_tracking.figures import write_figures
+    from adaptive_tracking.metrics import compute_metrics
+
+    controllers = tuple(controllers)
+    for name in controllers:
+        if name not in CONTROLLERS:
+            raise ParameterError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    setup = paper_setup(case, model_path)
+    metrics: dict = {}
+    results: dict = {}
+    with contextlib.ExitStack() as stack:
+        live = _open_live_view(stack, setup) if view else None
+        for name in controllers:
+            echo(f"case {case}, {name.upper()} ({model_path} model): simulating {duration:g} s ...")
+            controller, result = run_controller(
+                setup, name, duration, dt=dt, log_every=log_every, rate=rate,
+                observer=live.observer if live is not None else None,
+            )
+            result.save_npz(out / f"log_{name}.npz")
+            entry = compute_metrics(result, controller)
+            entry["meta"] = {
+                "case": case, "model": model_path, "duration": duration, "dt": dt,
+                "mode": "continuous" if rate is None else "sampled", "rate": rate,
+                "divergence_reason": result.divergence_reason,
+                **({"initial_estimate_fit": setup.meta["initial_estimate_fit"]}
+                   if "initial_estimate_fit" in setup.meta else {}),
+            }
+            metrics[name] = entry
+            results[name] = result
+            # written after every run, so a later failure keeps what was computed
+            (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+
+    if figures:
+        try:
+            write_figures(out, results, truth=setup.truth, case=case,
+                          parameter_names=setup.meta.get("parameter_names"),
+                          task_axes=setup.loaded.spec.task_axes)
+        except Exception as error:  # noqa: BLE001 - figures are secondary to the metrics
+            _warn(f"figures not written ({type(error).__name__}: {error})")
+    if replay:
+        write_paper_replay(out, setup.loaded.spec, results)
+    timing = "continuous" if rate is None else f"sampled at {rate:g} Hz"
+    echo(comparison_table(metrics, f"case {case} ({'no disturbance' if case == 1 else 'disturbance eq. 57'}),"
+                                   f" {model_path} model, {duration:g} s, {timing} -> {out}"))
+    return metrics

@@ -1,0 +1,166 @@
+"""PNG figures of runs, mirroring the paper's Figs. 3-9: end-effector path, tracking error,
+control torque, kinematic and dynamic parameter estimates (true values dashed), with the
+controllers side by side (ABTTC left, AJAC right), plus the Lyapunov function.
+
+Matplotlib with the Agg backend (no display). `write_figures(out_dir, runs, truth, case)` writes
+the files and returns their paths; `runs` maps a label ("abttc", "ajac") to a SimulationResult.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+LABELS = {"abttc": "ABTTC", "ajac": "AJAC"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _columns(plt, runs: dict, title: str, height: float = 3.6):
+    fig, axes = plt.subplots(1, len(runs), figsize=(5.2 * len(runs), height), squeeze=False)
+    fig.suptitle(title)
+    return fig, axes[0]
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def _mark_divergence(ax, result) -> None:
+    if result.diverged and result.diverged_at is not None:
+        ax.axvline(result.diverged_at, color="red", lw=0.8, ls=":")
+        ax.text(result.diverged_at, ax.get_ylim()[1], " diverged", color="red", va="top", fontsize=8)
+
+
+def _path_axes(runs: dict) -> tuple[int, int]:
+    """The two task axes along which the desired paths spread most (x, y for planar tasks)."""
+    first = next(iter(runs.values()))
+    if first.x_d.shape[1] <= 2:
+        return 0, min(1, first.x_d.shape[1] - 1)
+    spread = np.ptp(np.vstack([r.x_d for r in runs.values()]), axis=0)
+    a, b = sorted(np.argsort(spread)[-2:])
+    return int(a), int(b)
+
+
+def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
+                  parameter_names: dict | None = None, task_axes: str | None = None,
+                  title: str | None = None) -> list[Path]:
+    """Write path, tracking error, torque, estimates and Lyapunov PNGs into `out_dir`.
+
+    runs: label -> SimulationResult (one or more, drawn side by side); truth: simulation.Truth
+    (true theta_k, theta_d drawn dashed) or None; case: 1 or 2 for the paper (titles cite its
+    figure numbers: 3-7 for case 1, 8-9 for case 2), None otherwise; task_axes: names of the
+    task axes ("xy", "xyz", ...; default the first m of "xyz"); title: suffix for every title."""
+    plt = _pyplot()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    fig_no = {"path": "3", "error": "4", "torque": "5", "kin": "6", "dyn": "7"}
+    if case == 2:
+        fig_no = {"path": "8", "error": "9", "torque": "5 (case 2)", "kin": "6 (case 2)",
+                  "dyn": "7 (case 2)"}
+    suffix = f" - case {case}" if case else (f" - {title}" if title else "")
+    m = next(iter(runs.values())).x.shape[1]
+    names = task_axes if task_axes and len(task_axes) == m else "xyz"[:m] if m <= 3 else None
+    axis_names = list(names) if names else [str(i + 1) for i in range(m)]
+    first_axis, second_axis = _path_axes(runs)
+
+    def save(fig, name):
+        path = out / name
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    # Fig. 3 / 8: path of the end effector
+    fig, axes = _columns(plt, runs, f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}", 4.6)
+    for ax, (name, r) in zip(axes, runs.items()):
+        i, j = first_axis, second_axis
+        ax.plot(r.x_d[:, i], r.x_d[:, j], "k--", lw=1, label="desired $x_d$")
+        ax.plot(r.x[:, i], r.x[:, j], lw=1, label="actual $x$")
+        ax.plot(r.x[:1, i], r.x[:1, j], "o", ms=4, label="start")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel(f"{axis_names[i]} (m)")
+        ax.set_ylabel(f"{axis_names[j]} (m)")
+        ax.set_title(_label(name) + (" (diverged)" if r.diverged else ""))
+        ax.legend(fontsize=8, loc="upper right")
+    save(fig, "path.png")
+
+    # Fig. 4 / 9: tracking error
+    fig, axes = _columns(plt, runs, f"End-effector tracking error (cf. Fig. {fig_no['error']}){suffix}")
+    for ax, (name, r) in zip(axes, runs.items()):
+        z1 = r.x - r.x_d
+        for i, axis in enumerate(axis_names):
+            ax.plot(r.t, z1[:, i], lw=1, label=f"$e_{axis}$")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("$x - x_d$ (m)")
+        ax.set_title(_label(name))
+        ax.legend(fontsize=8)
+        _mark_divergence(ax, r)
+    save(fig, "tracking_error.png")
+
+    # Zoom on the second half (the paper amplifies Fig. 9 to read the 0.005 error)
+    fig, axes = _columns(plt, runs, f"Tracking error norm, log scale{suffix}")
+    for ax, (name, r) in zip(axes, runs.items()):
+        ax.semilogy(r.t, np.maximum(r.error, 1e-12), lw=1)
+        ax.axhline(0.01, color="grey", lw=0.6, ls="--")
+        ax.axhline(0.001, color="grey", lw=0.6, ls=":")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("$|x - x_d|$ (m)")
+        ax.set_title(_label(name))
+        _mark_divergence(ax, r)
+    save(fig, "tracking_error_norm.png")
+
+    # Fig. 5: control torque
+    fig, axes = _columns(plt, runs, f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
+    for ax, (name, r) in zip(axes, runs.items()):
+        for j in range(r.tau.shape[1]):
+            ax.plot(r.t, r.tau[:, j], lw=0.8, label=f"$\\tau_{{{j}}}$")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("torque (N m)")
+        ax.set_title(_label(name))
+        ax.legend(fontsize=8)
+        _mark_divergence(ax, r)
+    save(fig, "torque.png")
+
+    # Figs. 6-7: parameter estimates, true values dashed
+    for key, true_key, title, fname, fig_key in (
+        ("theta_k_hat", "theta_k", "Kinematic parameter estimates", "kinematic_estimates.png", "kin"),
+        ("theta_d_hat", "theta_d", "Dynamic parameter estimates", "dynamic_estimates.png", "dyn"),
+    ):
+        fig, axes = _columns(plt, runs, f"{title} (cf. Fig. {fig_no[fig_key]}; true dashed){suffix}")
+        for ax, (name, r) in zip(axes, runs.items()):
+            values = getattr(r, key)
+            labels = (parameter_names or {}).get(true_key)
+            for i in range(values.shape[1]):
+                label = labels[i] if labels and i < len(labels) else f"{i + 1}"
+                line, = ax.plot(r.t, values[:, i], lw=1, label=label)
+                if truth is not None:
+                    true_values = np.asarray(getattr(truth, true_key))
+                    ax.axhline(true_values[i], color=line.get_color(), lw=0.8, ls="--")
+            ax.set_xlabel("t (s)")
+            ax.set_title(_label(name))
+            if values.shape[1] <= 12:
+                ax.legend(fontsize=7, ncol=2)
+            _mark_divergence(ax, r)
+        save(fig, fname)
+
+    # Lyapunov function (where the truth was known)
+    if any(r.lyapunov is not None for r in runs.values()):
+        fig, axes = _columns(plt, runs, f"Lyapunov function (ABTTC: V2, AJAC: V){suffix}")
+        for ax, (name, r) in zip(axes, runs.items()):
+            if r.lyapunov is not None:
+                ax.plot(r.t, r.lyapunov, lw=1)
+            ax.set_xlabel("t (s)")
+            ax.set_title(_label(name))
+            _mark_divergence(ax, r)
+        save(fig, "lyapunov.png")
+    return written

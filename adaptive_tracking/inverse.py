@@ -1,0 +1,234 @@
+"""Inverses of the estimated Jacobian J_hat (m x n, m <= n) and their consistent time derivatives.
+
+ABTTC's virtual control phi = J_hat^+ (x_d' - alpha z1) (eq. 16) and AJAC's q_r' = J_hat^+ x_r'
+need a right inverse of J_hat; their rates phi', q_r'' need d/dt(J_hat^+) along q' and
+theta_k_hat' (Remark 5: no joint acceleration). Both come from one factorization per step.
+
+    RightInverse           J^+ = J^T (J J^T)^-1 for m < n, by solving with the m x m matrix
+                           A = J J^T (closed-form adjugate / det for the task sizes m <= 3 of
+                           position tasks, Cholesky via LAPACK potrf/potrs beyond; never an SVD
+                           pinv on the per-step path); J^-1 by LU when m == n.
+                           J J^+ = I exactly, so every proof that needs J_hat phi = w holds.
+    DampedRightInverse     J^# = J^T (J J^T + lambda^2 I)^-1, the singularity-robust inverse of
+                           Remark 6; lambda^2 = lambda_max^2 (1 - d/d0)^2 while the squared
+                           manipulability d = det(J J^T) is below d0 = w0^2, else 0. The ramp is C1
+                           in d, so phi' stays continuous. Away from singularities it IS the right
+                           inverse; inside the damped zone J J^# != I (the price of robustness).
+
+For w(t) given with its rate w'(t), `factor(J, J').apply_with_rate(w, w')` returns J^+ w and
+d/dt(J^+ w) = (d/dt J^+) w + J^+ w', the derivative of the formula actually used:
+    A = J J^T + lambda^2 I,  u = A^-1 w,  phi = J^T u,  r = J'^T u
+    d/dt(J^T A^-1 w) = r + J^T A^-1 (w' - J' phi - J r - (lambda^2)' u)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import lapack
+
+from adaptive_tracking.exceptions import SingularJacobianError
+
+_potrf = lapack.dpotrf
+_potri = lapack.dpotri
+_getrf = lapack.dgetrf
+_getrs = lapack.dgetrs
+
+_SINGULAR = (
+    "J_hat is singular (J_hat J_hat^T not numerically positive definite); use "
+    "DampedRightInverse or keep the trajectory away from singularities"
+)
+
+
+def _adjugate_symmetric(a: np.ndarray) -> np.ndarray:
+    """adj(A) of a small symmetric matrix (m <= 3 closed form; det * inv beyond)."""
+    m = a.shape[0]
+    if m == 1:
+        return np.ones((1, 1))
+    if m == 2:
+        return np.array([[a[1, 1], -a[0, 1]], [-a[0, 1], a[0, 0]]])
+    if m == 3:
+        a00, a01, a02 = a[0, 0], a[0, 1], a[0, 2]
+        a11, a12, a22 = a[1, 1], a[1, 2], a[2, 2]
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        return np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
+    return np.linalg.det(a) * np.linalg.inv(a)
+
+
+def spd_inverse(a: np.ndarray, tolerance: float) -> np.ndarray:
+    """A^-1 of a symmetric positive definite m x m matrix, or SingularJacobianError when
+    det(A) <= tolerance * trace(A)^m (for m <= 3: the adjugate over the determinant, read in
+    scalars, far cheaper than any LAPACK call on a 2x2; Cholesky beyond)."""
+    m = a.shape[0]
+    if m == 2:
+        (a00, a01), (_, a11) = a.tolist()  # Python floats: numpy scalars are 5x slower here
+        det = a00 * a11 - a01 * a01
+        trace = a00 + a11
+        if not det > tolerance * trace * trace:
+            raise SingularJacobianError(_SINGULAR)
+        return np.array(((a11 / det, -a01 / det), (-a01 / det, a00 / det)))
+    if m == 3:
+        (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        trace = a00 + a11 + a22
+        if not det > tolerance * trace * trace * trace:
+            raise SingularJacobianError(_SINGULAR)
+        c11 = (a00 * a22 - a02 * a02) / det
+        c12 = (a01 * a02 - a00 * a12) / det
+        c22 = (a00 * a11 - a01 * a01) / det
+        c00, c01, c02 = c00 / det, c01 / det, c02 / det
+        return np.array(((c00, c01, c02), (c01, c11, c12), (c02, c12, c22)))
+    if m == 1:
+        if not a[0, 0] > 0.0:
+            raise SingularJacobianError(_SINGULAR)
+        return 1.0 / a
+    chol, info = _potrf(a)
+    if info != 0 or np.diagonal(chol).min() ** 2 <= tolerance * np.trace(a):
+        raise SingularJacobianError(_SINGULAR)
+    inverse, _ = _potri(chol)  # upper triangle of A^-1
+    return np.triu(inverse) + np.triu(inverse, 1).T
+
+
+class Factorization:
+    """One step's factorization of J (and J'): apply J^+ and its rate to any number of vectors.
+
+    Holds A^-1 (m x m, A = J J^T + lambda^2 I), so each application is a few small
+    matrix-vector products: J^+ w = J^T (A^-1 w)."""
+
+    __slots__ = ("J", "Jdot", "a_inverse", "damping", "damping_rate", "_lu", "_piv")
+
+    def __init__(self, J, Jdot, a_inverse=None, damping=0.0, damping_rate=0.0, lu=None, piv=None):
+        self.J = J
+        self.Jdot = Jdot
+        self.a_inverse = a_inverse
+        self.damping = damping  # lambda^2
+        self.damping_rate = damping_rate  # d/dt lambda^2
+        self._lu = lu
+        self._piv = piv
+
+    def apply(self, w: np.ndarray) -> np.ndarray:
+        """J^+ w, shape (n,)."""
+        if self._lu is not None:
+            return _getrs(self._lu, self._piv, w)[0]
+        return self.a_inverse.dot(w).dot(self.J)  # J^T A^-1 w
+
+    def apply_with_rate(self, w: np.ndarray, wdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J^+ w, d/dt(J^+ w)) for w with rate wdot; needs the J' given to `factor`."""
+        J, Jdot = self.J, self.Jdot
+        if self._lu is not None:
+            # Square: phi = J^-1 w, phi' = J^-1 (w' - J' phi).
+            phi = _getrs(self._lu, self._piv, w)[0]
+            return phi, _getrs(self._lu, self._piv, wdot - Jdot.dot(phi))[0]
+        # ndarray.dot: half the call overhead of @ on these tiny operands
+        u = self.a_inverse.dot(w)
+        phi = u.dot(J)  # J^T u
+        r = u.dot(Jdot)  # J'^T u
+        rhs = wdot - Jdot.dot(phi) - J.dot(r)
+        if self.damping_rate != 0.0:
+            rhs -= self.damping_rate * u
+        return phi, r + self.a_inverse.dot(rhs).dot(J)
+
+    def nullspace_with_rate(
+        self, p: np.ndarray, pdot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """((I - J^+ J) p, its time derivative) for a joint-space vector p with rate pdot.
+        J times the first is 0 (exactly, for the undamped inverse): it leaves J phi unchanged."""
+        J = self.J
+        v = J @ p
+        vdot = self.Jdot @ p + J @ pdot
+        projected, projected_rate = self.apply_with_rate(v, vdot)
+        return p - projected, pdot - projected_rate
+
+    def matrix(self) -> np.ndarray:
+        """J^+ as an explicit (n, m) matrix."""
+        if self._lu is not None:
+            m = self.J.shape[0]
+            return np.column_stack([self.apply(e) for e in np.eye(m)])
+        return self.J.T.dot(self.a_inverse)
+
+
+class RightInverse:
+    """J^+ = J^T (J J^T)^-1 (m < n) or J^-1 (m == n). Raises SingularJacobianError when J J^T is
+    numerically singular: det(J J^T) <= tolerance * trace(J J^T)^m (m < n), or a relative LU
+    pivot below `tolerance` (m == n)."""
+
+    def __init__(self, tolerance: float = 1e-12) -> None:
+        self.tolerance = float(tolerance)
+
+    def describe(self) -> dict:
+        return {"inverse": "right", "tolerance": self.tolerance}
+
+    def factor(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> Factorization:
+        m, n = J.shape
+        if m < n:
+            return Factorization(J, Jdot, spd_inverse(J.dot(J.T), self.tolerance))
+        if m > n:
+            raise SingularJacobianError(
+                f"J_hat is {m}x{n}: the task has more axes than the robot has joints"
+            )
+        lu, piv, info = _getrf(J)
+        diag = np.abs(np.diagonal(lu))
+        if info != 0 or diag.min() <= self.tolerance * max(diag.max(), 1e-300):
+            raise SingularJacobianError("J_hat is singular (square case)")
+        return Factorization(J, Jdot, lu=lu, piv=piv)
+
+    def __repr__(self) -> str:
+        return f"RightInverse(tolerance={self.tolerance:g})"
+
+
+class DampedRightInverse:
+    """Singularity-robust J^# = J^T (J J^T + lambda^2 I)^-1 (Remark 6).
+
+    lambda^2 = lambda_max^2 (1 - d / w0^2)^2 for d = det(J J^T) < w0^2, else 0; w0 is the
+    manipulability (sqrt det(J J^T), m^m for a length-m task) below which damping starts and
+    lambda_max (m) the damping at a singularity. d' = tr(adj(J J^T) (J J^T)'), valid at d = 0 too.
+    Also used for square J (m == n), where it is J^-1 away from singularities.
+    """
+
+    def __init__(self, w0: float = 0.05, lambda_max: float = 0.05) -> None:
+        if not (np.isfinite(w0) and w0 > 0 and np.isfinite(lambda_max) and lambda_max > 0):
+            raise ValueError(f"damping needs positive finite w0 and lambda_max, got {w0}, {lambda_max}")
+        self.w0 = float(w0)
+        self.lambda_max = float(lambda_max)
+        self._d0 = self.w0**2
+
+    def describe(self) -> dict:
+        return {"inverse": "damped", "w0": self.w0, "lambda_max": self.lambda_max}
+
+    def damping(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> tuple[float, float]:
+        """(lambda^2, d/dt lambda^2) at J (and J')."""
+        a = J @ J.T
+        adjugate = _adjugate_symmetric(a)
+        d = float(a[0] @ adjugate[0])  # det by cofactors along row 0 (adj is symmetric)
+        if d >= self._d0:
+            return 0.0, 0.0
+        ramp = 1.0 - max(d, 0.0) / self._d0
+        lam2 = self.lambda_max**2 * ramp * ramp
+        if Jdot is None:
+            return lam2, 0.0
+        adot = Jdot @ J.T
+        adot = adot + adot.T
+        ddot = float(np.sum(adjugate * adot))
+        return lam2, -2.0 * self.lambda_max**2 * ramp * ddot / self._d0
+
+    def factor(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> Factorization:
+        m, n = J.shape
+        if m > n:
+            raise SingularJacobianError(
+                f"J_hat is {m}x{n}: the task has more axes than the robot has joints"
+            )
+        a = J @ J.T
+        lam2, lam2_rate = self.damping(J, Jdot)
+        if lam2 > 0.0:
+            a.flat[:: m + 1] += lam2
+        return Factorization(J, Jdot, spd_inverse(a, 1e-300), damping=lam2, damping_rate=lam2_rate)
+
+    def __repr__(self) -> str:
+        return f"DampedRightInverse(w0={self.w0:g}, lambda_max={self.lambda_max:g})"

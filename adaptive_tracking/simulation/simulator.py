@@ -1,0 +1,429 @@
+"""The closed loop: a controller (knowledge) driving the true plant (truth) along a trajectory.
+
+Two modes:
+    continuous  the controller state is integrated together with the plant: fixed-step RK4 of
+                y = [q, q', controller state] with y' = [q', aba(q, q', sat(tau) + tau_d),
+                state'], dt = 1 ms by default (the paper's simulation).
+    sampled     a digital controller at `rate` Hz: at each sample it measures, computes tau
+                (held constant, zero-order hold) and advances its own state by one forward-Euler
+                step of its period; the plant is sub-stepped by RK4 at (at most) dt in between.
+
+The controller only receives Measurement(q, q', x, x') of the true task frame. The truth
+(`Truth(theta_k, theta_d)` in the controller model's parameterization, and the plant's M(q)) is
+used here only to log the controller's Lyapunov function.
+
+A run that produces a non-finite value, a joint speed above `velocity_limit` or a controller
+state above `state_limit`, or whose J_hat becomes singular, stops there: `diverged=True`,
+`diverged_at` = the time reached, and the log up to then is kept.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from adaptive_tracking.controllers.base import Measurement
+from adaptive_tracking.exceptions import ParameterError, SimulationDiverged
+from adaptive_tracking.simulation.log import SimulationResult
+from adaptive_tracking.trajectories import check_trajectory
+
+MODES = ("continuous", "sampled")
+
+
+@dataclass(frozen=True)
+class Truth:
+    """True parameters in the controller model's parameterization (for the Lyapunov function)."""
+
+    theta_k: np.ndarray
+    theta_d: np.ndarray
+
+
+def _positive(name: str, value) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise ParameterError(f"{name}={value!r} is not a number") from error
+    if not (math.isfinite(number) and number > 0):
+        raise ParameterError(f"{name}={value!r} must be positive and finite")
+    return number
+
+
+class _Diverged(Exception):
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+def simulate(
+    plant,
+    controller,
+    trajectory,
+    duration: float,
+    dt: float = 1e-3,
+    mode: str = "continuous",
+    rate: float | None = None,
+    disturbance=None,
+    truth: Truth | None = None,
+    q0=None,
+    dq0=None,
+    log_every: float = 0.01,
+    observer=None,
+    observer_rate: float = 30.0,
+    velocity_limit: float = 1e3,
+    state_limit: float = 1e8,
+    meta: dict | None = None,
+) -> SimulationResult:
+    """Run the closed loop for `duration` s and return its log.
+
+    plant: simulation.Plant (truth); controller: ABTTC/AJAC (or any Controller); trajectory:
+    anything with m and sample(t); dt: integration step (s); rate: controller rate (Hz, sampled
+    mode); disturbance: callable tau_d(t) -> (n,) N m; truth: for the Lyapunov log; q0, dq0:
+    initial state (default zeros); log_every: log period (s, rounded to a multiple of the step);
+    observer(t, q, x, x_d): called about `observer_rate` times per simulated second.
+    """
+    duration = _positive("duration", duration)
+    dt = _positive("dt", dt)
+    log_every = _positive("log_every", log_every)
+    if mode not in MODES:
+        raise ParameterError(f"mode={mode!r}: use one of {', '.join(MODES)}")
+    n, m = plant.n, plant.m
+    if controller.n != n or controller.m != m:
+        raise ParameterError(
+            f"controller is for n={controller.n}, m={controller.m} but the plant has n={n}, m={m}"
+        )
+    check_trajectory(trajectory, m)
+    q = np.zeros(n) if q0 is None else np.array(q0, dtype=float).ravel()
+    dq = np.zeros(n) if dq0 is None else np.array(dq0, dtype=float).ravel()
+    if q.size != n or dq.size != n or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        raise ParameterError(f"q0 and dq0 must be finite {n}-vectors, got {q.tolist()}, {dq.tolist()}")
+    if disturbance is not None:
+        sample = np.asarray(disturbance(0.0), dtype=float)
+        if sample.shape != (n,):
+            raise ParameterError(f"disturbance gives shape {sample.shape}, the plant has {n} joints")
+    if truth is not None:
+        truth = Truth(np.asarray(truth.theta_k, dtype=float), np.asarray(truth.theta_d, dtype=float))
+        if truth.theta_k.size != controller.n_kinematic or truth.theta_d.size != controller.n_dynamic:
+            raise ParameterError(
+                f"truth has {truth.theta_k.size} kinematic / {truth.theta_d.size} dynamic parameters, "
+                f"the controller {controller.n_kinematic} / {controller.n_dynamic}"
+            )
+
+    if mode == "sampled":
+        if rate is None:
+            raise ParameterError("sampled mode needs the controller rate (Hz)")
+        period = 1.0 / _positive("rate", rate)
+        substeps = max(1, int(math.ceil(period / dt - 1e-9)))
+        step = period / substeps
+        control_period = period
+    else:
+        substeps = 1
+        step = dt
+        control_period = dt
+    # Controller updates ("ticks"): every step (continuous) or every sample (sampled).
+    ticks = int(round(duration / control_period))
+    if ticks < 1:
+        raise ParameterError(f"duration={duration} is shorter than one step ({control_period} s)")
+    log_stride = max(1, int(round(log_every / control_period)))
+    observer_stride = max(1, int(round(1.0 / (observer_rate * control_period)))) if observer else 0
+
+    state = controller.initial_state()
+    ns = state.size
+    logger = _Logger(controller, plant, truth, ticks // log_stride + 2, disturbance is not None)
+    clock = time.perf_counter()
+    runner = _run_continuous if mode == "continuous" else _run_sampled
+    outcome = runner(
+        plant, controller, trajectory, disturbance, q, dq, state, ticks, control_period, substeps, step,
+        log_stride, logger, observer, observer_stride, velocity_limit, state_limit,
+    )
+    wall = time.perf_counter() - clock
+
+    run_meta = {
+        "controller": getattr(controller, "name", type(controller).__name__),
+        "controller_config": controller.describe(),
+        "trajectory": trajectory.describe() if hasattr(trajectory, "describe") else type(trajectory).__name__,
+        "disturbance": (disturbance.describe() if hasattr(disturbance, "describe") else repr(disturbance))
+        if disturbance is not None else None,
+        "mode": mode,
+        "rate": rate,
+        "substeps": substeps,
+        "log_every": log_stride * control_period,
+        "effort_limit": None if plant.effort_limit is None else plant.effort_limit.tolist(),
+        "truth": None if truth is None else {
+            "theta_k": truth.theta_k.tolist(), "theta_d": truth.theta_d.tolist()},
+        "n": n, "m": m, "state_size": ns,
+    }
+    run_meta.update(meta or {})
+    return logger.result(
+        diverged=outcome["diverged"],
+        diverged_at=outcome["diverged_at"],
+        reason=outcome["reason"],
+        wall=wall,
+        ise=outcome["ise"],
+        max_abs_tau=outcome["max_abs_tau"],
+        duration=duration,
+        dt=step,
+        meta=run_meta,
+    )
+
+
+class _Logger:
+    """Preallocated decimated log."""
+
+    def __init__(self, controller, plant, truth, capacity, with_disturbance) -> None:
+        self.controller = controller
+        self.plant = plant
+        self.truth = truth
+        n, m = plant.n, plant.m
+        self.count = 0
+        self.t = np.empty(capacity)
+        self.q = np.empty((capacity, n))
+        self.dq = np.empty((capacity, n))
+        self.x = np.empty((capacity, m))
+        self.dx = np.empty((capacity, m))
+        self.x_d = np.empty((capacity, m))
+        self.dx_d = np.empty((capacity, m))
+        self.ddx_d = np.empty((capacity, m))
+        self.tau = np.empty((capacity, n))
+        self.tau_d = np.empty((capacity, n)) if with_disturbance else None
+        self.lyapunov = np.empty(capacity) if truth is not None else None
+        sample = controller.unpack(controller.initial_state())
+        self.estimates = {k: np.empty((capacity, np.size(v))) for k, v in sample.items()}
+
+    def record(self, t, measurement, reference, tau, tau_d, state) -> None:
+        i = self.count
+        if i >= self.t.size:
+            return
+        self.t[i] = t
+        self.q[i] = measurement.q
+        self.dq[i] = measurement.dq
+        self.x[i] = measurement.x
+        self.dx[i] = measurement.dx
+        self.x_d[i] = reference.x
+        self.dx_d[i] = reference.dx
+        self.ddx_d[i] = reference.ddx
+        self.tau[i] = tau
+        if self.tau_d is not None:
+            self.tau_d[i] = tau_d
+        for key, value in self.controller.unpack(state).items():
+            self.estimates[key][i] = value
+        if self.lyapunov is not None:
+            try:
+                self.lyapunov[i] = self.controller.lyapunov(
+                    state, measurement, reference, self.plant.mass_matrix(measurement.q),
+                    self.truth.theta_k, self.truth.theta_d,
+                )
+            except SimulationDiverged:
+                self.lyapunov[i] = np.nan
+        self.count = i + 1
+
+    def result(self, diverged, diverged_at, reason, wall, ise, max_abs_tau, duration, dt, meta):
+        k = self.count
+        estimates = {key: value[:k].copy() for key, value in self.estimates.items()}
+        extras = {"ddx_d": self.ddx_d[:k].copy()}
+        if self.tau_d is not None:
+            extras["tau_d"] = self.tau_d[:k].copy()
+        extras.update({key: v for key, v in estimates.items()
+                       if key not in ("theta_k_hat", "theta_d_hat")})
+        return SimulationResult(
+            t=self.t[:k].copy(), q=self.q[:k].copy(), dq=self.dq[:k].copy(),
+            x=self.x[:k].copy(), dx=self.dx[:k].copy(),
+            x_d=self.x_d[:k].copy(), dx_d=self.dx_d[:k].copy(), tau=self.tau[:k].copy(),
+            theta_k_hat=estimates["theta_k_hat"], theta_d_hat=estimates["theta_d_hat"],
+            lyapunov=None if self.lyapunov is None else self.lyapunov[:k].copy(),
+            diverged=diverged, diverged_at=diverged_at, divergence_reason=reason,
+            wall_time_s=wall, ise=ise, max_abs_tau=max_abs_tau, duration=duration, dt=dt,
+            extras=extras, meta=meta,
+        )
+
+
+def _call_observer(observer, t, q, x, x_d):
+    """Observer failures must not lose the run: warn once, then stop calling it."""
+    try:
+        observer(t, q.copy(), x.copy(), x_d.copy())
+        return observer
+    except Exception as error:  # noqa: BLE001 - a display must never kill the simulation
+        print(f"warning: live view observer failed ({type(error).__name__}: {error}); "
+              "continuing without it", file=sys.stderr)
+        return None
+
+
+def _check_state(q, dq, state, velocity_limit, state_limit):
+    """Stop on a non-finite or exploding state, saying which (NaN fails every comparison)."""
+    q_size = np.abs(q).max()
+    speed = np.abs(dq).max()
+    size = np.abs(state).max() if state.size else 0.0
+    if not (q_size < math.inf and speed < math.inf and size < math.inf):
+        raise _Diverged("non-finite state")
+    if not speed <= velocity_limit:
+        raise _Diverged(f"joint speed {speed:.3g} rad/s above the limit {velocity_limit:g}")
+    if not size <= state_limit:
+        raise _Diverged(f"controller state {size:.3g} above the limit {state_limit:g}")
+
+
+def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ticks, h,
+                    substeps, step, log_stride, logger, observer, observer_stride,
+                    velocity_limit, state_limit):
+    n = plant.n
+    ns = state.size
+    measure = plant.measure
+    saturate = plant.saturate
+    output = controller.output
+    sample = trajectory.sample
+    half = 0.5 * h
+    sixth = h / 6.0
+    y = np.concatenate((q, dq, state))
+    k1 = np.empty_like(y)
+    k2 = np.empty_like(y)
+    k3 = np.empty_like(y)
+    k4 = np.empty_like(y)
+    iq, idq, ic = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + ns)
+    max_abs_tau = np.zeros(n)
+    ise = 0.0
+    previous_error2 = None
+    no_disturbance = np.zeros(n)
+
+    aba, model, data = plant._aba, plant.model, plant.data
+    saturating = plant.effort_limit is not None
+    quick_limit2 = min(velocity_limit, state_limit) ** 2
+
+    def derivative(t, yy, out, reference):
+        qq, vv, cc = yy[iq], yy[idq], yy[ic]
+        x, dx = measure(qq, vv)
+        measurement = Measurement(qq, vv, x, dx)
+        tau, cdot = output(t, measurement, reference, cc)
+        if saturating:
+            tau = saturate(tau)
+        if disturbance is None:
+            tau_d = no_disturbance
+            out[idq] = aba(model, data, qq, vv, tau)
+        else:
+            tau_d = disturbance(t)
+            out[idq] = aba(model, data, qq, vv, tau + tau_d)
+        out[iq] = vv
+        out[ic] = cdot
+        return measurement, tau, tau_d
+
+    t = t_now = 0.0
+    diverged, diverged_at, reason = False, None, None
+    tick = 0
+    next_reference = None
+    try:
+        for tick in range(ticks + 1):
+            t = t_now = tick * h
+            reference = next_reference if next_reference is not None else sample(t)
+            measurement, tau, tau_d = derivative(t, y, k1, reference)
+            error = measurement.x - reference.x
+            error2 = float(error @ error)
+            ise += 0.0 if previous_error2 is None else half * (previous_error2 + error2)
+            previous_error2 = error2
+            np.maximum(max_abs_tau, np.abs(tau), out=max_abs_tau)
+            if tick % log_stride == 0:
+                logger.record(t, measurement, reference, tau, tau_d, y[ic].copy())
+            if observer_stride and tick % observer_stride == 0 and observer is not None:
+                observer = _call_observer(observer, t, measurement.q, measurement.x, reference.x)
+            if tick == ticks:
+                break
+            mid_reference = sample(t + half)
+            derivative(t + half, y + half * k1, k2, mid_reference)
+            derivative(t + half, y + half * k2, k3, mid_reference)
+            # t of the next tick, computed the same way so its reference is reused there
+            t_next = (tick + 1) * h
+            next_reference = sample(t_next)
+            derivative(t_next, y + h * k3, k4, next_reference)
+            k2 += k3
+            k2 *= 2.0
+            k2 += k1
+            k2 += k4
+            y += sixth * k2
+            t_now = t + h
+            # One dot product flags any non-finite entry (NaN fails <=) or any entry as large as
+            # the smaller limit; only then the detailed check runs (and says what went wrong).
+            if not y.dot(y) <= quick_limit2:
+                _check_state(y[iq], y[idq], y[ic], velocity_limit, state_limit)
+    except _Diverged as error:
+        diverged, diverged_at, reason = True, float(t_now), error.reason
+    except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
+        diverged, diverged_at, reason = True, float(t_now), f"{type(error).__name__}: {error}"
+    return {"diverged": diverged, "diverged_at": diverged_at, "reason": reason,
+            "ise": ise, "max_abs_tau": max_abs_tau}
+
+
+def _run_sampled(plant, controller, trajectory, disturbance, q, dq, state, ticks, period,
+                 substeps, step, log_stride, logger, observer, observer_stride,
+                 velocity_limit, state_limit):
+    n = plant.n
+    measure = plant.measure
+    saturate = plant.saturate
+    accelerate = plant.acceleration
+    output = controller.output
+    sample = trajectory.sample
+    half = 0.5 * step
+    sixth = step / 6.0
+    y = np.concatenate((q, dq))
+    iq, idq = slice(0, n), slice(n, 2 * n)
+    k1 = np.empty_like(y)
+    k2 = np.empty_like(y)
+    k3 = np.empty_like(y)
+    k4 = np.empty_like(y)
+    max_abs_tau = np.zeros(n)
+    ise = 0.0
+    no_disturbance = np.zeros(n)
+    state = state.copy()
+
+    def plant_derivative(t, yy, tau_held, out):
+        vv = yy[idq]
+        tau_d = disturbance(t) if disturbance is not None else no_disturbance
+        out[iq] = vv
+        out[idq] = accelerate(yy[iq], vv, tau_held + tau_d)
+
+    t = t_now = 0.0
+    diverged, diverged_at, reason = False, None, None
+    previous_error2 = None
+    tick = 0
+    try:
+        for tick in range(ticks + 1):
+            t = t_now = tick * period
+            qq, vv = y[iq].copy(), y[idq].copy()
+            x, dx = measure(qq, vv)
+            reference = sample(t)
+            measurement = Measurement(qq, vv, x, dx)
+            tau, cdot = output(t, measurement, reference, state)
+            tau = saturate(tau)
+            if not (np.isfinite(tau).all() and np.isfinite(cdot).all()):
+                raise _Diverged("non-finite torque or controller rate")
+            error = x - reference.x
+            error2 = float(error @ error)
+            ise += 0.0 if previous_error2 is None else 0.5 * period * (previous_error2 + error2)
+            previous_error2 = error2
+            np.maximum(max_abs_tau, np.abs(tau), out=max_abs_tau)
+            if tick % log_stride == 0:
+                tau_d = disturbance(t) if disturbance is not None else no_disturbance
+                logger.record(t, measurement, reference, tau, tau_d, state.copy())
+            if observer_stride and tick % observer_stride == 0 and observer is not None:
+                observer = _call_observer(observer, t, qq, x, reference.x)
+            if tick == ticks:
+                break
+            for sub in range(substeps):
+                ts = t + sub * step
+                plant_derivative(ts, y, tau, k1)
+                plant_derivative(ts + half, y + half * k1, tau, k2)
+                plant_derivative(ts + half, y + half * k2, tau, k3)
+                plant_derivative(ts + step, y + step * k3, tau, k4)
+                k2 += k3
+                k2 *= 2.0
+                k2 += k1
+                k2 += k4
+                y += sixth * k2
+            state = state + period * cdot  # the digital controller's own (Euler) update
+            t_now = t + period
+            _check_state(y[iq], y[idq], state, velocity_limit, state_limit)
+    except _Diverged as error:
+        diverged, diverged_at, reason = True, float(t_now), error.reason
+    except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
+        diverged, diverged_at, reason = True, float(t_now), f"{type(error).__name__}: {error}"
+    return {"diverged": diverged, "diverged_at": diverged_at, "reason": reason,
+            "ise": ise, "max_abs_tau": max_abs_tau}

@@ -1,0 +1,245 @@
+"""Desired task-space trajectories with analytic position, velocity and acceleration.
+
+Every trajectory has `m` (task dimension) and `sample(t) -> Reference(x_d, x_d', x_d'')` in m,
+m/s, m/s^2 at time t (s). All are validated on construction (TrajectoryError naming the value).
+
+    Circle        x_d = c + r (cos(w t + p) u + sin(w t + p) v); the paper's eq. 54 is
+                  Circle(center=(0, 0), radius=1.8, omega=1.0)
+    FigureEight   x_d = c + a sin(w t) u + (b/2) sin(2 w t) v (a lemniscate of Gerono's shape)
+    MinimumJerk   point to point in `duration` with the 10-15-6 quintic, at rest at both ends
+    Blend         starts at the robot's position at rest and blends onto another trajectory
+                  over `blend_time` with the quintic, so the reference never jumps
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from adaptive_tracking.controllers.base import Reference
+from adaptive_tracking.exceptions import TrajectoryError
+
+
+def _vector(name: str, value, size: int | None = None) -> np.ndarray:
+    try:
+        array = np.array(value, dtype=float).ravel()
+    except (TypeError, ValueError) as error:
+        raise TrajectoryError(f"trajectory {name}={value!r} is not a vector of numbers") from error
+    if array.size == 0 or (size is not None and array.size != size):
+        expected = f"{size} entries" if size is not None else "at least one entry"
+        raise TrajectoryError(f"trajectory {name}={value!r} has {array.size} entries, expected {expected}")
+    if not np.all(np.isfinite(array)):
+        raise TrajectoryError(f"trajectory {name}={value!r} is not finite")
+    return array
+
+
+def _positive(name: str, value) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise TrajectoryError(f"trajectory {name}={value!r} is not a number") from error
+    if not (math.isfinite(number) and number > 0):
+        raise TrajectoryError(f"trajectory {name}={value!r} must be positive and finite")
+    return number
+
+
+def _finite(name: str, value) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise TrajectoryError(f"trajectory {name}={value!r} is not a number") from error
+    if not math.isfinite(number):
+        raise TrajectoryError(f"trajectory {name}={value!r} must be finite")
+    return number
+
+
+def _plane_basis(name: str, basis, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two orthonormal vectors of R^m spanning the plane of a planar curve (default e1, e2)."""
+    if m < 2:
+        raise TrajectoryError(f"a {name} needs at least a 2-D task, this one is {m}-D")
+    if basis is None:
+        u, v = np.zeros(m), np.zeros(m)
+        u[0], v[1] = 1.0, 1.0
+        return u, v
+    if len(basis) != 2:
+        raise TrajectoryError(f"{name} basis must be two vectors (u, v), got {len(basis)}")
+    u = _vector(f"{name} basis u", basis[0], m)
+    v = _vector(f"{name} basis v", basis[1], m)
+    nu, nv = np.linalg.norm(u), np.linalg.norm(v)
+    if nu < 1e-12 or nv < 1e-12:
+        raise TrajectoryError(f"{name} basis vectors must be non-zero")
+    u, v = u / nu, v / nv
+    if abs(u @ v) > 1e-9:
+        raise TrajectoryError(f"{name} basis vectors u={u.tolist()} and v={v.tolist()} are not orthogonal")
+    return u, v
+
+
+class Trajectory:
+    """Base: task dimension `m`, `sample(t)`, a short JSON-safe `describe()`."""
+
+    m: int
+
+    def sample(self, t: float) -> Reference:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def position(self, t: float) -> np.ndarray:
+        return self.sample(t).x
+
+    def positions(self, times) -> np.ndarray:
+        """x_d at each time, shape (T, m)."""
+        return np.array([self.sample(float(t)).x for t in np.atleast_1d(times)])
+
+    def describe(self) -> dict:
+        return {"trajectory": type(self).__name__}
+
+
+class Circle(Trajectory):
+    """x_d(t) = center + radius (cos(omega t + phase) u + sin(omega t + phase) v).
+
+    center (m,) in m, radius in m, omega in rad/s (either sign: the direction of travel),
+    phase in rad, basis = (u, v) orthogonal vectors of the plane (default the first two axes).
+    """
+
+    def __init__(self, center=(0.0, 0.0), radius: float = 1.8, omega: float = 1.0,
+                 phase: float = 0.0, basis=None) -> None:
+        self.center = _vector("center", center)
+        self.m = int(self.center.size)
+        self.radius = _positive("radius", radius)
+        self.omega = _finite("omega", omega)
+        if self.omega == 0.0:
+            raise TrajectoryError("trajectory omega=0: a circle needs a non-zero angular rate")
+        self.phase = _finite("phase", phase)
+        self.u, self.v = _plane_basis("circle", basis, self.m)
+        # rows r u and r v: one (3, 2) @ (2, m) product gives x - c, x', x'' at once
+        self._basis = np.array([self.radius * self.u, self.radius * self.v])
+
+    def sample(self, t: float) -> Reference:
+        w = self.omega
+        angle = w * t + self.phase
+        c, s = math.cos(angle), math.sin(angle)
+        rows = np.array(((c, s), (-w * s, w * c), (-w * w * c, -w * w * s))).dot(self._basis)
+        rows[0] += self.center
+        return Reference(rows[0], rows[1], rows[2])
+
+    def describe(self) -> dict:
+        return {"trajectory": "circle", "center": self.center.tolist(), "radius": self.radius,
+                "omega": self.omega, "phase": self.phase, "u": self.u.tolist(), "v": self.v.tolist()}
+
+
+class FigureEight(Trajectory):
+    """x_d(t) = center + width sin(omega t) u + (height / 2) sin(2 omega t) v, in m.
+
+    Passes `center` at t = 0 heading along u; period 2 pi / omega; spans +-width along u and
+    +-height/2 along v.
+    """
+
+    def __init__(self, center=(0.0, 0.0), width: float = 0.1, height: float = 0.1,
+                 omega: float = 1.0, basis=None) -> None:
+        self.center = _vector("center", center)
+        self.m = int(self.center.size)
+        self.width = _positive("width", width)
+        self.height = _positive("height", height)
+        self.omega = _finite("omega", omega)
+        if self.omega == 0.0:
+            raise TrajectoryError("trajectory omega=0: a figure-eight needs a non-zero rate")
+        self.u, self.v = _plane_basis("figure-eight", basis, self.m)
+        self._basis = np.array([self.width * self.u, 0.5 * self.height * self.v])
+
+    def sample(self, t: float) -> Reference:
+        w = self.omega
+        s1, c1 = math.sin(w * t), math.cos(w * t)
+        s2, c2 = math.sin(2 * w * t), math.cos(2 * w * t)
+        rows = np.array(((s1, s2), (w * c1, 2 * w * c2), (-w * w * s1, -4 * w * w * s2))).dot(self._basis)
+        rows[0] += self.center
+        return Reference(rows[0], rows[1], rows[2])
+
+    def describe(self) -> dict:
+        return {"trajectory": "figure8", "center": self.center.tolist(), "width": self.width,
+                "height": self.height, "omega": self.omega, "u": self.u.tolist(), "v": self.v.tolist()}
+
+
+def _quintic(tau: float) -> tuple[float, float, float]:
+    """sigma(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] and its first two derivatives in tau;
+    0 before, 1 after (zero velocity and acceleration at both ends)."""
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0, 0.0
+    t2 = tau * tau
+    return (
+        t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2),
+        30.0 * t2 * (1.0 - 2.0 * tau + t2),
+        60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2),
+    )
+
+
+class MinimumJerk(Trajectory):
+    """Point to point from `start` to `goal` (m) in `duration` (s) starting at `t0` (s), with the
+    minimum-jerk quintic: at rest at both ends, holding `start` before and `goal` after."""
+
+    def __init__(self, start, goal, duration: float, t0: float = 0.0) -> None:
+        self.start = _vector("start", start)
+        self.m = int(self.start.size)
+        self.goal = _vector("goal", goal, self.m)
+        self.duration = _positive("duration", duration)
+        self.t0 = _finite("t0", t0)
+        self._delta = self.goal - self.start
+
+    def sample(self, t: float) -> Reference:
+        T = self.duration
+        sigma, dsigma, ddsigma = _quintic((t - self.t0) / T)
+        delta = self._delta
+        return Reference(self.start + sigma * delta, (dsigma / T) * delta, (ddsigma / (T * T)) * delta)
+
+    def describe(self) -> dict:
+        return {"trajectory": "ptp", "start": self.start.tolist(), "goal": self.goal.tolist(),
+                "duration": self.duration, "t0": self.t0}
+
+
+class Blend(Trajectory):
+    """Starts at `start` (the robot's task position, at rest) and blends onto `trajectory`:
+    x_r = (1 - sigma) start + sigma x_traj(t), sigma = quintic(t / blend_time), so
+    x_r(0) = start, x_r'(0) = 0, and x_r = x_traj from t = blend_time on."""
+
+    def __init__(self, trajectory: Trajectory, start, blend_time: float) -> None:
+        if not isinstance(trajectory, Trajectory):
+            raise TrajectoryError(f"blend needs a trajectory, got {type(trajectory).__name__}")
+        self.trajectory = trajectory
+        self.m = trajectory.m
+        self.start = _vector("blend start", start, self.m)
+        self.blend_time = _positive("blend_time", blend_time)
+
+    def sample(self, t: float) -> Reference:
+        target = self.trajectory.sample(t)
+        T = self.blend_time
+        if t >= T:
+            return target
+        sigma, dsigma, ddsigma = _quintic(t / T)
+        dsigma /= T
+        ddsigma /= T * T
+        offset = target.x - self.start
+        return Reference(
+            self.start + sigma * offset,
+            dsigma * offset + sigma * target.dx,
+            ddsigma * offset + (2.0 * dsigma) * target.dx + sigma * target.ddx,
+        )
+
+    def describe(self) -> dict:
+        return {"trajectory": "blend", "start": self.start.tolist(), "blend_time": self.blend_time,
+                "onto": self.trajectory.describe()}
+
+
+def check_trajectory(trajectory, m: int) -> None:
+    """Refuse a trajectory whose dimension is not the task's, or that is not finite at t = 0."""
+    if not hasattr(trajectory, "sample"):
+        raise TrajectoryError(f"{type(trajectory).__name__} is not a trajectory (no sample(t))")
+    if int(getattr(trajectory, "m", -1)) != m:
+        raise TrajectoryError(
+            f"trajectory is {getattr(trajectory, 'm', '?')}-D but the task has {m} axes"
+        )
+    reference = trajectory.sample(0.0)
+    for name in ("x", "dx", "ddx"):
+        value = np.asarray(getattr(reference, name))
+        if value.shape != (m,) or not np.all(np.isfinite(value)):
+            raise TrajectoryError(f"trajectory {name}(0)={value!r} is not a finite {m}-vector")
