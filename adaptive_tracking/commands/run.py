@@ -1,13 +1,317 @@
-"""Placeholder for the `run` subcommand; its owner replaces this module."""
+"""`adaptive-tracking run`: ABTTC or AJAC on any registered robot or URDF, with an unknown payload,
+tool and parameter error, end to end.
+
+    adaptive-tracking run ROBOT [--frame F] [--task xy|xyz] [--controller abttc|ajac]
+        [--trajectory circle|figure8|ptp] [--size M] [--period S] [--center X,Y,Z] [--plane xy]
+        [--duration S] [--payload KG] [--tool-offset X,Y,Z] [--param-error FRACTION]
+        [--length-error FRACTION] [--length-perturbation FRACTION]
+        [--disturbance none|paper|constant|sine] [--rate HZ] [--dt S] [--seed N] [--view]
+        --out DIR
+
+Writes into DIR what `paper` writes: metrics.json ({"<controller>": {...}} with the same keys,
+plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html. The scenario
+(true plant, knowledge, placement) is `adaptive_tracking.scenario`; the gains are
+`adaptive_tracking.default_gains`. Unreachable or singular trajectories are refused before
+simulating.
+"""
+
+from __future__ import annotations
 
 import argparse
+import json
+import math
+import sys
+from pathlib import Path
 
 from adaptive_tracking.exceptions import AdaptiveTrackingError
 
 
+# --------------------------------------------------------------------------- argument types
+
+
+def _number(flag: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{flag} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{flag} {text!r} must be finite")
+    return value
+
+
+def positive(flag: str):
+    """argparse type: a finite number > 0."""
+
+    def parse(text: str) -> float:
+        value = _number(flag, text)
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be > 0")
+        return value
+
+    return parse
+
+
+def non_negative(flag: str):
+    """argparse type: a finite number >= 0."""
+
+    def parse(text: str) -> float:
+        value = _number(flag, text)
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be >= 0")
+        return value
+
+    return parse
+
+
+def fraction(flag: str):
+    """argparse type: a number in [0, 1)."""
+
+    def parse(text: str) -> float:
+        value = _number(flag, text)
+        if not 0 <= value < 1:
+            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be in [0, 1)")
+        return value
+
+    return parse
+
+
+def vector(flag: str, size: int | None = 3):
+    """argparse type: comma-separated finite numbers ('0,0,0.1'), `size` of them if given."""
+
+    def parse(text: str) -> tuple[float, ...]:
+        parts = [p for p in text.replace(" ", "").split(",") if p != ""]
+        values = tuple(_number(flag, p) for p in parts)
+        if not values or (size is not None and len(values) != size):
+            want = f"{size} numbers" if size else "numbers"
+            raise argparse.ArgumentTypeError(f"{flag} {text!r}: expected {want} separated by commas")
+        return values
+
+    return parse
+
+
+def seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed {text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"--seed {text!r} must be >= 0")
+    return value
+
+
+# --------------------------------------------------------------------------- command
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags shared by `run` (and reusable by other commands): the scenario's definition."""
+    from adaptive_tracking.scenario import DISTURBANCE_KINDS, TRAJECTORY_KINDS
+
+    parser.add_argument("--frame", default=None,
+                        help="task frame (required for a URDF path; overrides a robot's default)")
+    parser.add_argument("--task", default=None, help="task axes, e.g. xy or xyz")
+    parser.add_argument("--controller", choices=("abttc", "ajac"), default="abttc",
+                        help="controller (default abttc)")
+    parser.add_argument("--trajectory", choices=TRAJECTORY_KINDS, default="circle",
+                        help="desired path (default circle)")
+    parser.add_argument("--size", type=positive("--size"), default=0.1,
+                        help="circle radius / figure-eight half-width / ptp half-stroke, m "
+                             "(default 0.1)")
+    parser.add_argument("--period", type=positive("--period"), default=2 * math.pi,
+                        help="s per cycle (default 2 pi: 1 rad/s like the paper's circle)")
+    parser.add_argument("--center", type=vector("--center", None), default=None,
+                        help="trajectory centre in task coordinates, m (default: the tool point "
+                             "of a comfortable rest posture)")
+    parser.add_argument("--plane", default="xy",
+                        help="two task axes spanning the path's plane (default xy)")
+    parser.add_argument("--duration", type=positive("--duration"), default=20.0,
+                        help="simulated time, s (default 20)")
+    parser.add_argument("--payload", type=non_negative("--payload"), default=0.0,
+                        help="unknown payload mass at the tool tip, kg (default 0)")
+    parser.add_argument("--tool-offset", type=vector("--tool-offset"), default=(0.0, 0.0, 0.0),
+                        help="unknown tool tip X,Y,Z beyond the task frame, m, in that frame")
+    parser.add_argument("--param-error", type=fraction("--param-error"), default=0.0,
+                        help="relative error of the initial inertial estimates, in [0, 1) "
+                             "(lengths get a third of it unless --length-error)")
+    parser.add_argument("--length-error", type=fraction("--length-error"), default=None,
+                        help="relative error of the initial length estimates, in [0, 1)")
+    parser.add_argument("--length-perturbation", type=fraction("--length-perturbation"),
+                        default=0.0, help="true link lengths off the URDF by up to this fraction")
+    parser.add_argument("--disturbance", choices=DISTURBANCE_KINDS, default="none",
+                        help="joint torque disturbance (paper: eq. 57, scaled on arms)")
+    parser.add_argument("--rate", type=positive("--rate"), default=None,
+                        help="run the controller as a sampled-data loop at this rate, Hz")
+    parser.add_argument("--dt", type=positive("--dt"), default=1e-3,
+                        help="integration step, s (default 0.001)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the parameter errors")
+    parser.add_argument("--no-effort-limits", action="store_true",
+                        help="do not saturate torques at the URDF's effort limits")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("robot", metavar="ROBOT", help="registered robot name or URDF path")
+    add_scenario_arguments(parser)
+    parser.add_argument("--view", action="store_true",
+                        help="stream the simulation to a meshcat viewer on 127.0.0.1")
+    parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+
+
+def config_from_args(args: argparse.Namespace):
+    """The ScenarioConfig of parsed arguments."""
+    from adaptive_tracking.exceptions import ParameterError
+    from adaptive_tracking.scenario import ScenarioConfig
+
+    if args.dt > 0.05:
+        raise ParameterError(f"--dt {args.dt} s is too coarse (use <= 0.05)")
+    if args.duration < args.dt:
+        raise ParameterError(f"--duration {args.duration} s is shorter than one step --dt {args.dt}")
+    if args.rate is not None and args.duration * args.rate < 1:
+        raise ParameterError(f"--duration {args.duration} s is shorter than one sample at "
+                             f"--rate {args.rate} Hz")
+    plane = args.plane.strip().lower()
+    return ScenarioConfig(
+        robot=args.robot,
+        frame=args.frame,
+        task=args.task,
+        controller=args.controller,
+        trajectory=args.trajectory,
+        size=args.size,
+        period=args.period,
+        center=args.center,
+        plane=plane,
+        duration=args.duration,
+        payload=args.payload,
+        tool_offset=args.tool_offset,
+        param_error=args.param_error,
+        length_error=args.length_error,
+        length_perturbation=args.length_perturbation,
+        disturbance=args.disturbance,
+        rate=args.rate,
+        dt=args.dt,
+        seed=args.seed,
+        effort_limits=not args.no_effort_limits,
+    )
+
+
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def write_run_replay(out: Path, scenario, result) -> Path | None:
+    """DIR/replay.html of one run; a failure warns and returns None (metrics already written)."""
+    try:
+        from adaptive_tracking.viz.replay import ReplayRun, write_replay
+
+        run = ReplayRun(label=scenario.config.controller.upper(), robot=scenario.loaded.spec,
+                        t=result.t, q=result.q, x=result.x, x_d=result.x_d)
+        return write_replay(out / "replay.html", [run])
+    except Exception as error:  # noqa: BLE001 - a replay failure must not lose the run's outputs
+        _warn(f"replay.html not written ({type(error).__name__}: {error})")
+        return None
+
+
+def summary_lines(name: str, metrics: dict) -> list[str]:
+    """A short human-readable summary of one run's metrics."""
+
+    def mm(value):
+        return "-" if value is None else f"{value * 1000:.3f} mm"
+
+    ratio = metrics.get("max_torque_ratio")
+    lines = [
+        f"{name.upper()}: RMS error (2nd half) {mm(metrics.get('rms_error_tail'))}, "
+        f"max (2nd half) {mm(metrics.get('max_error_tail'))}, final {mm(metrics.get('final_error'))}",
+        f"  settle 1 cm {metrics.get('settle_time_1cm')} s, 1 mm {metrics.get('settle_time_1mm')} s;"
+        f" max |tau| {metrics.get('max_torque'):.4g} N m"
+        + ("" if ratio is None else f" ({ratio:.0%} of the effort limit at its worst joint)"),
+        f"  diverged: {metrics.get('diverged')}"
+        + (f" at {metrics.get('diverged_at'):.3f} s" if metrics.get("diverged") else "")
+        + f"; Lyapunov max increase {metrics.get('lyapunov_max_increase')}; "
+        f"wall time {metrics.get('wall_time_s'):.2f} s",
+    ]
+    return lines
+
+
+def execute(config, out: Path, view: bool = False, figures: bool = True, replay: bool = True,
+            echo=print) -> dict:
+    """Build the scenario, simulate, and write metrics.json, the log, figures and replay into
+    `out`; returns the metrics dict {controller: {...}}."""
+    import numpy as np
+
+    from adaptive_tracking.scenario import build_scenario
+
+    out.mkdir(parents=True, exist_ok=True)
+    scenario = build_scenario(config)
+    name = config.controller
+    spec = scenario.loaded.spec
+    echo(f"{spec.name}: {name.upper()} on a {config.trajectory} of size {config.size:g} m around "
+         + "(" + ", ".join(f"{v:.3f}" for v in scenario.placement.center) + ") m, "
+         f"payload {config.payload:g} kg, tool ({', '.join(f'{v:g}' for v in config.tool_offset)})"
+         f" m, parameter error {config.param_error:.0%}; simulating {config.duration:g} s"
+         + (f" sampled at {config.rate:g} Hz" if config.rate else "") + " ...")
+
+    live = None
+    if view:
+        try:
+            from adaptive_tracking.viz.live import LiveView
+
+            times = np.arange(0.0, config.duration, 0.02)
+            desired = np.array([scenario.placement.reference.sample(float(t)).x for t in times])
+            live = LiveView(spec, desired_path=desired)
+            live.__enter__()
+        except Exception as error:  # noqa: BLE001 - the run goes on without a live view
+            _warn(f"live view unavailable ({type(error).__name__}: {error})")
+            live = None
+    try:
+        result = scenario.simulate(observer=live.observer if live is not None else None)
+    finally:
+        if live is not None:
+            try:
+                live.__exit__(None, None, None)
+            except Exception as error:  # noqa: BLE001
+                _warn(f"live view did not close cleanly ({type(error).__name__}: {error})")
+
+    result.save_npz(out / f"log_{name}.npz")
+    entry = scenario.metrics(result)
+    entry["meta"] = {
+        "robot": spec.name,
+        "urdf_path": str(spec.urdf_path),
+        "task_frame": spec.task_frame,
+        "divergence_reason": result.divergence_reason,
+        "scenario": scenario.meta["scenario"],
+        "q_rest": scenario.meta["q_rest"],
+        "trajectory_center": scenario.meta["trajectory_center"],
+        "path_min_singular_value": scenario.meta["path_min_singular_value"],
+        "gain_rule": scenario.gain_details,
+    }
+    metrics = {name: entry}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+
+    if figures:
+        try:
+            from adaptive_tracking.figures import write_figures
+
+            write_figures(out, {name: result}, truth=scenario.truth, parameter_names={
+                "theta_k": scenario.control_model.kinematic_parameter_names,
+                "theta_d": scenario.control_model.dynamic_parameter_names})
+        except Exception as error:  # noqa: BLE001 - figures are secondary to the metrics
+            _warn(f"figures not written ({type(error).__name__}: {error})")
+    if replay:
+        write_run_replay(out, scenario, result)
+    for line in summary_lines(name, entry):
+        echo(line)
+    if result.diverged:
+        _warn(f"the run diverged at {result.diverged_at:.3f} s ({result.divergence_reason}); "
+              "outputs hold the log up to there")
+    echo(f"outputs in {out.resolve()}")
+    return metrics
 
 
 def run(args: argparse.Namespace) -> int:
-    raise AdaptiveTrackingError("not implemented yet")
+    out: Path = args.out
+    if out.exists() and not out.is_dir():
+        raise AdaptiveTrackingError(f"--out {out} exists and is not a directory")
+    config = config_from_args(args)
+    metrics = execute(config, out, view=args.view, figures=not args.no_figures,
+                      replay=not args.no_replay)
+    return 1 if metrics[config.controller]["diverged"] else 0

@@ -1,0 +1,320 @@
+"""Default ABTTC and AJAC gains for any arm, by one documented rule scaled by the robot itself.
+
+The paper tunes one planar robot by hand (Table 2). A scalar gain set cannot serve a 7-DOF arm
+whose shoulder sees ~3 kg m^2 and whose wrist sees ~0.007 kg m^2: eta = 30 makes the panda's
+wrist mode eta / M_77 ~ 4500 1/s, beyond RK4's stability limit at dt = 1 ms, while the shoulder
+would be sluggish. Both controllers' proofs hold with positive diagonal gains (the smallest
+entry takes the scalar's place in eq. 47), so every gain is scaled per joint or per parameter
+from what the controller KNOWS: its model structure and its initial estimates (never the truth).
+
+ABTTC rule (`abttc_default_gains`):
+- alpha (1/s, every task axis) = `task_rate`: the task-space convergence rate of z1.
+- eta_i (N m s/rad) = `joint_bandwidth` / (M_hat^-1)_ii(q_rest): every joint's velocity error
+  z2 decays at about `joint_bandwidth` 1/s, whatever its inertia. 1 / (M^-1)_ii is the inertia
+  joint i feels with the other joints free (its effective inertia); scaling by it rather than by
+  M_ii keeps the fastest mode of M^-1 eta within ~2x of the bandwidth on every arm tried
+  (scaling by M_ii gave 21x on the xarm7, whose last joint (1.6e-4 kg m^2) couples strongly
+  to its wrist). M_hat is the mass matrix of the initial estimate theta_d_hat(0) (from the
+  regressor: M_hat e_i = Y_d(q, 0, 0, e_i) theta - Y_d(q, 0, 0, 0) theta). The bandwidth is then
+  capped so that the fastest mode of M_hat^-1 (eta + beta J_hat^T J_hat) times dt stays below
+  `step_margin` (RK4 and zero-order hold both need lambda dt well below 2).
+- beta (1/s) = `beta` (the paper's 15): weight of the true sliding vector.
+- Gamma_k, Gamma_d (per parameter) = c * sigma_j^2, where sigma_j is the prior uncertainty of
+  parameter j (a Kalman-like normalization: the adaptation moves every parameter in proportion
+  to how unsure we are of it, and the Lyapunov weight Gamma^-1 measures errors in units of their
+  prior spread; a plain scalar Gamma_k = 50 on the panda moved well-known link lengths as much
+  as the unknown tool, joint 7's placement from 0.09 to 0.5 m within 0.2 s, and the run
+  diverged at 0.46 s at dt = 1 ms). sigma, kinematic: `prior_length_error` * |theta_k0_j|
+  for placements, plus `prior_tool_length` for the task frame's offset (an unknown tool).
+  sigma, dynamic: `prior_inertial_error` * |theta_d0_j| plus the RMS change of that base
+  parameter caused by a prior payload (`prior_payload_mass` kg held `prior_tool_length` m from
+  the task frame along +-x, +-y, +-z). The scalar c sets a decay RATE, so one constant serves
+  every arm: dynamic, c = `dynamic_rate` * min_i eta_i / tau_unc_i^2 (tau_unc: the torque the
+  prior uncertainty can make at q_rest, gravity plus 1 rad/s^2 of acceleration), i.e. a torque
+  error is adapted away at ~`dynamic_rate` 1/s on the fastest joint; kinematic,
+  c = `kinematic_rate` / ((speed/R)^2 |sigma_k|^2 (1/alpha + 2 beta)) (R the reach, speed
+  `typical_speed`), i.e. the velocity error Y_k th_k~ decays at ~`kinematic_rate` 1/s.
+  `kinematic_rate` = 2 rather than faster: at 8 the panda converged a little sooner, but under
+  the paper's disturbance the xarm7's kinematic estimates drifted (pure gradient adaptation
+  has no drift protection) until the torques saturated; at 2 every arm stays bounded.
+- mu(0) = nu(0) = 0: the paper's leakage decays as exp(-t / Gamma); with per-parameter Gammas as
+  small as 1e-5 that is a mode of 1e5 1/s, stiff for any fixed-step integrator, and the smooth
+  blend onto the trajectory already keeps the start-up transient small.
+- Redundant arms (n > m): a null-space posture term k0 (q_rest - q) with k0 = `null_space_gain`
+  1/s keeps the self-motion from drifting (it leaves J_hat phi unchanged, so the proof holds).
+
+AJAC rule (`ajac_default_gains`), the same care for the baseline: its joint damping K_i =
+`joint_bandwidth` / (M_hat^-1)_ii (the role of eta, same cap), alpha = `task_rate`, task
+gains K_v, K_p chosen for the same task bandwidth as ABTTC's (K_p / K_v = alpha), and the same
+prior-scaled adaptation gains and the same null-space posture term, so the two controllers
+differ by their laws, not by their tuning effort.
+
+Units: SI (1/s, N m s/rad, m, kg).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from adaptive_tracking.exceptions import GainError
+
+
+@dataclass(frozen=True)
+class GainRule:
+    """Constants of the default-gain rule (see the module docstring); SI units."""
+
+    task_rate: float = 10.0  # alpha, 1/s
+    beta: float = 15.0  # 1/s (the paper's Table 2)
+    joint_bandwidth: float = 100.0  # eta_i / M_hat_ii, 1/s
+    step_margin: float = 0.25  # largest lambda * dt allowed for the joint loop
+    kinematic_rate: float = 2.0  # 1/s: decay rate of the velocity error Y_k theta_k~
+    dynamic_rate: float = 50.0  # 1/s: decay rate of the torque error Y_d theta_d~ (per eta)
+    typical_speed: float = 0.1  # m/s, task speed the kinematic rate is normalized at
+    prior_length_error: float = 0.1  # fraction
+    prior_inertial_error: float = 0.3  # fraction
+    prior_tool_length: float = 0.1  # m
+    prior_payload_mass: float = 1.0  # kg
+    null_space_gain: float = 1.0  # k0, 1/s
+    # AJAC: task stiffness/damping for the same task rate as ABTTC
+    ajac_k_v: float = 2.0  # 1/s
+    ajac_adaptation_scale: float = 1.0
+
+
+DEFAULT_RULE = GainRule()
+
+
+def estimated_mass_matrix(control_model, q: np.ndarray, theta_d: np.ndarray) -> np.ndarray:
+    """M_hat(q) from the dynamic regressor and an estimate theta_d (kg m^2), symmetrized."""
+    n = int(control_model.n)
+    zero = np.zeros(n)
+    gravity = control_model.dynamic_regressor(q, zero, zero, zero) @ theta_d
+    columns = []
+    for i in range(n):
+        unit = np.zeros(n)
+        unit[i] = 1.0
+        columns.append(control_model.dynamic_regressor(q, zero, zero, unit) @ theta_d - gravity)
+    M = np.column_stack(columns)
+    return 0.5 * (M + M.T)
+
+
+def _positive_floor(values: np.ndarray) -> np.ndarray:
+    """Keep every entry strictly positive (gains must be): floor at 1e-6 of the largest."""
+    values = np.abs(np.asarray(values, dtype=float))
+    top = float(values.max()) if values.size else 1.0
+    return np.maximum(values, 1e-6 * max(top, 1e-12))
+
+
+def arm_reach(control_model) -> float:
+    """Sum of the nominal joint-placement and frame-offset lengths on the task frame's support (m)."""
+    loaded = control_model.loaded
+    model = loaded.model
+    parent = model.frames[loaded.frame_id].parentJoint
+    joints = [int(j) for j in model.supports[parent]][2:]
+    lengths = [np.linalg.norm(model.jointPlacements[j].translation) for j in joints]
+    lengths.append(np.linalg.norm(model.frames[loaded.frame_id].placement.translation))
+    return max(float(sum(lengths)), 1e-3)
+
+
+def kinematic_prior_sigma(control_model, theta_k0: np.ndarray, rule: GainRule) -> np.ndarray:
+    """Prior uncertainty (m) of each kinematic base parameter."""
+    names = list(getattr(control_model, "kinematic_parameter_names", []))
+    sigma = rule.prior_length_error * np.abs(np.asarray(theta_k0, dtype=float))
+    for j, name in enumerate(names):
+        if ".offset_" in name:
+            sigma[j] += rule.prior_tool_length
+    return _positive_floor(sigma + 1e-3)
+
+
+def payload_parameter_change(control_model, mass: float, distance: float) -> np.ndarray:
+    """RMS change of each dynamic base parameter from a `mass` kg sphere held `distance` m from
+    the task frame along +-x, +-y, +-z of that frame (the prior payload), shape (n_dynamic,)."""
+    import pinocchio as pin
+
+    from adaptive_tracking.scenario import payload_inertia
+
+    loaded = control_model.loaded
+    model = loaded.model
+    frame = model.frames[loaded.frame_id]
+    parent = int(frame.parentJoint)
+    E = np.asarray(control_model.dynamic.E)
+    changes = []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            offset = np.zeros(3)
+            offset[axis] = sign * distance
+            placement = frame.placement * pin.SE3(np.eye(3), offset)
+            full = np.zeros(E.shape[1])
+            block = payload_inertia(mass).se3Action(placement).toDynamicParameters()
+            full[10 * (parent - 1): 10 * parent] = block
+            changes.append(E @ full)
+    return np.sqrt(np.mean(np.square(changes), axis=0))
+
+
+def dynamic_prior_sigma(control_model, theta_d0: np.ndarray, rule: GainRule) -> np.ndarray:
+    """Prior uncertainty of each dynamic base parameter (its own units)."""
+    sigma = rule.prior_inertial_error * np.abs(np.asarray(theta_d0, dtype=float))
+    if rule.prior_payload_mass > 0:
+        sigma = sigma + payload_parameter_change(
+            control_model, rule.prior_payload_mass, rule.prior_tool_length
+        )
+    return _positive_floor(sigma)
+
+
+def torque_uncertainty(control_model, q: np.ndarray, sigma_d: np.ndarray) -> np.ndarray:
+    """Per joint, the torque (N m) the prior parameter uncertainty can produce at rest posture q:
+    sqrt(sum_j sigma_j^2 (Y_g,ij^2 + Y_a,ij^2)) with Y_g the gravity regressor and Y_a the
+    inertial one for a 1 rad/s^2 acceleration of every joint."""
+    n = int(control_model.n)
+    zero = np.zeros(n)
+    Y_g = control_model.dynamic_regressor(q, zero, zero, zero)
+    Y_a = control_model.dynamic_regressor(q, zero, zero, np.ones(n)) - Y_g
+    return np.sqrt((Y_g**2 + Y_a**2) @ sigma_d**2)
+
+
+def dynamic_adaptation_gains(
+    control_model, q: np.ndarray, sigma_d: np.ndarray, eta: np.ndarray, rule: GainRule
+) -> np.ndarray:
+    """Gamma_d = c sigma_d^2 with c such that the adaptation cancels a torque error at about
+    `dynamic_rate` 1/s on every joint: the torque error obeys d(Y_d th~)/dt ~ -K z2 with
+    K = Y_d Gamma_d Y_d^T ~ c tau_unc^2, and z2 ~ error / eta, so the rate is c tau_unc_i^2 / eta_i;
+    the smallest c over the joints keeps every joint at or below the rate."""
+    tau_unc = torque_uncertainty(control_model, q, sigma_d)
+    ratio = np.asarray(eta, dtype=float) / np.maximum(tau_unc, 1e-9) ** 2
+    c = rule.dynamic_rate * float(np.min(ratio))
+    return _positive_floor(c * sigma_d**2)
+
+
+def kinematic_adaptation_gains(
+    sigma_k: np.ndarray, reach: float, alpha: float, beta: float, rule: GainRule
+) -> np.ndarray:
+    """Gamma_k = c sigma_k^2 with c such that the velocity error Y_k th_k~ decays at about
+    `kinematic_rate` 1/s when the arm moves at `typical_speed`: eq. 17 with s ~ Y_k th_k~ and
+    z1 ~ s / alpha gives the rate lambda(Y_k Gamma_k Y_k^T) (1/alpha + 2 beta), and
+    |Y_k sigma| ~ (speed / reach) |sigma|."""
+    omega = rule.typical_speed / reach
+    scale = omega**2 * float(np.sum(sigma_k**2)) * (1.0 / alpha + 2.0 * beta)
+    return _positive_floor(rule.kinematic_rate * sigma_k**2 / scale)
+
+
+def joint_damping(
+    control_model,
+    q_rest: np.ndarray,
+    theta_k0: np.ndarray,
+    theta_d0: np.ndarray,
+    dt: float,
+    rule: GainRule,
+    beta: float,
+) -> tuple[np.ndarray, float]:
+    """eta_i = bandwidth / (M_hat^-1)_ii(q_rest) with the bandwidth capped for step stability;
+    returns (eta, bandwidth used in 1/s)."""
+    M = estimated_mass_matrix(control_model, q_rest, theta_d0)
+    try:
+        inverse_diagonal = np.diag(np.linalg.inv(M))
+    except np.linalg.LinAlgError:
+        inverse_diagonal = np.full(M.shape[0], -1.0)
+    if np.any(inverse_diagonal <= 0) or not np.all(np.isfinite(inverse_diagonal)):
+        raise GainError(
+            "the initial dynamic estimate gives a mass matrix that is not positive definite at "
+            f"the rest posture (diagonal {np.round(np.diag(M), 6).tolist()}): cannot scale eta by it"
+        )
+    effective_inertia = 1.0 / inverse_diagonal
+    J = control_model.jacobian(q_rest, theta_k0)
+    fastest_per_bandwidth = float(
+        np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, np.diag(effective_inertia)))))
+    )
+    fastest_task = float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, beta * J.T @ J)))))
+    bandwidth = rule.joint_bandwidth
+    if dt > 0:
+        allowed = rule.step_margin / dt - fastest_task
+        bandwidth = min(bandwidth, max(allowed, 1e-3) / max(fastest_per_bandwidth, 1e-12))
+    return bandwidth * effective_inertia, bandwidth
+
+
+def abttc_default_gains(
+    control_model,
+    q_rest: np.ndarray,
+    theta_k0: np.ndarray,
+    theta_d0: np.ndarray,
+    dt: float = 1e-3,
+    rule: GainRule = DEFAULT_RULE,
+):
+    """ABTTC gains for this robot by the rule above (see the module docstring).
+
+    Returns (ABTTCGains, NullSpacePosture | None, details dict for the log)."""
+    from adaptive_tracking.controllers.base import NullSpacePosture
+    from adaptive_tracking.gains import ABTTCGains
+
+    q_rest = np.asarray(q_rest, dtype=float)
+    eta, bandwidth = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule, rule.beta)
+    reach = arm_reach(control_model)
+    sigma_k = kinematic_prior_sigma(control_model, theta_k0, rule)
+    sigma_d = dynamic_prior_sigma(control_model, theta_d0, rule)
+    gamma_k = kinematic_adaptation_gains(sigma_k, reach, rule.task_rate, rule.beta, rule)
+    gamma_d = dynamic_adaptation_gains(control_model, q_rest, sigma_d, eta, rule)
+    gains = ABTTCGains(
+        alpha=rule.task_rate,
+        beta=rule.beta,
+        eta=tuple(eta),
+        gamma_k=tuple(gamma_k),
+        gamma_d=tuple(gamma_d),
+        mu0=0.0,
+        nu0=0.0,
+    )
+    posture = None
+    if control_model.n > control_model.m and rule.null_space_gain > 0:
+        posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain)
+    details = {
+        "rule": rule.__dict__.copy(),
+        "joint_bandwidth_used": bandwidth,
+        "reach_m": reach,
+    }
+    return gains, posture, details
+
+
+def ajac_default_gains(
+    control_model,
+    q_rest: np.ndarray,
+    theta_k0: np.ndarray,
+    theta_d0: np.ndarray,
+    dt: float = 1e-3,
+    rule: GainRule = DEFAULT_RULE,
+):
+    """AJAC gains for this robot with the same care as ABTTC's (module docstring).
+
+    Returns (AJACGains, NullSpacePosture | None, details dict)."""
+    from adaptive_tracking.controllers.base import NullSpacePosture
+    from adaptive_tracking.gains import AJACGains
+
+    q_rest = np.asarray(q_rest, dtype=float)
+    k_v = rule.ajac_k_v
+    k_p = rule.task_rate * k_v
+    k, bandwidth = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule, k_v)
+    reach = arm_reach(control_model)
+    sigma_k = kinematic_prior_sigma(control_model, theta_k0, rule)
+    sigma_d = dynamic_prior_sigma(control_model, theta_d0, rule)
+    gains = AJACGains(
+        alpha=rule.task_rate,
+        k_v=k_v,
+        k_p=k_p,
+        k=tuple(k),
+        l_k=tuple(rule.ajac_adaptation_scale
+                  * kinematic_adaptation_gains(sigma_k, reach, rule.task_rate, rule.beta, rule)),
+        l_d=tuple(rule.ajac_adaptation_scale
+                  * dynamic_adaptation_gains(control_model, q_rest, sigma_d, k, rule)),
+    )
+    posture = None
+    if control_model.n > control_model.m and rule.null_space_gain > 0:
+        posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain)
+    details = {"rule": rule.__dict__.copy(), "joint_bandwidth_used": bandwidth, "reach_m": reach}
+    return gains, posture, details
+
+
+def with_rule(**overrides) -> GainRule:
+    """DEFAULT_RULE with some constants replaced (GainError on unknown names)."""
+    known = set(DEFAULT_RULE.__dict__)
+    unknown = set(overrides) - known
+    if unknown:
+        raise GainError(f"unknown gain-rule constant(s) {sorted(unknown)}; known: {sorted(known)}")
+    return replace(DEFAULT_RULE, **overrides)
