@@ -73,7 +73,7 @@ def test_urdf_model_path_maps_the_papers_initial_estimates():
 
 
 @pytest.mark.parametrize("argv, fragment", [
-    (["paper", "--duration", "-1"], "--duration '-1' must be a positive number"),
+    (["paper", "--duration", "-1"], "--duration '-1' must be > 0"),
     (["paper", "--case", "3"], "invalid choice"),
     (["paper", "--model", "mujoco"], "invalid choice"),
 ])

@@ -13,20 +13,7 @@ import argparse
 import os
 from pathlib import Path
 
-from adaptive_tracking.commands.run import positive
-
-
-def _count(flag: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r} is not an integer") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be >= 1")
-        return value
-
-    return parse
+from adaptive_tracking.commands.arguments import integer_at_least, positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,11 +24,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenarios", nargs="+", default=None, metavar="SCENARIO",
                         help="nominal payload_tool param_error disturbance sampled_1khz "
                              "(default all)")
-    parser.add_argument("--seeds", type=_count("--seeds"), default=1,
+    parser.add_argument("--seeds", type=integer_at_least("--seeds", 1), default=1,
                         help="seeds per case (parameter errors, lengths; default 1)")
     parser.add_argument("--duration", type=positive("--duration"), default=10.0,
                         help="simulated time per run, s (default 10)")
-    parser.add_argument("--jobs", type=_count("--jobs"), default=None,
+    parser.add_argument("--jobs", type=integer_at_least("--jobs", 1), default=None,
                         help=f"parallel processes (default: the {os.cpu_count()} cores)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
 

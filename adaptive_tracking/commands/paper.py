@@ -10,23 +10,10 @@ metrics.json, log_<controller>.npz, PNG figures (cf. Figs. 3-9) and replay.html.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
+from adaptive_tracking.commands.arguments import positive
 from adaptive_tracking.exceptions import ParameterError
-
-
-def _positive_float(flag: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r} is not a number") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be a positive number")
-        return value
-
-    return parse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,11 +24,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", choices=("urdf", "analytic"), default="urdf",
                         help="controller's model: generic URDF regressors (default) or the "
                              "paper's analytic parameterization")
-    parser.add_argument("--duration", type=_positive_float("--duration"), default=40.0,
+    parser.add_argument("--duration", type=positive("--duration"), default=40.0,
                         help="simulated time in s (default 40, as the paper)")
-    parser.add_argument("--dt", type=_positive_float("--dt"), default=1e-3,
+    parser.add_argument("--dt", type=positive("--dt"), default=1e-3,
                         help="RK4 step in s (default 0.001)")
-    parser.add_argument("--rate", type=_positive_float("--rate"), default=None,
+    parser.add_argument("--rate", type=positive("--rate"), default=None,
                         help="run the controllers as digital controllers at this rate in Hz "
                              "(zero-order hold, plant sub-stepped); default: continuous")
     parser.add_argument("--out", type=Path, default=Path("paper_runs"),

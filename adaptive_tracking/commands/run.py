@@ -23,80 +23,8 @@ import math
 import sys
 from pathlib import Path
 
+from adaptive_tracking.commands.arguments import fraction, non_negative, positive, seed, vector
 from adaptive_tracking.exceptions import AdaptiveTrackingError
-
-
-# --------------------------------------------------------------------------- argument types
-
-
-def _number(flag: str, text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{flag} {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{flag} {text!r} must be finite")
-    return value
-
-
-def positive(flag: str):
-    """argparse type: a finite number > 0."""
-
-    def parse(text: str) -> float:
-        value = _number(flag, text)
-        if value <= 0:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be > 0")
-        return value
-
-    return parse
-
-
-def non_negative(flag: str):
-    """argparse type: a finite number >= 0."""
-
-    def parse(text: str) -> float:
-        value = _number(flag, text)
-        if value < 0:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be >= 0")
-        return value
-
-    return parse
-
-
-def fraction(flag: str):
-    """argparse type: a number in [0, 1)."""
-
-    def parse(text: str) -> float:
-        value = _number(flag, text)
-        if not 0 <= value < 1:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r} must be in [0, 1)")
-        return value
-
-    return parse
-
-
-def vector(flag: str, size: int | None = 3):
-    """argparse type: comma-separated finite numbers ('0,0,0.1'), `size` of them if given."""
-
-    def parse(text: str) -> tuple[float, ...]:
-        parts = [p for p in text.replace(" ", "").split(",") if p != ""]
-        values = tuple(_number(flag, p) for p in parts)
-        if not values or (size is not None and len(values) != size):
-            want = f"{size} numbers" if size else "numbers"
-            raise argparse.ArgumentTypeError(f"{flag} {text!r}: expected {want} separated by commas")
-        return values
-
-    return parse
-
-
-def seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--seed {text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"--seed {text!r} must be >= 0")
-    return value
 
 
 # --------------------------------------------------------------------------- command
