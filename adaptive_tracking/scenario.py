@@ -12,8 +12,10 @@ A scenario is the experiment a control engineer sets up on a real arm:
   rewriting the URDF with yourdfpy: the nominal model already has its fixed
   links merged and its locked joints removed, so editing it keeps the joint tree identical to the
   controller's model by construction (the base-parameter maps apply unchanged), is exact (no
-  float formatting round trip), and costs microseconds. Replays draw the nominal meshes at the
-  true joint angles (the geometry differs only by the invisible tool and a few % of length).
+  float formatting round trip), and costs microseconds. `adaptive_tracking.urdf_edit` writes
+  the same truth as a URDF with yourdfpy (tool tip, payload, scaled lengths): `run` saves it as
+  DIR/true_robot.urdf and its replay draws it; tests/test_urdf_edit.py checks that this edit
+  and that URDF give the same dynamics and tool tip.
 - **Knowledge** (`nominal_estimates`): the controller is built from the nominal `LoadedRobot`
   only; its initial estimates are the nominal parameters off by `param_error` (seeded,
   multiplicative, physically valid: masses, centre-of-mass offsets and rotational inertias scaled

@@ -9,7 +9,11 @@ tool and parameter error, end to end.
         --out DIR
 
 Writes into DIR what `paper` writes: metrics.json ({"<controller>": {...}} with the same keys,
-plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html. The scenario
+plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html, and
+true_robot.urdf: the true robot (nominal URDF + `tool_tip` link + payload sphere + perturbed
+lengths, written with yourdfpy by `adaptive_tracking.urdf_edit`; its task frame is `tool_tip`),
+which the replay draws with its tool and payload (the nominal robot if the export fails). The
+scenario
 (true plant, knowledge, placement) is `adaptive_tracking.scenario`; the gains are
 `adaptive_tracking.default_gains`. Unreachable or singular trajectories are refused before
 simulating.
@@ -82,7 +86,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="stream the simulation to a meshcat viewer on 127.0.0.1")
     parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output directory (metrics.json, log, figures, replay.html, "
+                             "true_robot.urdf)")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -126,17 +132,41 @@ def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
-def write_run_replay(out: Path, scenario, result) -> Path | None:
-    """DIR/replay.html of one run; a failure warns and returns None (metrics already written)."""
+def write_true_robot(out: Path, scenario):
+    """DIR/true_robot.urdf of the scenario's true plant; returns its RobotSpec (task frame
+    `tool_tip`), or None after a one-line warning when the export fails."""
     try:
-        from adaptive_tracking.viz.replay import ReplayRun, write_replay
+        from adaptive_tracking.urdf_edit import TRUE_ROBOT_FILENAME, write_true_plant_urdf
 
-        run = ReplayRun(label=scenario.config.controller.upper(), robot=scenario.loaded.spec,
-                        t=result.t, q=result.q, x=result.x, x_d=result.x_d)
-        return write_replay(out / "replay.html", [run])
-    except Exception as error:  # noqa: BLE001 - a replay failure must not lose the run's outputs
-        _warn(f"replay.html not written ({type(error).__name__}: {error})")
+        return write_true_plant_urdf(scenario.loaded, scenario.true_plant,
+                                     out / TRUE_ROBOT_FILENAME)
+    except Exception as error:  # noqa: BLE001 - the URDF is an extra: the run goes on
+        _warn(f"true_robot.urdf not written ({type(error).__name__}: {error}); "
+              "the replay draws the nominal robot")
         return None
+
+
+def write_run_replay(out: Path, scenario, result, robot=None) -> Path | None:
+    """DIR/replay.html of one run, drawing `robot` (a RobotSpec: the true robot from
+    `write_true_robot`, whose joints are the plant's, so q is the same), else the nominal robot;
+    if drawing the true robot fails the nominal one is tried. A failure warns and returns None
+    (metrics already written)."""
+    nominal = scenario.loaded.spec
+    candidates = [robot, nominal] if robot is not None and robot != nominal else [nominal]
+    for spec in candidates:
+        try:
+            from adaptive_tracking.viz.replay import ReplayRun, write_replay
+
+            run = ReplayRun(label=scenario.config.controller.upper(), robot=spec,
+                            t=result.t, q=result.q, x=result.x, x_d=result.x_d)
+            return write_replay(out / "replay.html", [run])
+        except Exception as error:  # noqa: BLE001 - a replay failure must not lose the outputs
+            if spec is not nominal:
+                _warn(f"replay of the true robot failed ({type(error).__name__}: {error}); "
+                      "drawing the nominal robot")
+                continue
+            _warn(f"replay.html not written ({type(error).__name__}: {error})")
+    return None
 
 
 def summary_lines(name: str, metrics: dict) -> list[str]:
@@ -178,6 +208,12 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
          f" m, parameter error {config.param_error:.0%}; simulating {config.duration:g} s"
          + (f" sampled at {config.rate:g} Hz" if config.rate else "") + " ...")
 
+    true_robot = write_true_robot(out, scenario)
+    # The space robot is drawn as its physical free-floating robot (the nominal spec's display
+    # URDF), not as the equivalent arm its true_robot.urdf describes.
+    drawn = true_robot if true_robot is not None and spec.display_urdf_path is None else spec
+    scenario.meta["true_robot_urdf"] = None if true_robot is None else str(true_robot.urdf_path)
+
     live = None
     if view:
         try:
@@ -185,7 +221,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
 
             times = np.arange(0.0, config.duration, 0.02)
             desired = np.array([scenario.placement.reference.sample(float(t)).x for t in times])
-            live = LiveView(spec, desired_path=desired)
+            live = LiveView(drawn, desired_path=desired)
             live.__enter__()
         except Exception as error:  # noqa: BLE001 - the run goes on without a live view
             _warn(f"live view unavailable ({type(error).__name__}: {error})")
@@ -211,6 +247,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
         "trajectory_center": scenario.meta["trajectory_center"],
         "path_min_singular_value": scenario.meta["path_min_singular_value"],
         "gain_rule": scenario.gain_details,
+        "true_robot_urdf": scenario.meta["true_robot_urdf"],
     }
     metrics = {name: entry}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
@@ -225,7 +262,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
         except Exception as error:  # noqa: BLE001 - figures are secondary to the metrics
             _warn(f"figures not written ({type(error).__name__}: {error})")
     if replay:
-        write_run_replay(out, scenario, result)
+        write_run_replay(out, scenario, result, robot=drawn)
     for line in summary_lines(name, entry):
         echo(line)
     if result.diverged:
