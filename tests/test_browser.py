@@ -3,7 +3,7 @@
 draws the scene (screenshots with and without the canvas differ a lot) and that the
 animation advances (two screenshots a second apart differ, and the animator's clock moves).
 
-The DevTools client is a few lines of stdlib websocket (no selenium, no chromedriver).
+The DevTools client is a few lines over websocket-client (no selenium, no chromedriver).
 Skipped when /usr/bin/chromium is not installed."""
 
 from __future__ import annotations
@@ -14,8 +14,6 @@ import io
 import json
 import os
 import signal
-import socket
-import struct
 import subprocess
 import time
 import urllib.request
@@ -34,79 +32,22 @@ pytestmark = [
 
 
 class DevTools:
-    """Minimal Chrome DevTools Protocol client over one websocket (RFC 6455, client side)."""
+    """Minimal Chrome DevTools Protocol client: JSON commands over one websocket
+    (websocket-client does the RFC 6455 framing)."""
 
     def __init__(self, websocket_url: str, timeout: float = 30.0):
-        rest = websocket_url.split("://", 1)[1]
-        address, path = rest.split("/", 1)
-        host, port = address.rsplit(":", 1)
-        self.sock = socket.create_connection((host, int(port)), timeout=timeout)
-        key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall((f"GET /{path} HTTP/1.1\r\nHost: {address}\r\nUpgrade: websocket\r\n"
-                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
-                           "Sec-WebSocket-Version: 13\r\n\r\n").encode())
-        response = b""
-        while b"\r\n\r\n" not in response:
-            chunk = self.sock.recv(4096)
-            if not chunk:
-                raise ConnectionError("DevTools closed the connection during the handshake")
-            response += chunk
-        if b" 101 " not in response.split(b"\r\n", 1)[0]:
-            raise ConnectionError(response.split(b"\r\n", 1)[0].decode())
-        self.buffer = response.split(b"\r\n\r\n", 1)[1]
+        import websocket
+
+        self.socket = websocket.create_connection(websocket_url, timeout=timeout,
+                                                  suppress_origin=True)
         self.next_id = 0
-
-    def _read(self, count: int) -> bytes:
-        while len(self.buffer) < count:
-            chunk = self.sock.recv(1 << 20)
-            if not chunk:
-                raise ConnectionError("DevTools connection closed")
-            self.buffer += chunk
-        data, self.buffer = self.buffer[:count], self.buffer[count:]
-        return data
-
-    def _send_text(self, text: str) -> None:
-        payload = text.encode()
-        header = bytes([0x81])
-        if len(payload) < 126:
-            header += bytes([0x80 | len(payload)])
-        elif len(payload) < 1 << 16:
-            header += bytes([0x80 | 126]) + struct.pack(">H", len(payload))
-        else:
-            header += bytes([0x80 | 127]) + struct.pack(">Q", len(payload))
-        mask = os.urandom(4)
-        masked = bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
-        self.sock.sendall(header + mask + masked)
-
-    def _receive_message(self) -> str:
-        message = b""
-        while True:
-            first, second = self._read(2)
-            length = second & 0x7F
-            if length == 126:
-                length = struct.unpack(">H", self._read(2))[0]
-            elif length == 127:
-                length = struct.unpack(">Q", self._read(8))[0]
-            if second & 0x80:
-                mask = self._read(4)
-                data = bytes(b ^ mask[i % 4] for i, b in enumerate(self._read(length)))
-            else:
-                data = self._read(length)
-            opcode = first & 0x0F
-            if opcode == 0x8:
-                raise ConnectionError("DevTools closed the websocket")
-            if opcode in (0x9, 0xA):  # ping/pong: not expected from Chrome; ignore
-                continue
-            message += data
-            if first & 0x80:
-                return message.decode()
 
     def call(self, method: str, **params):
         self.next_id += 1
         ident = self.next_id
-        self._send_text(json.dumps({"id": ident, "method": method, "params": params}))
+        self.socket.send(json.dumps({"id": ident, "method": method, "params": params}))
         while True:
-            reply = json.loads(self._receive_message())
+            reply = json.loads(self.socket.recv())
             if reply.get("id") == ident:
                 if "error" in reply:
                     raise RuntimeError(f"{method}: {reply['error']}")
@@ -125,7 +66,7 @@ class DevTools:
         return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), dtype=np.int16)
 
     def close(self) -> None:
-        self.sock.close()
+        self.socket.close()
 
 
 @pytest.fixture
