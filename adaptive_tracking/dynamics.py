@@ -10,9 +10,10 @@ right regressor from three plain calls (READING.md):
 
     Y_d = Y(q, 0, a) + (Y(q, q' + v, 0) - Y(q, q' - v, 0)) / 4
 
-and the per-step path folds the first call into the others (same identity, two calls):
+and the per-step path folds the first call into the others (same identity, two calls), the second
+on a model copy without gravity (Y_0), so that g appears once and no output needs scaling:
 
-    Y_d = 2 Y(q, (q' + v) / (2 sqrt 2), a / 2) - Y(q, (q' - v) / 2, 0)
+    Y_d = Y(q, (q' + v) / 2, a) - Y_0(q, (q' - v) / 2, 0)
 
 Full parameters: per joint k = 1..njoints-1, `model.inertias[k].toDynamicParameters()` =
 [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz] (kg, kg m, kg m^2; inertia about the
@@ -35,8 +36,6 @@ import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.robots import sample_configurations
-
-_INVERSE_TWO_SQRT_TWO = 1.0 / (2.0 * np.sqrt(2.0))
 
 INERTIA_PARAMETER_SUFFIXES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
 
@@ -110,8 +109,9 @@ class DynamicRegressor:
     """Slotine-Li regressor Y_d of a constant Pinocchio model, in base parameters.
 
     Built once (sampling + pivoted QR, a few tens of ms); `regressor(q, dq, v, a)` is the per-step
-    call: two `computeJointTorqueRegressor` calls on a preallocated Data. Units: q in rad or m,
-    velocities per s, accelerations per s^2, torques in N m or N.
+    call: two `computeJointTorqueRegressor` calls on preallocated Data (the model's and a
+    gravity-free copy's), so one instance must not be used from several threads at once.
+    Units: q in rad or m, velocities per s, accelerations per s^2, torques in N m or N.
     """
 
     def __init__(self, model, samples: int = 300, seed: int = 0) -> None:
@@ -156,6 +156,18 @@ class DynamicRegressor:
         base_armature = self.base_indices[self.base_indices >= inertia_columns] - inertia_columns
         self._base_armature_dofs = self.armature_dofs[base_armature]
         self._base_armature_columns = np.flatnonzero(self.base_indices >= inertia_columns)
+        # Per-step constants: the model copy without gravity (and its Data) for the polarization's
+        # second call, its factor 1/2 as an array (an array-array product costs less than an
+        # array-Python float one), and the flat indices of the base inertia columns in the
+        # (n, 10 (njoints - 1)) torque regressor, C order, so one take() selects them whatever
+        # shape eigenpy returns (1-D when n == 1).
+        self._model_without_gravity = model.copy()
+        self._model_without_gravity.gravity = pin.Motion.Zero()
+        self._data_without_gravity = self._model_without_gravity.createData()
+        self._half = np.full(self.n, 0.5)
+        self._take_base = (
+            np.arange(self.n)[:, None] * inertia_columns + self._base_inertia[None, :]
+        )
 
     @staticmethod
     def _dof_joint_names(model) -> list[str]:
@@ -194,23 +206,23 @@ class DynamicRegressor:
     def regressor(self, q: np.ndarray, dq: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Slotine-Li Y_d(q, q', v, a) over the base parameters, shape (n, n_base):
         Y_d theta_base = M(q) a + C(q, q') v + g(q)."""
-        pin, model, data, base = self._pin, self.model, self.data, self._base_inertia
-        zero, n = self._zero, self.n
-        # Two calls instead of three: with Q(u) = C(q, u) u and Y(q, u, b) = M b + Q(u) + g,
-        #   2 Y(q, (q'+v)/(2 sqrt 2), a/2) - Y(q, (q'-v)/2, 0)
-        #     = M a + (Q(q'+v) - Q(q'-v))/4 + (2 - 1) g = M a + C(q, q') v + g,
+        pin = self._pin
+        # Two calls instead of three: with Q(u) = C(q, u) u, Y(q, u, b) = M b + Q(u) + g and
+        # Y_0 the same without gravity, for p = (q' + v)/2 and q' - p = (q' - v)/2,
+        #   Y(q, p, a) - Y_0(q, q' - p, 0) = M a + (Q(q'+v) - Q(q'-v))/4 + g = M a + C(q, q') v + g,
         # the same polarization as full_regressor's three-call form (tests compare them).
-        # Each call returns a fresh array (reshape: 1-D from eigenpy when n == 1).
-        total = pin.computeJointTorqueRegressor(
-            model, data, q, (dq + v) * _INVERSE_TWO_SQRT_TWO, 0.5 * a).reshape(n, -1)
-        total *= 2.0
-        total -= pin.computeJointTorqueRegressor(model, data, q, 0.5 * (dq - v), zero).reshape(n, -1)
-        inertia_part = np.take(total, base, axis=1)
+        # The first call returns a fresh array, updated in place.
+        p = (dq + v) * self._half
+        total = pin.computeJointTorqueRegressor(self.model, self.data, q, p, a)
+        total -= pin.computeJointTorqueRegressor(
+            self._model_without_gravity, self._data_without_gravity, q, dq - p, self._zero)
+        inertia_part = total.take(self._take_base)
         if self._base_armature_columns.size == 0:
             return inertia_part
         result = np.empty((self.n, self.n_base))
-        result[:, : base.size] = inertia_part
-        result[:, base.size:] = 0.0
+        inertia_count = self._base_inertia.size
+        result[:, :inertia_count] = inertia_part
+        result[:, inertia_count:] = 0.0
         result[self._base_armature_dofs, self._base_armature_columns] = a[self._base_armature_dofs]
         return result
 

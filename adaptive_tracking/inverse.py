@@ -19,6 +19,8 @@ For w(t) given with its rate w'(t), `factor(J, J').apply_with_rate(w, w')` retur
 d/dt(J^+ w) = (d/dt J^+) w + J^+ w', the derivative of the formula actually used:
     A = J J^T + lambda^2 I,  u = A^-1 w,  phi = J^T u,  r = J'^T u
     d/dt(J^T A^-1 w) = r + J^T A^-1 (w' - J' phi - J r - (lambda^2)' u)
+`inverse.solve_with_rate(J, J', w, w')` gives the same pair without keeping the factorization
+(the controllers' per-step call when no null-space term needs it).
 """
 
 from __future__ import annotations
@@ -96,6 +98,79 @@ def spd_inverse(a: np.ndarray, tolerance: float) -> np.ndarray:
     return np.triu(inverse) + np.triu(inverse, 1).T
 
 
+def _apply_with_rate(J, Jdot, a_inverse, w, wdot, damping_rate):
+    """(J^T A^-1 w, its rate) for m < n, A^-1 given (module docstring):
+    u = A^-1 w, phi = J^T u, r = J'^T u, phi' = r + J^T A^-1 (w' - J' phi - J r - (lambda^2)' u)."""
+    # ndarray.dot: half the call overhead of @ on these tiny operands; v.dot(J) is J^T v
+    u = a_inverse.dot(w)
+    phi = u.dot(J)
+    r = u.dot(Jdot)
+    rhs = wdot - Jdot.dot(phi) - J.dot(r)
+    if damping_rate != 0.0:
+        rhs -= damping_rate * u
+    return phi, r + a_inverse.dot(rhs).dot(J)
+
+
+# Undamped J^+ w and its rate for the task sizes of position tasks (m = 2, 3), in scalars: the
+# same formula as _apply_with_rate with A^-1 as adjugate / det, but A = J J^T and B = J' J^T come
+# from one product with [J; J'], the m-vectors u = A^-1 w and v = A^-1 (w' - (B + B^T) u) are
+# Python floats (J' phi + J r = (B + B^T) u), and [phi; phi'] = [[u, 0], [v, u]] [J; J'] is one
+# more product: 3 numpy calls instead of 12 (the controllers' hottest step).
+
+
+def _right_inverse_with_rate_2(J, Jdot, w, wdot, tolerance):
+    stacked = np.concatenate((J, Jdot))
+    (a00, a01), (_, a11), (b00, b01), (b10, b11) = stacked.dot(J.T).tolist()
+    det = a00 * a11 - a01 * a01
+    trace = a00 + a11
+    if not det > tolerance * trace * trace:  # spd_inverse's test
+        raise SingularJacobianError(_SINGULAR)
+    w0, w1 = w.tolist()
+    d0, d1 = wdot.tolist()
+    u0 = (a11 * w0 - a01 * w1) / det
+    u1 = (a00 * w1 - a01 * w0) / det
+    e01 = b01 + b10
+    r0 = d0 - 2.0 * b00 * u0 - e01 * u1
+    r1 = d1 - e01 * u0 - 2.0 * b11 * u1
+    v0 = (a11 * r0 - a01 * r1) / det
+    v1 = (a00 * r1 - a01 * r0) / det
+    both = np.array(((u0, u1, 0.0, 0.0), (v0, v1, u0, u1))).dot(stacked)
+    return both[0], both[1]  # indexing: a third of the cost of unpacking the rows
+
+
+def _right_inverse_with_rate_3(J, Jdot, w, wdot, tolerance):
+    stacked = np.concatenate((J, Jdot))
+    (a00, a01, a02), (_, a11, a12), (_, _, a22), (b00, b01, b02), (b10, b11, b12), (
+        b20, b21, b22) = stacked.dot(J.T).tolist()
+    c00 = a11 * a22 - a12 * a12  # adjugate of A (symmetric)
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    trace = a00 + a11 + a22
+    if not det > tolerance * trace * trace * trace:  # spd_inverse's test
+        raise SingularJacobianError(_SINGULAR)
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    w0, w1, w2 = w.tolist()
+    d0, d1, d2 = wdot.tolist()
+    u0 = (c00 * w0 + c01 * w1 + c02 * w2) / det
+    u1 = (c01 * w0 + c11 * w1 + c12 * w2) / det
+    u2 = (c02 * w0 + c12 * w1 + c22 * w2) / det
+    e01, e02, e12 = b01 + b10, b02 + b20, b12 + b21
+    r0 = d0 - 2.0 * b00 * u0 - e01 * u1 - e02 * u2
+    r1 = d1 - e01 * u0 - 2.0 * b11 * u1 - e12 * u2
+    r2 = d2 - e02 * u0 - e12 * u1 - 2.0 * b22 * u2
+    v0 = (c00 * r0 + c01 * r1 + c02 * r2) / det
+    v1 = (c01 * r0 + c11 * r1 + c12 * r2) / det
+    v2 = (c02 * r0 + c12 * r1 + c22 * r2) / det
+    both = np.array(((u0, u1, u2, 0.0, 0.0, 0.0), (v0, v1, v2, u0, u1, u2))).dot(stacked)
+    return both[0], both[1]
+
+
+_SMALL_RIGHT_INVERSE_WITH_RATE = {2: _right_inverse_with_rate_2, 3: _right_inverse_with_rate_3}
+
+
 class Factorization:
     """One step's factorization of J (and J'): apply J^+ and its rate to any number of vectors.
 
@@ -126,14 +201,7 @@ class Factorization:
             # Square: phi = J^-1 w, phi' = J^-1 (w' - J' phi).
             phi = _getrs(self._lu, self._piv, w)[0]
             return phi, _getrs(self._lu, self._piv, wdot - Jdot.dot(phi))[0]
-        # ndarray.dot: half the call overhead of @ on these tiny operands
-        u = self.a_inverse.dot(w)
-        phi = u.dot(J)  # J^T u
-        r = u.dot(Jdot)  # J'^T u
-        rhs = wdot - Jdot.dot(phi) - J.dot(r)
-        if self.damping_rate != 0.0:
-            rhs -= self.damping_rate * u
-        return phi, r + self.a_inverse.dot(rhs).dot(J)
+        return _apply_with_rate(J, Jdot, self.a_inverse, w, wdot, self.damping_rate)
 
     def nullspace_with_rate(
         self, p: np.ndarray, pdot: np.ndarray
@@ -178,6 +246,20 @@ class RightInverse:
         if info != 0 or diag.min() <= self.tolerance * max(diag.max(), 1e-300):
             raise SingularJacobianError("J_hat is singular (square case)")
         return Factorization(J, Jdot, lu=lu, piv=piv)
+
+    def solve_with_rate(
+        self, J: np.ndarray, Jdot: np.ndarray, w: np.ndarray, wdot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(J^+ w, d/dt(J^+ w)): `factor(J, Jdot).apply_with_rate(w, wdot)` without building the
+        Factorization (the controllers' per-step call when they need nothing else from it)."""
+        m, n = J.shape
+        if m < n:
+            small = _SMALL_RIGHT_INVERSE_WITH_RATE.get(m)
+            if small is not None:
+                return small(J, Jdot, w, wdot, self.tolerance)
+            a_inverse = spd_inverse(J.dot(J.T), self.tolerance)
+            return _apply_with_rate(J, Jdot, a_inverse, w, wdot, 0.0)
+        return self.factor(J, Jdot).apply_with_rate(w, wdot)
 
     def __repr__(self) -> str:
         return f"RightInverse(tolerance={self.tolerance:g})"
@@ -229,6 +311,12 @@ class DampedRightInverse:
         if lam2 > 0.0:
             a.flat[:: m + 1] += lam2
         return Factorization(J, Jdot, spd_inverse(a, 1e-300), damping=lam2, damping_rate=lam2_rate)
+
+    def solve_with_rate(
+        self, J: np.ndarray, Jdot: np.ndarray, w: np.ndarray, wdot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(J^# w, d/dt(J^# w)), the same as `factor(J, Jdot).apply_with_rate(w, wdot)`."""
+        return self.factor(J, Jdot).apply_with_rate(w, wdot)
 
     def __repr__(self) -> str:
         return f"DampedRightInverse(w0={self.w0:g}, lambda_max={self.lambda_max:g})"

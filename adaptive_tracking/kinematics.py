@@ -22,11 +22,18 @@ the frame offset unknown in either mode (a tool of unknown geometry). Components
 unknown set are known to be zero. The identifiable (base) subset is chosen by the same pivoted QR
 as the dynamic regressor, sorted ascending, with theta_base = E theta_full.
 
-Estimated kinematics J(q, theta_base) is evaluated on a model copy whose placement translations
-are the base-consistent full vector (base entries = theta_base, dependent entries = 0), which
-gives the same J for every q because the dependent columns are combinations of the base ones.
-Its rate along q' and theta' needs no joint acceleration: J is affine in theta, so
-d/dt J = (dJ/dq) q' + (J(q, theta') - J_0(q)).
+Estimated kinematics J(q, theta_base) is that of the base-consistent full vector (base entries =
+theta_base, dependent entries = 0), which gives the same J for every q because the dependent
+columns are combinations of the base ones. Per step it is evaluated on one constant "estimate
+model": the nominal tree with every support translation zeroed and, in its place, one virtual
+prismatic joint per base parameter (along that parameter's axis, in its parent joint's frame).
+Its configuration is [q, theta_base] (interleaved), so the estimate costs no placement writes,
+and one Jacobian time-variation pass along the velocity [q', v_theta] gives
+    real columns of the frame Jacobian        J(q, theta_base)
+    real columns of its time variation        (dJ/dq) q' + (dJ/dtheta) v_theta
+    virtual columns of its time variation     d/dt (R_p e_c) = skew(w_p) R_p e_c = columns of Y_k
+(prismatic joints do not rotate, so the virtual columns do not depend on v_theta). With
+v_theta = theta' that is the rate of Remark 5, which needs no joint acceleration.
 """
 
 from __future__ import annotations
@@ -112,13 +119,9 @@ class KinematicRegressor:
         ]
         self._unknown_mask = unknown_mask
 
-        # Constant model copies: J_0 (all translations zero), the estimate and the rate term.
+        # Constant model copy for J_0 (all translations zero).
         self._zero_model = self._copy_with_zero_translations(model)
         self._zero_data = self._zero_model.createData()
-        self._estimate_model = self._copy_with_zero_translations(model)
-        self._estimate_data = self._estimate_model.createData()
-        self._rate_model = self._copy_with_zero_translations(model)
-        self._rate_data = self._rate_model.createData()
         self._zero_jacobian = np.zeros((self.m, self.n))
         # Joints that translate their child (prismatic, helical) make J_0 non-zero; detect them
         # numerically so every joint type Pinocchio offers is covered.
@@ -142,44 +145,71 @@ class KinematicRegressor:
         self.parameter_names: list[str] = [self.full_parameter_names[i] for i in self.base_indices]
         base_slots = self.full_slots[self.base_indices]
         self._base_components = self.full_components[self.base_indices]
-        # Per step only the parents of base slots matter (the root's parent, universe, is fixed).
-        self._needed_parents = sorted({int(self.slot_parents[s]) for s in base_slots})
-        parent_position = {p: k for k, p in enumerate(self._needed_parents)}
-        self._base_parent_position = np.array(
-            [parent_position[int(self.slot_parents[s])] for s in base_slots], dtype=int
-        )
-        # Held references into self.data (internal references, valid as long as the Data lives;
-        # it never resizes), so the per-step path does no container lookups.
-        self._held_rotations = [self.data.oMi[p] for p in self._needed_parents]
-        self._held_velocities = [self.data.v[p] for p in self._needed_parents]
-        # Flat indices of Y_k's entries (task row r, base parameter i) in the stacked blocks
-        # (parent position, row, component), so one take() assembles the regressor.
-        self._regressor_take = (
-            9 * self._base_parent_position[None, :]
-            + 3 * self.task_rows[:, None]
-            + self._base_components[None, :]
-        )
-        # (w @ _skew_map).reshape(3, 3) == skew(w), batched over the parents
-        self._skew_map = np.zeros((3, 9))
-        for axis, (row, column) in enumerate(((2, 1), (0, 2), (1, 0))):
-            self._skew_map[axis, 3 * row + column] = 1.0
-            self._skew_map[axis, 3 * column + row] = -1.0
-        # Slots the estimate writes per call (those holding a base parameter), with held
-        # references to the placements in each model copy.
-        written = sorted(set(int(s) for s in base_slots))
-        row_of_slot = {slot: row for row, slot in enumerate(written)}
-        self._base_rows = np.array([row_of_slot[int(s)] for s in base_slots], dtype=int)
-        self._translation_buffer = np.zeros((len(written), 3))
-        self._estimate_placements = self._held_placements(self._estimate_model, written)
-        self._rate_placements = self._held_placements(self._rate_model, written)
+        self._build_estimate_model(base_slots)
 
-    def _held_placements(self, model, slots: list[int]) -> list:
-        last = len(self.support_joints)
-        return [
-            model.frames[self.frame_id].placement if slot == last
-            else model.jointPlacements[self.support_joints[slot]]
-            for slot in slots
-        ]
+    def _build_estimate_model(self, base_slots: np.ndarray) -> None:
+        """The constant per-step model (module docstring): the nominal joints in their order, the
+        support translations zeroed, one virtual prismatic joint per base parameter inserted
+        between the slot's parent and the slot's joint (or the task frame), then index maps
+        between its [q, theta] / [q', theta'] vectors and the Jacobian columns."""
+        pin, model = self._pin, self.model
+        estimate = pin.Model()
+        estimate.gravity = model.gravity
+        prismatic = (pin.JointModelPX, pin.JointModelPY, pin.JointModelPZ)
+        virtual_joints = [0] * self.n_base
+        new_id = {0: 0}
+
+        def add_virtual(parent: int, slot: int) -> int:
+            for i in np.flatnonzero(base_slots == slot):
+                parent = estimate.addJoint(
+                    parent, prismatic[int(self._base_components[i])](), pin.SE3.Identity(),
+                    f"theta_k[{i}]:{self.parameter_names[i]}",
+                )
+                virtual_joints[i] = parent
+            return parent
+
+        slot_of_joint = {j: slot for slot, j in enumerate(self.support_joints)}
+        for j in range(1, model.njoints):
+            parent = new_id[int(model.parents[j])]
+            placement = pin.SE3(model.jointPlacements[j])
+            if j in slot_of_joint:
+                parent = add_virtual(parent, slot_of_joint[j])
+                placement.translation = np.zeros(3)
+            new_id[j] = estimate.addJoint(parent, model.joints[j], placement, model.names[j])
+        frame = model.frames[self.frame_id]
+        parent = add_virtual(new_id[self.parent_joint], len(self.support_joints))
+        frame_placement = pin.SE3(frame.placement)
+        frame_placement.translation = np.zeros(3)
+        self._estimate_frame = estimate.addFrame(
+            pin.Frame(frame.name, parent, 0, frame_placement, pin.FrameType.OP_FRAME)
+        )
+        self._estimate_model = estimate
+        self._estimate_data = estimate.createData()
+        self._regressor_data = estimate.createData()
+
+        def span(joint_id: int, kind: str) -> np.ndarray:
+            joint = estimate.joints[joint_id]
+            start = joint.idx_q if kind == "q" else joint.idx_v
+            return np.arange(start, start + (joint.nq if kind == "q" else joint.nv))
+
+        # The nominal model's q and q' are ordered by joint id; so are the real joints here.
+        real = [new_id[j] for j in range(1, model.njoints)]
+        self._real_q = np.concatenate([span(j, "q") for j in real] + [np.zeros(0)]).astype(int)
+        self._real_v = np.concatenate([span(j, "v") for j in real] + [np.zeros(0)]).astype(int)
+        self._virtual_q = np.array([estimate.joints[j].idx_q for j in virtual_joints], dtype=int)
+        self._virtual_v = np.array([estimate.joints[j].idx_v for j in virtual_joints], dtype=int)
+        # Reused [q, theta] and [q', theta'] buffers (Pinocchio only reads them).
+        self._q_estimate = np.zeros(estimate.nq)
+        self._v_estimate = np.zeros(estimate.nv)
+        self._q_regressor = np.zeros(estimate.nq)
+        self._v_regressor = np.zeros(estimate.nv)
+        # Flat indices into a 6 x nv frame Jacobian (C order) of its task rows and real columns
+        # (-> J, m x n) and of its task rows and virtual columns (-> Y_k, m x n_base): one take()
+        # each, whatever the row set, also when eigenpy returns a 1-D array (nv == 1).
+        rows = self.task_rows[:, None] * estimate.nv
+        self._take_real = rows + self._real_v[None, :]
+        self._take_virtual = rows + self._virtual_v[None, :]
+        self._theta_shape = (self.n_base,)
 
     # ------------------------------------------------------------------ set-up helpers
 
@@ -225,12 +255,16 @@ class KinematicRegressor:
     def regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Y_k(q, q') over the base parameters, shape (m, n_base):
         x' = Y_k theta_base + J_0(q) q' (m/s)."""
-        self._pin.forwardKinematics(self.model, self.data, q, dq)
-        rotations = np.array([held.rotation for held in self._held_rotations])  # (k, 3, 3)
-        local_omega = np.array([held.angular for held in self._held_velocities])  # (k, 3)
-        # skew(w_p) R_p with w_p = R_p w_local:  skew(R w) R = R skew(w) R^T R = R skew(w)
-        blocks = rotations @ (local_omega @ self._skew_map).reshape(-1, 3, 3)
-        return blocks.reshape(-1)[self._regressor_take]
+        pin, model, data = self._pin, self._estimate_model, self._regressor_data
+        # Y_k depends on neither theta nor theta' (virtual columns: skew(w_p) R_p e_c): own
+        # buffers, whose theta entries stay 0.
+        configuration, velocity = self._q_regressor, self._v_regressor
+        configuration[self._real_q] = q
+        velocity[self._real_v] = dq
+        pin.computeJointJacobiansTimeVariation(model, data, configuration, velocity)
+        return pin.getFrameJacobianTimeVariation(
+            model, data, self._estimate_frame, self._world_aligned
+        ).take(self._take_virtual)
 
     def known_jacobian(self, q: np.ndarray) -> np.ndarray:
         """J_0(q), shape (m, n): the Jacobian with all placement translations zero (only
@@ -242,17 +276,11 @@ class KinematicRegressor:
         )
         return jacobian.reshape(6, self.n)[self._rows]
 
-    def _write_estimate(self, placements: list, theta_base: np.ndarray) -> None:
-        """Base-consistent placements into a model copy (held `placements`): base entries =
-        theta_base, dependent entries = 0 (the copy's other translations are zero already)."""
-        translations = self._translation_buffer  # non-base entries stay 0; setters copy
-        translations[self._base_rows, self._base_components] = theta_base
-        for placement, translation in zip(placements, translations):
-            placement.translation = translation
-
     def _check_theta(self, theta: np.ndarray, name: str) -> np.ndarray:
+        if type(theta) is np.ndarray and theta.shape == self._theta_shape:
+            return theta  # the per-step case, checked in a fraction of np.asarray's time
         theta = np.asarray(theta, dtype=float)
-        if theta.shape != (self.n_base,):
+        if theta.shape != self._theta_shape:
             raise ParameterError(
                 f"{name} has shape {theta.shape}; expected ({self.n_base},) kinematic parameters"
             )
@@ -260,38 +288,30 @@ class KinematicRegressor:
 
     def jacobian(self, q: np.ndarray, theta_base: np.ndarray) -> np.ndarray:
         """J(q, theta_base), shape (m, n), task rows of the frame's LOCAL_WORLD_ALIGNED Jacobian."""
-        theta_base = self._check_theta(theta_base, "theta_k")
-        model, data = self._estimate_model, self._estimate_data
-        self._write_estimate(self._estimate_placements, theta_base)
-        jacobian = self._pin.computeFrameJacobian(model, data, q, self.frame_id, self._world_aligned)
-        return jacobian.reshape(6, self.n)[self._rows]
+        configuration = self._q_estimate
+        configuration[self._virtual_q] = self._check_theta(theta_base, "theta_k")
+        configuration[self._real_q] = q
+        return self._pin.computeFrameJacobian(
+            self._estimate_model, self._estimate_data, configuration, self._estimate_frame,
+            self._world_aligned,
+        ).take(self._take_real)
 
     def jacobian_and_rate(
         self, q: np.ndarray, dq: np.ndarray, theta_base: np.ndarray, dtheta_base: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """(J(q, theta), d/dt J along q' and theta'), both (m, n); one pass for both."""
-        theta_base = self._check_theta(theta_base, "theta_k")
-        dtheta_base = self._check_theta(dtheta_base, "theta_k rate")
         pin, model, data = self._pin, self._estimate_model, self._estimate_data
-        self._write_estimate(self._estimate_placements, theta_base)
-        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        pin.updateFramePlacement(model, data, self.frame_id)
-        n, rows = self.n, self._rows
-        # every Pinocchio call returns a fresh array, so views of them can be returned and
-        # updated in place
-        jacobian = pin.getFrameJacobian(model, data, self.frame_id, self._world_aligned)
-        jacobian = jacobian.reshape(6, n)[rows]
-        rate = pin.getFrameJacobianTimeVariation(model, data, self.frame_id, self._world_aligned)
-        rate = rate.reshape(6, n)[rows]
-        # dJ/dtheta . theta' = J(q, theta') - J_0(q)   (J is affine in theta)
-        self._write_estimate(self._rate_placements, dtheta_base)
-        parameter_rate = pin.computeFrameJacobian(
-            self._rate_model, self._rate_data, q, self.frame_id, self._world_aligned
-        ).reshape(6, n)[rows]
-        rate += parameter_rate
-        if self._has_prismatic:
-            rate -= self.known_jacobian(q)
-        return jacobian, rate
+        configuration, velocity = self._q_estimate, self._v_estimate
+        configuration[self._virtual_q] = self._check_theta(theta_base, "theta_k")
+        velocity[self._virtual_v] = self._check_theta(dtheta_base, "theta_k rate")
+        configuration[self._real_q] = q
+        velocity[self._real_v] = dq
+        pin.computeJointJacobiansTimeVariation(model, data, configuration, velocity)
+        frame, world_aligned, take = self._estimate_frame, self._world_aligned, self._take_real
+        return (
+            pin.getFrameJacobian(model, data, frame, world_aligned).take(take),
+            pin.getFrameJacobianTimeVariation(model, data, frame, world_aligned).take(take),
+        )
 
     def jacobian_rate(
         self, q: np.ndarray, dq: np.ndarray, theta_base: np.ndarray, dtheta_base: np.ndarray

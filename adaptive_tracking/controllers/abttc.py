@@ -90,6 +90,10 @@ class ABTTC(Controller):
         self._nu = slice(2 * nk + nd, 2 * nk + 2 * nd)
         self.state_size = 2 * nk + 2 * nd
         self._jacobian_and_rate = jacobian_and_rate_of(model)
+        # J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
+        # no posture term needs the factorization (the per-step case).
+        solve = getattr(self.inverse, "solve_with_rate", None)
+        self._solve_with_rate = solve if posture is None else None
 
     # ------------------------------------------------------------------ state
 
@@ -128,7 +132,8 @@ class ABTTC(Controller):
     def kinematic_update(self, Y_k, z1, s, theta_k_hat, mu):
         """Eq. 17: theta_k_hat' = Gamma_k Y_k^T (z1 + 2 beta s) - diag(mu) theta_k_hat,
         mu' = -Gamma_k^-1 mu."""
-        dtheta_k = self.gamma_k * Y_k.T.dot(z1 + self.two_beta * s) - mu * theta_k_hat
+        # e.dot(Y) is Y^T e without the transpose view (here and below)
+        dtheta_k = self.gamma_k * (z1 + self.two_beta * s).dot(Y_k) - mu * theta_k_hat
         dmu = self.mu_decay * mu
         return dtheta_k, dmu
 
@@ -136,10 +141,14 @@ class ABTTC(Controller):
         """Eq. 16 and its rate (Remark 5): phi = J_hat^+ w, w = x_d' - alpha z1, and
         phi' = (d/dt J_hat^+) w + J_hat^+ w', w' = x_d'' - alpha z1'; plus the null-space
         posture term and its rate when one is set. Returns (phi, phi', w)."""
-        factorization = self.inverse.factor(J_hat, J_hat_rate)
         alpha = self.alpha
         w = reference.dx - alpha * z1
-        phi, dphi = factorization.apply_with_rate(w, reference.ddx - alpha * dz1)
+        dw = reference.ddx - alpha * dz1
+        if self._solve_with_rate is not None:
+            phi, dphi = self._solve_with_rate(J_hat, J_hat_rate, w, dw)
+            return phi, dphi, w
+        factorization = self.inverse.factor(J_hat, J_hat_rate)
+        phi, dphi = factorization.apply_with_rate(w, dw)
         if self.posture is not None:
             extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
             phi = phi + extra
@@ -153,11 +162,11 @@ class ABTTC(Controller):
 
     def control_torque(self, J_hat, z1, s_hat, z2, Y_d, theta_d_hat):
         """Eq. 27: tau = -J_hat^T z1 - beta J_hat^T s_hat - eta z2 + Y_d(q, q', phi, phi') theta_d_hat."""
-        return Y_d.dot(theta_d_hat) - J_hat.T.dot(z1 + self.beta * s_hat) - self.eta * z2
+        return Y_d.dot(theta_d_hat) - (z1 + self.beta * s_hat).dot(J_hat) - self.eta * z2
 
     def dynamic_update(self, Y_d, z2, theta_d_hat, nu):
         """Eq. 30: theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat, nu' = -Gamma_d^-1 nu."""
-        dtheta_d = self.minus_gamma_d * Y_d.T.dot(z2) - nu * theta_d_hat
+        dtheta_d = self.minus_gamma_d * z2.dot(Y_d) - nu * theta_d_hat
         dnu = self.nu_decay * nu
         return dtheta_d, dnu
 

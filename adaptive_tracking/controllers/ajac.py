@@ -72,6 +72,10 @@ class AJAC(Controller):
         self._d = slice(nk, nk + nd)
         self.state_size = nk + nd
         self._jacobian_and_rate = jacobian_and_rate_of(model)
+        # J_hat^+ x_r' and its rate without a Factorization object, when the inverse offers it
+        # and no posture term needs the factorization (the per-step case).
+        solve = getattr(self.inverse, "solve_with_rate", None)
+        self._solve_with_rate = solve if posture is None else None
 
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.theta_k0, self.theta_d0])
@@ -101,9 +105,11 @@ class AJAC(Controller):
     def reference_velocity(self, J_hat, J_hat_rate, dx, ddx, reference: Reference, q, dq):
         """x_r' = x_d' - alpha dx, x_r'' = x_d'' - alpha dx', q_r' = J_hat^+ x_r',
         q_r'' = J_hat^+ x_r'' + (d/dt J_hat^+) x_r' (plus the null-space posture term)."""
-        factorization = self.inverse.factor(J_hat, J_hat_rate)
         xr_dot = reference.dx - self.alpha * dx
         xr_ddot = reference.ddx - self.alpha * ddx
+        if self._solve_with_rate is not None:
+            return self._solve_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot)
+        factorization = self.inverse.factor(J_hat, J_hat_rate)
         qr_dot, qr_ddot = factorization.apply_with_rate(xr_dot, xr_ddot)
         if self.posture is not None:
             extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
@@ -113,15 +119,15 @@ class AJAC(Controller):
 
     def kinematic_update(self, Y_k, feedback):
         """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx)."""
-        return self.l_k * Y_k.T.dot(feedback)
+        return self.l_k * feedback.dot(Y_k)  # e.dot(Y) is Y^T e without the transpose view
 
     def control_torque(self, J_hat, feedback, s, Y_d, theta_d_hat):
         """tau = -J_hat^T (K_v dx' + K_p dx) - K s + Y_d(q, q', q_r', q_r'') theta_d_hat."""
-        return Y_d.dot(theta_d_hat) - J_hat.T.dot(feedback) - self.k * s
+        return Y_d.dot(theta_d_hat) - feedback.dot(J_hat) - self.k * s
 
     def dynamic_update(self, Y_d, s):
         """theta_d_hat' = -L_d Y_d^T s."""
-        return self.minus_l_d * Y_d.T.dot(s)
+        return self.minus_l_d * s.dot(Y_d)
 
     # ------------------------------------------------------------------ step
 

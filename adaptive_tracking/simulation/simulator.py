@@ -274,12 +274,15 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
     output = controller.output
     sample = trajectory.sample
     half = 0.5 * h
-    sixth = h / 6.0
     y = np.concatenate((q, dq, state))
-    k1 = np.empty_like(y)
-    k2 = np.empty_like(y)
-    k3 = np.empty_like(y)
-    k4 = np.empty_like(y)
+    # The four stage slopes are the rows of one array, so the RK4 step
+    # y += h/6 (k1 + 2 k2 + 2 k3 + k4) is a single product with the weights.
+    slopes = np.empty((4, y.size))
+    k1, k2, k3, k4 = slopes
+    rk4_weights = np.array([h / 6.0, h / 3.0, h / 3.0, h / 6.0])
+    # Stage inputs y + c k: an array factor costs less than a Python float one.
+    half_step = np.full(y.size, half)
+    full_step = np.full(y.size, h)
     iq, idq, ic = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + ns)
     max_abs_tau = np.zeros(n)
     ise = 0.0
@@ -317,10 +320,10 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
             reference = next_reference if next_reference is not None else sample(t)
             measurement, tau, tau_d = derivative(t, y, k1, reference)
             error = measurement.x - reference.x
-            error2 = float(error @ error)
+            error2 = float(error.dot(error))
             ise += 0.0 if previous_error2 is None else half * (previous_error2 + error2)
             previous_error2 = error2
-            np.maximum(max_abs_tau, np.abs(tau), out=max_abs_tau)
+            np.maximum(max_abs_tau, abs(tau), out=max_abs_tau)
             if tick % log_stride == 0:
                 logger.record(t, measurement, reference, tau, tau_d, y[ic].copy())
             if observer_stride and tick % observer_stride == 0 and observer is not None:
@@ -328,17 +331,13 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
             if tick == ticks:
                 break
             mid_reference = sample(t + half)
-            derivative(t + half, y + half * k1, k2, mid_reference)
-            derivative(t + half, y + half * k2, k3, mid_reference)
+            derivative(t + half, y + half_step * k1, k2, mid_reference)
+            derivative(t + half, y + half_step * k2, k3, mid_reference)
             # t of the next tick, computed the same way so its reference is reused there
             t_next = (tick + 1) * h
             next_reference = sample(t_next)
-            derivative(t_next, y + h * k3, k4, next_reference)
-            k2 += k3
-            k2 *= 2.0
-            k2 += k1
-            k2 += k4
-            y += sixth * k2
+            derivative(t_next, y + full_step * k3, k4, next_reference)
+            y += rk4_weights.dot(slopes)
             t_now = t + h
             # One dot product flags any non-finite entry (NaN fails <=) or any entry as large as
             # the smaller limit; only then the detailed check runs (and says what went wrong).
