@@ -78,6 +78,13 @@ class KinematicRegressor:
             )
         if not 0 <= frame_id < model.nframes:
             raise ParameterError(f"frame id {frame_id} is not in the model ({model.nframes} frames)")
+        # The per-step model below copies joint models one by one; a mimic joint would then
+        # follow the wrong joint. robots.load never builds them (URDF mimic tags load as
+        # independent joints), so only hand-built models can trip this.
+        mimic = [model.names[j] for j in range(1, model.njoints)
+                 if "Mimic" in model.joints[j].shortname()]
+        if mimic:
+            raise ParameterError(f"mimic joints are not supported: {', '.join(mimic)}")
         self._pin = pin
         self.model = model
         self.data = model.createData()
