@@ -232,6 +232,42 @@ def joint_damping(
     return bandwidth * effective_inertia, bandwidth
 
 
+@dataclass(frozen=True)
+class _SharedDesign:
+    """What the ABTTC and AJAC rules compute alike: joint damping (eta or K) with the bandwidth
+    used, the arm's reach (m), the prior sigmas of the estimates, and the null-space posture."""
+
+    q_rest: np.ndarray
+    joint_damping: np.ndarray
+    sigma_k: np.ndarray
+    sigma_d: np.ndarray
+    reach: float
+    posture: object  # NullSpacePosture | None
+    details: dict
+
+
+def _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_damping) -> _SharedDesign:
+    """The common part of both rules; `task_damping` is the task-velocity gain (beta or K_v)
+    that the joint-bandwidth cap accounts for."""
+    from adaptive_tracking.controllers.base import NullSpacePosture
+
+    q_rest = np.asarray(q_rest, dtype=float)
+    damping, bandwidth = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_damping)
+    reach = arm_reach(control_model)
+    posture = None
+    if control_model.n > control_model.m and rule.null_space_gain > 0:
+        posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain)
+    return _SharedDesign(
+        q_rest=q_rest,
+        joint_damping=damping,
+        sigma_k=kinematic_prior_sigma(control_model, theta_k0, rule),
+        sigma_d=dynamic_prior_sigma(control_model, theta_d0, rule),
+        reach=reach,
+        posture=posture,
+        details={"rule": rule.__dict__.copy(), "joint_bandwidth_used": bandwidth, "reach_m": reach},
+    )
+
+
 def abttc_default_gains(
     control_model,
     q_rest: np.ndarray,
@@ -243,16 +279,12 @@ def abttc_default_gains(
     """ABTTC gains for this robot by the rule above (see the module docstring).
 
     Returns (ABTTCGains, NullSpacePosture | None, details dict for the log)."""
-    from adaptive_tracking.controllers.base import NullSpacePosture
     from adaptive_tracking.gains import ABTTCGains
 
-    q_rest = np.asarray(q_rest, dtype=float)
-    eta, bandwidth = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule, rule.beta)
-    reach = arm_reach(control_model)
-    sigma_k = kinematic_prior_sigma(control_model, theta_k0, rule)
-    sigma_d = dynamic_prior_sigma(control_model, theta_d0, rule)
-    gamma_k = kinematic_adaptation_gains(sigma_k, reach, rule.task_rate, rule.beta, rule)
-    gamma_d = dynamic_adaptation_gains(control_model, q_rest, sigma_d, eta, rule)
+    design = _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, rule.beta)
+    eta = design.joint_damping
+    gamma_k = kinematic_adaptation_gains(design.sigma_k, design.reach, rule.task_rate, rule.beta, rule)
+    gamma_d = dynamic_adaptation_gains(control_model, design.q_rest, design.sigma_d, eta, rule)
     gains = ABTTCGains(
         alpha=rule.task_rate,
         beta=rule.beta,
@@ -262,15 +294,7 @@ def abttc_default_gains(
         mu0=0.0,
         nu0=0.0,
     )
-    posture = None
-    if control_model.n > control_model.m and rule.null_space_gain > 0:
-        posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain)
-    details = {
-        "rule": rule.__dict__.copy(),
-        "joint_bandwidth_used": bandwidth,
-        "reach_m": reach,
-    }
-    return gains, posture, details
+    return gains, design.posture, design.details
 
 
 def ajac_default_gains(
@@ -284,31 +308,24 @@ def ajac_default_gains(
     """AJAC gains for this robot with the same care as ABTTC's (module docstring).
 
     Returns (AJACGains, NullSpacePosture | None, details dict)."""
-    from adaptive_tracking.controllers.base import NullSpacePosture
     from adaptive_tracking.gains import AJACGains
 
-    q_rest = np.asarray(q_rest, dtype=float)
     k_v = rule.ajac_k_v
     k_p = rule.task_rate * k_v
-    k, bandwidth = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule, k_v)
-    reach = arm_reach(control_model)
-    sigma_k = kinematic_prior_sigma(control_model, theta_k0, rule)
-    sigma_d = dynamic_prior_sigma(control_model, theta_d0, rule)
+    design = _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, k_v)
+    k = design.joint_damping
     gains = AJACGains(
         alpha=rule.task_rate,
         k_v=k_v,
         k_p=k_p,
         k=tuple(k),
         l_k=tuple(rule.ajac_adaptation_scale
-                  * kinematic_adaptation_gains(sigma_k, reach, rule.task_rate, rule.beta, rule)),
+                  * kinematic_adaptation_gains(design.sigma_k, design.reach, rule.task_rate,
+                                               rule.beta, rule)),
         l_d=tuple(rule.ajac_adaptation_scale
-                  * dynamic_adaptation_gains(control_model, q_rest, sigma_d, k, rule)),
+                  * dynamic_adaptation_gains(control_model, design.q_rest, design.sigma_d, k, rule)),
     )
-    posture = None
-    if control_model.n > control_model.m and rule.null_space_gain > 0:
-        posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain)
-    details = {"rule": rule.__dict__.copy(), "joint_bandwidth_used": bandwidth, "reach_m": reach}
-    return gains, posture, details
+    return gains, design.posture, design.details
 
 
 def with_rule(**overrides) -> GainRule:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Sequence, Union
+from typing import ClassVar, Sequence, Union
 
 import numpy as np
 
@@ -71,6 +71,43 @@ def _resolve(name: str, value: GainValue, size: int, what: str) -> np.ndarray:
     return array.copy()
 
 
+# What one entry of a diagonal gain is for: (the model's size attribute, its name in errors).
+_TASK_AXIS = ("m", "task axis")
+_JOINT = ("n", "joint")
+_KINEMATIC_PARAMETER = ("n_kinematic", "kinematic parameter")
+_DYNAMIC_PARAMETER = ("n_dynamic", "dynamic parameter")
+
+
+class _DiagonalGains:
+    """Validation, resolution and serialization shared by the frozen gain dataclasses below.
+
+    A subclass names, per field, what its entries are for (`_entries`), which fields may be 0
+    (`_may_be_zero`) and the dataclass of arrays `resolve` returns (`_resolved`)."""
+
+    _entries: ClassVar[dict[str, tuple[str, str]]]
+    _may_be_zero: ClassVar[frozenset[str]] = frozenset()
+    _resolved: ClassVar[type]
+
+    def __post_init__(self) -> None:
+        for field in fields(self):
+            checked = _check_gain(
+                field.name, getattr(self, field.name), allow_zero=field.name in self._may_be_zero
+            )
+            object.__setattr__(self, field.name, checked)
+
+    def resolve(self, model):
+        """Arrays of the sizes of `model` (a ControlModel): m task axes, n joints, parameters."""
+        sizes = {attribute: int(getattr(model, attribute))
+                 for attribute in ("m", "n", "n_kinematic", "n_dynamic")}
+        return self._resolved(**{
+            name: _resolve(name, getattr(self, name), sizes[attribute], what)
+            for name, (attribute, what) in self._entries.items()
+        })
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
 def smallest(value: GainValue) -> float:
     """The smallest eigenvalue of a scalar-times-identity or positive diagonal gain."""
     return float(np.min(np.asarray(value, dtype=float)))
@@ -93,7 +130,7 @@ class ResolvedABTTCGains:
 
 
 @dataclass(frozen=True)
-class ABTTCGains:
+class ABTTCGains(_DiagonalGains):
     """Gains of ABTTC; defaults are the paper's Table 2 (Gamma_k = 2 I, Gamma_d = 4 I,
     alpha = 1.5, beta = 15, eta = 100, mu_i(0) = 1, nu_i(0) = 0.01)."""
 
@@ -105,28 +142,17 @@ class ABTTCGains:
     mu0: GainValue = 1.0
     nu0: GainValue = 0.01
 
-    def __post_init__(self) -> None:
-        for field in fields(self):
-            checked = _check_gain(
-                field.name, getattr(self, field.name), allow_zero=field.name in ("mu0", "nu0")
-            )
-            object.__setattr__(self, field.name, checked)
+    _entries: ClassVar[dict[str, tuple[str, str]]] = {
+        "alpha": _TASK_AXIS, "beta": _TASK_AXIS, "eta": _JOINT,
+        "gamma_k": _KINEMATIC_PARAMETER, "gamma_d": _DYNAMIC_PARAMETER,
+        "mu0": _KINEMATIC_PARAMETER, "nu0": _DYNAMIC_PARAMETER,
+    }
+    _may_be_zero: ClassVar[frozenset[str]] = frozenset(("mu0", "nu0"))  # 0 = no leakage
+    _resolved: ClassVar[type] = ResolvedABTTCGains
 
     def resolve(self, model) -> ResolvedABTTCGains:
         """Arrays of the sizes of `model` (a ControlModel): m task axes, n joints, parameters."""
-        m, n, nk, nd = int(model.m), int(model.n), int(model.n_kinematic), int(model.n_dynamic)
-        return ResolvedABTTCGains(
-            alpha=_resolve("alpha", self.alpha, m, "task axis"),
-            beta=_resolve("beta", self.beta, m, "task axis"),
-            eta=_resolve("eta", self.eta, n, "joint"),
-            gamma_k=_resolve("gamma_k", self.gamma_k, nk, "kinematic parameter"),
-            gamma_d=_resolve("gamma_d", self.gamma_d, nd, "dynamic parameter"),
-            mu0=_resolve("mu0", self.mu0, nk, "kinematic parameter"),
-            nu0=_resolve("nu0", self.nu0, nd, "dynamic parameter"),
-        )
-
-    def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return super().resolve(model)
 
 
 def _rho_triple(rho) -> tuple[float, float, float]:
@@ -193,7 +219,7 @@ class ResolvedAJACGains:
 
 
 @dataclass(frozen=True)
-class AJACGains:
+class AJACGains(_DiagonalGains):
     """Gains of AJAC (Cheah, Liu and Slotine 2006); defaults are the paper's section 4 values
     K_v = 2, K_p = 10, K = 8, L_k = 0.2, L_d = 0.5, alpha = 0.01, each read as scalar x identity
     (the paper prints 2x2 diagonals for a 3-joint robot with 3 and 6 parameters)."""
@@ -205,20 +231,12 @@ class AJACGains:
     l_k: GainValue = 0.2
     l_d: GainValue = 0.5
 
-    def __post_init__(self) -> None:
-        for field in fields(self):
-            object.__setattr__(self, field.name, _check_gain(field.name, getattr(self, field.name)))
+    _entries: ClassVar[dict[str, tuple[str, str]]] = {
+        "alpha": _TASK_AXIS, "k_v": _TASK_AXIS, "k_p": _TASK_AXIS, "k": _JOINT,
+        "l_k": _KINEMATIC_PARAMETER, "l_d": _DYNAMIC_PARAMETER,
+    }
+    _resolved: ClassVar[type] = ResolvedAJACGains
 
     def resolve(self, model) -> ResolvedAJACGains:
-        m, n, nk, nd = int(model.m), int(model.n), int(model.n_kinematic), int(model.n_dynamic)
-        return ResolvedAJACGains(
-            alpha=_resolve("alpha", self.alpha, m, "task axis"),
-            k_v=_resolve("k_v", self.k_v, m, "task axis"),
-            k_p=_resolve("k_p", self.k_p, m, "task axis"),
-            k=_resolve("k", self.k, n, "joint"),
-            l_k=_resolve("l_k", self.l_k, nk, "kinematic parameter"),
-            l_d=_resolve("l_d", self.l_d, nd, "dynamic parameter"),
-        )
-
-    def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """Arrays of the sizes of `model` (a ControlModel): m task axes, n joints, parameters."""
+        return super().resolve(model)

@@ -111,16 +111,31 @@ class Circle(Trajectory):
             raise TrajectoryError("trajectory omega=0: a circle needs a non-zero angular rate")
         self.phase = _finite("phase", phase)
         self.u, self.v = _plane_basis("circle", basis, self.m)
-        # rows r u and r v: one (3, 2) @ (2, m) product gives x - c, x', x'' at once
-        self._basis = np.array([self.radius * self.u, self.radius * self.v])
+        # (c_i, r u_i, r v_i) per axis as Python floats: per sample, x, x', x'' are built from
+        # floats, three array constructions in all (cheaper than a (3, 2) @ (2, m) product).
+        self._axes = tuple(zip(self.center.tolist(), (self.radius * self.u).tolist(),
+                               (self.radius * self.v).tolist()))
 
     def sample(self, t: float) -> Reference:
         w = self.omega
         angle = w * t + self.phase
         c, s = math.cos(angle), math.sin(angle)
-        rows = np.array(((c, s), (-w * s, w * c), (-w * w * c, -w * w * s))).dot(self._basis)
-        rows[0] += self.center
-        return Reference(rows[0], rows[1], rows[2])
+        # x = c + r (cos u + sin v), x' = w r (-sin u + cos v), x'' = -w^2 r (cos u + sin v)
+        dc, ds = -w * s, w * c
+        ddc, dds = -w * w * c, -w * w * s
+        axes = self._axes
+        if self.m == 2:  # the paper's planar task, unrolled (a comprehension costs ~0.3 us)
+            (cx, ux, vx), (cy, uy, vy) = axes
+            return Reference(
+                np.array((cx + (c * ux + s * vx), cy + (c * uy + s * vy))),
+                np.array((dc * ux + ds * vx, dc * uy + ds * vy)),
+                np.array((ddc * ux + dds * vx, ddc * uy + dds * vy)),
+            )
+        return Reference(
+            np.array([center + (c * ru + s * rv) for center, ru, rv in axes]),
+            np.array([dc * ru + ds * rv for _, ru, rv in axes]),
+            np.array([ddc * ru + dds * rv for _, ru, rv in axes]),
+        )
 
     def describe(self) -> dict:
         return {"trajectory": "circle", "center": self.center.tolist(), "radius": self.radius,

@@ -1,38 +1,36 @@
 """Per-step cost of the model layer on a robot (default panda): the base Slotine-Li regressor Y_d,
-the kinematic regressor Y_k, J_hat and its rate, each beside the bare Pinocchio calls it needs,
-timed in the same run. Prints median microseconds per call and the ratios.
+the kinematic regressor Y_k, J_hat and its rate, each beside the bare Pinocchio calls it makes,
+timed in the same run on the same states and the same constant models. Prints median
+microseconds per call and the ratios (ours / bare: the cost of the wrapper's index writes and
+column selection).
 
     python benchmarks/bench_regressors.py [--robot panda] [--calls 2000] [--repeats 7]
 
-Y_d is three computeJointTorqueRegressor calls (polarization) plus column selection, so its
-ratio to ONE bare call should be about 3-4; J_hat with its rate is one Jacobian time-variation
-pass plus one frame Jacobian on a second model copy (the theta' term).
+What the per-step path calls (adaptive_tracking/dynamics.py, kinematics.py):
+  Y_d            two computeJointTorqueRegressor calls (polarization folded into two): one on the
+                 model at ((q' + v)/2, a), one on its gravity-free copy at ((q' - v)/2, 0), then
+                 one take() of the base columns.
+  Y_k            computeJointJacobiansTimeVariation on the constant estimate model (the nominal
+                 tree with a virtual prismatic joint per base parameter, configuration
+                 [q, theta] with theta = 0, velocity [q', 0]) + getFrameJacobianTimeVariation;
+                 Y_k is its virtual columns.
+  J_hat          computeFrameJacobian on the estimate model at [q, theta_k].
+  J_hat + rate   computeJointJacobiansTimeVariation on the estimate model at [q, theta_k],
+                 [q', theta_k'] + getFrameJacobian + getFrameJacobianTimeVariation (real
+                 columns); no separate computeFrameJacobian. jacobian_rate is the same call.
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import numpy as np
 import pinocchio as pin
+from _timing import median_microseconds
 
 from adaptive_tracking import robots
 from adaptive_tracking.pinocchio_model import PinocchioControlModel
-
-
-def median_microseconds(call, states, repeats: int) -> float:
-    """Median over `repeats` passes of the mean time per call over all `states` (us)."""
-    for state in states[:50]:  # warm-up
-        call(*state)
-    per_call = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for state in states:
-            call(*state)
-        per_call.append((time.perf_counter() - start) / len(states) * 1e6)
-    return statistics.median(per_call)
 
 
 def main() -> None:
@@ -46,8 +44,7 @@ def main() -> None:
     start = time.perf_counter()
     control = PinocchioControlModel(loaded)
     build_ms = (time.perf_counter() - start) * 1e3
-    model, frame_id = loaded.model, loaded.frame_id
-    data = model.createData()
+    model = loaded.model
     rng = np.random.default_rng(0)
     configurations = robots.sample_configurations(model, args.calls, seed=1)
     theta_k = control.nominal_kinematic_parameters()
@@ -57,42 +54,71 @@ def main() -> None:
     ]
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
-    def bare_regressor(q, dq, v, a, th, dth):
-        pin.computeJointTorqueRegressor(model, data, q, dq, a)
+    # The constant models and Data the per-step path uses (private members, read here only to
+    # time the very same Pinocchio calls), and each state's inputs in their layout.
+    dynamic, kinematic = control.dynamic, control.kinematic
+    gravity_free, gravity_free_data = dynamic._model_without_gravity, dynamic._data_without_gravity
+    estimate, estimate_frame = kinematic._estimate_model, kinematic._estimate_frame
+    estimate_data = estimate.createData()
+    zero = np.zeros(model.nv)
 
-    def bare_forward_kinematics(q, dq, v, a, th, dth):
-        pin.forwardKinematics(model, data, q, dq)
+    def estimate_vectors(q, dq, theta, dtheta):
+        configuration, velocity = np.zeros(estimate.nq), np.zeros(estimate.nv)
+        configuration[kinematic._real_q], velocity[kinematic._real_v] = q, dq
+        configuration[kinematic._virtual_q], velocity[kinematic._virtual_v] = theta, dtheta
+        return configuration, velocity
+
+    bare_inputs = {}
+    for q, dq, v, a, th, dth in states:
+        half_sum = 0.5 * (dq + v)
+        bare_inputs[id(q)] = (
+            half_sum, dq - half_sum,
+            estimate_vectors(q, dq, np.zeros_like(th), np.zeros_like(dth)),
+            estimate_vectors(q, dq, th, dth),
+        )
+
+    def bare_regressor(q, dq, v, a, th, dth):
+        half_sum, half_difference, _, _ = bare_inputs[id(q)]
+        pin.computeJointTorqueRegressor(model, dynamic.data, q, half_sum, a)
+        pin.computeJointTorqueRegressor(gravity_free, gravity_free_data, q, half_difference, zero)
+
+    def bare_kinematic_regressor(q, dq, v, a, th, dth):
+        configuration, velocity = bare_inputs[id(q)][2]
+        pin.computeJointJacobiansTimeVariation(estimate, estimate_data, configuration, velocity)
+        pin.getFrameJacobianTimeVariation(estimate, estimate_data, estimate_frame, lwa)
 
     def bare_frame_jacobian(q, dq, v, a, th, dth):
-        pin.computeFrameJacobian(model, data, q, frame_id, lwa)
+        configuration, _ = bare_inputs[id(q)][3]
+        pin.computeFrameJacobian(estimate, estimate_data, configuration, estimate_frame, lwa)
 
     def bare_jacobian_and_rate(q, dq, v, a, th, dth):
-        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        pin.updateFramePlacement(model, data, frame_id)
-        pin.getFrameJacobian(model, data, frame_id, lwa)
-        pin.getFrameJacobianTimeVariation(model, data, frame_id, lwa)
+        configuration, velocity = bare_inputs[id(q)][3]
+        pin.computeJointJacobiansTimeVariation(estimate, estimate_data, configuration, velocity)
+        pin.getFrameJacobian(estimate, estimate_data, estimate_frame, lwa)
+        pin.getFrameJacobianTimeVariation(estimate, estimate_data, estimate_frame, lwa)
 
     def bare_rnea(q, dq, v, a, th, dth):
-        pin.rnea(model, data, q, dq, a)
+        pin.rnea(model, dynamic.data, q, dq, a)
 
+    jacobian_passes = "JacobiansTimeVariation + 2 getters"
     rows = [
         ("Y_d base (Slotine-Li)", lambda q, dq, v, a, th, dth: control.dynamic_regressor(q, dq, v, a),
-         "computeJointTorqueRegressor", bare_regressor),
+         "2 x computeJointTorqueRegressor", bare_regressor),
         ("Y_k base", lambda q, dq, v, a, th, dth: control.kinematic_regressor(q, dq),
-         "forwardKinematics(q, v)", bare_forward_kinematics),
+         "JacobiansTimeVariation + rate getter", bare_kinematic_regressor),
         ("J_hat", lambda q, dq, v, a, th, dth: control.jacobian(q, th),
          "computeFrameJacobian", bare_frame_jacobian),
         ("J_hat + rate (jacobian_and_rate)",
          lambda q, dq, v, a, th, dth: control.jacobian_and_rate(q, dq, th, dth),
-         "FK + frame Jacobian + time variation", bare_jacobian_and_rate),
+         jacobian_passes, bare_jacobian_and_rate),
         ("J_hat rate (jacobian_rate)",
          lambda q, dq, v, a, th, dth: control.jacobian_rate(q, dq, th, dth),
-         "FK + frame Jacobian + time variation", bare_jacobian_and_rate),
+         jacobian_passes, bare_jacobian_and_rate),
     ]
     print(f"{args.robot}: n = {control.n}, m = {control.m}, n_dynamic = {control.n_dynamic}, "
           f"n_kinematic = {control.n_kinematic}; model built in {build_ms:.0f} ms")
     print(f"median of {args.repeats} passes x {args.calls} random states, microseconds per call")
-    print(f"{'ours':<34}{'us':>8}   {'bare Pinocchio':<38}{'us':>8}{'ratio':>8}")
+    print(f"{'ours':<34}{'us':>8}   {'bare Pinocchio (same models)':<38}{'us':>8}{'ratio':>8}")
     bare_cache: dict[str, float] = {}
     for label, ours, bare_label, bare in rows:
         ours_us = median_microseconds(ours, states, args.repeats)

@@ -281,6 +281,32 @@ def test_analytic_jacobian_and_rate_match_finite_differences():
         )
 
 
+def test_analytic_jacobian_and_rate_in_one_pass_matches_the_separate_calls():
+    from adaptive_tracking.controllers.base import jacobian_and_rate_of
+
+    h = 1e-6
+    rng = np.random.default_rng(11)
+    for q, dq, _, _ in random_states(20, seed=11):
+        theta, dtheta = THETA_K + 0.3 * rng.standard_normal(3), rng.standard_normal(3)
+        J, rate = ANALYTIC.jacobian_and_rate(q, dq, theta, dtheta)
+        assert J.shape == rate.shape == (2, 3)
+        # the same float operations as the separate methods: equal to the last bit
+        np.testing.assert_array_equal(J, ANALYTIC.jacobian(q, theta))
+        np.testing.assert_array_equal(rate, ANALYTIC.jacobian_rate(q, dq, theta, dtheta))
+        dJ_fd = (
+            ANALYTIC.jacobian(q + h * dq, theta + h * dtheta)
+            - ANALYTIC.jacobian(q - h * dq, theta - h * dtheta)
+        ) / (2 * h)
+        np.testing.assert_allclose(rate, dJ_fd, atol=1e-8)
+        # plain sequences give the same as arrays
+        J_list, rate_list = ANALYTIC.jacobian_and_rate(
+            list(q), tuple(dq), list(theta), list(dtheta))
+        np.testing.assert_array_equal(J_list, J)
+        np.testing.assert_array_equal(rate_list, rate)
+    # the controllers take the one-pass call
+    assert jacobian_and_rate_of(ANALYTIC) == ANALYTIC.jacobian_and_rate
+
+
 # ---------------------------------------------------------------------- analytic vs generic
 
 

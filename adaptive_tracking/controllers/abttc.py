@@ -28,16 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.controllers.base import (
-    Controller,
-    jacobian_and_rate_of,
-    Measurement,
-    NullSpacePosture,
-    Reference,
-    parameter_vector,
-)
+from adaptive_tracking.controllers.base import Controller, Measurement, NullSpacePosture, Reference
 from adaptive_tracking.gains import ABTTCGains, guaranteed_l2_gain
-from adaptive_tracking.inverse import RightInverse
 
 
 class ABTTC(Controller):
@@ -76,24 +68,14 @@ class ABTTC(Controller):
         self.minus_gamma_d = -self.gamma_d
         self.mu_decay = -self.inv_gamma_k  # mu' = -Gamma_k^-1 mu
         self.nu_decay = -self.inv_gamma_d  # nu' = -Gamma_d^-1 nu
-        nk, nd = self.n_kinematic, self.n_dynamic
-        self.theta_k0 = parameter_vector("theta_k0", theta_k0, nk)
-        self.theta_d0 = parameter_vector("theta_d0", theta_d0, nd)
-        self.inverse = inverse if inverse is not None else RightInverse()
-        if posture is not None:
-            posture.check(self.n)
-        self.posture = posture
+        self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
         # State slices: [theta_k_hat, mu, theta_d_hat, nu].
+        nk, nd = self.n_kinematic, self.n_dynamic
         self._k = slice(0, nk)
         self._mu = slice(nk, 2 * nk)
         self._d = slice(2 * nk, 2 * nk + nd)
         self._nu = slice(2 * nk + nd, 2 * nk + 2 * nd)
         self.state_size = 2 * nk + 2 * nd
-        self._jacobian_and_rate = jacobian_and_rate_of(model)
-        # J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
-        # no posture term needs the factorization (the per-step case).
-        solve = getattr(self.inverse, "solve_with_rate", None)
-        self._solve_with_rate = solve if posture is None else None
 
     # ------------------------------------------------------------------ state
 
@@ -110,13 +92,7 @@ class ABTTC(Controller):
 
     def describe(self) -> dict:
         return {
-            "controller": self.name,
-            "gains": self.gains.as_dict(),
-            "inverse": self.inverse.describe() if hasattr(self.inverse, "describe") else repr(self.inverse),
-            "posture": None if self.posture is None else {
-                "q_rest": self.posture.q_rest.tolist(),
-                "k0": np.asarray(self.posture.k0).tolist(),
-            },
+            **self._describe_gains_inverse_and_posture(),
             "guaranteed_l2_gain_rho1": guaranteed_l2_gain(self.gains, 1.0),
         }
 
@@ -146,13 +122,8 @@ class ABTTC(Controller):
         dw = reference.ddx - alpha * dz1
         if self._solve_with_rate is not None:
             phi, dphi = self._solve_with_rate(J_hat, J_hat_rate, w, dw)
-            return phi, dphi, w
-        factorization = self.inverse.factor(J_hat, J_hat_rate)
-        phi, dphi = factorization.apply_with_rate(w, dw)
-        if self.posture is not None:
-            extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
-            phi = phi + extra
-            dphi = dphi + extra_rate
+        else:
+            phi, dphi = self._factored_inverse_with_rate(J_hat, J_hat_rate, w, dw, q, dq)
         return phi, dphi, w
 
     @staticmethod
@@ -204,11 +175,8 @@ class ABTTC(Controller):
         theta_k_hat = state[self._k]
         z1, dz1, s = self.tracking_errors(measurement, reference)
         J_hat = self.model.jacobian(q, theta_k_hat)
-        factorization = self.inverse.factor(J_hat)
         w = reference.dx - self.alpha * z1
-        phi = factorization.apply(w)
-        if self.posture is not None:
-            phi = phi + self.posture.term(factorization, q)
+        phi = self._right_inverse(J_hat, w, q)  # eq. 16
         return {
             "z1": z1,
             "s": s,

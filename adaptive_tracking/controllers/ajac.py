@@ -23,16 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.controllers.base import (
-    Controller,
-    jacobian_and_rate_of,
-    Measurement,
-    NullSpacePosture,
-    Reference,
-    parameter_vector,
-)
+from adaptive_tracking.controllers.base import Controller, Measurement, NullSpacePosture, Reference
 from adaptive_tracking.gains import AJACGains
-from adaptive_tracking.inverse import RightInverse
 
 
 class AJAC(Controller):
@@ -61,21 +53,12 @@ class AJAC(Controller):
         self.inv_l_k = 1.0 / self.l_k
         self.inv_l_d = 1.0 / self.l_d
         self.minus_l_d = -self.l_d
+        self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
+        # State slices: [theta_k_hat, theta_d_hat].
         nk, nd = self.n_kinematic, self.n_dynamic
-        self.theta_k0 = parameter_vector("theta_k0", theta_k0, nk)
-        self.theta_d0 = parameter_vector("theta_d0", theta_d0, nd)
-        self.inverse = inverse if inverse is not None else RightInverse()
-        if posture is not None:
-            posture.check(self.n)
-        self.posture = posture
         self._k = slice(0, nk)
         self._d = slice(nk, nk + nd)
         self.state_size = nk + nd
-        self._jacobian_and_rate = jacobian_and_rate_of(model)
-        # J_hat^+ x_r' and its rate without a Factorization object, when the inverse offers it
-        # and no posture term needs the factorization (the per-step case).
-        solve = getattr(self.inverse, "solve_with_rate", None)
-        self._solve_with_rate = solve if posture is None else None
 
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.theta_k0, self.theta_d0])
@@ -84,15 +67,7 @@ class AJAC(Controller):
         return {"theta_k_hat": state[self._k], "theta_d_hat": state[self._d]}
 
     def describe(self) -> dict:
-        return {
-            "controller": self.name,
-            "gains": self.gains.as_dict(),
-            "inverse": self.inverse.describe() if hasattr(self.inverse, "describe") else repr(self.inverse),
-            "posture": None if self.posture is None else {
-                "q_rest": self.posture.q_rest.tolist(),
-                "k0": np.asarray(self.posture.k0).tolist(),
-            },
-        }
+        return self._describe_gains_inverse_and_posture()
 
     # ------------------------------------------------------------------ equation groups
 
@@ -109,13 +84,7 @@ class AJAC(Controller):
         xr_ddot = reference.ddx - self.alpha * ddx
         if self._solve_with_rate is not None:
             return self._solve_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot)
-        factorization = self.inverse.factor(J_hat, J_hat_rate)
-        qr_dot, qr_ddot = factorization.apply_with_rate(xr_dot, xr_ddot)
-        if self.posture is not None:
-            extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
-            qr_dot = qr_dot + extra
-            qr_ddot = qr_ddot + extra_rate
-        return qr_dot, qr_ddot
+        return self._factored_inverse_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot, q, dq)
 
     def kinematic_update(self, Y_k, feedback):
         """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx)."""
@@ -156,10 +125,7 @@ class AJAC(Controller):
         q, dq = measurement.q, measurement.dq
         dx, ddx, _ = self.task_errors(measurement, reference)
         J_hat = self.model.jacobian(q, state[self._k])
-        factorization = self.inverse.factor(J_hat)
-        qr_dot = factorization.apply(reference.dx - self.alpha * dx)
-        if self.posture is not None:
-            qr_dot = qr_dot + self.posture.term(factorization, q)
+        qr_dot = self._right_inverse(J_hat, reference.dx - self.alpha * dx, q)
         return {"dx": dx, "ddx": ddx, "s": dq - qr_dot, "qr_dot": qr_dot}
 
     def lyapunov(self, state, measurement, reference, mass_matrix, theta_k_true, theta_d_true):

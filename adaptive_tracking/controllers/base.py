@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.inverse import Factorization
+from adaptive_tracking.inverse import Factorization, RightInverse
 
 
 @dataclass(slots=True)
@@ -120,6 +120,58 @@ class Controller(ABC):
         self.m = int(model.m)
         self.n_kinematic = int(model.n_kinematic)
         self.n_dynamic = int(model.n_dynamic)
+
+    def _set_up_estimates_and_inverse(
+        self, theta_k0, theta_d0, inverse, posture: NullSpacePosture | None
+    ) -> None:
+        """What ABTTC and AJAC set up alike: the checked initial estimates theta_k_hat(0),
+        theta_d_hat(0), the right inverse J_hat^+ (default RightInverse), the optional null-space
+        posture, and the per-step kinematics call J_hat, J_hat' of the model."""
+        self.theta_k0 = parameter_vector("theta_k0", theta_k0, self.n_kinematic)
+        self.theta_d0 = parameter_vector("theta_d0", theta_d0, self.n_dynamic)
+        self.inverse = inverse if inverse is not None else RightInverse()
+        if posture is not None:
+            posture.check(self.n)
+        self.posture = posture
+        self._jacobian_and_rate = jacobian_and_rate_of(self.model)
+        # J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
+        # no posture term needs the factorization (the per-step case).
+        solve = getattr(self.inverse, "solve_with_rate", None)
+        self._solve_with_rate = solve if posture is None else None
+
+    def _factored_inverse_with_rate(
+        self, J_hat, J_hat_rate, w, dw, q, dq
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(J_hat^+ w, d/dt (J_hat^+ w)) through the inverse's Factorization, plus the null-space
+        posture term and its rate when one is set: the path when `_solve_with_rate` is None."""
+        factorization = self.inverse.factor(J_hat, J_hat_rate)
+        solution, rate = factorization.apply_with_rate(w, dw)
+        if self.posture is not None:
+            extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
+            solution = solution + extra
+            rate = rate + extra_rate
+        return solution, rate
+
+    def _right_inverse(self, J_hat, w, q) -> np.ndarray:
+        """J_hat^+ w plus the null-space posture term when one is set (no rates)."""
+        factorization = self.inverse.factor(J_hat)
+        solution = factorization.apply(w)
+        if self.posture is not None:
+            solution = solution + self.posture.term(factorization, q)
+        return solution
+
+    def _describe_gains_inverse_and_posture(self) -> dict:
+        """The JSON-safe entries every adaptive controller's `describe()` shares."""
+        inverse = self.inverse
+        return {
+            "controller": self.name,
+            "gains": self.gains.as_dict(),
+            "inverse": inverse.describe() if hasattr(inverse, "describe") else repr(inverse),
+            "posture": None if self.posture is None else {
+                "q_rest": self.posture.q_rest.tolist(),
+                "k0": np.asarray(self.posture.k0).tolist(),
+            },
+        }
 
     @abstractmethod
     def initial_state(self) -> np.ndarray:

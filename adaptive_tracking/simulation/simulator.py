@@ -133,12 +133,16 @@ def simulate(
     state = controller.initial_state()
     ns = state.size
     logger = _Logger(controller, plant, truth, ticks // log_stride + 2, disturbance is not None)
+    book = _TickBook(n, control_period, disturbance, logger, log_stride, observer, observer_stride)
     clock = time.perf_counter()
     runner = _run_continuous if mode == "continuous" else _run_sampled
-    outcome = runner(
-        plant, controller, trajectory, disturbance, q, dq, state, ticks, control_period, substeps, step,
-        log_stride, logger, observer, observer_stride, velocity_limit, state_limit,
-    )
+    try:
+        runner(plant, controller, trajectory, disturbance, q, dq, state, ticks, control_period,
+               substeps, step, book, velocity_limit, state_limit)
+    except _Diverged as error:
+        book.stop(error.reason)
+    except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
+        book.stop(f"{type(error).__name__}: {error}")
     wall = time.perf_counter() - clock
 
     run_meta = {
@@ -158,12 +162,12 @@ def simulate(
     }
     run_meta.update(meta or {})
     return logger.result(
-        diverged=outcome["diverged"],
-        diverged_at=outcome["diverged_at"],
-        reason=outcome["reason"],
+        diverged=book.diverged,
+        diverged_at=book.diverged_at,
+        reason=book.reason,
         wall=wall,
-        ise=outcome["ise"],
-        max_abs_tau=outcome["max_abs_tau"],
+        ise=book.ise,
+        max_abs_tau=book.max_abs_tau,
         duration=duration,
         dt=step,
         meta=run_meta,
@@ -251,6 +255,45 @@ def _call_observer(observer, t, q, x, x_d):
         return None
 
 
+class _TickBook:
+    """What both loops do alike at each controller tick: the ISE of |z1|^2 (trapezoid over the
+    ticks), the peak |tau| per joint, the decimated log, the observer (dropped once it fails),
+    and the time reached (`t_now`, set by the loop), which dates a divergence."""
+
+    def __init__(self, n, period, disturbance, logger, log_stride, observer, observer_stride) -> None:
+        self.half_period = 0.5 * period
+        self.disturbance = disturbance
+        self.no_disturbance = np.zeros(n)
+        self.logger = logger
+        self.log_stride = log_stride
+        self.observer = observer
+        self.observer_stride = observer_stride
+        self.ise = 0.0
+        self.previous_error2 = None
+        self.max_abs_tau = np.zeros(n)
+        self.t_now = 0.0
+        self.diverged, self.diverged_at, self.reason = False, None, None
+
+    def account(self, tick, t, measurement, reference, tau, state, tau_d=None) -> None:
+        """Book tick `tick` at t (s); `state` is copied when logged. tau_d: the disturbance
+        torque applied, or None to evaluate it at t only when this tick is logged."""
+        error = measurement.x - reference.x
+        error2 = float(error.dot(error))
+        if self.previous_error2 is not None:
+            self.ise += self.half_period * (self.previous_error2 + error2)
+        self.previous_error2 = error2
+        np.maximum(self.max_abs_tau, abs(tau), out=self.max_abs_tau)
+        if tick % self.log_stride == 0:
+            if tau_d is None:
+                tau_d = self.no_disturbance if self.disturbance is None else self.disturbance(t)
+            self.logger.record(t, measurement, reference, tau, tau_d, state.copy())
+        if self.observer_stride and tick % self.observer_stride == 0 and self.observer is not None:
+            self.observer = _call_observer(self.observer, t, measurement.q, measurement.x, reference.x)
+
+    def stop(self, reason: str) -> None:
+        self.diverged, self.diverged_at, self.reason = True, float(self.t_now), reason
+
+
 def _check_state(q, dq, state, velocity_limit, state_limit):
     """Stop on a non-finite or exploding state, saying which (NaN fails every comparison)."""
     q_size = np.abs(q).max()
@@ -265,14 +308,14 @@ def _check_state(q, dq, state, velocity_limit, state_limit):
 
 
 def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ticks, h,
-                    substeps, step, log_stride, logger, observer, observer_stride,
-                    velocity_limit, state_limit):
+                    substeps, step, book, velocity_limit, state_limit):
     n = plant.n
     ns = state.size
     measure = plant.measure
     saturate = plant.saturate
     output = controller.output
     sample = trajectory.sample
+    account = book.account
     half = 0.5 * h
     y = np.concatenate((q, dq, state))
     # The four stage slopes are the rows of one array, so the RK4 step
@@ -284,10 +327,7 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
     half_step = np.full(y.size, half)
     full_step = np.full(y.size, h)
     iq, idq, ic = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + ns)
-    max_abs_tau = np.zeros(n)
-    ise = 0.0
-    previous_error2 = None
-    no_disturbance = np.zeros(n)
+    no_disturbance = book.no_disturbance
 
     aba, model, data = plant._aba, plant.model, plant.data
     saturating = plant.effort_limit is not None
@@ -310,50 +350,31 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
         out[ic] = cdot
         return measurement, tau, tau_d
 
-    t = t_now = 0.0
-    diverged, diverged_at, reason = False, None, None
-    tick = 0
     next_reference = None
-    try:
-        for tick in range(ticks + 1):
-            t = t_now = tick * h
-            reference = next_reference if next_reference is not None else sample(t)
-            measurement, tau, tau_d = derivative(t, y, k1, reference)
-            error = measurement.x - reference.x
-            error2 = float(error.dot(error))
-            ise += 0.0 if previous_error2 is None else half * (previous_error2 + error2)
-            previous_error2 = error2
-            np.maximum(max_abs_tau, abs(tau), out=max_abs_tau)
-            if tick % log_stride == 0:
-                logger.record(t, measurement, reference, tau, tau_d, y[ic].copy())
-            if observer_stride and tick % observer_stride == 0 and observer is not None:
-                observer = _call_observer(observer, t, measurement.q, measurement.x, reference.x)
-            if tick == ticks:
-                break
-            mid_reference = sample(t + half)
-            derivative(t + half, y + half_step * k1, k2, mid_reference)
-            derivative(t + half, y + half_step * k2, k3, mid_reference)
-            # t of the next tick, computed the same way so its reference is reused there
-            t_next = (tick + 1) * h
-            next_reference = sample(t_next)
-            derivative(t_next, y + full_step * k3, k4, next_reference)
-            y += rk4_weights.dot(slopes)
-            t_now = t + h
-            # One dot product flags any non-finite entry (NaN fails <=) or any entry as large as
-            # the smaller limit; only then the detailed check runs (and says what went wrong).
-            if not y.dot(y) <= quick_limit2:
-                _check_state(y[iq], y[idq], y[ic], velocity_limit, state_limit)
-    except _Diverged as error:
-        diverged, diverged_at, reason = True, float(t_now), error.reason
-    except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
-        diverged, diverged_at, reason = True, float(t_now), f"{type(error).__name__}: {error}"
-    return {"diverged": diverged, "diverged_at": diverged_at, "reason": reason,
-            "ise": ise, "max_abs_tau": max_abs_tau}
+    for tick in range(ticks + 1):
+        t = book.t_now = tick * h
+        reference = next_reference if next_reference is not None else sample(t)
+        measurement, tau, tau_d = derivative(t, y, k1, reference)
+        account(tick, t, measurement, reference, tau, y[ic], tau_d)
+        if tick == ticks:
+            break
+        mid_reference = sample(t + half)
+        derivative(t + half, y + half_step * k1, k2, mid_reference)
+        derivative(t + half, y + half_step * k2, k3, mid_reference)
+        # t of the next tick, computed the same way so its reference is reused there
+        t_next = (tick + 1) * h
+        next_reference = sample(t_next)
+        derivative(t_next, y + full_step * k3, k4, next_reference)
+        y += rk4_weights.dot(slopes)
+        book.t_now = t + h
+        # One dot product flags any non-finite entry (NaN fails <=) or any entry as large as
+        # the smaller limit; only then the detailed check runs (and says what went wrong).
+        if not y.dot(y) <= quick_limit2:
+            _check_state(y[iq], y[idq], y[ic], velocity_limit, state_limit)
 
 
 def _run_sampled(plant, controller, trajectory, disturbance, q, dq, state, ticks, period,
-                 substeps, step, log_stride, logger, observer, observer_stride,
-                 velocity_limit, state_limit):
+                 substeps, step, book, velocity_limit, state_limit):
     n = plant.n
     measure = plant.measure
     saturate = plant.saturate
@@ -368,9 +389,7 @@ def _run_sampled(plant, controller, trajectory, disturbance, q, dq, state, ticks
     k2 = np.empty_like(y)
     k3 = np.empty_like(y)
     k4 = np.empty_like(y)
-    max_abs_tau = np.zeros(n)
-    ise = 0.0
-    no_disturbance = np.zeros(n)
+    no_disturbance = book.no_disturbance
     state = state.copy()
 
     def plant_derivative(t, yy, tau_held, out):
@@ -379,50 +398,30 @@ def _run_sampled(plant, controller, trajectory, disturbance, q, dq, state, ticks
         out[iq] = vv
         out[idq] = accelerate(yy[iq], vv, tau_held + tau_d)
 
-    t = t_now = 0.0
-    diverged, diverged_at, reason = False, None, None
-    previous_error2 = None
-    tick = 0
-    try:
-        for tick in range(ticks + 1):
-            t = t_now = tick * period
-            qq, vv = y[iq].copy(), y[idq].copy()
-            x, dx = measure(qq, vv)
-            reference = sample(t)
-            measurement = Measurement(qq, vv, x, dx)
-            tau, cdot = output(t, measurement, reference, state)
-            tau = saturate(tau)
-            if not (np.isfinite(tau).all() and np.isfinite(cdot).all()):
-                raise _Diverged("non-finite torque or controller rate")
-            error = x - reference.x
-            error2 = float(error @ error)
-            ise += 0.0 if previous_error2 is None else 0.5 * period * (previous_error2 + error2)
-            previous_error2 = error2
-            np.maximum(max_abs_tau, np.abs(tau), out=max_abs_tau)
-            if tick % log_stride == 0:
-                tau_d = disturbance(t) if disturbance is not None else no_disturbance
-                logger.record(t, measurement, reference, tau, tau_d, state.copy())
-            if observer_stride and tick % observer_stride == 0 and observer is not None:
-                observer = _call_observer(observer, t, qq, x, reference.x)
-            if tick == ticks:
-                break
-            for sub in range(substeps):
-                ts = t + sub * step
-                plant_derivative(ts, y, tau, k1)
-                plant_derivative(ts + half, y + half * k1, tau, k2)
-                plant_derivative(ts + half, y + half * k2, tau, k3)
-                plant_derivative(ts + step, y + step * k3, tau, k4)
-                k2 += k3
-                k2 *= 2.0
-                k2 += k1
-                k2 += k4
-                y += sixth * k2
-            state = state + period * cdot  # the digital controller's own (Euler) update
-            t_now = t + period
-            _check_state(y[iq], y[idq], state, velocity_limit, state_limit)
-    except _Diverged as error:
-        diverged, diverged_at, reason = True, float(t_now), error.reason
-    except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
-        diverged, diverged_at, reason = True, float(t_now), f"{type(error).__name__}: {error}"
-    return {"diverged": diverged, "diverged_at": diverged_at, "reason": reason,
-            "ise": ise, "max_abs_tau": max_abs_tau}
+    for tick in range(ticks + 1):
+        t = book.t_now = tick * period
+        qq, vv = y[iq].copy(), y[idq].copy()
+        x, dx = measure(qq, vv)
+        reference = sample(t)
+        measurement = Measurement(qq, vv, x, dx)
+        tau, cdot = output(t, measurement, reference, state)
+        tau = saturate(tau)
+        if not (np.isfinite(tau).all() and np.isfinite(cdot).all()):
+            raise _Diverged("non-finite torque or controller rate")
+        book.account(tick, t, measurement, reference, tau, state)  # tau_d evaluated if logged
+        if tick == ticks:
+            break
+        for sub in range(substeps):
+            ts = t + sub * step
+            plant_derivative(ts, y, tau, k1)
+            plant_derivative(ts + half, y + half * k1, tau, k2)
+            plant_derivative(ts + half, y + half * k2, tau, k3)
+            plant_derivative(ts + step, y + step * k3, tau, k4)
+            k2 += k3
+            k2 *= 2.0
+            k2 += k1
+            k2 += k4
+            y += sixth * k2
+        state = state + period * cdot  # the digital controller's own (Euler) update
+        book.t_now = t + period
+        _check_state(y[iq], y[idq], state, velocity_limit, state_limit)

@@ -38,6 +38,14 @@ _P = np.array(
 )
 
 
+def _floats(values) -> list:
+    """The entries of a small vector as Python floats; `tolist` for an array (several times
+    cheaper than float() per numpy scalar, on the per-step path)."""
+    if type(values) is np.ndarray:
+        return values.tolist()
+    return [float(v) for v in values]
+
+
 class SpaceRobotAnalyticModel:
     """ControlModel of the paper's space robot (eqs. 54-56), analytic, no Pinocchio.
 
@@ -111,23 +119,48 @@ class SpaceRobotAnalyticModel:
         x0, y0 = x1 + V0 * math.cos(s0), y1 + V0 * math.sin(s0)
         return np.array([[-y0, -y1, -y2], [x0, x1, x2]])
 
+    def _jacobian_and_rate_rows(self, q, dq, theta_k, dtheta_k):
+        """Rows of J (as in `jacobian`) and of its rate (as in `jacobian_rate`), in floats:
+        J column j = sum_{i >= j} V_i (-sin s_i, cos s_i), rate column j = sum_{i >= j}
+        [V_i' (-sin s_i, cos s_i) - V_i s_i' (cos s_i, sin s_i)], summed from the last link."""
+        q0, q1, q2 = _floats(q)
+        dq0, dq1, dq2 = _floats(dq)
+        V0, V1, V2 = _floats(theta_k)
+        dV0, dV1, dV2 = _floats(dtheta_k)
+        s0, w0 = q0, dq0
+        s1, w1 = s0 + q1, w0 + dq1
+        s2, w2 = s1 + q2, w1 + dq2
+        c0, n0 = math.cos(s0), math.sin(s0)
+        c1, n1 = math.cos(s1), math.sin(s1)
+        c2, n2 = math.cos(s2), math.sin(s2)
+        x2, y2 = V2 * c2, V2 * n2
+        x1, y1 = x2 + V1 * c1, y2 + V1 * n1
+        x0, y0 = x1 + V0 * c0, y1 + V0 * n0
+        rate_x2 = -dV2 * n2 - V2 * w2 * c2
+        rate_y2 = dV2 * c2 - V2 * w2 * n2
+        rate_x1 = rate_x2 + (-dV1 * n1 - V1 * w1 * c1)
+        rate_y1 = rate_y2 + (dV1 * c1 - V1 * w1 * n1)
+        rate_x0 = rate_x1 + (-dV0 * n0 - V0 * w0 * c0)
+        rate_y0 = rate_y1 + (dV0 * c0 - V0 * w0 * n0)
+        return (
+            [[-y0, -y1, -y2], [x0, x1, x2]],
+            [[rate_x0, rate_x1, rate_x2], [rate_y0, rate_y1, rate_y2]],
+        )
+
     def jacobian_rate(
         self, q: np.ndarray, dq: np.ndarray, theta_k: np.ndarray, dtheta_k: np.ndarray
     ) -> np.ndarray:
         """d/dt J along q' and theta_k', (2, 3): column j = sum_{i >= j}
         [V_i' (-sin s_i, cos s_i) - V_i s_i' (cos s_i, sin s_i)]."""
-        s = self._angles(q)
-        w = self._angles(dq)
-        V = [float(t) for t in theta_k]
-        dV = [float(t) for t in dtheta_k]
-        rate = np.empty((2, 3))
-        sum_x = sum_y = 0.0
-        for i in (2, 1, 0):
-            c, sn = math.cos(s[i]), math.sin(s[i])
-            sum_x += -dV[i] * sn - V[i] * w[i] * c
-            sum_y += dV[i] * c - V[i] * w[i] * sn
-            rate[0, i], rate[1, i] = sum_x, sum_y
-        return rate
+        return np.array(self._jacobian_and_rate_rows(q, dq, theta_k, dtheta_k)[1])
+
+    def jacobian_and_rate(
+        self, q: np.ndarray, dq: np.ndarray, theta_k: np.ndarray, dtheta_k: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(J(q, theta_k), its rate along q' and theta_k'), both (2, 3), from one pass over the
+        angles (what the controllers call per step, through `jacobian_and_rate_of`)."""
+        J, rate = self._jacobian_and_rate_rows(q, dq, theta_k, dtheta_k)
+        return np.array(J), np.array(rate)
 
     # ------------------------------------------------------------------ dynamics
 

@@ -59,6 +59,34 @@ def _solve(rows: np.ndarray, rhs: np.ndarray, what: str, count: int) -> tuple[np
     return theta, float(residual)
 
 
+def _fit_over_random_states(
+    source_model: ControlModel,
+    theta_source: np.ndarray,
+    target_model: ControlModel,
+    what: str,
+    source_count: int,
+    target_count: int,
+    seed: int,
+    samples: int,
+    rows_at,
+) -> tuple[np.ndarray, float]:
+    """The least-squares fit both public functions share: `samples` random q within the joint
+    box, and per state `rows_at(q, rng, theta_source) -> (target regressor rows, source side)`,
+    which draws the rest of the state from `rng`."""
+    _check_compatible(source_model, target_model)
+    theta_source = _parameter_vector(theta_source, source_count, "theta_source")
+    n = source_model.n
+    rng = np.random.default_rng(seed)
+    lower, upper = _joint_ranges(source_model, target_model, n)
+    rows, rhs = [], []
+    for _ in range(samples):
+        q = lower + (upper - lower) * rng.random(n)
+        target_rows, source_side = rows_at(q, rng, theta_source)
+        rows.append(target_rows)
+        rhs.append(source_side)
+    return _solve(np.vstack(rows), np.concatenate(rhs), what, target_count)
+
+
 def fit_dynamic_parameters(
     source_model: ControlModel,
     theta_source: np.ndarray,
@@ -69,18 +97,16 @@ def fit_dynamic_parameters(
     """theta_d of `target_model` that best reproduces `Y_d theta_source` of `source_model` over
     `samples` random states (q within limits, q', v, a standard normal in rad/s, rad/s^2).
     Returns (theta_target, relative residual)."""
-    _check_compatible(source_model, target_model)
-    theta_source = _parameter_vector(theta_source, source_model.n_dynamic, "theta_source")
-    n = source_model.n
-    rng = np.random.default_rng(seed)
-    lower, upper = _joint_ranges(source_model, target_model, n)
-    rows, rhs = [], []
-    for _ in range(samples):
-        q = lower + (upper - lower) * rng.random(n)
-        dq, v, a = rng.standard_normal((3, n))
-        rows.append(target_model.dynamic_regressor(q, dq, v, a))
-        rhs.append(source_model.dynamic_regressor(q, dq, v, a) @ theta_source)
-    return _solve(np.vstack(rows), np.concatenate(rhs), "dynamic", target_model.n_dynamic)
+
+    def rows_at(q, rng, theta):
+        dq, v, a = rng.standard_normal((3, q.size))
+        return (target_model.dynamic_regressor(q, dq, v, a),
+                source_model.dynamic_regressor(q, dq, v, a) @ theta)
+
+    return _fit_over_random_states(
+        source_model, theta_source, target_model, "dynamic",
+        source_model.n_dynamic, target_model.n_dynamic, seed, samples, rows_at,
+    )
 
 
 def fit_kinematic_parameters(
@@ -93,22 +119,19 @@ def fit_kinematic_parameters(
     """theta_k of `target_model` that best reproduces the task velocity
     `Y_k theta_source + J_0 q'` of `source_model` over `samples` random states.
     Returns (theta_target, relative residual)."""
-    _check_compatible(source_model, target_model)
-    theta_source = _parameter_vector(theta_source, source_model.n_kinematic, "theta_source")
-    n = source_model.n
-    rng = np.random.default_rng(seed)
-    lower, upper = _joint_ranges(source_model, target_model, n)
-    rows, rhs = [], []
-    for _ in range(samples):
-        q = lower + (upper - lower) * rng.random(n)
-        dq = rng.standard_normal(n)
+
+    def rows_at(q, rng, theta):
+        dq = rng.standard_normal(q.size)
         source_velocity = (
-            source_model.kinematic_regressor(q, dq) @ theta_source
-            + source_model.known_jacobian(q) @ dq
+            source_model.kinematic_regressor(q, dq) @ theta + source_model.known_jacobian(q) @ dq
         )
-        rows.append(target_model.kinematic_regressor(q, dq))
-        rhs.append(source_velocity - target_model.known_jacobian(q) @ dq)
-    return _solve(np.vstack(rows), np.concatenate(rhs), "kinematic", target_model.n_kinematic)
+        return (target_model.kinematic_regressor(q, dq),
+                source_velocity - target_model.known_jacobian(q) @ dq)
+
+    return _fit_over_random_states(
+        source_model, theta_source, target_model, "kinematic",
+        source_model.n_kinematic, target_model.n_kinematic, seed, samples, rows_at,
+    )
 
 
 @dataclass(frozen=True)
