@@ -157,7 +157,7 @@ def main() -> None:
         for name in ("ABTTC.output", "AJAC.output"):
             own = timings[name] - model_calls
             print(f"  {name:13s} = {timings[name]:.1f} us: model-layer calls {model_calls:.1f} us "
-                  f"(bare Pinocchio {bare:.1f} us, ratio {timings[name] / bare:.2f}), "
+                  f"(bare Pinocchio {bare:.1f} us; whole output / bare = {timings[name] / bare:.2f}), "
                   f"controller's own algebra {own:.1f} us")
         loop = timings["ABTTC.output"] + timings["plant: measure + aba"] + 0.5 * timings["trajectory.sample"]
         print(f"  one ABTTC closed-loop evaluation ~ {loop:.1f} us -> 160,000 evaluations ~ "
