@@ -1,0 +1,29 @@
+"""The README's Python example runs as written and does what it says (docs that stay true)."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def python_blocks(text: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+def test_readme_python_example_runs_and_tracks(tmp_path):
+    blocks = python_blocks(README.read_text())
+    assert blocks, "README.md has no ```python block"
+    script = tmp_path / "example.py"
+    script.write_text(blocks[0])
+    completed = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                               text=True, timeout=300)
+    assert completed.returncode == 0, completed.stderr
+    match = re.search(r"within 1 mm after ([0-9.]+) s; V2 never rose: (\w+)", completed.stdout)
+    assert match, completed.stdout
+    assert float(match.group(1)) < 8.0  # ABTTC reaches 1 mm within the 8 s simulated
+    assert match.group(2) == "True"
+    assert (tmp_path / "log_abttc.npz").is_file()
