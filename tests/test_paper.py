@@ -76,6 +76,8 @@ def test_urdf_model_path_maps_the_papers_initial_estimates():
     (["paper", "--duration", "-1"], "--duration '-1' must be > 0"),
     (["paper", "--case", "3"], "invalid choice"),
     (["paper", "--model", "mujoco"], "invalid choice"),
+    (["paper", "--ajac-gains", "k"], "expected name=value pairs"),
+    (["paper", "--ajac-gains", "k=1e"], "is not a number"),
 ])
 def test_paper_refuses_bad_flags(argv, fragment, capsys):
     with pytest.raises(SystemExit) as exit_info:
@@ -118,3 +120,24 @@ def test_figures_of_a_single_3d_run_without_truth(tmp_path):
     assert {"path.png", "tracking_error.png", "torque.png", "kinematic_estimates.png",
             "dynamic_estimates.png"} <= names
     assert "lyapunov.png" not in names
+
+
+def test_gain_overrides_reach_the_controller_and_are_recorded(tmp_path):
+    out = tmp_path / "k100"
+    code = cli.main(["paper", "--case", "1", "--controller", "ajac", "--duration", "0.2",
+                     "--no-replay", "--ajac-gains", "k=100,k_p=50", "--out", str(out)])
+    assert code == 0
+    gains = json.loads((out / "metrics.json").read_text())["ajac"]["meta"]["gains"]
+    assert gains["k"] == 100.0 and gains["k_p"] == 50.0 and gains["k_v"] == 2.0
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--ajac-gains", "eta=400"], "--ajac-gains: unknown gain(s) eta; the gains are alpha"),
+    (["--abttc-gains", "eta=-1"], "gain eta=-1.0 must be positive"),
+])
+def test_bad_gain_overrides_are_refused_before_simulating(argv, fragment, tmp_path, capsys):
+    code = cli.main(["paper", "--case", "1", "--duration", "0.2", "--no-replay",
+                     "--out", str(tmp_path / "bad"), *argv])
+    assert code == 2
+    assert fragment in capsys.readouterr().err
+    assert not (tmp_path / "bad" / "metrics.json").exists()

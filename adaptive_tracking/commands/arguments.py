@@ -83,3 +83,24 @@ def integer_at_least(flag: str, minimum: int):
 
 
 seed = integer_at_least("--seed", 0)
+
+
+def gain_overrides(flag: str):
+    """argparse type: gain overrides 'name=value,name=value'; a diagonal gain is written with
+    ':' between its entries ('eta=100:100:50'). Names and values are checked by the gains
+    dataclass later (it knows which names exist and what must be positive)."""
+
+    def parse(text: str) -> dict[str, float | tuple[float, ...]]:
+        overrides: dict[str, float | tuple[float, ...]] = {}
+        for item in (part.strip() for part in text.split(",")):
+            name, sign, value = item.partition("=")
+            if not sign or not name.strip() or not value.strip():
+                raise argparse.ArgumentTypeError(
+                    f"{flag} {text!r}: expected name=value pairs separated by commas, "
+                    "e.g. k=100,k_p=50"
+                )
+            entries = tuple(_number(f"{flag} {name.strip()}", v) for v in value.split(":"))
+            overrides[name.strip()] = entries[0] if len(entries) == 1 else entries
+        return overrides
+
+    return parse

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from adaptive_tracking.commands.arguments import positive
+from adaptive_tracking.commands.arguments import gain_overrides, positive
 from adaptive_tracking.exceptions import ParameterError
 
 
@@ -36,6 +36,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--view", action="store_true",
                         help="stream the simulation to a meshcat viewer on 127.0.0.1")
     parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
+    parser.add_argument("--abttc-gains", type=gain_overrides("--abttc-gains"), default=None,
+                        metavar="NAME=VALUE,...",
+                        help="override Table 2 gains, e.g. eta=400 (alpha beta eta gamma_k "
+                             "gamma_d mu0 nu0; ':' separates the entries of a diagonal gain)")
+    parser.add_argument("--ajac-gains", type=gain_overrides("--ajac-gains"), default=None,
+                        metavar="NAME=VALUE,...",
+                        help="override AJAC's published gains, e.g. k=100 or k_p=100,k_v=20 "
+                             "(alpha k_v k_p k l_k l_d)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
         case_dir = out if args.case is not None else out / f"case{case}"
         run_case(case, case_dir, controllers=controllers, model_path=args.model,
                            duration=args.duration, dt=args.dt, view=args.view,
-                           replay=not args.no_replay, rate=args.rate)
+                           replay=not args.no_replay, rate=args.rate,
+                           abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains)
         print()
     print(f"outputs in {out.resolve()}")
     return 0

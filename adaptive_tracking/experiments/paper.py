@@ -242,11 +242,29 @@ def _open_live_view(stack: contextlib.ExitStack, setup: PaperSetup):
         return None
 
 
+def with_gain_overrides(gains, overrides: dict | None, flag: str):
+    """`gains` with some entries replaced ({'k': 100.0}); an unknown name is refused naming the
+    flag and listing the gains there are (values are validated by the gains dataclass)."""
+    import dataclasses
+
+    from adaptive_tracking.exceptions import GainError
+
+    if not overrides:
+        return gains
+    names = [field.name for field in dataclasses.fields(gains)]
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        raise GainError(f"{flag}: unknown gain(s) {', '.join(unknown)}; the gains are {', '.join(names)}")
+    return dataclasses.replace(gains, **overrides)
+
+
 def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urdf",
              duration: float = 40.0, dt: float = 1e-3, log_every: float = 0.01,
              view: bool = False, figures: bool = True, replay: bool = True,
-             rate: float | None = None, echo=print) -> dict:
-    """Run one case for `controllers`, write the outputs into `out_dir`, return the metrics dict."""
+             rate: float | None = None, echo=print, abttc_gains: dict | None = None,
+             ajac_gains: dict | None = None) -> dict:
+    """Run one case for `controllers`, write the outputs into `out_dir`, return the metrics dict.
+    `abttc_gains` / `ajac_gains` override some of the paper's gains ({'eta': 400.0})."""
     from adaptive_tracking.figures import write_figures
     from adaptive_tracking.metrics import compute_metrics
 
@@ -257,6 +275,8 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     setup = paper_setup(case, model_path)
+    setup.abttc_gains = with_gain_overrides(setup.abttc_gains, abttc_gains, "--abttc-gains")
+    setup.ajac_gains = with_gain_overrides(setup.ajac_gains, ajac_gains, "--ajac-gains")
     metrics: dict = {}
     results: dict = {}
     with contextlib.ExitStack() as stack:
@@ -273,6 +293,7 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
                 "case": case, "model": model_path, "duration": duration, "dt": dt,
                 "mode": "continuous" if rate is None else "sampled", "rate": rate,
                 "divergence_reason": result.divergence_reason,
+                "gains": controller.gains.as_dict(),
                 **({"initial_estimate_fit": setup.meta["initial_estimate_fit"]}
                    if "initial_estimate_fit" in setup.meta else {}),
             }
