@@ -120,10 +120,7 @@ class ABTTC(Controller):
         alpha = self.alpha
         w = reference.dx - alpha * z1
         dw = reference.ddx - alpha * dz1
-        if self._solve_with_rate is not None:
-            phi, dphi = self._solve_with_rate(J_hat, J_hat_rate, w, dw)
-        else:
-            phi, dphi = self._factored_inverse_with_rate(J_hat, J_hat_rate, w, dw, q, dq)
+        phi, dphi = self._inverse_with_rate(J_hat, J_hat_rate, w, dw, q, dq)
         return phi, dphi, w
 
     @staticmethod

@@ -82,9 +82,7 @@ class AJAC(Controller):
         q_r'' = J_hat^+ x_r'' + (d/dt J_hat^+) x_r' (plus the null-space posture term)."""
         xr_dot = reference.dx - self.alpha * dx
         xr_ddot = reference.ddx - self.alpha * ddx
-        if self._solve_with_rate is not None:
-            return self._solve_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot)
-        return self._factored_inverse_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot, q, dq)
+        return self._inverse_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot, q, dq)
 
     def kinematic_update(self, Y_k, feedback):
         """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx)."""

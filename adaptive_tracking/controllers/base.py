@@ -135,15 +135,22 @@ class Controller(ABC):
         self.posture = posture
         self._jacobian_and_rate = jacobian_and_rate_of(self.model)
         # J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
-        # no posture term needs the factorization (the per-step case).
+        # no posture term needs the factorization (the per-step case). Chosen once here, so the
+        # controllers call `_inverse_with_rate` and never branch per step.
         solve = getattr(self.inverse, "solve_with_rate", None)
         self._solve_with_rate = solve if posture is None else None
+        if self._solve_with_rate is not None:
+            fast = self._solve_with_rate
+            self._inverse_with_rate = lambda J_hat, J_hat_rate, w, dw, q, dq: fast(
+                J_hat, J_hat_rate, w, dw)
+        else:
+            self._inverse_with_rate = self._factored_inverse_with_rate
 
     def _factored_inverse_with_rate(
         self, J_hat, J_hat_rate, w, dw, q, dq
     ) -> tuple[np.ndarray, np.ndarray]:
         """(J_hat^+ w, d/dt (J_hat^+ w)) through the inverse's Factorization, plus the null-space
-        posture term and its rate when one is set: the path when `_solve_with_rate` is None."""
+        posture term and its rate when one is set: the general `_inverse_with_rate`."""
         factorization = self.inverse.factor(J_hat, J_hat_rate)
         solution, rate = factorization.apply_with_rate(w, dw)
         if self.posture is not None:
