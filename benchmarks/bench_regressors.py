@@ -69,7 +69,7 @@ def main() -> None:
         return configuration, velocity
 
     bare_inputs = {}
-    for q, dq, v, a, th, dth in states:
+    for q, dq, v, _a, th, dth in states:
         half_sum = 0.5 * (dq + v)
         bare_inputs[id(q)] = (
             half_sum, dq - half_sum,

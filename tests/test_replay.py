@@ -148,6 +148,9 @@ def test_space_robot_is_drawn_floating_with_zero_momentum(space_replay):
         frames = np.arange(len(tip))
         x_at_frames = np.column_stack([np.interp(frames / FPS, run.t, run.x[:, j]) for j in range(2)])
         assert np.max(np.abs(tip - x_at_frames)) < 1e-4
+        # The drawn base attitude is q0, the equivalent arm's first joint.
+        q0_at_frames = np.interp(frames / FPS, run.t, run.q[:, 0])
+        assert np.max(np.abs(np.angle(np.exp(1j * (yaw0 - q0_at_frames))))) < 1e-4
     # Side by side: planar runs are seen from above and spread along x.
     offsets = [r["offset"] for r in replay_summary(path)["meta"]["runs"]]
     assert offsets[0][0] < 0 < offsets[1][0] and offsets[0][1:] == offsets[1][1:] == [0.0, 0.0]
