@@ -166,3 +166,20 @@ def test_urdf_path_without_frame_or_missing_file_is_refused(tmp_path, capsys):
     code, _, stderr = _run(["run", str(tmp_path / "missing.urdf"), "--frame", "tool",
                             "--out", str(tmp_path)], capsys)
     assert code == 2 and "URDF file not found" in stderr
+
+
+def test_run_with_live_view_stops_its_viewer_and_keeps_every_output(tmp_path, capsys):
+    """`run ur5 --view`: the viewer (loopback) is gone once the command returns, and the run's
+    outputs are all there."""
+    import re
+    import urllib.request
+
+    out = tmp_path / "ur5_view"
+    assert main(["run", "ur5", "--payload", "1", "--tool-offset", "0,0,0.1", "--duration", "0.5",
+                     "--view", "--no-figures", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    live_port = int(re.search(r"http://127\.0\.0\.1:(\d+)/static/", printed).group(1))
+    with pytest.raises(OSError):
+        urllib.request.urlopen(f"http://127.0.0.1:{live_port}/static/", timeout=2)
+    for name in ("metrics.json", "log_abttc.npz", "replay.html", "true_robot.urdf"):
+        assert (out / name).is_file(), name

@@ -22,6 +22,7 @@ simulating.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -214,26 +215,15 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     drawn = true_robot if true_robot is not None and spec.display_urdf_path is None else spec
     scenario.meta["true_robot_urdf"] = None if true_robot is None else str(true_robot.urdf_path)
 
-    live = None
-    if view:
-        try:
-            from adaptive_tracking.viz.live import LiveView
+    with contextlib.ExitStack() as stack:
+        live = None
+        if view:
+            from adaptive_tracking.viz.live import live_view_or_none
 
             times = np.arange(0.0, config.duration, 0.02)
             desired = np.array([scenario.placement.reference.sample(float(t)).x for t in times])
-            live = LiveView(drawn, desired_path=desired)
-            live.__enter__()
-        except Exception as error:  # noqa: BLE001 - the run goes on without a live view
-            _warn(f"live view unavailable ({type(error).__name__}: {error})")
-            live = None
-    try:
+            live = live_view_or_none(stack, drawn, desired)
         result = scenario.simulate(observer=live.observer if live is not None else None)
-    finally:
-        if live is not None:
-            try:
-                live.__exit__(None, None, None)
-            except Exception as error:  # noqa: BLE001
-                _warn(f"live view did not close cleanly ({type(error).__name__}: {error})")
 
     result.save_npz(out / f"log_{name}.npz")
     entry = scenario.metrics(result)

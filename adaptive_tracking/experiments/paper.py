@@ -18,7 +18,7 @@ know depends on `model`:
 
 `run_case(...)` runs one case for the chosen controllers and writes into `out_dir`:
 metrics.json ({"abttc": {...}, "ajac": {...}}), log_<controller>.npz, PNG figures, and
-replay.html when the replay module is available.
+replay.html.
 """
 
 from __future__ import annotations
@@ -205,41 +205,26 @@ def _warn(message: str) -> None:
 
 
 def write_paper_replay(out_dir: Path, spec, results: dict) -> Path | None:
-    """DIR/replay.html with the runs side by side, if the replay module is available; a
-    failure prints a warning and returns None (the metrics are already written)."""
+    """DIR/replay.html with the runs side by side; a failure prints a warning and returns None
+    (the metrics are already written)."""
+    from adaptive_tracking.viz.replay import ReplayRun, side_by_side, write_replay
+
     try:
-        from adaptive_tracking.viz import replay as replay_module
-    except ImportError as error:
-        _warn(f"no replay written (adaptive_tracking.viz.replay unavailable: {error})")
-        return None
-    try:
-        runs = [
-            replay_module.ReplayRun(label=name.upper(), robot=spec, t=r.t, q=r.q, x=r.x, x_d=r.x_d)
-            for name, r in results.items()
-        ]
-        if hasattr(replay_module, "side_by_side"):
-            runs = replay_module.side_by_side(runs)
-        else:
-            runs = [replay_module.ReplayRun(run.label, run.robot, run.t, run.q, run.x, run.x_d,
-                                            offset=(5.0 * k, 0.0, 0.0)) for k, run in enumerate(runs)]
-        return replay_module.write_replay(out_dir / "replay.html", runs)
+        runs = [ReplayRun(label=name.upper(), robot=spec, t=r.t, q=r.q, x=r.x, x_d=r.x_d)
+                for name, r in results.items()]
+        return write_replay(out_dir / "replay.html", side_by_side(runs))
     except Exception as error:  # noqa: BLE001 - a replay failure must not lose the run's outputs
         _warn(f"replay.html not written ({type(error).__name__}: {error})")
         return None
 
 
 def _open_live_view(stack: contextlib.ExitStack, setup: PaperSetup):
-    """A LiveView of the robot (H4's viz.live) entered on `stack`, or None with a warning when
-    it cannot start: the run itself goes on."""
-    try:
-        from adaptive_tracking.viz.live import LiveView
+    """The live view of the robot with one lap of the desired path, or None (see
+    viz.live.live_view_or_none)."""
+    from adaptive_tracking.viz.live import live_view_or_none
 
-        one_lap = np.linspace(0.0, 2.0 * np.pi / abs(setup.trajectory.omega), 200)
-        return stack.enter_context(
-            LiveView(setup.loaded.spec, desired_path=setup.trajectory.positions(one_lap)))
-    except Exception as error:  # noqa: BLE001 - the simulation does not need the viewer
-        _warn(f"live view unavailable ({type(error).__name__}: {error})")
-        return None
+    one_lap = np.linspace(0.0, 2.0 * np.pi / abs(setup.trajectory.omega), 200)
+    return live_view_or_none(stack, setup.loaded.spec, setup.trajectory.positions(one_lap))
 
 
 def with_gain_overrides(gains, overrides: dict | None, flag: str):

@@ -250,6 +250,16 @@ class LiveView:
                             scene.DESIRED_COLOR)
 
 
+def live_view_or_none(stack: contextlib.ExitStack, robot: RobotSpec, desired_path=None):
+    """A LiveView entered on `stack` (so it stops when the stack closes, however the command
+    ends), or None after a one-line warning when it cannot start: a run never needs its viewer."""
+    try:
+        return stack.enter_context(LiveView(robot, desired_path=desired_path))
+    except Exception as error:  # noqa: BLE001 - the simulation goes on without the viewer
+        print(f"warning: live view unavailable ({type(error).__name__}: {error})", file=sys.stderr)
+        return None
+
+
 def _kill_group(proc: subprocess.Popen, grace: float = 2.0) -> None:
     """SIGTERM the process group of `proc` (its own session), then SIGKILL if needed."""
     if proc.poll() is not None:
