@@ -737,7 +737,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     from adaptive_tracking.controllers import ABTTC, AJAC
     from adaptive_tracking.default_gains import abttc_default_gains, ajac_default_gains
     from adaptive_tracking.pinocchio_model import PinocchioControlModel
-    from adaptive_tracking.simulation import Plant, Truth
+    from adaptive_tracking.simulation import PinocchioPlant, Truth
 
     c = config
     if c.controller not in CONTROLLERS:
@@ -783,7 +783,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         controller = AJAC(control_model, gains, theta_k0, theta_d0, posture=posture)
 
     limit = _effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
-    plant = Plant(true_plant.model, true_plant.frame_id, true_plant.task_rows, effort_limit=limit)
+    plant = PinocchioPlant(true_plant.model, true_plant.frame_id, true_plant.task_rows, effort_limit=limit)
     disturbance = make_disturbance(c.disturbance, name, true_plant.model, placement.q_rest)
     meta = {
         "robot": name,

@@ -25,7 +25,7 @@ from adaptive_tracking.disturbances import PaperDisturbance
 from adaptive_tracking.exceptions import ParameterError, TrajectoryError
 from adaptive_tracking.gains import ABTTCGains, AJACGains, guaranteed_l2_gain
 from adaptive_tracking.metrics import METRIC_KEYS, compute_metrics
-from adaptive_tracking.simulation import Plant, Truth, load_npz, simulate
+from adaptive_tracking.simulation import PinocchioPlant, Truth, load_npz, simulate
 from adaptive_tracking.space_robot import (
     PAPER_EXPERIMENT,
     SpaceRobotAnalyticModel,
@@ -41,7 +41,7 @@ PAPER = PAPER_EXPERIMENT
 @pytest.fixture(scope="module")
 def space_robot():
     loaded = robots.load("space_robot_2link")
-    return loaded, Plant.from_loaded(loaded)
+    return loaded, PinocchioPlant.from_loaded(loaded)
 
 
 @pytest.fixture(scope="module")
@@ -259,7 +259,7 @@ def _exact_estimate_run(loaded, q0, controller_class, duration=1.0):
     from adaptive_tracking.pinocchio_model import PinocchioControlModel
 
     model = PinocchioControlModel(loaded, samples=120)
-    plant = Plant.from_loaded(loaded)
+    plant = PinocchioPlant.from_loaded(loaded)
     theta_k = model.true_kinematic_parameters(loaded.model, loaded.frame_id)
     theta_d = model.true_dynamic_parameters(loaded.model)
     x0, _ = plant.measure(q0, np.zeros(plant.n))
@@ -371,13 +371,13 @@ def test_divergence_stops_the_run_and_keeps_the_log(space_robot, analytic, tmp_p
 
 def test_effort_limits_saturate_the_applied_torque(space_robot, analytic, paper_truth):
     loaded, _ = space_robot
-    plant = Plant.from_loaded(loaded, effort_limit=30.0)
+    plant = PinocchioPlant.from_loaded(loaded, effort_limit=30.0)
     controller = ABTTC(analytic, None, PAPER.theta_k_hat0, PAPER.theta_d_hat0)
     result = _run(plant, controller, 0.5, paper_truth, log_every=0.01)
     assert np.max(result.max_abs_tau) == pytest.approx(30.0)
     assert np.max(np.abs(result.tau)) <= 30.0
     with pytest.raises(ParameterError, match="effort_limit has 2 entries"):
-        Plant.from_loaded(loaded, effort_limit=[1.0, 2.0])
+        PinocchioPlant.from_loaded(loaded, effort_limit=[1.0, 2.0])
 
 
 def test_log_npz_has_the_agreed_keys_and_metrics_the_agreed_names(space_robot, analytic, paper_truth, tmp_path):

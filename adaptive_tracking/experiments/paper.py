@@ -74,7 +74,7 @@ def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
     from adaptive_tracking import robots
     from adaptive_tracking.disturbances import PaperDisturbance
     from adaptive_tracking.gains import ABTTCGains, AJACGains
-    from adaptive_tracking.simulation import Plant, Truth
+    from adaptive_tracking.simulation import PinocchioPlant, Truth
     from adaptive_tracking.space_robot import (
         PAPER_EXPERIMENT,
         TABLE1,
@@ -91,7 +91,7 @@ def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
         raise ParameterError(f"--model {model_path!r}: use one of {', '.join(MODEL_PATHS)}")
     experiment = PAPER_EXPERIMENT
     loaded = robots.load(ROBOT_NAME)
-    plant = Plant.from_loaded(loaded)
+    plant = PinocchioPlant.from_loaded(loaded)
     meta: dict = {"model": model_path}
     if model_path == "analytic":
         control_model = SpaceRobotAnalyticModel()

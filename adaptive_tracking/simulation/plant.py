@@ -1,4 +1,5 @@
-"""The true robot of a simulation: Pinocchio forward dynamics and the true task-frame measurement.
+"""The Pinocchio implementation of the plant seam (`simulation.protocol.Plant`): forward dynamics
+by `aba` and the true task-frame measurement.
 
 The plant holds the TRUTH (true inertias, payload, tool, true lengths) as a constant `pin.Model`
 and one reused `Data`. Controllers never see it; they receive only what `measure` returns.
@@ -17,9 +18,11 @@ import numpy as np
 from adaptive_tracking.exceptions import ParameterError
 
 
-class Plant:
+class PinocchioPlant:
     """Truth of a closed loop. model: pin.Model (gravity set), frame_id: task frame index,
     task_rows: which world axes form x (e.g. [0, 1] for xy)."""
+
+    engine = "pinocchio"
 
     def __init__(self, model, frame_id: int, task_rows, effort_limit=None) -> None:
         import pinocchio as pin
@@ -28,8 +31,10 @@ class Plant:
         self.model = model
         self.data = model.createData()
         self.n = int(model.nv)
-        if model.nq != model.nv:
-            raise ParameterError("the plant needs nq == nv (no continuous or spherical joints)")
+        self.nq = int(model.nq)
+        # Vector-space configurations (no continuous joint) integrate by addition, which is
+        # what pin.integrate computes there, at a fraction of the call's cost.
+        self._flat = self.nq == self.n
         if not 0 <= int(frame_id) < model.nframes:
             raise ParameterError(f"frame id {frame_id} is not in the plant model")
         self.frame_id = int(frame_id)
@@ -47,7 +52,7 @@ class Plant:
         self._lower, self._lower_mirror = lower, (lower[1], lower[0])
 
     @classmethod
-    def from_loaded(cls, loaded, effort_limit=None) -> "Plant":
+    def from_loaded(cls, loaded, effort_limit=None) -> "PinocchioPlant":
         """Plant of a `robots.LoadedRobot` (its model, frame and task rows)."""
         return cls(loaded.model, loaded.frame_id, loaded.task_rows, effort_limit=effort_limit)
 
@@ -87,6 +92,30 @@ class Plant:
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q'' = aba(q, q', tau) for the total joint torque tau (actuator + disturbance)."""
         return self._aba(self.model, self.data, q, dq, tau)
+
+    def integrate(self, q: np.ndarray, displacement: np.ndarray) -> np.ndarray:
+        """Configuration reached from q along the tangent displacement (n,): pin.integrate."""
+        if self._flat:
+            return q + displacement
+        return self._pin.integrate(self.model, q, displacement)
+
+    def joint_angles(self, q: np.ndarray) -> np.ndarray:
+        """Readable joint coordinates (n,): the angle atan2(sin, cos) of a continuous joint."""
+        if self._flat:
+            return np.array(q, dtype=float)
+        return self._pin.difference(self.model, self._pin.neutral(self.model), q)
+
+    def describe(self) -> dict:
+        """What this truth contains (JSON-safe)."""
+        return {
+            "engine": self.engine,
+            "n": self.n,
+            "nq": self.nq,
+            "task_frame": self.model.frames[self.frame_id].name,
+            "task_rows": self.task_rows.tolist(),
+            "mass_kg": float(sum(self.model.inertias[k].mass for k in range(1, self.model.njoints))),
+            "effort_limit": None if self.effort_limit is None else self.effort_limit.tolist(),
+        }
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """True M(q) (kg m^2), symmetric (crba fills the upper triangle only)."""
