@@ -132,7 +132,7 @@ def payload_parameter_change(control_model, mass: float, distance: float) -> np.
     the task frame along +-x, +-y, +-z of that frame (the prior payload), shape (n_dynamic,)."""
     import pinocchio as pin
 
-    from adaptive_tracking.scenario import payload_inertia
+    from adaptive_tracking.payload import payload_inertia
 
     loaded = control_model.loaded
     model = loaded.model

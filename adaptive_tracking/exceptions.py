@@ -42,3 +42,15 @@ class ServeError(AdaptiveTrackingError):
 class SingularJacobianError(SimulationDiverged):
     """The estimated Jacobian J_hat became singular, so its right inverse does not exist
     (use the damped inverse, or keep the trajectory away from singularities)."""
+
+
+class MeasurementError(AdaptiveTrackingError):
+    """A measurement handed to a controller has the wrong size or a non-finite entry."""
+
+
+class ControllerTimingError(AdaptiveTrackingError):
+    """An online controller was called out of time: t did not increase, or came too late."""
+
+
+class ControllerOutputError(SimulationDiverged):
+    """A controller produced a non-finite torque or state rate (its state is kept as it was)."""

@@ -57,8 +57,8 @@ def compute_metrics(
     tail_from: float | None = None,
     rho: float = 1.0,
 ) -> dict:
-    """The metrics of `result` (see module docstring). `controller` enables the ABTTC-only keys
-    (theorem1_bound, guaranteed_l2_gain); `tail_from` (s) defaults to half the requested duration."""
+    """The metrics of `result` (see module docstring). `controller` enables the keys its `capabilities`
+    offer (theorem1_bound, guaranteed_l2_gain: ABTTC's); `tail_from` (s) defaults to half the requested duration."""
     t = result.t
     error = result.error
     duration = result.duration or (float(t[-1]) if t.size else 0.0)
@@ -73,10 +73,12 @@ def compute_metrics(
 
     theorem1 = None
     l2_gain = None
-    if controller is not None and getattr(controller, "name", "") == "abttc":
+    capabilities = getattr(controller, "capabilities", frozenset())
+    if "guaranteed_l2_gain" in capabilities:
         l2_gain = controller.guaranteed_l2_gain(rho)
-        if result.lyapunov is not None and result.lyapunov.size and math.isfinite(result.lyapunov[0]):
-            theorem1 = controller.theorem1_bound(float(result.lyapunov[0]))
+    if "theorem1_bound" in capabilities and result.lyapunov is not None and result.lyapunov.size \
+            and math.isfinite(result.lyapunov[0]):
+        theorem1 = controller.theorem1_bound(float(result.lyapunov[0]))
 
     metrics = {
         "settle_time_1cm": settle_time(t, error, 0.01),

@@ -43,6 +43,9 @@ class RobotSpec:
     # (the space robot's fixed-base equivalent arm vs. its free-floating base and links).
     display_urdf_path: Path | None = None
     description: str = ""
+    # A comfortable, well-conditioned posture away from the joint limits (rad or m), where the
+    # default trajectory is centred; None: the placement searches for one.
+    ready_pose: tuple[float, ...] | None = None
 
     def with_overrides(
         self,
@@ -137,7 +140,7 @@ def example_robot_urdf(relative: str) -> Path:
 
 
 def _registry() -> dict[str, RobotSpec]:
-    def erd(name, relative, frame, locked=(), description=""):
+    def erd(name, relative, frame, locked=(), description="", ready_pose=None):
         return RobotSpec(
             name=name,
             urdf_path=Path("@example-robot-data") / relative,
@@ -146,6 +149,7 @@ def _registry() -> dict[str, RobotSpec]:
             gravity=EARTH_GRAVITY,
             locked_joints=tuple(locked),
             description=description,
+            ready_pose=ready_pose,
         )
 
     return {
@@ -158,6 +162,7 @@ def _registry() -> dict[str, RobotSpec]:
             display_urdf_path=Path("@project") / "space_robot_2link_floating.urdf",
             description="the paper's 2-link free-floating space robot as its dynamically "
             "equivalent fixed-base planar 3R arm (q0 = base attitude)",
+            ready_pose=(0.0, np.pi / 3, -2 * np.pi / 3),  # the paper's q(0)
         ),
         "panda": erd(
             "panda",
@@ -165,14 +170,18 @@ def _registry() -> dict[str, RobotSpec]:
             "panda_hand_tcp",
             locked=("panda_finger_joint1", "panda_finger_joint2"),
             description="Franka Emika Panda, 7 arm joints, fingers locked",
+            ready_pose=(0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785),
         ),
         "ur5": erd("ur5", "ur_description/urdf/ur5_robot.urdf", "tool0",
-                   description="Universal Robots UR5, 6 joints"),
+                   description="Universal Robots UR5, 6 joints",
+                   ready_pose=(0.0, -1.2, 1.6, -1.97, -1.571, 0.0)),
         "xarm7": erd("xarm7", "xarm_description/urdf/xarm7.urdf", "link_eef",
-                     description="UFactory xArm7, 7 joints"),
+                     description="UFactory xArm7, 7 joints",
+                     ready_pose=(0.0, -0.3, 0.0, 1.2, 0.0, 1.5, 0.0)),
         "z1": erd("z1", "z1_description/urdf/z1.urdf", "gripperStator",
                   locked=("jointGripper",),
-                  description="Unitree Z1, 6 arm joints, gripper locked"),
+                  description="Unitree Z1, 6 arm joints, gripper locked",
+                  ready_pose=(0.0, 1.2, -1.2, 0.0, 0.0, 0.0)),
     }
 
 

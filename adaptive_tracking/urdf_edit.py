@@ -18,7 +18,7 @@ URDF with yourdfpy (no scene graph, no meshes) and adds
 Loaded by Pinocchio, the payload link is merged into the task frame's parent joint exactly as
 `build_true_plant` merges it, so the two models agree to rounding (tests/test_urdf_edit.py).
 
-Length perturbations (`length_factors`, as `scenario._scale_lengths` applies them: the
+Length perturbations (`length_factors`, as `scenario.scale_lengths` applies them: the
 translation of each support joint's placement, and of the task frame's offset, times a factor)
 are written exactly: a Pinocchio joint placement M = P O is the composition of the static path
 P from the parent joint (fixed joints, locked joints at their reference) and the moving joint's

@@ -136,7 +136,7 @@ def test_initial_estimates_are_physical_seeded_and_blind_to_the_payload(models, 
     np.testing.assert_allclose(exact_d, control_model.nominal_dynamic_parameters(), atol=1e-14)
     np.testing.assert_allclose(exact_k, control_model.nominal_kinematic_parameters(), atol=1e-14)
     # the estimate's mass matrix stays positive definite (a physically valid robot)
-    q = np.array(scenario.READY_POSES[name])
+    q = np.array(loaded.spec.ready_pose)
     assert np.linalg.eigvalsh(estimated_mass_matrix(control_model, q, theta_d0)).min() > 0
     with pytest.raises(ParameterError, match="parameter error"):
         scenario.nominal_estimates(control_model, loaded, 1.0)
@@ -176,8 +176,9 @@ def test_truth_never_reaches_the_controller(models):
 def test_placement_starts_at_rest_off_the_path_and_blends_onto_it(models):
     loaded, _ = models["ur5"]
     true = scenario.build_true_plant(loaded, 1.0, (0, 0, 0.1))
-    kinematics = scenario.TaskKinematics(true.model, true.frame_id, true.task_rows)
-    placement = scenario.place_trajectory(kinematics, "ur5", duration=8.0)
+    kinematics = scenario.TaskKinematics(true.pinocchio_plant())
+    placement = scenario.place_trajectory(kinematics, "ur5", duration=8.0,
+                                         ready_pose=loaded.spec.ready_pose)
     first = placement.base_trajectory.sample(0.0).x
     assert np.linalg.norm(placement.x0 - first) == pytest.approx(0.03, abs=1e-5)
     np.testing.assert_allclose(kinematics.position(placement.q0), placement.x0, atol=1e-12)
@@ -197,14 +198,15 @@ def test_placement_starts_at_rest_off_the_path_and_blends_onto_it(models):
 def test_unreachable_and_singular_trajectories_are_refused_with_where_and_why(models):
     loaded, _ = models["space_robot_2link"]
     true = scenario.build_true_plant(loaded)
-    kinematics = scenario.TaskKinematics(true.model, true.frame_id, true.task_rows)
+    kinematics = scenario.TaskKinematics(true.pinocchio_plant())
     with pytest.raises(TrajectoryError, match=r"reachable workspace.*t=0\.00 s.*beyond its reach"):
         scenario.place_trajectory(kinematics, "space_robot_2link", center=np.array([5.0, 0.0]),
-                                  duration=4.0)
+                                  duration=4.0, ready_pose=loaded.spec.ready_pose)
     # a stroke ending 5 mm short of full stretch: reachable, but through a near-singularity
     with pytest.raises(TrajectoryError, match=r"singularity.*t=1\.\d\d s.*smallest singular value"):
         scenario.place_trajectory(kinematics, "space_robot_2link", kind="ptp",
-                                  center=np.array([2.2, 0.0]), size=0.0825, duration=4.0)
+                                  center=np.array([2.2, 0.0]), size=0.0825, duration=4.0,
+                                  ready_pose=loaded.spec.ready_pose)
     with pytest.raises(TrajectoryError, match="unknown trajectory"):
         scenario.place_trajectory(kinematics, "space_robot_2link", kind="spiral")
 
@@ -217,7 +219,7 @@ def test_default_gains_scale_with_each_joints_inertia(models):
     small eta and its shoulder a large one), capped so lambda dt stays in RK4's stable range."""
     loaded, control_model = models["panda"]
     theta_k0, theta_d0 = scenario.nominal_estimates(control_model, loaded, 0.3, seed=0)
-    q = np.array(scenario.READY_POSES["panda"])
+    q = np.array(loaded.spec.ready_pose)
     gains, posture, details = abttc_default_gains(control_model, q, theta_k0, theta_d0, 1e-3)
     M = estimated_mass_matrix(control_model, q, theta_d0)
     eta = np.asarray(gains.eta)

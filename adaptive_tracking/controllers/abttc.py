@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptive_tracking.control_model import ControlModel
 from adaptive_tracking.controllers.base import Controller, Measurement, NullSpacePosture, Reference
 from adaptive_tracking.gains import ABTTCGains, guaranteed_l2_gain
 
@@ -42,10 +43,11 @@ class ABTTC(Controller):
     """
 
     name = "abttc"
+    capabilities = frozenset({"theorem1_bound", "guaranteed_l2_gain"})
 
     def __init__(
         self,
-        model,
+        model: ControlModel,
         gains: ABTTCGains | None = None,
         theta_k0=None,
         theta_d0=None,

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptive_tracking.control_model import ControlModel
 from adaptive_tracking.controllers.base import Controller, Measurement, NullSpacePosture, Reference
 from adaptive_tracking.gains import AJACGains
 
@@ -34,7 +35,7 @@ class AJAC(Controller):
 
     def __init__(
         self,
-        model,
+        model: ControlModel,
         gains: AJACGains | None = None,
         theta_k0=None,
         theta_d0=None,

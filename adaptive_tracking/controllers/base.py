@@ -8,6 +8,9 @@ can integrate the controller state together with the plant (RK4) or sample it (d
 `lyapunov(...)` evaluates the controller's Lyapunov function; the simulator passes the truth
 (true inertia matrix and parameters) to it, for monitoring only.
 
+q is the model's configuration (nq entries: a continuous joint is (cos, sin)); q' and tau have
+n entries.
+
 Units: q in rad (or m), q' in rad/s, x in m, x' in m/s, x'' in m/s^2, tau in N m (or N).
 """
 
@@ -18,13 +21,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adaptive_tracking.control_model import ControlModel
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.inverse import Factorization, RightInverse
 
 
 @dataclass(slots=True)
 class Measurement:
-    """What the controller measures: joint position q (n,), velocity q' (n,) from encoders, and
+    """What the controller measures: joint configuration q (nq,), velocity q' (n,) from encoders, and
     the task position x (m,) and velocity x' (m,) of the TRUE task frame (camera).
     Not frozen (a frozen dataclass costs 5x more to build, and one is built per evaluation);
     treat it as read-only."""
@@ -63,20 +67,29 @@ class NullSpacePosture:
         object.__setattr__(self, "q_rest", q_rest)
         object.__setattr__(self, "k0", k0 if k0.ndim else float(k0))
 
-    def check(self, n: int) -> None:
-        if self.q_rest.size != n:
-            raise ParameterError(f"null-space posture q_rest has {self.q_rest.size} entries, robot has {n} joints")
+    def check(self, n: int, nq: int | None = None) -> None:
+        """q_rest must be a configuration of the robot (nq entries), k0 scalar or per joint."""
+        nq = n if nq is None else nq
+        if self.q_rest.size != nq:
+            what = f"{n} joints" if nq == n else f"configurations of {nq} entries"
+            raise ParameterError(f"null-space posture q_rest has {self.q_rest.size} entries, robot has {what}")
         if np.ndim(self.k0) and np.size(self.k0) != n:
             raise ParameterError(f"null-space posture k0 has {np.size(self.k0)} entries, robot has {n} joints")
 
-    def term_with_rate(
-        self, factorization: Factorization, q: np.ndarray, dq: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """((I - J^+ J) p, its rate) for p = k0 (q_rest - q), p' = -k0 q'."""
-        return factorization.nullspace_with_rate(self.k0 * (self.q_rest - q), -self.k0 * dq)
+    def displacement(self, q: np.ndarray, difference=None) -> np.ndarray:
+        """The tangent vector from q to q_rest (q_rest - q; `difference(q, q_rest)` of the
+        model on a configuration with continuous joints, so a joint is pulled the short way)."""
+        return self.q_rest - q if difference is None else difference(q, self.q_rest)
 
-    def term(self, factorization: Factorization, q: np.ndarray) -> np.ndarray:
-        p = self.k0 * (self.q_rest - q)
+    def term_with_rate(
+        self, factorization: Factorization, q: np.ndarray, dq: np.ndarray, difference=None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """((I - J^+ J) p, its rate) for p = k0 (q_rest (-) q), p' = -k0 q'."""
+        return factorization.nullspace_with_rate(
+            self.k0 * self.displacement(q, difference), -self.k0 * dq)
+
+    def term(self, factorization: Factorization, q: np.ndarray, difference=None) -> np.ndarray:
+        p = self.k0 * self.displacement(q, difference)
         return p - factorization.apply(factorization.J @ p)
 
 
@@ -107,16 +120,22 @@ def parameter_vector(name: str, value, size: int) -> np.ndarray:
 
 
 class Controller(ABC):
-    """Interface the simulator uses. Subclasses define the state layout and the laws."""
+    """Interface the simulator uses. Subclasses define the state layout and the laws.
+
+    `capabilities` names the optional analyses a controller offers (metrics ask for them
+    instead of comparing names): "theorem1_bound" (int |z1|^2 <= V(0) / alpha) and
+    "guaranteed_l2_gain" (the L2 gain its gains guarantee)."""
 
     name: str = "controller"
+    capabilities: frozenset[str] = frozenset()
 
-    def __init__(self, model) -> None:
+    def __init__(self, model: ControlModel) -> None:
         for attribute in ("n", "m", "n_kinematic", "n_dynamic"):
             if not hasattr(model, attribute):
                 raise ParameterError(f"{type(model).__name__} is not a ControlModel (no {attribute!r})")
         self.model = model
         self.n = int(model.n)
+        self.nq = int(getattr(model, "nq", model.n))
         self.m = int(model.m)
         self.n_kinematic = int(model.n_kinematic)
         self.n_dynamic = int(model.n_dynamic)
@@ -131,8 +150,11 @@ class Controller(ABC):
         self.theta_d0 = parameter_vector("theta_d0", theta_d0, self.n_dynamic)
         self.inverse = inverse if inverse is not None else RightInverse()
         if posture is not None:
-            posture.check(self.n)
+            posture.check(self.n, self.nq)
         self.posture = posture
+        # On configurations with continuous joints the posture error is the model's
+        # difference (the short way round); elsewhere plain subtraction.
+        self._difference = self.model.difference if self.nq != self.n else None
         self._jacobian_and_rate = jacobian_and_rate_of(self.model)
         # J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
         # no posture term needs the factorization (the per-step case). Chosen once here, so the
@@ -154,7 +176,7 @@ class Controller(ABC):
         factorization = self.inverse.factor(J_hat, J_hat_rate)
         solution, rate = factorization.apply_with_rate(w, dw)
         if self.posture is not None:
-            extra, extra_rate = self.posture.term_with_rate(factorization, q, dq)
+            extra, extra_rate = self.posture.term_with_rate(factorization, q, dq, self._difference)
             solution = solution + extra
             rate = rate + extra_rate
         return solution, rate
@@ -164,7 +186,7 @@ class Controller(ABC):
         factorization = self.inverse.factor(J_hat)
         solution = factorization.apply(w)
         if self.posture is not None:
-            solution = solution + self.posture.term(factorization, q)
+            solution = solution + self.posture.term(factorization, q, self._difference)
         return solution
 
     def _describe_gains_inverse_and_posture(self) -> dict:

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from adaptive_tracking.controllers.base import Measurement
-from adaptive_tracking.exceptions import ParameterError, SimulationDiverged
+from adaptive_tracking.controllers.online import OnlineController
+from adaptive_tracking.exceptions import ControllerOutputError, ParameterError, SimulationDiverged
+from adaptive_tracking.simulation.integrator import RK4, PlantStepper
 from adaptive_tracking.simulation.log import SimulationResult
 from adaptive_tracking.trajectories import check_trajectory
 
@@ -96,10 +98,14 @@ def simulate(
             f"controller is for n={controller.n}, m={controller.m} but the plant has n={n}, m={m}"
         )
     check_trajectory(trajectory, m)
+    nq = plant.nq
+    if q0 is None and nq != n:
+        raise ParameterError(f"the plant has continuous joints (nq={nq}, n={n}): give q0")
     q = np.zeros(n) if q0 is None else np.array(q0, dtype=float).ravel()
     dq = np.zeros(n) if dq0 is None else np.array(dq0, dtype=float).ravel()
-    if q.size != n or dq.size != n or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-        raise ParameterError(f"q0 and dq0 must be finite {n}-vectors, got {q.tolist()}, {dq.tolist()}")
+    if q.size != nq or dq.size != n or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        sizes = f"{n}-vectors" if nq == n else f"vectors of {nq} (configuration) and {n} entries"
+        raise ParameterError(f"q0 and dq0 must be finite {sizes}, got {q.tolist()}, {dq.tolist()}")
     if disturbance is not None:
         sample = np.asarray(disturbance(0.0), dtype=float)
         if sample.shape != (n,):
@@ -135,10 +141,14 @@ def simulate(
     logger = _Logger(controller, plant, truth, ticks // log_stride + 2, disturbance is not None)
     book = _TickBook(n, control_period, disturbance, logger, log_stride, observer, observer_stride)
     clock = time.perf_counter()
-    runner = _run_continuous if mode == "continuous" else _run_sampled
     try:
-        runner(plant, controller, trajectory, disturbance, q, dq, state, ticks, control_period,
-               substeps, step, book, velocity_limit, state_limit)
+        if mode == "continuous":
+            _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ticks,
+                            control_period, book, velocity_limit, state_limit)
+        else:
+            online = OnlineController(controller, float(rate))
+            _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, control_period,
+                         substeps, book, velocity_limit, state_limit)
     except _Diverged as error:
         book.stop(error.reason)
     except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
@@ -180,6 +190,7 @@ class _Logger:
     def __init__(self, controller, plant, truth, capacity, with_disturbance) -> None:
         self.controller = controller
         self.plant = plant
+        self.joint_angles = plant.joint_angles  # logs hold readable angles, not cos/sin
         self.truth = truth
         n, m = plant.n, plant.m
         self.count = 0
@@ -202,7 +213,7 @@ class _Logger:
         if i >= self.t.size:
             return
         self.t[i] = t
-        self.q[i] = measurement.q
+        self.q[i] = self.joint_angles(measurement.q)
         self.dq[i] = measurement.dq
         self.x[i] = measurement.x
         self.dx[i] = measurement.dx
@@ -308,120 +319,84 @@ def _check_state(q, dq, state, velocity_limit, state_limit):
 
 
 def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ticks, h,
-                    substeps, step, book, velocity_limit, state_limit):
-    n = plant.n
-    ns = state.size
+                    book, velocity_limit, state_limit):
+    """RK4 of y = [q, q', controller state] with the controller inside the derivative."""
+    n, nq, ns = plant.n, plant.nq, state.size
     measure = plant.measure
     saturate = plant.saturate
+    acceleration = plant.acceleration
     output = controller.output
     sample = trajectory.sample
     account = book.account
-    half = 0.5 * h
-    y = np.concatenate((q, dq, state))
-    # The four stage slopes are the rows of one array, so the RK4 step
-    # y += h/6 (k1 + 2 k2 + 2 k3 + k4) is a single product with the weights.
-    slopes = np.empty((4, y.size))
-    k1, k2, k3, k4 = slopes
-    rk4_weights = np.array([h / 6.0, h / 3.0, h / 3.0, h / 6.0])
-    # Stage inputs y + c k: an array factor costs less than a Python float one.
-    half_step = np.full(y.size, half)
-    full_step = np.full(y.size, h)
-    iq, idq, ic = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + ns)
     no_disturbance = book.no_disturbance
-
-    aba, model, data = plant._aba, plant.model, plant.data
     saturating = plant.effort_limit is not None
-    quick_limit2 = min(velocity_limit, state_limit) ** 2
+    rk4 = RK4(nq, n, n + ns, plant.integrate)
+    iq, idq, ic = slice(0, nq), slice(nq, nq + n), slice(nq + n, nq + n + ns)
+    # The reference at each stage time; the last stage's is the next tick's first (t_end is
+    # computed as the tick time is, so the two are the same float).
+    references: dict[float, object] = {}
 
-    def derivative(t, yy, out, reference):
+    def derivative(t, yy, out):
+        reference = references.get(t)
+        if reference is None:
+            reference = references[t] = sample(t)
         qq, vv, cc = yy[iq], yy[idq], yy[ic]
         x, dx = measure(qq, vv)
         measurement = Measurement(qq, vv, x, dx)
         tau, cdot = output(t, measurement, reference, cc)
         if saturating:
             tau = saturate(tau)
-        if disturbance is None:
-            tau_d = no_disturbance
-            out[idq] = aba(model, data, qq, vv, tau)
-        else:
-            tau_d = disturbance(t)
-            out[idq] = aba(model, data, qq, vv, tau + tau_d)
-        out[iq] = vv
-        out[ic] = cdot
-        return measurement, tau, tau_d
+        tau_d = no_disturbance if disturbance is None else disturbance(t)
+        out[:n] = vv
+        out[n:2 * n] = acceleration(qq, vv, tau if disturbance is None else tau + tau_d)
+        out[2 * n:] = cdot
+        return measurement, reference, tau, tau_d
 
-    next_reference = None
+    y = np.concatenate((q, dq, state))
+    quick_limit2 = min(velocity_limit, state_limit) ** 2
     for tick in range(ticks + 1):
         t = book.t_now = tick * h
-        reference = next_reference if next_reference is not None else sample(t)
-        measurement, tau, tau_d = derivative(t, y, k1, reference)
-        account(tick, t, measurement, reference, tau, y[ic], tau_d)
-        if tick == ticks:
+        if tick == ticks:  # the final sample is logged, not integrated
+            measurement, reference, tau, tau_d = derivative(t, y, rk4.slopes[0])
+            account(tick, t, measurement, reference, tau, y[ic], tau_d)
             break
-        mid_reference = sample(t + half)
-        derivative(t + half, y + half_step * k1, k2, mid_reference)
-        derivative(t + half, y + half_step * k2, k3, mid_reference)
-        # t of the next tick, computed the same way so its reference is reused there
         t_next = (tick + 1) * h
-        next_reference = sample(t_next)
-        derivative(t_next, y + full_step * k3, k4, next_reference)
-        y += rk4_weights.dot(slopes)
-        book.t_now = t + h
+        y_new, (measurement, reference, tau, tau_d) = rk4.step(derivative, t, y, h, t_end=t_next)
+        account(tick, t, measurement, reference, tau, y[ic], tau_d)
+        next_reference = references[t_next]
+        references.clear()
+        references[t_next] = next_reference
+        y = y_new
+        book.t_now = t_next
         # One dot product flags any non-finite entry (NaN fails <=) or any entry as large as
         # the smaller limit; only then the detailed check runs (and says what went wrong).
         if not y.dot(y) <= quick_limit2:
             _check_state(y[iq], y[idq], y[ic], velocity_limit, state_limit)
 
 
-def _run_sampled(plant, controller, trajectory, disturbance, q, dq, state, ticks, period,
-                 substeps, step, book, velocity_limit, state_limit):
-    n = plant.n
+def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, substeps,
+                 book, velocity_limit, state_limit):
+    """A digital controller (`OnlineController`) at 1/period Hz, zero-order hold, the plant
+    sub-stepped by `PlantStepper`."""
+    nq = plant.nq
     measure = plant.measure
     saturate = plant.saturate
-    accelerate = plant.acceleration
-    output = controller.output
     sample = trajectory.sample
-    half = 0.5 * step
-    sixth = step / 6.0
+    stepper = PlantStepper(plant, disturbance)
     y = np.concatenate((q, dq))
-    iq, idq = slice(0, n), slice(n, 2 * n)
-    k1 = np.empty_like(y)
-    k2 = np.empty_like(y)
-    k3 = np.empty_like(y)
-    k4 = np.empty_like(y)
-    no_disturbance = book.no_disturbance
-    state = state.copy()
-
-    def plant_derivative(t, yy, tau_held, out):
-        vv = yy[idq]
-        tau_d = disturbance(t) if disturbance is not None else no_disturbance
-        out[iq] = vv
-        out[idq] = accelerate(yy[iq], vv, tau_held + tau_d)
-
     for tick in range(ticks + 1):
         t = book.t_now = tick * period
-        qq, vv = y[iq].copy(), y[idq].copy()
+        qq, vv = y[:nq].copy(), y[nq:].copy()
         x, dx = measure(qq, vv)
         reference = sample(t)
         measurement = Measurement(qq, vv, x, dx)
-        tau, cdot = output(t, measurement, reference, state)
-        tau = saturate(tau)
-        if not (np.isfinite(tau).all() and np.isfinite(cdot).all()):
-            raise _Diverged("non-finite torque or controller rate")
-        book.account(tick, t, measurement, reference, tau, state)  # tau_d evaluated if logged
+        try:
+            tau = saturate(online.step(t, measurement, reference))
+        except ControllerOutputError as error:
+            raise _Diverged("non-finite torque or controller rate") from error
+        book.account(tick, t, measurement, reference, tau, online.last_state)
         if tick == ticks:
             break
-        for sub in range(substeps):
-            ts = t + sub * step
-            plant_derivative(ts, y, tau, k1)
-            plant_derivative(ts + half, y + half * k1, tau, k2)
-            plant_derivative(ts + half, y + half * k2, tau, k3)
-            plant_derivative(ts + step, y + step * k3, tau, k4)
-            k2 += k3
-            k2 *= 2.0
-            k2 += k1
-            k2 += k4
-            y += sixth * k2
-        state = state + period * cdot  # the digital controller's own (Euler) update
+        y = stepper.advance_state(t, y, tau, period, substeps)
         book.t_now = t + period
-        _check_state(y[iq], y[idq], state, velocity_limit, state_limit)
+        _check_state(y[:nq], y[nq:], online.state_view, velocity_limit, state_limit)

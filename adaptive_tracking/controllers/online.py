@@ -1,0 +1,250 @@
+"""A controller in the user's own loop: `OnlineController` owns a controller's state and advances
+it one period per call, the way a robot driver, a ROS 2 node or another simulator calls it.
+
+    online = OnlineController(ABTTC(model, gains, theta_k0, theta_d0), rate=1000.0)
+    while running:
+        tau = online.step(t, Measurement(q, dq, x, dx), trajectory.sample(t))
+        send(tau)
+
+Each `step(t, measurement, reference)` evaluates the pure law `controller.output`, returns the
+torque tau (N m) and advances the controller state (the estimates theta_k_hat, theta_d_hat and
+auxiliary signals) by one forward-Euler step of the period, exactly as the simulator's
+sampled-data mode does (that mode is this object in a loop, so the two cannot drift apart).
+
+Timing. Calls are expected every period 1/rate. A call that comes up to `max_late_periods`
+periods after the previous one is integrated honestly: the state is advanced over the time that
+really elapsed (with the rate held from the previous call), not over one nominal period. A call
+later than that, or one whose t does not increase, raises `ControllerTimingError` and leaves the
+state unchanged: after a pause, call `resume(t)` to restart the clock from the current state.
+
+Refusals. A measurement of the wrong size or with a non-finite entry raises
+`MeasurementError`; a non-finite torque or state rate (the estimated Jacobian became singular,
+say) raises `ControllerOutputError`. In all three cases the state is left as it was, so the user's
+loop can hold the last torque or stop safely.
+
+Checkpoints. `state` is a copy of the controller state (settable); `checkpoint()` /
+`restore(checkpoint)` give and take a JSON-safe dict (controller name, sizes, time, state),
+and `save(path)` / `load(path)` write and read it as a JSON file.
+
+Units: t in s, rate in Hz, tau in N m (N for prismatic joints).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from adaptive_tracking.controllers.base import Controller, Measurement, Reference
+from adaptive_tracking.exceptions import (
+    ControllerOutputError,
+    ControllerTimingError,
+    MeasurementError,
+    ParameterError,
+)
+
+CHECKPOINT_FORMAT = "adaptive_tracking.OnlineController/1"
+
+
+class OnlineController:
+    """Stateful wrapper of a `Controller` for a loop at `rate` Hz.
+
+    controller: ABTTC, AJAC or any Controller; rate: calls per second (Hz);
+    max_late_periods: how many periods a call may come after the previous one and still be
+    integrated (default 5); effort_limit: optional (n,) or scalar N m, |tau| is clipped to it
+    (the adaptation laws do not depend on tau, so clipping changes no estimate).
+    """
+
+    def __init__(self, controller: Controller, rate: float, max_late_periods: float = 5.0,
+                 effort_limit=None) -> None:
+        try:
+            rate = float(rate)
+        except (TypeError, ValueError) as error:
+            raise ParameterError(f"rate={rate!r} is not a number (Hz)") from error
+        if not (math.isfinite(rate) and rate > 0):
+            raise ParameterError(f"rate={rate!r} must be a positive, finite number of Hz")
+        if not (math.isfinite(max_late_periods) and max_late_periods >= 1):
+            raise ParameterError(f"max_late_periods={max_late_periods!r} must be >= 1")
+        self.controller = controller
+        self.rate = rate
+        self.period = 1.0 / rate
+        self.max_late_periods = float(max_late_periods)
+        self.n, self.m = controller.n, controller.m
+        self.nq = int(getattr(controller.model, "nq", controller.n))
+        self._shapes = ((self.nq,), (self.n,), (self.m,), (self.m,))
+        self._limit = None
+        if effort_limit is not None:
+            limit = np.array(effort_limit, dtype=float).ravel()
+            if limit.size == 1:
+                limit = np.full(self.n, float(limit[0]))
+            if limit.size != self.n or np.any(np.isnan(limit)) or np.any(limit <= 0):
+                raise ParameterError(
+                    f"effort_limit must be positive, one value or {self.n}, got {limit.tolist()}")
+            self._limit = limit
+        self._output = controller.output
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Back to the controller's initial state; the next call starts the clock."""
+        self._state = self.controller.initial_state()
+        self.last_state = self._state
+        self._last_t: float | None = None
+        self._last_rate: np.ndarray | None = None
+        self.steps = 0
+
+    def resume(self, t: float | None = None) -> None:
+        """Keep the state but restart the clock (after a pause): the next call is not checked
+        against the previous one, and the state is not advanced over the gap."""
+        self._last_t = None if t is None else float(t) - self.period
+        self._last_rate = None
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the controller state at the next call's time."""
+        return self._state.copy()
+
+    @property
+    def state_view(self) -> np.ndarray:
+        """The state itself, not a copy (no cost; do not modify it)."""
+        return self._state
+
+    @state.setter
+    def state(self, value) -> None:
+        array = np.array(value, dtype=float).ravel()
+        if array.shape != self._state.shape or not np.all(np.isfinite(array)):
+            raise ParameterError(
+                f"state must be {self._state.size} finite numbers, got {array.size} entries")
+        self._state = array
+
+    @property
+    def estimates(self) -> dict[str, np.ndarray]:
+        """Named copies of the state: theta_k_hat (m), theta_d_hat, and the controller's
+        auxiliary signals (ABTTC: mu, nu)."""
+        return {key: np.array(value) for key, value in self.controller.unpack(self._state).items()}
+
+    @property
+    def time(self) -> float | None:
+        """t of the last accepted call (s), None before the first."""
+        return self._last_t
+
+    # ------------------------------------------------------------------ the loop
+
+    def _check(self, measurement: Measurement) -> None:
+        """Shapes and finiteness; one dot-product sum flags any NaN or inf (the detailed check
+        then names the signal), so a good measurement costs a few hundred nanoseconds."""
+        signals = (measurement.q, measurement.dq, measurement.x, measurement.dx)
+        for value, shape, name in zip(signals, self._shapes, ("q", "dq", "x", "dx")):
+            if getattr(value, "shape", None) != shape:
+                raise MeasurementError(
+                    f"measurement {name} has shape {np.shape(value)}, expected {shape}; "
+                    "the controller state is unchanged")
+        total = 0.0
+        for value in signals:
+            total += value.dot(value)
+        if not math.isfinite(total):
+            for value, name in zip(signals, ("q", "dq", "x", "dx")):
+                if not np.all(np.isfinite(value)):
+                    raise MeasurementError(
+                        f"measurement {name} = {np.asarray(value).tolist()} is not finite; "
+                        "the controller state is unchanged")
+
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
+        """tau (n,) at time t (s) for this measurement and reference; advances the state."""
+        self._check(measurement)
+        state = self._state
+        last_t = self._last_t
+        if last_t is not None:
+            elapsed = t - last_t
+            period = self.period
+            if not elapsed > 0:
+                raise ControllerTimingError(
+                    f"step at t={t!r} s does not come after the previous one at {last_t!r} s; "
+                    "the controller state is unchanged (call reset() or resume(t))")
+            if elapsed > self.max_late_periods * period:
+                raise ControllerTimingError(
+                    f"step at t={t:.6g} s is {elapsed / period:.1f} periods after the previous "
+                    f"one (at most {self.max_late_periods:g}); the controller state is "
+                    "unchanged (call resume(t) after a pause)")
+            if self._last_rate is not None and abs(elapsed - period) > 1e-9 * period:
+                # the previous call advanced the state by one period; account for the rest of
+                # the time that really elapsed, at the rate held from that call
+                state = state + (elapsed - period) * self._last_rate
+        tau, rate = self._output(t, measurement, reference, state)
+        if not (math.isfinite(tau.dot(tau)) and math.isfinite(rate.dot(rate))):
+            raise ControllerOutputError(
+                f"the controller produced a non-finite torque or state rate at t={t:.6g} s; "
+                "the controller state is unchanged")
+        if self._limit is not None:
+            tau = np.clip(tau, -self._limit, self._limit)
+        self.last_state = state  # what tau was computed from (never mutated afterwards)
+        self._state = state + self.period * rate  # the digital controller's own (Euler) update
+        self._last_t = t
+        self._last_rate = rate
+        self.steps += 1
+        return tau
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def checkpoint(self) -> dict:
+        """A JSON-safe snapshot: format, controller name, sizes, rate, time, state."""
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "controller": self.controller.name,
+            "n": self.n, "m": self.m,
+            "n_kinematic": self.controller.n_kinematic,
+            "n_dynamic": self.controller.n_dynamic,
+            "rate": self.rate,
+            "time": self._last_t,
+            "steps": self.steps,
+            "state": self._state.tolist(),
+            "last_rate": None if self._last_rate is None else self._last_rate.tolist(),
+        }
+
+    def restore(self, checkpoint: dict) -> None:
+        """Take back a `checkpoint()` of a controller of the same kind and size."""
+        if not isinstance(checkpoint, dict) or checkpoint.get("format") != CHECKPOINT_FORMAT:
+            raise ParameterError(f"not an OnlineController checkpoint (format {CHECKPOINT_FORMAT})")
+        mine = self.checkpoint()
+        for key in ("controller", "n", "m", "n_kinematic", "n_dynamic"):
+            if checkpoint.get(key) != mine[key]:
+                raise ParameterError(
+                    f"checkpoint is for {key}={checkpoint.get(key)!r}, this controller has "
+                    f"{mine[key]!r}")
+        state = np.array(checkpoint["state"], dtype=float)
+        if state.shape != self._state.shape or not np.all(np.isfinite(state)):
+            raise ParameterError(f"checkpoint state must be {self._state.size} finite numbers")
+        self._state = state
+        self._last_t = checkpoint.get("time")
+        last_rate = checkpoint.get("last_rate")
+        self._last_rate = None if last_rate is None else np.array(last_rate, dtype=float)
+        self.steps = int(checkpoint.get("steps") or 0)
+
+    def save(self, path) -> Path:
+        """Write `checkpoint()` as JSON (atomically: a crash never leaves half a file)."""
+        path = Path(path)
+        text = json.dumps(self.checkpoint())
+        handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+        try:
+            with os.fdopen(handle, "w") as stream:
+                stream.write(text)
+            os.replace(temporary, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(temporary)
+            raise
+        return path
+
+    def load(self, path) -> None:
+        """`restore` from a file written by `save`."""
+        try:
+            checkpoint = json.loads(Path(path).read_text())
+        except (OSError, ValueError) as error:
+            raise ParameterError(f"cannot read checkpoint {path}: {error}") from error
+        self.restore(checkpoint)

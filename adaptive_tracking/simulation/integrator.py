@@ -1,0 +1,113 @@
+"""The one fixed-step RK4 step both simulator loops use, on a state whose first block is a
+configuration that lives on the plant's joint manifold.
+
+The state is y = [q (nq), rest (r)]: q is a Pinocchio configuration (a continuous joint is
+(cos, sin)), rest is a plain vector (q', and in the continuous loop the controller state). The
+derivative is a tangent vector k = [q' (n), rest' (r)]. Each stage and the final update move q
+with the plant's `integrate` (Pinocchio's exponential map) and rest by addition:
+
+    y_i   = y (+) c_i h k_{i-1}                     c = (0, 1/2, 1/2, 1)
+    y_new = y (+) h/6 (k1 + 2 k2 + 2 k3 + k4)
+
+This is the classical RK4 (the Runge-Kutta-Munthe-Kaas step with the first-order
+exponential) and reduces to it exactly when nq == n, where `integrate` is addition; in that case
+the step skips the integrate calls and works on y as one vector.
+
+Units: those of the state (rad, m, rad/s, m/s, controller units); h in s.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from adaptive_tracking.exceptions import ParameterError
+
+# derivative(t, y, out) writes y' (tangent, n + r entries) into `out` and may return anything
+# (the first stage's return value is handed back to the caller for its bookkeeping).
+Derivative = Callable[[float, np.ndarray, np.ndarray], object]
+
+
+class RK4:
+    """Fixed-step classical RK4 over [configuration, vector]; built once per loop (its stage
+    buffers are reused, so a step allocates only the stage states)."""
+
+    def __init__(self, nq: int, n: int, rest: int, integrate=None) -> None:
+        self.nq, self.n, self.rest = int(nq), int(n), int(rest)
+        self.flat = self.nq == self.n
+        if not self.flat and integrate is None:
+            raise ParameterError("a configuration with nq != n needs the plant's integrate")
+        self._integrate = integrate
+        tangent = self.n + self.rest
+        # The four stage slopes are the rows of one array, so the final combination
+        # h/6 (k1 + 2 k2 + 2 k3 + k4) is a single product with the weights.
+        self.slopes = np.empty((4, tangent))
+        self._weights = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+
+    def _advance(self, y: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+        """y (+) tangent: the configuration part on the manifold, the rest by addition."""
+        if self.flat:
+            return y + tangent
+        nq, n = self.nq, self.n
+        out = np.empty_like(y)
+        out[:nq] = self._integrate(y[:nq], tangent[:n])
+        out[nq:] = y[nq:] + tangent[n:]
+        return out
+
+    def step(self, derivative: Derivative, t: float, y: np.ndarray, h: float,
+             t_end: float | None = None):
+        """One step of h from (t, y): returns (y_new, what the first stage's derivative call
+        returned). `t_end` (default t + h) is the last stage's time, so a caller that counts
+        ticks can make it equal its own next tick time to the bit (and reuse what it sampled)."""
+        k1, k2, k3, k4 = self.slopes
+        half = 0.5 * h
+        t_half = t + half
+        first = derivative(t, y, k1)
+        derivative(t_half, self._advance(y, half * k1), k2)
+        derivative(t_half, self._advance(y, half * k2), k3)
+        derivative(t + h if t_end is None else t_end, self._advance(y, h * k3), k4)
+        return self._advance(y, h * self._weights.dot(self.slopes)), first
+
+
+class PlantStepper:
+    """The plant under a held torque, advanced by RK4 sub-steps: what happens between two calls
+    of a digital controller (zero-order hold), and what a user's own loop against one of the
+    project's plants needs.
+
+        stepper = PlantStepper(plant, disturbance=None)
+        q, dq = stepper.advance(t, q, dq, tau, period, substeps=1)
+
+    The actuator torque is saturated by the plant's effort limits before it is held; the
+    disturbance tau_d(t) (N m, not saturated) is evaluated at every stage.
+    """
+
+    def __init__(self, plant, disturbance=None) -> None:
+        self.plant = plant
+        self.n, self.nq = int(plant.n), int(plant.nq)
+        self.disturbance = disturbance
+        self._rk4 = RK4(self.nq, self.n, self.n, plant.integrate)
+        self._acceleration = plant.acceleration
+        self._held = np.zeros(self.n)
+
+    def _derivative(self, t: float, y: np.ndarray, out: np.ndarray) -> None:
+        nq, n = self.nq, self.n
+        dq = y[nq:]
+        tau = self._held if self.disturbance is None else self._held + self.disturbance(t)
+        out[:n] = dq
+        out[n:] = self._acceleration(y[:nq], dq, tau)
+
+    def advance_state(self, t: float, y: np.ndarray, tau: np.ndarray, duration: float,
+                      substeps: int = 1) -> np.ndarray:
+        """y = [q, q'] after `duration` s under the held actuator torque tau (saturated here)."""
+        self._held = self.plant.saturate(tau)
+        step = duration / substeps
+        for sub in range(substeps):
+            y, _ = self._rk4.step(self._derivative, t + sub * step, y, step)
+        return y
+
+    def advance(self, t: float, q: np.ndarray, dq: np.ndarray, tau: np.ndarray,
+                duration: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q') after `duration` s from (q, q') at t under the held torque tau."""
+        y = self.advance_state(t, np.concatenate((q, dq)), tau, duration, substeps)
+        return y[: self.nq].copy(), y[self.nq:].copy()
