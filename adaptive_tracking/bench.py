@@ -233,7 +233,7 @@ def markdown_table(summary: list[dict], duration: float) -> str:
 
 def write_outputs(out: Path, rows: list[dict], duration: float, settings: dict) -> dict[str, Path]:
     """bench.md, bench.csv (one row per run), bench.json (rows, summary, settings)."""
-    from adaptive_tracking.simulation.log import _json_safe
+    from adaptive_tracking.simulation.log import json_safe
 
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(rows)
@@ -245,7 +245,7 @@ def write_outputs(out: Path, rows: list[dict], duration: float, settings: dict) 
         for row in rows:
             writer.writerow({k: ("" if row[k] is None else row[k]) for k in COLUMNS})
     paths["json"].write_text(json.dumps(
-        _json_safe({"settings": settings, "rows": rows, "summary": summary}), indent=2) + "\n")
+        json_safe({"settings": settings, "rows": rows, "summary": summary}), indent=2) + "\n")
     return paths
 
 

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from adaptive_tracking.simulation.log import SimulationResult, _json_safe
+from adaptive_tracking.simulation.log import SimulationResult, json_safe
 
 METRIC_KEYS = (
     "settle_time_1cm",
@@ -95,4 +95,4 @@ def compute_metrics(
         "guaranteed_l2_gain": l2_gain,
         "wall_time_s": float(result.wall_time_s),
     }
-    return _json_safe(metrics)
+    return json_safe(metrics)

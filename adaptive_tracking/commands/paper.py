@@ -58,12 +58,14 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a directory")
+    exit_code = 0
     for case in cases:
         case_dir = out if args.case is not None else out / f"case{case}"
-        run_case(case, case_dir, controllers=controllers, model_path=args.model,
-                           duration=args.duration, dt=args.dt, view=args.view,
-                           replay=not args.no_replay, rate=args.rate,
-                           abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains)
+        writer = run_case(case, case_dir, controllers=controllers, model_path=args.model,
+                          duration=args.duration, dt=args.dt, view=args.view,
+                          replay=not args.no_replay, rate=args.rate,
+                          abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains)
+        exit_code = max(exit_code, writer.exit_code())
         print()
     print(f"outputs in {out.resolve()}")
-    return 0
+    return exit_code

@@ -23,13 +23,24 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import sys
 from pathlib import Path
 
-from adaptive_tracking.commands.arguments import fraction, non_negative, positive, seed, vector
+from adaptive_tracking.commands.arguments import (
+    fraction,
+    gain_overrides,
+    non_negative,
+    positive,
+    seed,
+    vector,
+)
 from adaptive_tracking.exceptions import AdaptiveTrackingError
+from adaptive_tracking.experiments.writer import RunWriter
+
+# The controller registry's names, spelled here so `--help` needs no numpy (a test checks that
+# they are the registry's).
+CONTROLLER_NAMES = ("abttc", "ajac")
 
 
 # --------------------------------------------------------------------------- command
@@ -42,7 +53,7 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frame", default=None,
                         help="task frame (required for a URDF path; overrides a robot's default)")
     parser.add_argument("--task", default=None, help="task axes, e.g. xy or xyz")
-    parser.add_argument("--controller", choices=("abttc", "ajac"), default="abttc",
+    parser.add_argument("--controller", choices=CONTROLLER_NAMES, default="abttc",
                         help="controller (default abttc)")
     parser.add_argument("--trajectory", choices=TRAJECTORY_KINDS, default="circle",
                         help="desired path (default circle)")
@@ -78,6 +89,12 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed, default=0, help="seed of the parameter errors")
     parser.add_argument("--no-effort-limits", action="store_true",
                         help="do not saturate torques at the URDF's effort limits")
+    parser.add_argument("--gains", type=gain_overrides("--gains"), default=None,
+                        metavar="NAME=VALUE,...",
+                        help="override some of the default gains, e.g. eta=50 or "
+                             "alpha=5,beta=10 (':' separates the entries of a diagonal gain; "
+                             "ABTTC: alpha beta eta gamma_k gamma_d mu0 nu0; AJAC: alpha k_v "
+                             "k_p k l_k l_d); recorded in metrics.json")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -126,48 +143,46 @@ def config_from_args(args: argparse.Namespace):
         dt=args.dt,
         seed=args.seed,
         effort_limits=not args.no_effort_limits,
+        gains=tuple(sorted((args.gains or {}).items())),
     )
 
 
-def _warn(message: str) -> None:
-    print(f"warning: {message}", file=sys.stderr)
-
-
-def write_true_robot(out: Path, scenario):
+def write_true_robot(writer, scenario):
     """DIR/true_robot.urdf of the scenario's true plant; returns its RobotSpec (task frame
-    `tool_tip`), or None after a one-line warning when the export fails."""
-    try:
-        from adaptive_tracking.urdf_edit import TRUE_ROBOT_FILENAME, write_true_plant_urdf
+    `tool_tip`), or None after a one-line warning when the export fails (the replay then
+    draws the nominal robot)."""
+    from adaptive_tracking.urdf_edit import TRUE_ROBOT_FILENAME, write_true_plant_urdf
 
-        return write_true_plant_urdf(scenario.loaded, scenario.true_plant,
-                                     out / TRUE_ROBOT_FILENAME)
-    except Exception as error:  # noqa: BLE001 - the URDF is an extra: the run goes on
-        _warn(f"true_robot.urdf not written ({type(error).__name__}: {error}); "
-              "the replay draws the nominal robot")
-        return None
+    return writer.secondary(
+        "true_robot.urdf",
+        lambda: write_true_plant_urdf(scenario.loaded, scenario.true_plant,
+                                      writer.directory / TRUE_ROBOT_FILENAME),
+        consequence="the replay draws the nominal robot")
 
 
-def write_run_replay(out: Path, scenario, result, robot=None) -> Path | None:
+def write_run_replay(writer, scenario, result, robot=None) -> Path | None:
     """DIR/replay.html of one run, drawing `robot` (a RobotSpec: the true robot from
     `write_true_robot`, whose joints are the plant's, so q is the same), else the nominal robot;
-    if drawing the true robot fails the nominal one is tried. A failure warns and returns None
-    (metrics already written)."""
-    nominal = scenario.loaded.spec
-    candidates = [robot, nominal] if robot is not None and robot != nominal else [nominal]
-    for spec in candidates:
-        try:
-            from adaptive_tracking.viz.replay import ReplayRun, write_replay
+    if drawing the true robot fails the nominal one is tried."""
+    from adaptive_tracking.viz.replay import ReplayRun
 
-            run = ReplayRun(label=scenario.config.controller.upper(), robot=spec,
-                            t=result.t, q=result.q, x=result.x, x_d=result.x_d)
-            return write_replay(out / "replay.html", [run])
-        except Exception as error:  # noqa: BLE001 - a replay failure must not lose the outputs
-            if spec is not nominal:
-                _warn(f"replay of the true robot failed ({type(error).__name__}: {error}); "
-                      "drawing the nominal robot")
-                continue
-            _warn(f"replay.html not written ({type(error).__name__}: {error})")
-    return None
+    nominal = scenario.loaded.spec
+    label = scenario.config.controller.upper()
+    if robot is not None and robot != nominal:
+        path = writer.secondary(
+            "replay of the true robot", lambda: _replay_of(writer, robot, label, result),
+            consequence="drawing the nominal robot")
+        if path is not None:
+            return path
+    return writer.replay([ReplayRun(label=label, robot=nominal, t=result.t, q=result.q,
+                                    x=result.x, x_d=result.x_d)])
+
+
+def _replay_of(writer, robot, label, result):
+    from adaptive_tracking.viz.replay import ReplayRun, write_replay
+
+    run = ReplayRun(label=label, robot=robot, t=result.t, q=result.q, x=result.x, x_d=result.x_d)
+    return write_replay(writer.directory / "replay.html", [run])
 
 
 def summary_lines(name: str, metrics: dict) -> list[str]:
@@ -192,15 +207,16 @@ def summary_lines(name: str, metrics: dict) -> list[str]:
 
 
 def execute(config, out: Path, view: bool = False, figures: bool = True, replay: bool = True,
-            echo=print) -> dict:
+            echo=print) -> RunWriter:
     """Build the scenario, simulate, and write metrics.json, the log, figures and replay into
-    `out`; returns the metrics dict {controller: {...}}."""
+    `out` (through the shared RunWriter); returns the writer (its `metrics` {controller: {...}}
+    and `exit_code()`)."""
     import numpy as np
 
     from adaptive_tracking.scenario import build_scenario
 
-    out.mkdir(parents=True, exist_ok=True)
     scenario = build_scenario(config)
+    writer = RunWriter(out, echo)
     name = config.controller
     spec = scenario.loaded.spec
     echo(f"{spec.name}: {name.upper()} on a {config.trajectory} of size {config.size:g} m around "
@@ -209,7 +225,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
          f" m, parameter error {config.param_error:.0%}; simulating {config.duration:g} s"
          + (f" sampled at {config.rate:g} Hz" if config.rate else "") + " ...")
 
-    true_robot = write_true_robot(out, scenario)
+    true_robot = write_true_robot(writer, scenario)
     # The space robot is drawn as its physical free-floating robot (the nominal spec's display
     # URDF), not as the equivalent arm its true_robot.urdf describes.
     drawn = true_robot if true_robot is not None and spec.display_urdf_path is None else spec
@@ -225,7 +241,6 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
             live = live_view_or_none(stack, drawn, desired)
         result = scenario.simulate(observer=live.observer if live is not None else None)
 
-    result.save_npz(out / f"log_{name}.npz")
     entry = scenario.metrics(result)
     entry["meta"] = {
         "robot": spec.name,
@@ -236,30 +251,22 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
         "q_rest": scenario.meta["q_rest"],
         "trajectory_center": scenario.meta["trajectory_center"],
         "path_min_singular_value": scenario.meta["path_min_singular_value"],
+        "gains": scenario.controller.gains.as_dict(),
         "gain_rule": scenario.gain_details,
+        "plant": scenario.plant.describe(),
         "true_robot_urdf": scenario.meta["true_robot_urdf"],
     }
-    metrics = {name: entry}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-
+    writer.add(name, result, entry)
     if figures:
-        try:
-            from adaptive_tracking.figures import write_figures
-
-            write_figures(out, {name: result}, truth=scenario.truth, parameter_names={
-                "theta_k": scenario.control_model.kinematic_parameter_names,
-                "theta_d": scenario.control_model.dynamic_parameter_names})
-        except Exception as error:  # noqa: BLE001 - figures are secondary to the metrics
-            _warn(f"figures not written ({type(error).__name__}: {error})")
+        writer.figures(truth=scenario.truth, parameter_names={
+            "theta_k": scenario.control_model.kinematic_parameter_names,
+            "theta_d": scenario.control_model.dynamic_parameter_names})
     if replay:
-        write_run_replay(out, scenario, result, robot=drawn)
+        write_run_replay(writer, scenario, result, robot=drawn)
     for line in summary_lines(name, entry):
         echo(line)
-    if result.diverged:
-        _warn(f"the run diverged at {result.diverged_at:.3f} s ({result.divergence_reason}); "
-              "outputs hold the log up to there")
     echo(f"outputs in {out.resolve()}")
-    return metrics
+    return writer
 
 
 def run(args: argparse.Namespace) -> int:
@@ -267,6 +274,6 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise AdaptiveTrackingError(f"--out {out} exists and is not a directory")
     config = config_from_args(args)
-    metrics = execute(config, out, view=args.view, figures=not args.no_figures,
-                      replay=not args.no_replay)
-    return 1 if metrics[config.controller]["diverged"] else 0
+    writer = execute(config, out, view=args.view, figures=not args.no_figures,
+                     replay=not args.no_replay)
+    return writer.exit_code()

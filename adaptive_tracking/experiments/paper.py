@@ -16,24 +16,27 @@ know depends on `model`:
                 relative residual is recorded: the paper's t2 and t3 are independent while the
                 URDF's base parameters tie t2/t3 = V1/V0, so the map is not exact.
 
-`run_case(...)` runs one case for the chosen controllers and writes into `out_dir`:
-metrics.json ({"abttc": {...}, "ajac": {...}}), log_<controller>.npz, PNG figures, and
-replay.html.
+`run_case(...)` runs one case for the chosen controllers and writes into `out_dir` (through the
+shared `experiments.writer.RunWriter`): metrics.json ({"abttc": {...}, "ajac": {...}}),
+log_<controller>.npz, PNG figures, and replay.html.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from adaptive_tracking.controllers import registry
 from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.experiments.writer import RunWriter
 
-CONTROLLERS = ("abttc", "ajac")
+CONTROLLERS = registry.names()
+# What the paper reports for its case 2: AJAC does not stay stable (a divergence there is the
+# reproduced result, not a failure of the run).
+EXPECTED_DIVERGENCE = {(2, "ajac")}
 MODEL_PATHS = ("urdf", "analytic")
 CASES = (1, 2)
 ROBOT_NAME = "space_robot_2link"
@@ -59,14 +62,13 @@ class PaperSetup:
     ajac_gains: object
     meta: dict = field(default_factory=dict)
 
-    def controller(self, name: str):
-        from adaptive_tracking.controllers import ABTTC, AJAC
+    def gains(self, name: str):
+        """The published gains of controller `name` (Table 2 for ABTTC, ref. [9]'s for AJAC)."""
+        return {"abttc": self.abttc_gains, "ajac": self.ajac_gains}[registry.get(name).name]
 
-        if name == "abttc":
-            return ABTTC(self.control_model, self.abttc_gains, self.theta_k0, self.theta_d0)
-        if name == "ajac":
-            return AJAC(self.control_model, self.ajac_gains, self.theta_k0, self.theta_d0)
-        raise ParameterError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
+    def controller(self, name: str):
+        return registry.get(name).build(self.control_model, self.gains(name), self.theta_k0,
+                                        self.theta_d0)
 
 
 def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
@@ -200,24 +202,6 @@ def comparison_table(metrics: dict, title: str = "") -> str:
     return "\n".join(lines)
 
 
-def _warn(message: str) -> None:
-    print(f"warning: {message}", file=sys.stderr)
-
-
-def write_paper_replay(out_dir: Path, spec, results: dict) -> Path | None:
-    """DIR/replay.html with the runs side by side; a failure prints a warning and returns None
-    (the metrics are already written)."""
-    from adaptive_tracking.viz.replay import ReplayRun, side_by_side, write_replay
-
-    try:
-        runs = [ReplayRun(label=name.upper(), robot=spec, t=r.t, q=r.q, x=r.x, x_d=r.x_d)
-                for name, r in results.items()]
-        return write_replay(out_dir / "replay.html", side_by_side(runs))
-    except Exception as error:  # noqa: BLE001 - a replay failure must not lose the run's outputs
-        _warn(f"replay.html not written ({type(error).__name__}: {error})")
-        return None
-
-
 def _open_live_view(stack: contextlib.ExitStack, setup: PaperSetup):
     """The live view of the robot with one lap of the desired path, or None (see
     viz.live.live_view_or_none)."""
@@ -227,43 +211,22 @@ def _open_live_view(stack: contextlib.ExitStack, setup: PaperSetup):
     return live_view_or_none(stack, setup.loaded.spec, setup.trajectory.positions(one_lap))
 
 
-def with_gain_overrides(gains, overrides: dict | None, flag: str):
-    """`gains` with some entries replaced ({'k': 100.0}); an unknown name is refused naming the
-    flag and listing the gains there are (values are validated by the gains dataclass)."""
-    import dataclasses
-
-    from adaptive_tracking.exceptions import GainError
-
-    if not overrides:
-        return gains
-    names = [field.name for field in dataclasses.fields(gains)]
-    unknown = sorted(set(overrides) - set(names))
-    if unknown:
-        raise GainError(f"{flag}: unknown gain(s) {', '.join(unknown)}; the gains are {', '.join(names)}")
-    return dataclasses.replace(gains, **overrides)
-
-
 def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urdf",
              duration: float = 40.0, dt: float = 1e-3, log_every: float = 0.01,
              view: bool = False, figures: bool = True, replay: bool = True,
              rate: float | None = None, echo=print, abttc_gains: dict | None = None,
-             ajac_gains: dict | None = None) -> dict:
-    """Run one case for `controllers`, write the outputs into `out_dir`, return the metrics dict.
-    `abttc_gains` / `ajac_gains` override some of the paper's gains ({'eta': 400.0})."""
-    from adaptive_tracking.figures import write_figures
+             ajac_gains: dict | None = None) -> RunWriter:
+    """Run one case for `controllers` and write the outputs into `out_dir`; returns the
+    RunWriter (its `metrics` dict, `results` and `exit_code()`). `abttc_gains` / `ajac_gains`
+    override some of the paper's gains ({'eta': 400.0})."""
     from adaptive_tracking.metrics import compute_metrics
+    from adaptive_tracking.viz.replay import ReplayRun, side_by_side
 
-    controllers = tuple(controllers)
-    for name in controllers:
-        if name not in CONTROLLERS:
-            raise ParameterError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    controllers = tuple(registry.get(name).name for name in controllers)
     setup = paper_setup(case, model_path)
-    setup.abttc_gains = with_gain_overrides(setup.abttc_gains, abttc_gains, "--abttc-gains")
-    setup.ajac_gains = with_gain_overrides(setup.ajac_gains, ajac_gains, "--ajac-gains")
-    metrics: dict = {}
-    results: dict = {}
+    setup.abttc_gains = registry.with_overrides(setup.abttc_gains, abttc_gains, "--abttc-gains")
+    setup.ajac_gains = registry.with_overrides(setup.ajac_gains, ajac_gains, "--ajac-gains")
+    writer = RunWriter(out_dir, echo)
     with contextlib.ExitStack() as stack:
         live = _open_live_view(stack, setup) if view else None
         for name in controllers:
@@ -272,31 +235,29 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
                 setup, name, duration, dt=dt, log_every=log_every, rate=rate,
                 observer=live.observer if live is not None else None,
             )
-            result.save_npz(out / f"log_{name}.npz")
             entry = compute_metrics(result, controller)
             entry["meta"] = {
                 "case": case, "model": model_path, "duration": duration, "dt": dt,
                 "mode": "continuous" if rate is None else "sampled", "rate": rate,
                 "divergence_reason": result.divergence_reason,
                 "gains": controller.gains.as_dict(),
+                "plant": setup.plant.describe(),
                 **({"initial_estimate_fit": setup.meta["initial_estimate_fit"]}
                    if "initial_estimate_fit" in setup.meta else {}),
             }
-            metrics[name] = entry
-            results[name] = result
-            # written after every run, so a later failure keeps what was computed
-            (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+            writer.add(name, result, entry, divergence_expected=(case, name) in EXPECTED_DIVERGENCE)
 
     if figures:
-        try:
-            write_figures(out, results, truth=setup.truth, case=case,
-                          parameter_names=setup.meta.get("parameter_names"),
-                          task_axes=setup.loaded.spec.task_axes)
-        except Exception as error:  # noqa: BLE001 - figures are secondary to the metrics
-            _warn(f"figures not written ({type(error).__name__}: {error})")
+        writer.figures(truth=setup.truth, case=case,
+                       parameter_names=setup.meta.get("parameter_names"),
+                       task_axes=setup.loaded.spec.task_axes)
     if replay:
-        write_paper_replay(out, setup.loaded.spec, results)
+        spec = setup.loaded.spec
+        writer.replay(side_by_side([
+            ReplayRun(label=name.upper(), robot=spec, t=r.t, q=r.q, x=r.x, x_d=r.x_d)
+            for name, r in writer.results.items()]))
     timing = "continuous" if rate is None else f"sampled at {rate:g} Hz"
-    echo(comparison_table(metrics, f"case {case} ({'no disturbance' if case == 1 else 'disturbance eq. 57'}),"
-                                   f" {model_path} model, {duration:g} s, {timing} -> {out}"))
-    return metrics
+    echo(comparison_table(writer.metrics,
+                          f"case {case} ({'no disturbance' if case == 1 else 'disturbance eq. 57'}),"
+                          f" {model_path} model, {duration:g} s, {timing} -> {writer.directory}"))
+    return writer

@@ -21,14 +21,14 @@ REQUIRED_KEYS = (
 )
 
 
-def _json_safe(value):
+def json_safe(value):
     """Numbers, strings, lists and dicts only (numpy scalars/arrays converted, NaN/inf -> None)."""
     if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _json_safe(value.tolist())
+        return json_safe(value.tolist())
     if isinstance(value, (np.floating, float)):
         number = float(value)
         return number if np.isfinite(number) else None
@@ -102,7 +102,7 @@ class SimulationResult:
                 "max_abs_tau": None if self.max_abs_tau is None else self.max_abs_tau,
             }
         )
-        return _json_safe(meta)
+        return json_safe(meta)
 
     def save_npz(self, path) -> Path:
         """Write the log as a compressed `.npz` (keys in the module docstring); returns the path."""
