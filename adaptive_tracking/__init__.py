@@ -1,15 +1,100 @@
 """adaptive_tracking: adaptive task-space trajectory tracking for robot arms whose kinematics
 and dynamics are only partly known.
 
+    import adaptive_tracking as at
+
+    loaded = at.load("panda")                                  # URDF + task frame + axes
+    model = at.PinocchioControlModel(loaded)                   # what the controller knows
+    controller = at.ABTTC(model, at.ABTTCGains(), theta_k0, theta_d0)
+    online = at.OnlineController(controller, rate=1000.0)      # in your own 1 kHz loop
+    tau = online.step(t, at.Measurement(q, dq, x, dx), trajectory.sample(t))
+
+Everything a user needs is importable from here; each name is imported from its module on
+first use (PEP 562), so `import adaptive_tracking` costs no numpy or Pinocchio import.
+
 Layers (each knows only the one below it):
     robots          URDF + task frame + task axes + gravity -> Pinocchio model (registry of named robots)
     dynamics        Slotine-Li dynamic regressor Y_d reduced to base parameters
     kinematics      kinematic regressor Y_k, estimated Jacobian J_hat and its rate
     space_robot     the paper's 2-link free-floating space robot (analytic oracle, floating model)
-    controllers     ABTTC (the paper) and AJAC (the baseline), written against `ControlModel`
-    simulation      true plant, RK4 / sampled-data closed loop, logs and metrics
-    experiments     the paper's section 4 and generic scenarios on any arm
+    controllers     ABTTC (the paper) and AJAC (the baseline), written against `ControlModel`;
+                    OnlineController for a user's loop; the controller registry
+    simulation      the plant seam, true plants, one RK4 step, the closed loop, logs
+    scenario        truth vs knowledge on any arm, trajectory placement, disturbances
+    experiments     the paper's section 4, the shared run writer
     viz, server     meshcat replays and the HTTP index of runs
 """
 
+from __future__ import annotations
+
+import importlib
+
 __version__ = "0.1.0"
+
+# public name -> module that defines it
+_EXPORTS = {
+    # robots
+    "load": "adaptive_tracking.robots",
+    "load_robot": "adaptive_tracking.robots",
+    "resolve_robot": "adaptive_tracking.robots",
+    "registered_robots": "adaptive_tracking.robots",
+    "RobotSpec": "adaptive_tracking.robots",
+    "LoadedRobot": "adaptive_tracking.robots",
+    # the control model
+    "ControlModel": "adaptive_tracking.control_model",
+    "PinocchioControlModel": "adaptive_tracking.pinocchio_model",
+    # controllers and gains
+    "ABTTC": "adaptive_tracking.controllers.abttc",
+    "AJAC": "adaptive_tracking.controllers.ajac",
+    "Controller": "adaptive_tracking.controllers.base",
+    "Measurement": "adaptive_tracking.controllers.base",
+    "Reference": "adaptive_tracking.controllers.base",
+    "NullSpacePosture": "adaptive_tracking.controllers.base",
+    "OnlineController": "adaptive_tracking.controllers.online",
+    "ABTTCGains": "adaptive_tracking.gains",
+    "AJACGains": "adaptive_tracking.gains",
+    "RightInverse": "adaptive_tracking.inverse",
+    "DampedRightInverse": "adaptive_tracking.inverse",
+    # simulation
+    "Plant": "adaptive_tracking.simulation.protocol",
+    "PinocchioPlant": "adaptive_tracking.simulation.plant",
+    "PlantStepper": "adaptive_tracking.simulation.integrator",
+    "simulate": "adaptive_tracking.simulation.simulator",
+    "Truth": "adaptive_tracking.simulation.simulator",
+    "SimulationResult": "adaptive_tracking.simulation.log",
+    "load_npz": "adaptive_tracking.simulation.log",
+    "json_safe": "adaptive_tracking.simulation.log",
+    "compute_metrics": "adaptive_tracking.metrics",
+    # trajectories and disturbances
+    "Circle": "adaptive_tracking.trajectories",
+    "FigureEight": "adaptive_tracking.trajectories",
+    "MinimumJerk": "adaptive_tracking.trajectories",
+    "Blend": "adaptive_tracking.trajectories",
+    "PaperDisturbance": "adaptive_tracking.disturbances",
+    "ConstantDisturbance": "adaptive_tracking.disturbances",
+    "SinusoidalDisturbance": "adaptive_tracking.disturbances",
+    # scenarios on any arm
+    "ScenarioConfig": "adaptive_tracking.scenario",
+    "build_scenario": "adaptive_tracking.scenario",
+    # errors
+    "AdaptiveTrackingError": "adaptive_tracking.exceptions",
+}
+# public name -> a whole module
+_MODULES = {"controller_registry": "adaptive_tracking.controllers.registry"}
+
+__all__ = sorted([*_EXPORTS, *_MODULES])
+
+
+def __getattr__(name: str):
+    if name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
+    elif name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    else:
+        raise AttributeError(f"module 'adaptive_tracking' has no attribute {name!r}")
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
