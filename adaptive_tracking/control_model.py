@@ -7,6 +7,8 @@ with the generic path. Controllers must use nothing but these members: no Pinocc
 
 Conventions (SI units throughout):
     n            joints (generalized velocities), rad or m
+    nq           configuration entries: q is the Pinocchio configuration (a continuous joint is
+                 (cos, sin)), so nq = n + (number of continuous joints); q', torques have n
     m            task dimension (task position x, in m, along the task axes)
     n_kinematic  kinematic parameters theta_k (m: placement translations, tool offset)
     n_dynamic    dynamic (base) parameters theta_d (kg, kg m, kg m^2 combinations)
@@ -27,9 +29,15 @@ class ControlModel(Protocol):
     """Structure of a robot as the controller knows it: regressors and estimated kinematics."""
 
     n: int
+    nq: int
     m: int
     n_kinematic: int
     n_dynamic: int
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """Tangent vector (n,) from configuration q0 to q1 (q1 - q0 when nq == n; on the circle,
+        the short way round, for a continuous joint): what a posture error must use."""
+        ...
 
     def kinematic_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Y_k(q, q'), shape (m, n_kinematic): x' = Y_k theta_k + J_0(q) q'."""

@@ -23,8 +23,11 @@ vector gets one extra parameter `<joint>.armature` (kg m^2 or kg) with regressor
 so the identity stays exact; URDFs carry no armature, so for them the full vector is just the
 inertias.
 
-Base parameters: the regressor stacked over seeded random states within the joint limits,
-QR with column pivoting, rank by the relative tolerance max(shape) * eps * |R_00|. The independent
+Any joints JointCoordinates supports (revolute, continuous with q as (cos, sin), prismatic):
+q has nq entries, every velocity, acceleration and torque n = nv.
+
+Base parameters: the regressor stacked over seeded random states within the joint limits (valid
+configurations from `JointCoordinates.random_configurations`), QR with column pivoting, rank by the relative tolerance max(shape) * eps * |R_00|. The independent
 columns, sorted ascending (original order kept), form the base regressor Y_b; the dependent ones
 are exact linear combinations of them, Y_dep = Y_b K, so Y theta = Y_b E theta with the regrouping
 matrix E = [I | K] (scattered to the original column order): theta_base = E theta_full.
@@ -32,12 +35,27 @@ matrix E = [I | K] (scattered to the original column order): theta_base = E thet
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.robots import sample_configurations
+from adaptive_tracking.joint_coordinates import JointCoordinates
 
 INERTIA_PARAMETER_SUFFIXES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
+
+
+def single_blas_thread():
+    """Context in which BLAS/LAPACK use one thread (threadpoolctl, when installed; else nothing).
+
+    The set-up's dense algebra is small (a 2100 x 70 pivoted QR): on shared cores, OpenBLAS's
+    threads cost far more in contention than they gain (FACTS.md: 4.4 ms on one thread against
+    110-470 ms with the default pool under load)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def pivoted_qr_base_columns(
@@ -100,6 +118,7 @@ def joint_tree_signature(model) -> tuple:
     parents, velocity indices (placements and inertias may differ)."""
     return tuple(
         (model.names[k], model.joints[k].shortname(), int(model.parents[k]),
+         int(model.joints[k].idx_q), int(model.joints[k].nq),
          int(model.joints[k].idx_v), int(model.joints[k].nv))
         for k in range(1, model.njoints)
     )
@@ -117,12 +136,11 @@ class DynamicRegressor:
     def __init__(self, model, samples: int = 300, seed: int = 0) -> None:
         import pinocchio as pin
 
-        if model.nq != model.nv:
-            raise ParameterError("the dynamic regressor needs a model with nq == nv")
         if samples < 1:
             raise ParameterError(f"samples must be positive, got {samples}")
         self.model = model
         self.data = model.createData()
+        self.coordinates = JointCoordinates(model)  # refuses unsupported joints, naming them
         self.n = int(model.nv)
         self._signature = joint_tree_signature(model)
         self._pin = pin
@@ -140,14 +158,15 @@ class DynamicRegressor:
         self.full_parameter_names: list[str] = names
 
         rng = np.random.default_rng(seed)
-        configurations = sample_configurations(model, samples, seed=seed)
+        configurations = self.coordinates.random_configurations(samples, seed=seed)
         rows = []
         for q in configurations:
             dq = rng.standard_normal(self.n)
             ddq = rng.standard_normal(self.n)
             rows.append(self._full_rnea_regressor(q, dq, ddq))
         stacked = np.vstack(rows)
-        self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
+        with single_blas_thread():
+            self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
         self.n_base = int(self.base_indices.size)
         self.parameter_names: list[str] = [names[i] for i in self.base_indices]
         # Base columns split by origin: inertia columns come from the torque regressor, armature

@@ -42,3 +42,9 @@ class ServeError(AdaptiveTrackingError):
 class SingularJacobianError(SimulationDiverged):
     """The estimated Jacobian J_hat became singular, so its right inverse does not exist
     (use the damped inverse, or keep the trajectory away from singularities)."""
+
+
+class PhysicallyInvalidModelError(RobotLoadError):
+    """The URDF describes something no physical robot can be: a negative mass, an inertia that is
+    not positive (semi)definite or breaks the triangle inequality, a lower joint limit above the
+    upper one, a joint that moves no mass (the message names the link or joint)."""

@@ -34,15 +34,20 @@ and one Jacobian time-variation pass along the velocity [q', v_theta] gives
     virtual columns of its time variation     d/dt (R_p e_c) = skew(w_p) R_p e_c = columns of Y_k
 (prismatic joints do not rotate, so the virtual columns do not depend on v_theta). With
 v_theta = theta' that is the rate of Remark 5, which needs no joint acceleration.
+
+Continuous joints (nq = 2 per joint, q as (cos, sin)) are copied into the estimate model as they
+are, so its configuration interleaves nq-sized q slots (`idx_q`) and its velocity nv-sized ones
+(`idx_v`); the virtual prismatic joints take one entry in each. Set-up samples are valid
+configurations (`JointCoordinates.random_configurations`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.dynamics import joint_tree_signature, pivoted_qr_base_columns
+from adaptive_tracking.dynamics import joint_tree_signature, pivoted_qr_base_columns, single_blas_thread
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.robots import sample_configurations
+from adaptive_tracking.joint_coordinates import JointCoordinates
 
 KINEMATIC_MODES = ("structured", "full")
 _AXIS_NAMES = ("x", "y", "z")
@@ -57,7 +62,8 @@ class KinematicRegressor:
 
     Built once (sampling + pivoted QR); the per-step methods reuse preallocated Data and model
     copies, so one instance must not be used from several threads at once.
-    Units: q in rad or m, q' per s, theta in m, velocities in m/s.
+    Units: q the model's configuration (nq: rad, m, or (cos, sin) for a continuous joint),
+    q' (n) per s, theta in m, velocities in m/s.
     """
 
     def __init__(
@@ -88,6 +94,7 @@ class KinematicRegressor:
         self._pin = pin
         self.model = model
         self.data = model.createData()
+        self.coordinates = JointCoordinates(model)  # refuses unsupported joints, naming them
         self.frame_id = int(frame_id)
         self.task_rows = np.asarray(task_rows, dtype=int)
         self.mode = mode
@@ -110,6 +117,9 @@ class KinematicRegressor:
         self.slot_parents = np.array(
             [int(model.parents[j]) for j in self.support_joints] + [self.parent_joint], dtype=int
         )
+        # Slots whose parent is a joint (not the world, whose frame never moves).
+        self._moving_slots = np.flatnonzero(self.slot_parents != 0)
+        self._moving_parents = [int(p) for p in self.slot_parents[self._moving_slots]]
         nominal = self._slot_translations(model, self.frame_id)
 
         unknown_mask = np.ones_like(nominal, dtype=bool) if mode == "full" else (
@@ -133,17 +143,18 @@ class KinematicRegressor:
         # Joints that translate their child (prismatic, helical) make J_0 non-zero; detect them
         # numerically so every joint type Pinocchio offers is covered.
         self._has_prismatic = True  # so known_jacobian really computes while probing
-        probes = sample_configurations(model, 3, seed=seed + 1)
+        probes = self.coordinates.random_configurations(3, seed=seed + 1)
         self._has_prismatic = any(np.abs(self.known_jacobian(q)).max() > 0.0 for q in probes)
 
         # Base (identifiable) set from seeded random states within the limits.
         if self.n_full:
             rng = np.random.default_rng(seed)
-            configurations = sample_configurations(model, samples, seed=seed)
+            configurations = self.coordinates.random_configurations(samples, seed=seed)
             stacked = np.vstack(
                 [self._full_regressor(q, rng.standard_normal(self.n)) for q in configurations]
             )
-            self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
+            with single_blas_thread():
+                self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
         else:
             self.base_indices = np.zeros(0, dtype=int)
             self.dependent_indices = np.zeros(0, dtype=int)
@@ -242,14 +253,17 @@ class KinematicRegressor:
         pin, model, data = self._pin, self.model, self.data
         pin.forwardKinematics(model, data, q, dq)
         # Straight from the definition (world omega, cross products); the per-step regressor
-        # uses an equivalent faster form, and the tests compare the two.
+        # uses an equivalent faster form, and the tests compare the two. Block of slot s:
+        # skew(w_p) R_p, column c = w_p x (R_p e_c), for all slots in one vectorised cross (the
+        # set-up calls this once per sample; a cross per slot cost ~10,000 calls for panda).
         blocks = np.zeros((len(self.slot_names), 3, 3))
-        for slot, parent in enumerate(self.slot_parents):
-            if parent == 0:
-                continue
-            rotation = data.oMi[int(parent)].rotation
-            omega = rotation @ data.v[int(parent)].angular
-            blocks[slot] = np.cross(omega, rotation.T).T
+        moving = self._moving_slots
+        if moving.size:
+            rotations = np.array([data.oMi[p].rotation for p in self._moving_parents])  # (S, 3, 3)
+            omegas = np.einsum("sij,sj->si", rotations,
+                               np.array([data.v[p].angular for p in self._moving_parents]))
+            # rows of R^T are the columns R e_c: cross each with w, then back to columns
+            blocks[moving] = np.cross(omegas[:, None, :], rotations.transpose(0, 2, 1)).transpose(0, 2, 1)
         full = blocks[self.full_slots, :, self.full_components]  # (n_full, 3)
         return full.T[self.task_rows]
 

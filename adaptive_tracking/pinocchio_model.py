@@ -23,6 +23,9 @@ class PinocchioControlModel:
     """ControlModel of a loaded robot, built once (sampling + two pivoted QRs, ~0.1 s).
 
     Base parameters keep their original order (the independent columns, sorted ascending).
+    q is the model's Pinocchio configuration (nq entries: a continuous joint is (cos, sin));
+    q', v, a and torques have n entries. `coordinates` (JointCoordinates) converts to and from
+    readable joint angles.
     Units: q in rad or m, theta_k in m, theta_d in kg, kg m, kg m^2, torques in N m or N.
     """
 
@@ -46,7 +49,9 @@ class PinocchioControlModel:
             samples=samples,
             seed=seed,
         )
+        self.coordinates = self.dynamic.coordinates
         self.n = int(model.nv)
+        self.nq = int(model.nq)
         self.m = int(loaded.task_rows.size)
         self.n_kinematic = self.kinematic.n_base
         self.n_dynamic = self.dynamic.n_base
@@ -54,6 +59,10 @@ class PinocchioControlModel:
         self.kinematic_parameter_names: list[str] = list(self.kinematic.parameter_names)
 
     # ------------------------------------------------------------------ ControlModel
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """Tangent vector (n,) from configuration q0 to q1: pin.difference (q1 - q0 when flat)."""
+        return self.coordinates.difference(q0, q1)
 
     def kinematic_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Y_k(q, q'), shape (m, n_kinematic): x' = Y_k theta_k + J_0(q) q' (m/s)."""

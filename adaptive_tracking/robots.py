@@ -5,6 +5,20 @@ A `RobotSpec` says *what* the robot is (file, frame, axes, gravity, joints held 
 and the index of the task frame. The registry names the paper's space robot and a few arms of
 `example-robot-data`; any other URDF is loaded by path with `--frame` (and `--task`).
 
+What gets controlled: the joints on the support of the task frame (the chain from the root to
+it). Every other joint (gripper fingers, a second arm, a camera mount) cannot move the task point,
+so it is locked at its neutral position unless the spec's `keep_joints` names it (or is "all");
+`LoadedRobot.auto_locked_joints` and `LoadedRobot.notice` say which. A spec's explicit
+`locked_joints` are locked wherever they are. Mimic joints follow the same rule; one on the task
+chain is refused. Revolute, continuous (q as cos, sin) and prismatic joints are supported; a
+spherical, planar or floating joint left in the model is refused with a line naming it.
+
+Physical validity is checked on the URDF text before Pinocchio reads it, so the messages name the
+link or joint: a negative mass, a zero mass with non-zero inertia, an inertia with a negative
+principal moment or one that breaks the triangle inequality, a lower limit above the upper one;
+and after loading, a joint that moves no mass at all (a singular mass matrix). A massless link
+that only carries a frame is fine.
+
 example-robot-data 6.x on PyPI ships data only (no Python loader): its robots are found through
 the package's installed-file metadata, never through a hard-coded path.
 """
@@ -16,16 +30,24 @@ import importlib.metadata
 import os
 import sys
 import tempfile
+import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from adaptive_tracking.exceptions import FrameNotFoundError, RobotLoadError, TaskSpecError
+from adaptive_tracking.exceptions import (
+    FrameNotFoundError,
+    PhysicallyInvalidModelError,
+    RobotLoadError,
+    TaskSpecError,
+)
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 EARTH_GRAVITY = (0.0, 0.0, -9.81)
+# `keep_joints` value that keeps every joint off the task chain controlled.
+KEEP_ALL_JOINTS = "all"
 
 
 @dataclass(frozen=True)
@@ -38,6 +60,9 @@ class RobotSpec:
     task_axes: str = "xyz"
     gravity: tuple[float, float, float] = EARTH_GRAVITY
     locked_joints: tuple[str, ...] = ()
+    # Joints off the task chain to control anyway (else they are locked at neutral), or
+    # KEEP_ALL_JOINTS. A name here also overrides `locked_joints`.
+    keep_joints: tuple[str, ...] | str = ()
     package_dirs: tuple[Path, ...] = ()
     # A URDF of the physical robot to draw in replays when `urdf_path` is an equivalent model
     # (the space robot's fixed-base equivalent arm vs. its free-floating base and links).
@@ -49,12 +74,14 @@ class RobotSpec:
         task_frame: str | None = None,
         task_axes: str | None = None,
         gravity: tuple[float, float, float] | None = None,
+        keep_joints: tuple[str, ...] | str | None = None,
     ) -> "RobotSpec":
         return replace(
             self,
             task_frame=task_frame if task_frame is not None else self.task_frame,
             task_axes=task_axes if task_axes is not None else self.task_axes,
             gravity=tuple(gravity) if gravity is not None else self.gravity,
+            keep_joints=parse_keep_joints(keep_joints) if keep_joints is not None else self.keep_joints,
         )
 
 
@@ -64,6 +91,10 @@ class LoadedRobot:
 
     `model` has the locked joints removed and the spec's gravity set. `task_rows` selects the
     task axes from a world-frame position or linear velocity (3,) -> (m,).
+    `locked_joints`: every joint of the URDF removed from the model (locked at
+    `q_locked_reference`, the full model's neutral configuration), in URDF model order;
+    `auto_locked_joints`: those of them locked because they are off the task chain (not asked
+    for by the spec's `locked_joints`).
     """
 
     spec: RobotSpec
@@ -71,17 +102,65 @@ class LoadedRobot:
     frame_id: int
     task_rows: np.ndarray
     q_locked_reference: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    locked_joints: tuple[str, ...] = ()
+    auto_locked_joints: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
         return int(self.model.nv)
 
     @property
+    def nq(self) -> int:
+        """Configuration size (n plus one per continuous joint)."""
+        return int(self.model.nq)
+
+    @property
     def m(self) -> int:
         return int(self.task_rows.size)
 
+    @cached_property
+    def coordinates(self):
+        """The model's `joint_coordinates.JointCoordinates` (built once)."""
+        from adaptive_tracking.joint_coordinates import JointCoordinates
+
+        return JointCoordinates(self.model)
+
+    @property
+    def notice(self) -> str:
+        """One line for the user about joints locked because they are off the task chain, or ''."""
+        return locked_joints_notice(self.auto_locked_joints)
+
     def frame_names(self) -> list[str]:
         return [frame.name for frame in self.model.frames]
+
+
+def locked_joints_notice(names) -> str:
+    """'locked 2 joints off the task chain: a, b (use --keep-joints to control them)', or ''."""
+    names = list(names)
+    if not names:
+        return ""
+    noun = "joint" if len(names) == 1 else "joints"
+    return (
+        f"locked {len(names)} {noun} off the task chain: {', '.join(names)} "
+        "(use --keep-joints to control them)"
+    )
+
+
+def parse_keep_joints(value) -> tuple[str, ...] | str:
+    """`keep_joints` from 'all', 'a,b', a sequence of names or None/'' (none) -> KEEP_ALL_JOINTS
+    or a tuple of names."""
+    if value is None:
+        return ()
+    if isinstance(value, str):
+        if value.strip().lower() == KEEP_ALL_JOINTS:
+            return KEEP_ALL_JOINTS
+        names = [name.strip() for name in value.split(",")]
+    else:
+        names = [str(name).strip() for name in value]
+    names = [name for name in names if name]
+    if KEEP_ALL_JOINTS in names and len(names) == 1:
+        return KEEP_ALL_JOINTS
+    return tuple(dict.fromkeys(names))
 
 
 # --------------------------------------------------------------------------- locations
@@ -223,9 +302,12 @@ def resolve_robot(
     frame: str | None = None,
     task: str | None = None,
     gravity: str | tuple | None = None,
+    keep_joints: str | tuple | list | None = None,
 ) -> RobotSpec:
     """A registered name, or a URDF path (then `frame` is required), with optional overrides.
 
+    `keep_joints`: joints off the task chain to control anyway, as names ('a,b' or a sequence)
+    or 'all' (see `parse_keep_joints`); default none (they are locked at neutral).
     Raises RobotLoadError for an unknown name or missing file, TaskSpecError for bad axes or
     gravity. The returned spec has concrete file paths.
     """
@@ -243,7 +325,7 @@ def resolve_robot(
                 _resolve_path(spec.display_urdf_path) if spec.display_urdf_path else None
             ),
         )
-        return spec.with_overrides(frame, task_axes, gravity_vector)
+        return spec.with_overrides(frame, task_axes, gravity_vector, keep_joints)
     path = Path(text)
     looks_like_path = path.suffix.lower() in (".urdf", ".xml") or os.sep in text
     if not looks_like_path:
@@ -261,6 +343,7 @@ def resolve_robot(
         task_frame=frame,
         task_axes=task_axes or "xyz",
         gravity=gravity_vector or EARTH_GRAVITY,
+        keep_joints=parse_keep_joints(keep_joints),
         package_dirs=(path.resolve().parent,),
     )
 
@@ -328,38 +411,221 @@ def find_frame(model, name: str) -> int:
     return (bodies or matches)[0]
 
 
-def load_robot(spec: RobotSpec) -> LoadedRobot:
-    """Build the constant Pinocchio model of `spec`: lock joints, set gravity, find the frame."""
+# --------------------------------------------------------------------------- validity
+
+# Relative tolerance of the inertia checks (principal moments, triangle inequality): CAD exports
+# round their inertias, and a physical limit (a point mass, a thin rod) sits exactly on the edge.
+_INERTIA_TOLERANCE = 1e-9
+
+
+def _number(element, attribute: str, default: float = 0.0) -> float | None:
+    """Float value of an XML attribute; None when it does not parse (urdfdom reports that)."""
+    if element is None:
+        return default
+    text = element.get(attribute)
+    if text is None:
+        return default
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+@dataclass(frozen=True)
+class UrdfFacts:
+    """What the URDF text says that Pinocchio's model does not keep: mimic joints (URDF names,
+    with the joint each follows) and the joint types."""
+
+    mimic: dict[str, str]
+    joint_types: dict[str, str]
+
+
+def _read_urdf_facts(urdf_path: Path) -> UrdfFacts | None:
+    """Check the physical validity of a URDF's links and joints (module docstring) and return
+    its mimic joints; None when the text is not parsable XML (Pinocchio then names the problem).
+    Raises PhysicallyInvalidModelError naming the first bad link or joint."""
+    try:
+        root = ElementTree.parse(urdf_path).getroot()
+    except (ElementTree.ParseError, OSError):
+        return None
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name", "?")
+        mass = _number(inertial.find("mass"), "value")
+        inertia_element = inertial.find("inertia")
+        values = [_number(inertia_element, key) for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")]
+        if mass is None or any(v is None for v in values):
+            continue  # unparsable numbers: urdfdom's message names them
+        ixx, ixy, ixz, iyy, iyz, izz = values
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if not np.isfinite(mass) or not np.all(np.isfinite(inertia)):
+            raise PhysicallyInvalidModelError(f"{urdf_path}: link {name!r} has a non-finite mass or inertia")
+        if mass < 0.0:
+            raise PhysicallyInvalidModelError(f"{urdf_path}: link {name!r} has a negative mass ({mass:g} kg)")
+        if mass == 0.0:
+            if np.any(inertia != 0.0):
+                raise PhysicallyInvalidModelError(
+                    f"{urdf_path}: link {name!r} has zero mass but a non-zero inertia "
+                    "(give it a mass, or remove its <inertial>)"
+                )
+            continue
+        principal = np.linalg.eigvalsh(inertia)
+        tolerance = _INERTIA_TOLERANCE * max(float(np.abs(principal).max()), 1e-300)
+        if principal[0] < -tolerance:
+            raise PhysicallyInvalidModelError(
+                f"{urdf_path}: link {name!r} has an inertia that is not positive definite "
+                f"(principal moments {', '.join(f'{p:.6g}' for p in principal)} kg m^2)"
+            )
+        if principal[0] + principal[1] < principal[2] - tolerance:
+            raise PhysicallyInvalidModelError(
+                f"{urdf_path}: link {name!r} has an inertia that breaks the triangle inequality "
+                f"(principal moments {', '.join(f'{p:.6g}' for p in principal)} kg m^2: "
+                "the largest exceeds the sum of the other two)"
+            )
+    mimic: dict[str, str] = {}
+    joint_types: dict[str, str] = {}
+    for joint in root.iter("joint"):
+        name = joint.get("name", "?")
+        kind = joint.get("type", "")
+        joint_types[name] = kind
+        element = joint.find("mimic")
+        if element is not None:
+            mimic[name] = element.get("joint", "?")
+        if kind in ("revolute", "prismatic"):
+            limit = joint.find("limit")
+            lower, upper = _number(limit, "lower"), _number(limit, "upper")
+            if lower is not None and upper is not None and lower > upper:
+                raise PhysicallyInvalidModelError(
+                    f"{urdf_path}: joint {name!r} has its lower limit above its upper one "
+                    f"({lower:g} > {upper:g})"
+                )
+    return UrdfFacts(mimic=mimic, joint_types=joint_types)
+
+
+def _check_every_joint_moves_mass(model, urdf_path: Path) -> None:
+    """Refuse a model whose mass matrix is singular because a joint moves nothing at all (every
+    link it carries is massless): M_ii = 0 for that joint at every configuration tried."""
     import pinocchio as pin
 
-    full_model = _build_pinocchio_model(Path(spec.urdf_path))
-    q_reference = pin.neutral(full_model)
-    if spec.locked_joints:
-        unknown = [j for j in spec.locked_joints if not full_model.existJointName(j)]
-        if unknown:
-            raise RobotLoadError(f"{spec.urdf_path}: no joint(s) {unknown} to lock")
-        ids = [full_model.getJointId(j) for j in spec.locked_joints]
-        model = pin.buildReducedModel(full_model, ids, q_reference)
-    else:
-        model = full_model
-    if model.nq != model.nv:
+    from adaptive_tracking.joint_coordinates import JointCoordinates
+
+    data = model.createData()
+    configurations = np.vstack(
+        [pin.neutral(model)[None, :], JointCoordinates(model).random_configurations(2, seed=0)]
+    )
+    diagonal = np.max(
+        [np.diag(pin.crba(model, data, q).reshape(model.nv, model.nv)) for q in configurations],
+        axis=0,
+    )
+    scale = max(float(np.abs(diagonal).max()), 1e-300)
+    for k in range(1, model.njoints):
+        joint = model.joints[k]
+        if joint.nv and np.max(diagonal[joint.idx_v:joint.idx_v + joint.nv]) <= 1e-12 * scale:
+            raise PhysicallyInvalidModelError(
+                f"{urdf_path}: joint {model.names[k]!r} moves no mass (the links it carries are "
+                "massless), so the mass matrix is singular: give them a mass or make the joint fixed"
+            )
+
+
+# --------------------------------------------------------------------------- locking
+
+
+def _joints_to_lock(full_model, spec: RobotSpec, frame_id: int, facts: UrdfFacts | None):
+    """(explicit, automatic) joint names to lock, each in model order.
+
+    Explicit: the spec's `locked_joints`. Automatic: every moving joint off the task frame's
+    support, and every mimic joint off it. Names in `keep_joints` (or all, for KEEP_ALL_JOINTS)
+    are removed from both; a kept or on-chain mimic joint is refused (not supported)."""
+    names = [full_model.names[k] for k in range(1, full_model.njoints)]
+    unknown = [j for j in spec.locked_joints if j not in names]
+    if unknown:
+        raise RobotLoadError(f"{spec.urdf_path}: no joint(s) {unknown} to lock")
+    keep_all = spec.keep_joints == KEEP_ALL_JOINTS
+    keep = set(names) if keep_all else set(spec.keep_joints)
+    unknown = sorted(keep - set(names))
+    if unknown:
+        moving = [full_model.names[k] for k in range(1, full_model.njoints) if full_model.joints[k].nv]
         raise RobotLoadError(
-            f"{spec.urdf_path}: joints with nq != nv (continuous or spherical joints) are not "
-            "supported; make them revolute with limits"
+            f"{spec.urdf_path}: no joint(s) {', '.join(unknown)} to keep; "
+            f"its moving joints are: {', '.join(moving)}"
         )
-    if model.nv == 0:
-        raise RobotLoadError(f"{spec.urdf_path}: the robot has no movable joint")
-    model.gravity.linear = np.asarray(spec.gravity, dtype=float)
+    explicit = set(spec.locked_joints) - keep
+    support = {int(j) for j in full_model.supports[int(full_model.frames[frame_id].parentJoint)]}
+    mimic = facts.mimic if facts is not None else {}
+    automatic = []
+    for k in range(1, full_model.njoints):
+        name = full_model.names[k]
+        if name in explicit or full_model.joints[k].nv == 0:
+            continue
+        if name in mimic:
+            if k in support or name in keep:
+                where = "is on the task chain" if k in support else "is kept by --keep-joints"
+                raise RobotLoadError(
+                    f"{spec.urdf_path}: joint {name!r} mimics {mimic[name]!r} and {where}: "
+                    "mimic joints are not supported (lock it or make it an independent joint)"
+                )
+            automatic.append(name)
+        elif k not in support and name not in keep:
+            automatic.append(name)
+    explicit_ordered = [n for n in names if n in explicit]
+    return tuple(explicit_ordered), tuple(automatic)
+
+
+def load_robot(spec: RobotSpec) -> LoadedRobot:
+    """Build the constant Pinocchio model of `spec`: check the URDF's physical validity, lock the
+    spec's joints and those off the task chain, set gravity, find the frame.
+
+    Raises PhysicallyInvalidModelError (a RobotLoadError) naming a bad link or joint,
+    RobotLoadError for an unsupported joint type or a mimic joint on the chain,
+    FrameNotFoundError listing the frames."""
+    import pinocchio as pin
+
+    from adaptive_tracking.joint_coordinates import joint_kind, unsupported_joints
+
+    urdf_path = Path(spec.urdf_path)
+    facts = _read_urdf_facts(urdf_path) if urdf_path.is_file() else None
+    full_model = _build_pinocchio_model(urdf_path)
     axes = parse_task_axes(spec.task_axes)
-    if not model.existFrame(spec.task_frame):
-        names = sorted({f.name for f in model.frames if f.name != "universe"})
+    if not full_model.existFrame(spec.task_frame):
+        names = sorted({f.name for f in full_model.frames if f.name != "universe"})
         raise FrameNotFoundError(
             f"{spec.urdf_path}: no frame {spec.task_frame!r}; frames are: {', '.join(names)}"
         )
+    q_reference = pin.neutral(full_model)
+    explicit, automatic = _joints_to_lock(full_model, spec, find_frame(full_model, spec.task_frame), facts)
+    locked = [full_model.names[k] for k in range(1, full_model.njoints)
+              if full_model.names[k] in set(explicit) | set(automatic)]
+    if locked:
+        ids = [full_model.getJointId(j) for j in locked]
+        model = pin.buildReducedModel(full_model, ids, q_reference)
+    else:
+        model = full_model
+    bad = unsupported_joints(model)
+    if bad:
+        name, kind = bad[0]
+        urdf_kind = facts.joint_types.get(name) if facts is not None else None
+        described = f"a {urdf_kind} joint" if urdf_kind else f"a {joint_kind(kind)} joint"
+        raise RobotLoadError(
+            f"{spec.urdf_path}: joint {name!r} is {described} ({kind}): only revolute, continuous "
+            "and prismatic joints are supported on the task chain"
+        )
+    if model.nv == 0:
+        raise RobotLoadError(f"{spec.urdf_path}: the robot has no movable joint")
+    _check_every_joint_moves_mass(model, urdf_path)
+    model.gravity.linear = np.asarray(spec.gravity, dtype=float)
     frame_id = find_frame(model, spec.task_frame)
     task_rows = np.array([AXIS_INDEX[c] for c in axes], dtype=int)
     return LoadedRobot(spec=spec, model=model, frame_id=frame_id, task_rows=task_rows,
-                       q_locked_reference=q_reference)
+                       q_locked_reference=q_reference, locked_joints=tuple(locked),
+                       auto_locked_joints=automatic)
+
+
+def locked_joint_names(spec: RobotSpec) -> tuple[str, ...]:
+    """Every joint `load_robot(spec)` locks (explicit and off the task chain), in model order:
+    what a display model of the same URDF must lock to match the loaded robot's q."""
+    return load_robot(spec).locked_joints
 
 
 def load(
@@ -367,22 +633,23 @@ def load(
     frame: str | None = None,
     task: str | None = None,
     gravity: str | tuple | None = None,
+    keep_joints: str | tuple | list | None = None,
 ) -> LoadedRobot:
-    """`resolve_robot` then `load_robot`: the one call most users need."""
-    return load_robot(resolve_robot(name_or_path, frame=frame, task=task, gravity=gravity))
+    """`resolve_robot` then `load_robot`: the one call most users need. `keep_joints`: joints
+    off the task chain to control anyway ('all', 'a,b' or a sequence of names)."""
+    return load_robot(
+        resolve_robot(name_or_path, frame=frame, task=task, gravity=gravity, keep_joints=keep_joints)
+    )
 
 
 def sample_configurations(model, count: int, seed: int, margin: float = 0.0) -> np.ndarray:
-    """`count` configurations uniformly within the joint limits (rad or m), shape (count, nq).
+    """`count` valid configurations (count, nq), uniform in the readable joint coordinates
+    within the joint limits (rad or m): `JointCoordinates(model).random_configurations`.
 
-    Infinite or absent limits are replaced by [-pi, pi] (pin.randomConfiguration returns NaN on
-    them). `margin` shrinks each range by that fraction at both ends.
+    Infinite, absent or empty limits, and continuous joints, use [-pi, pi]; a continuous joint's
+    (cos, sin) is always on the unit circle. `margin` shrinks each range by that fraction at both
+    ends. For a model without continuous joints the draws are the same as they always were.
     """
-    lower = np.array(model.lowerPositionLimit, dtype=float)
-    upper = np.array(model.upperPositionLimit, dtype=float)
-    bad = ~np.isfinite(lower) | ~np.isfinite(upper) | (upper <= lower) | (np.abs(upper - lower) > 1e6)
-    lower[bad], upper[bad] = -np.pi, np.pi
-    span = upper - lower
-    lower, upper = lower + margin * span, upper - margin * span
-    rng = np.random.default_rng(seed)
-    return lower + (upper - lower) * rng.random((count, model.nq))
+    from adaptive_tracking.joint_coordinates import JointCoordinates
+
+    return JointCoordinates(model).random_configurations(count, seed, margin)

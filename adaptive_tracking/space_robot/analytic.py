@@ -54,6 +54,7 @@ class SpaceRobotAnalyticModel:
     """
 
     n = 3
+    nq = 3  # all three joints revolute: q is the joint angles
     m = 2
     n_kinematic = 3
     n_dynamic = 6
@@ -64,6 +65,11 @@ class SpaceRobotAnalyticModel:
         self.table = table
         self._known_jacobian = np.zeros((2, 3))
         self._known_jacobian.setflags(write=False)
+
+    @staticmethod
+    def difference(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """Tangent vector from q0 to q1 (rad): q1 - q0 (revolute joints, nq = n)."""
+        return np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
 
     # ------------------------------------------------------------------ truth of the table
 
