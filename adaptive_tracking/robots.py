@@ -14,10 +14,10 @@ chain is refused. Revolute, continuous (q as cos, sin) and prismatic joints are 
 spherical, planar or floating joint left in the model is refused with a line naming it.
 
 Physical validity is checked on the URDF text before Pinocchio reads it, so the messages name the
-link or joint: a negative mass, a zero mass with non-zero inertia, an inertia with a negative
-principal moment or one that breaks the triangle inequality, a lower limit above the upper one;
-and after loading, a joint that moves no mass at all (a singular mass matrix). A massless link
-that only carries a frame is fine.
+link or joint: a negative mass, an inertia with a negative principal moment, a lower limit above
+the upper one; and after loading, a joint that moves no mass at all (a singular mass matrix). A
+massless link that only carries a frame is fine. An inertia that breaks the triangle inequality
+(common in vendor URDFs, harmless to the dynamics) gives a warning in `LoadedRobot.warnings`.
 
 example-robot-data 6.x on PyPI ships data only (no Python loader): its robots are found through
 the package's installed-file metadata, never through a hard-coded path.
@@ -104,6 +104,9 @@ class LoadedRobot:
     q_locked_reference: np.ndarray = field(default_factory=lambda: np.zeros(0))
     locked_joints: tuple[str, ...] = ()
     auto_locked_joints: tuple[str, ...] = ()
+    # One-line warnings about the URDF that did not stop loading (inertias that break the
+    # triangle inequality): the CLI prints them.
+    warnings: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -413,9 +416,11 @@ def find_frame(model, name: str) -> int:
 
 # --------------------------------------------------------------------------- validity
 
-# Relative tolerance of the inertia checks (principal moments, triangle inequality): CAD exports
-# round their inertias, and a physical limit (a point mass, a thin rod) sits exactly on the edge.
-_INERTIA_TOLERANCE = 1e-9
+# Tolerances of the inertia checks: relative to the largest principal moment, with an absolute
+# floor (kg m^2) so that an inertia of round-off size (icub's 1e-35) counts as zero. CAD exports
+# round their inertias, and physical limits (a point mass, a thin rod) sit exactly on the edge.
+_INERTIA_RELATIVE_TOLERANCE = 1e-9
+_INERTIA_ABSOLUTE_TOLERANCE = 1e-12
 
 
 def _number(element, attribute: str, default: float = 0.0) -> float | None:
@@ -434,20 +439,30 @@ def _number(element, attribute: str, default: float = 0.0) -> float | None:
 @dataclass(frozen=True)
 class UrdfFacts:
     """What the URDF text says that Pinocchio's model does not keep: mimic joints (URDF names,
-    with the joint each follows) and the joint types."""
+    with the joint each follows), the joint types, and warnings about links whose inertia is not
+    physically realisable but leaves the dynamics well posed (the triangle inequality)."""
 
     mimic: dict[str, str]
     joint_types: dict[str, str]
+    warnings: tuple[str, ...] = ()
 
 
 def _read_urdf_facts(urdf_path: Path) -> UrdfFacts | None:
     """Check the physical validity of a URDF's links and joints (module docstring) and return
     its mimic joints; None when the text is not parsable XML (Pinocchio then names the problem).
-    Raises PhysicallyInvalidModelError naming the first bad link or joint."""
+
+    Refused (PhysicallyInvalidModelError naming the first bad link or joint): a negative or
+    non-finite mass or inertia, a principal moment below zero, a lower limit above the upper one.
+    A zero mass is fine here (a link that only carries a frame; where mass is needed, the mass
+    matrix check after loading names the joint). The triangle inequality of the principal moments
+    (I1 + I2 >= I3) is broken by many vendor URDFs (pybullet's xArm6 by 13 %, the Allegro hand,
+    PR2, Romeo...) while M(q) stays positive definite, so it gives one warning line, not a refusal.
+    """
     try:
         root = ElementTree.parse(urdf_path).getroot()
     except (ElementTree.ParseError, OSError):
         return None
+    triangle: list[tuple[str, float]] = []
     for link in root.iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
@@ -464,26 +479,18 @@ def _read_urdf_facts(urdf_path: Path) -> UrdfFacts | None:
             raise PhysicallyInvalidModelError(f"{urdf_path}: link {name!r} has a non-finite mass or inertia")
         if mass < 0.0:
             raise PhysicallyInvalidModelError(f"{urdf_path}: link {name!r} has a negative mass ({mass:g} kg)")
-        if mass == 0.0:
-            if np.any(inertia != 0.0):
-                raise PhysicallyInvalidModelError(
-                    f"{urdf_path}: link {name!r} has zero mass but a non-zero inertia "
-                    "(give it a mass, or remove its <inertial>)"
-                )
-            continue
         principal = np.linalg.eigvalsh(inertia)
-        tolerance = _INERTIA_TOLERANCE * max(float(np.abs(principal).max()), 1e-300)
+        tolerance = max(_INERTIA_RELATIVE_TOLERANCE * float(np.abs(principal).max()),
+                        _INERTIA_ABSOLUTE_TOLERANCE)
+        moments = ", ".join(f"{p:.6g}" for p in principal)
         if principal[0] < -tolerance:
             raise PhysicallyInvalidModelError(
                 f"{urdf_path}: link {name!r} has an inertia that is not positive definite "
-                f"(principal moments {', '.join(f'{p:.6g}' for p in principal)} kg m^2)"
+                f"(principal moments {moments} kg m^2)"
             )
-        if principal[0] + principal[1] < principal[2] - tolerance:
-            raise PhysicallyInvalidModelError(
-                f"{urdf_path}: link {name!r} has an inertia that breaks the triangle inequality "
-                f"(principal moments {', '.join(f'{p:.6g}' for p in principal)} kg m^2: "
-                "the largest exceeds the sum of the other two)"
-            )
+        excess = principal[2] - principal[0] - principal[1]
+        if excess > tolerance:
+            triangle.append((name, excess / principal[2]))
     mimic: dict[str, str] = {}
     joint_types: dict[str, str] = {}
     for joint in root.iter("joint"):
@@ -501,7 +508,15 @@ def _read_urdf_facts(urdf_path: Path) -> UrdfFacts | None:
                     f"{urdf_path}: joint {name!r} has its lower limit above its upper one "
                     f"({lower:g} > {upper:g})"
                 )
-    return UrdfFacts(mimic=mimic, joint_types=joint_types)
+    warnings = []
+    if triangle:
+        worst = max(fraction for _, fraction in triangle)
+        warnings.append(
+            f"{urdf_path.name}: the inertia of link(s) {', '.join(n for n, _ in triangle)} breaks "
+            f"the triangle inequality (largest principal moment above the sum of the other two, by "
+            f"up to {100 * worst:.3g} %): not physically realisable, used as given"
+        )
+    return UrdfFacts(mimic=mimic, joint_types=joint_types, warnings=tuple(warnings))
 
 
 def _check_every_joint_moves_mass(model, urdf_path: Path) -> None:
@@ -536,14 +551,17 @@ def _joints_to_lock(full_model, spec: RobotSpec, frame_id: int, facts: UrdfFacts
     """(explicit, automatic) joint names to lock, each in model order.
 
     Explicit: the spec's `locked_joints`. Automatic: every moving joint off the task frame's
-    support, and every mimic joint off it. Names in `keep_joints` (or all, for KEEP_ALL_JOINTS)
-    are removed from both; a kept or on-chain mimic joint is refused (not supported)."""
+    support, and every mimic joint off it. Names in `keep_joints` (or every non-mimic joint, for
+    KEEP_ALL_JOINTS) are removed from both; a mimic joint named in `keep_joints` or on the task
+    chain is refused (not supported)."""
     names = [full_model.names[k] for k in range(1, full_model.njoints)]
     unknown = [j for j in spec.locked_joints if j not in names]
     if unknown:
         raise RobotLoadError(f"{spec.urdf_path}: no joint(s) {unknown} to lock")
+    mimic = facts.mimic if facts is not None else {}
     keep_all = spec.keep_joints == KEEP_ALL_JOINTS
-    keep = set(names) if keep_all else set(spec.keep_joints)
+    # "all" keeps every joint that can be controlled: mimic joints stay locked (unsupported).
+    keep = {n for n in names if n not in mimic} if keep_all else set(spec.keep_joints)
     unknown = sorted(keep - set(names))
     if unknown:
         moving = [full_model.names[k] for k in range(1, full_model.njoints) if full_model.joints[k].nv]
@@ -553,7 +571,6 @@ def _joints_to_lock(full_model, spec: RobotSpec, frame_id: int, facts: UrdfFacts
         )
     explicit = set(spec.locked_joints) - keep
     support = {int(j) for j in full_model.supports[int(full_model.frames[frame_id].parentJoint)]}
-    mimic = facts.mimic if facts is not None else {}
     automatic = []
     for k in range(1, full_model.njoints):
         name = full_model.names[k]
@@ -619,7 +636,8 @@ def load_robot(spec: RobotSpec) -> LoadedRobot:
     task_rows = np.array([AXIS_INDEX[c] for c in axes], dtype=int)
     return LoadedRobot(spec=spec, model=model, frame_id=frame_id, task_rows=task_rows,
                        q_locked_reference=q_reference, locked_joints=tuple(locked),
-                       auto_locked_joints=automatic)
+                       auto_locked_joints=automatic,
+                       warnings=facts.warnings if facts is not None else ())
 
 
 def locked_joint_names(spec: RobotSpec) -> tuple[str, ...]:

@@ -10,7 +10,10 @@ states within the joint limits (a different seed from the one that chose the bas
                          reference: pin.computeFrameJacobian (LOCAL_WORLD_ALIGNED, task rows)
     jacobian_residual    max |J_hat(q, theta_k nominal) - J(q)|                     m (per rad)
 
-theta_d, theta_k are the nominal URDF's own base parameters. Exit 0 when every residual is below
+theta_d, theta_k are the nominal URDF's own base parameters. The states are valid configurations
+(a continuous joint's (cos, sin) on the unit circle). Joints off the task chain are locked at
+their neutral position unless `--keep-joints` names them (or says `all`); the report lists the
+joints locked (`locked_joints`, `auto_locked_joints`) and any warning about the URDF. Exit 0 when every residual is below
 1e-9 relative to the reference's magnitude (at least 1e-9 absolute), 1 otherwise; user errors
 (missing file, malformed URDF, unknown frame, bad axes or gravity) exit 2 with one line.
 """
@@ -42,6 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="make all three components of the task frame's offset unknown",
     )
+    parser.add_argument(
+        "--keep-joints",
+        metavar="NAMES",
+        help="joints off the task chain to control anyway, comma-separated, or 'all' "
+        "(default: lock them at their neutral position)",
+    )
     parser.add_argument("--states", type=int, default=50,
                         help="fresh random states to check (default 50)")
     parser.add_argument("--samples", type=int, default=300,
@@ -61,6 +70,7 @@ def check_model(
     states: int = 50,
     samples: int = 300,
     seed: int = 0,
+    keep_joints: str | None = None,
 ) -> dict:
     """Build the control model of `robot` and measure its residuals; returns the report dict."""
     import numpy as np
@@ -68,13 +78,13 @@ def check_model(
 
     from adaptive_tracking.exceptions import ParameterError
     from adaptive_tracking.pinocchio_model import PinocchioControlModel
-    from adaptive_tracking.robots import load, sample_configurations
+    from adaptive_tracking.robots import load
 
     if states < 1:
         raise ParameterError(f"--states must be at least 1, got {states}")
     if samples < 1:
         raise ParameterError(f"--samples must be at least 1, got {samples}")
-    loaded = load(robot, frame=frame, task=task, gravity=gravity)
+    loaded = load(robot, frame=frame, task=task, gravity=gravity, keep_joints=keep_joints)
     spec = loaded.spec
     try:
         control = PinocchioControlModel(
@@ -88,7 +98,7 @@ def check_model(
         rng = np.random.default_rng(seed + 1)
         worst = {"regressor": 0.0, "kinematic": 0.0, "jacobian": 0.0}
         scale = {"regressor": 0.0, "kinematic": 0.0, "jacobian": 0.0}
-        for q in sample_configurations(model, states, seed=seed + 1):
+        for q in control.coordinates.random_configurations(states, seed=seed + 1):
             dq, v, a = rng.standard_normal((3, model.nv))
             inertia = pin.crba(model, data, q).reshape(model.nv, model.nv)
             inertia = np.triu(inertia) + np.triu(inertia, 1).T
@@ -128,6 +138,13 @@ def check_model(
         "kinematics": kinematics,
         "unknown_tool_offset": bool(unknown_tool_offset),
         "joints": int(model.nv),
+        "nq": int(model.nq),
+        "joint_names": list(control.coordinates.joint_names),
+        "joint_kinds": list(control.coordinates.kinds),
+        "locked_joints": list(loaded.locked_joints),
+        "auto_locked_joints": list(loaded.auto_locked_joints),
+        "notice": loaded.notice,
+        "warnings": list(loaded.warnings),
         "states": int(states),
         "dynamic_full_parameters": int(control.dynamic.n_full),
         "dynamic_base_parameters": int(control.n_dynamic),
@@ -155,6 +172,23 @@ def format_report(report: dict) -> str:
         f"{report['joints']} joints, kinematics {report['kinematics']}"
         + (" (+ unknown tool offset)" if report["unknown_tool_offset"] else ""),
         f"  urdf {report['urdf']}",
+    ]
+    kinds = report.get("joint_kinds", [])
+    continuous = kinds.count("continuous")
+    prismatic = kinds.count("prismatic")
+    if continuous or prismatic:
+        lines.append(
+            f"  joints: {len(kinds) - continuous - prismatic} revolute, {continuous} continuous, "
+            f"{prismatic} prismatic (q has {report['nq']} entries)"
+        )
+    if report.get("notice"):
+        lines.append(f"  {report['notice']}")
+    explicit = [j for j in report.get("locked_joints", []) if j not in report.get("auto_locked_joints", [])]
+    if explicit:
+        lines.append(f"  locked by the robot's definition: {', '.join(explicit)}")
+    for warning in report.get("warnings", []):
+        lines.append(f"  warning: {warning}")
+    lines += [
         "",
         f"  {'parameters':<34}{'full':>6}{'base':>6}",
         f"  {'dynamic (inertial)':<34}{report['dynamic_full_parameters']:>6}"
@@ -195,6 +229,7 @@ def run(args: argparse.Namespace) -> int:
         states=args.states,
         samples=args.samples,
         seed=args.seed,
+        keep_joints=args.keep_joints,
     )
     if args.json:
         print(json.dumps(report, indent=2))
