@@ -1,11 +1,14 @@
-"""Seeded random serial-chain URDFs for tests: random joint axes, placement rotations, fixed and
-prismatic joints, physically valid random inertias and finite limits.
+"""Seeded random serial-chain URDFs for tests: random joint axes, placement rotations, fixed,
+prismatic and continuous joints, physically valid random inertias and finite limits.
 
 Reusable by any test (pytest puts tests/ on sys.path): `from random_chains import
 random_chain_urdf, write_random_chain`. The task frame is the link `tool`, reached from the last
 moving link through a fixed joint with a random offset, so both the placement and the frame-offset
 parts of the kinematic parameters are exercised. Some placement components are exactly zero so
-the "structured" kinematic mode has structure to find. Same seed -> same URDF text.
+the "structured" kinematic mode has structure to find. Same seed -> same URDF text; with
+`continuous_probability=0` (the default) the text is what it was before continuous joints existed,
+so older tests keep their chains. `continuous_as_revolute=True` writes the same chain with every
+continuous joint as a revolute one with limits +-pi (same draws): the two must agree.
 """
 
 from __future__ import annotations
@@ -70,11 +73,15 @@ def random_chain_urdf(
     fixed_probability: float = 0.25,
     rotation_probability: float = 0.6,
     name: str | None = None,
+    continuous_probability: float = 0.0,
+    continuous_as_revolute: bool = False,
 ) -> str:
-    """URDF text of a seeded random serial chain with `joints` moving joints (revolute or
-    prismatic), fixed joints inserted at random between them, and a `tool` frame at the end.
+    """URDF text of a seeded random serial chain with `joints` moving joints (revolute,
+    continuous or prismatic), fixed joints inserted at random between them, and a `tool` frame
+    at the end.
 
-    At least one joint is revolute. Limits: revolute +-pi rad, prismatic +-0.3 m.
+    At least one joint rotates. Limits: revolute +-pi rad, prismatic +-0.3 m, continuous none.
+    Each rotating joint is continuous with probability `continuous_probability`.
     """
     rng = np.random.default_rng(seed)
     name = name or f"random_chain_{seed}"
@@ -84,6 +91,9 @@ def random_chain_urdf(
              for _ in range(joints)]
     if "revolute" not in kinds:
         kinds[0] = "revolute"
+    if continuous_probability > 0.0:  # no draw otherwise: older chains stay as they were
+        kinds = ["continuous" if kind == "revolute" and rng.random() < continuous_probability
+                 else kind for kind in kinds]
     link_count = 0
 
     def add_link(link: str) -> None:
@@ -127,14 +137,19 @@ def random_chain_urdf(
         add_link(link)
         xyz, rpy = _placement(rng, rng.random() < rotation_probability)
         limit = 0.3 if kind == "prismatic" else float(np.pi)
+        written = "revolute" if kind == "continuous" and continuous_as_revolute else kind
+        limit_line = (
+            '    <limit effort="100.0" velocity="10.0"/>' if written == "continuous" else
+            f'    <limit lower="{-limit!r}" upper="{limit!r}" effort="100.0" velocity="10.0"/>'
+        )
         lines.extend(
             [
-                f'  <joint name="joint{index + 1}" type="{kind}">',
+                f'  <joint name="joint{index + 1}" type="{written}">',
                 f'    <parent link="{parent}"/>',
                 f'    <child link="{link}"/>',
                 f'    <origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>',
                 f'    <axis xyz="{_fmt(_axis(rng))}"/>',
-                f'    <limit lower="{-limit!r}" upper="{limit!r}" effort="100.0" velocity="10.0"/>',
+                limit_line,
                 "  </joint>",
             ]
         )

@@ -1,6 +1,7 @@
 """Slotine-Li dynamic regressor in base parameters (adaptive_tracking.dynamics), checked against
 Pinocchio's own crba / computeCoriolisMatrix / computeGeneralizedGravity, finite differences and
-rnea, on every registered robot and on seeded random serial chains (fixed, prismatic joints)."""
+rnea, on every registered robot and on seeded random serial chains (fixed and prismatic joints;
+the "mixed" chains add continuous joints, q as (cos, sin))."""
 
 from __future__ import annotations
 
@@ -21,6 +22,9 @@ from adaptive_tracking.exceptions import ParameterError
 EXPECTED_BASE = {"panda": 43, "ur5": 36, "xarm7": 43, "z1": 36, "space_robot_2link": 7}
 REGISTERED = sorted(EXPECTED_BASE)
 CHAIN_SEEDS = [0, 1, 2, 3, 4, 5]
+# Chains mixing revolute, continuous, prismatic and fixed joints (each has nq > nv).
+MIXED_CHAIN_SEEDS = [11, 12, 13, 18]
+MIXED = {"continuous_probability": 0.4}
 
 
 @lru_cache(maxsize=None)
@@ -30,17 +34,20 @@ def registered(name: str):
 
 
 @lru_cache(maxsize=None)
-def chain(seed: int, gravity: bool = True):
+def chain(seed: int, gravity: bool = True, mixed: bool = False):
     model, frame_id = random_chain_model(
-        seed, joints=6, gravity=(0.0, 0.0, -9.81) if gravity else (0.0, 0.0, 0.0)
+        seed, joints=6, gravity=(0.0, 0.0, -9.81) if gravity else (0.0, 0.0, 0.0),
+        **(MIXED if mixed else {}),
     )
     return model, frame_id, DynamicRegressor(model, samples=150, seed=0)
 
 
 def all_cases():
-    return [pytest.param(("robot", name), id=name) for name in REGISTERED] + [
-        pytest.param(("chain", seed), id=f"chain{seed}") for seed in CHAIN_SEEDS
-    ]
+    return (
+        [pytest.param(("robot", name), id=name) for name in REGISTERED]
+        + [pytest.param(("chain", seed), id=f"chain{seed}") for seed in CHAIN_SEEDS]
+        + [pytest.param(("mixed", seed), id=f"mixed{seed}") for seed in MIXED_CHAIN_SEEDS]
+    )
 
 
 def case_model(case):
@@ -48,7 +55,7 @@ def case_model(case):
     if kind == "robot":
         loaded, regressor = registered(key)
         return loaded.model, regressor
-    model, _, regressor = chain(key)
+    model, _, regressor = chain(key, mixed=kind == "mixed")
     return model, regressor
 
 
@@ -57,6 +64,15 @@ def random_states(model, count: int, seed: int):
     for q in robots.sample_configurations(model, count, seed=seed):
         dq, v, a = rng.standard_normal((3, model.nv))
         yield q, dq, v, a
+
+
+def test_mixed_chains_have_continuous_joints():
+    """The mixed cases really exercise nq != nv (and their samples are valid configurations)."""
+    for seed in MIXED_CHAIN_SEEDS:
+        model, _, _ = chain(seed, mixed=True)
+        assert model.nq > model.nv
+        for q in robots.sample_configurations(model, 20, seed=1):
+            assert pin.isNormalized(model, q, 1e-12)
 
 
 def slotine_li_reference(model, data, q, dq, v, a):
@@ -144,7 +160,11 @@ def test_skew_symmetry_of_M_dot_minus_2C(case):
             inertia = pin.crba(model, data, configuration)
             return np.triu(inertia) + np.triu(inertia, 1).T
 
-        inertia_rate = (mass_matrix(q + step * dq) - mass_matrix(q - step * dq)) / (2 * step)
+        # along q' on the configuration manifold (q + h q' is not a configuration when a
+        # continuous joint's (cos, sin) is in q)
+        inertia_rate = (
+            mass_matrix(pin.integrate(model, q, step * dq)) - mass_matrix(pin.integrate(model, q, -step * dq))
+        ) / (2 * step)
         residual = inertia_rate - 2 * coriolis
         scale = max(1.0, float(np.abs(inertia_rate).max()))
         assert np.abs(residual + residual.T).max() <= 1e-6 * scale

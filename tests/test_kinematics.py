@@ -1,7 +1,8 @@
 """Kinematic regressor, J_0, estimated Jacobian and its rate (adaptive_tracking.kinematics) and the
 ControlModel wrapper (adaptive_tracking.pinocchio_model), checked against Pinocchio's frame
 Jacobians and finite differences on every registered robot and on seeded random serial chains
-(random axes and placement rotations, fixed and prismatic joints)."""
+(random axes and placement rotations, fixed and prismatic joints; the "mixed" chains add
+continuous joints, q as (cos, sin), so finite differences move q with pin.integrate)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from adaptive_tracking.pinocchio_model import PinocchioControlModel
 
 REGISTERED = sorted(robots.registered_robots())
 CHAIN_SEEDS = [0, 1, 2, 3, 6, 7]
+MIXED_CHAIN_SEEDS = [11, 13, 18]  # revolute, continuous, prismatic and fixed joints
 MODES = ["structured", "full"]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -30,8 +32,8 @@ def loaded_robot(name: str):
 
 
 @lru_cache(maxsize=None)
-def chain(seed: int):
-    return random_chain_model(seed, joints=6)
+def chain(seed: int, mixed: bool = False):
+    return random_chain_model(seed, joints=6, continuous_probability=0.4 if mixed else 0.0)
 
 
 @lru_cache(maxsize=None)
@@ -40,7 +42,7 @@ def regressor_for(kind: str, key, mode: str, tool: bool = False):
         loaded = loaded_robot(key)
         model, frame_id, rows = loaded.model, loaded.frame_id, loaded.task_rows
     else:
-        model, frame_id = chain(key)
+        model, frame_id = chain(key, mixed=kind == "mixed")
         rows = np.array([0, 1, 2]) if key % 2 else np.array([0, 2])
     regressor = KinematicRegressor(model, frame_id, rows, mode=mode, unknown_tool_offset=tool, samples=150)
     return model, frame_id, rows, regressor
@@ -51,6 +53,8 @@ def all_cases():
     for mode in MODES:
         cases += [pytest.param(("robot", name, mode), id=f"{name}-{mode}") for name in REGISTERED]
         cases += [pytest.param(("chain", seed, mode), id=f"chain{seed}-{mode}") for seed in CHAIN_SEEDS]
+        cases += [pytest.param(("mixed", seed, mode), id=f"mixed{seed}-{mode}")
+                  for seed in MIXED_CHAIN_SEEDS]
     return cases
 
 
@@ -109,8 +113,8 @@ def test_jacobian_rate_matches_finite_differences(case):
         theta = regressor.base_parameters() + 0.1 * rng.standard_normal(regressor.n_base)
         dtheta = rng.standard_normal(regressor.n_base)
         jacobian, rate = regressor.jacobian_and_rate(q, dq, theta, dtheta)
-        forward = regressor.jacobian(q + step * dq, theta + step * dtheta)
-        backward = regressor.jacobian(q - step * dq, theta - step * dtheta)
+        forward = regressor.jacobian(pin.integrate(model, q, step * dq), theta + step * dtheta)
+        backward = regressor.jacobian(pin.integrate(model, q, -step * dq), theta - step * dtheta)
         np.testing.assert_allclose(rate, (forward - backward) / (2 * step), rtol=0, atol=1e-7)
         np.testing.assert_allclose(jacobian, regressor.jacobian(q, theta), rtol=0, atol=1e-14)
         np.testing.assert_allclose(regressor.jacobian_rate(q, dq, theta, dtheta), rate, rtol=0, atol=1e-14)
