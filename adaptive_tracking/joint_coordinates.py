@@ -107,9 +107,11 @@ class JointCoordinates:
         model_upper = np.asarray(model.upperPositionLimit, dtype=float)
         if self._flat_q.size:
             low, high = model_lower[self._flat_q], model_upper[self._flat_q]
-            usable = (
-                np.isfinite(low) & np.isfinite(high) & (high > low) & (high - low <= _UNBOUNDED_SPAN)
-            )
+            with np.errstate(over="ignore", invalid="ignore"):  # +-max double: span overflows
+                usable = (
+                    np.isfinite(low) & np.isfinite(high) & (high > low)
+                    & (high - low <= _UNBOUNDED_SPAN)
+                )
             lower[self._flat_v[usable]] = low[usable]
             upper[self._flat_v[usable]] = high[usable]
         lower.setflags(write=False)
