@@ -236,3 +236,28 @@ def test_base_selection_is_deterministic():
     np.testing.assert_array_equal(first.base_indices, second.base_indices)
     np.testing.assert_array_equal(first.E, second.E)
     assert np.all(np.diff(first.base_indices) > 0)
+
+
+def _scalar_full_regressor(regressor, q, dq):
+    """The set-up regressor as it was first written: one cross product per slot (a reference for
+    the vectorised form, which does one call per sample)."""
+    model, data = regressor.model, regressor.model.createData()
+    pin.forwardKinematics(model, data, q, dq)
+    blocks = np.zeros((len(regressor.slot_names), 3, 3))
+    for slot, parent in enumerate(regressor.slot_parents):
+        if parent == 0:
+            continue
+        rotation = data.oMi[int(parent)].rotation
+        omega = rotation @ data.v[int(parent)].angular
+        blocks[slot] = np.cross(omega, rotation.T).T
+    full = blocks[regressor.full_slots, :, regressor.full_components]
+    return full.T[regressor.task_rows]
+
+
+@pytest.mark.parametrize("case", [("robot", "panda", "full"), ("chain", 6, "full"), ("mixed", 13, "full")])
+def test_vectorised_set_up_regressor_matches_the_scalar_form(case):
+    model, _, _, regressor = regressor_for(*case)
+    for q, dq in random_states(model, 10, seed=27):
+        reference = _scalar_full_regressor(regressor, q, dq)
+        np.testing.assert_allclose(regressor.full_regressor(q, dq), reference, rtol=0,
+                                   atol=1e-15 * max(1.0, float(np.abs(reference).max())))
