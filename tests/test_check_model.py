@@ -125,3 +125,16 @@ def test_command_line_exit_codes_and_single_line_error(tmp_path):
     assert completed.returncode == 2
     assert completed.stderr.strip().count("\n") == 0, completed.stderr
     assert "not a valid URDF" in completed.stderr and "Traceback" not in completed.stderr
+
+
+def test_report_lists_locked_joints_and_configuration_size(capfd):
+    report = run_json(capfd, "panda")
+    assert report["nq"] == report["joints"] == 7
+    assert report["locked_joints"] == ["panda_finger_joint1", "panda_finger_joint2"]
+    assert report["auto_locked_joints"] == [] and report["notice"] == "" and report["warnings"] == []
+    assert report["joint_kinds"] == ["revolute"] * 7
+
+
+def test_keep_joints_names_must_exist(capfd):
+    line = bad_input(capfd, "ur5", "--keep-joints", "no_such_joint")
+    assert "no joint(s) no_such_joint to keep" in line and "shoulder_pan_joint" in line

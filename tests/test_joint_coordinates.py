@@ -149,3 +149,14 @@ def test_wrong_sizes_are_refused():
         coordinates.configuration(np.zeros(coordinates.nq))
     with pytest.raises(ParameterError, match="configuration of"):
         coordinates.angles(np.zeros(coordinates.nv))
+
+
+def test_pinocchio_mimic_joints_are_refused_by_name():
+    """pin 4.1 builds JointModelMimic only when asked (mimic=True); robots.load never does (it
+    locks mimic joints off the chain and refuses them on it), a hand-built model is refused."""
+    from pathlib import Path
+
+    path = Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf"
+    model = pin.buildModelFromUrdf(str(path), mimic=True)
+    with pytest.raises(ParameterError, match="'finger_right_joint' \\(JointModelMimic\\)"):
+        JointCoordinates(model)
