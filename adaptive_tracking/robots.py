@@ -559,9 +559,9 @@ def _joints_to_lock(full_model, spec: RobotSpec, frame_id: int, facts: UrdfFacts
     if unknown:
         raise RobotLoadError(f"{spec.urdf_path}: no joint(s) {unknown} to lock")
     mimic = facts.mimic if facts is not None else {}
-    keep_all = spec.keep_joints == KEEP_ALL_JOINTS
+    requested = parse_keep_joints(spec.keep_joints)  # also a hand-made spec's "a,b" string
     # "all" keeps every joint that can be controlled: mimic joints stay locked (unsupported).
-    keep = {n for n in names if n not in mimic} if keep_all else set(spec.keep_joints)
+    keep = {n for n in names if n not in mimic} if requested == KEEP_ALL_JOINTS else set(requested)
     unknown = sorted(keep - set(names))
     if unknown:
         moving = [full_model.names[k] for k in range(1, full_model.njoints) if full_model.joints[k].nv]
@@ -581,7 +581,8 @@ def _joints_to_lock(full_model, spec: RobotSpec, frame_id: int, facts: UrdfFacts
                 where = "is on the task chain" if k in support else "is kept by --keep-joints"
                 raise RobotLoadError(
                     f"{spec.urdf_path}: joint {name!r} mimics {mimic[name]!r} and {where}: "
-                    "mimic joints are not supported (lock it or make it an independent joint)"
+                    "mimic joints are not supported yet (make it fixed, or an independent joint, "
+                    "in the URDF)"
                 )
             automatic.append(name)
         elif k not in support and name not in keep:

@@ -134,3 +134,20 @@ def test_cli_survives_a_closed_pipe():
     )
     assert "Traceback" not in process.stderr
     assert process.stdout.startswith("check-model ur5")
+
+
+@pytest.mark.parametrize("value, expected", [
+    (None, ()), ("", ()), ("all", "all"), ("ALL", "all"), ("a, b,a", ("a", "b")),
+    (["x", " y "], ("x", "y")), (("all",), "all"),
+])
+def test_parse_keep_joints(value, expected):
+    assert robots.parse_keep_joints(value) == expected
+
+
+def test_keep_joints_on_a_registered_robot_overrides_its_explicit_lock():
+    kept = robots.load("z1", keep_joints="jointGripper")
+    assert kept.n == 7 and kept.locked_joints == ()
+    import dataclasses
+
+    spec = dataclasses.replace(robots.resolve_robot("z1"), keep_joints="jointGripper")  # a plain string
+    assert robots.load_robot(spec).n == 7
