@@ -174,7 +174,8 @@ class JointCoordinates:
 
     def random_configurations(self, count: int, seed: int, margin: float = 0.0) -> np.ndarray:
         """`count` valid configurations (count, nq), uniform in the readable coordinates within
-        [lower, upper] shrunk by `margin` (a fraction of each span) at both ends.
+        [lower, upper] shrunk by `margin` (a fraction of each span) at both ends; a continuous
+        joint has no limit to keep away from, so its angle always covers [-pi, pi].
 
         Angles are drawn, then mapped to the manifold, so a continuous joint's (cos, sin) is
         always a unit vector; with finite bounds this is the distribution of
@@ -182,9 +183,9 @@ class JointCoordinates:
         free of Pinocchio's global random state). For a model without continuous joints the
         draws are exactly `lower + (upper - lower) * rng.random((count, n))`.
         """
-        span = self.upper - self.lower
-        lower = self.lower + margin * span
-        upper = self.upper - margin * span
+        shrink = np.where(self.continuous, 0.0, margin) * (self.upper - self.lower)
+        lower = self.lower + shrink
+        upper = self.upper - shrink
         rng = np.random.default_rng(seed)
         angles = lower + (upper - lower) * rng.random((count, self.nv))
         return self.configuration(angles)

@@ -93,14 +93,15 @@ def test_random_configurations_are_valid_within_bounds_and_seeded():
     assert samples.shape == (400, model.nq)
     np.testing.assert_array_equal(samples, coordinates.random_configurations(400, seed=7, margin=0.1))
     angles = coordinates.angles(samples)
-    span = coordinates.upper - coordinates.lower
-    assert np.all(angles >= coordinates.lower + 0.1 * span - 1e-12)
-    assert np.all(angles <= coordinates.upper - 0.1 * span + 1e-12)
+    # the margin keeps bounded joints away from their limits; continuous joints have none
+    shrink = np.where(coordinates.continuous, 0.0, 0.1) * (coordinates.upper - coordinates.lower)
+    assert np.all(angles >= coordinates.lower + shrink - 1e-12)
+    assert np.all(angles <= coordinates.upper - shrink + 1e-12)
     for q in samples:
         assert pin.isNormalized(model, q, 1e-12)
     # continuous angles cover their range (the same law as pin.randomConfiguration's)
     continuous = angles[:, coordinates.continuous]
-    assert continuous.min() < -2.0 and continuous.max() > 2.0
+    assert continuous.min() < -3.0 and continuous.max() > 3.0
 
 
 def test_hand_built_unbounded_joint_with_infinite_limits_samples_finite_values():
