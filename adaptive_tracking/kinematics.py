@@ -85,8 +85,8 @@ class KinematicRegressor:
         if not 0 <= frame_id < model.nframes:
             raise ParameterError(f"frame id {frame_id} is not in the model ({model.nframes} frames)")
         # The per-step model below copies joint models one by one; a mimic joint would then
-        # follow the wrong joint. robots.load never builds them (URDF mimic tags load as
-        # independent joints), so only hand-built models can trip this.
+        # follow the wrong joint. robots.load never builds them (it locks URDF mimic joints off
+        # the task chain and refuses them on it), so only hand-built models can trip this.
         mimic = [model.names[j] for j in range(1, model.njoints)
                  if "Mimic" in model.joints[j].shortname()]
         if mimic:
