@@ -54,3 +54,9 @@ class ControllerTimingError(AdaptiveTrackingError):
 
 class ControllerOutputError(SimulationDiverged):
     """A controller produced a non-finite torque or state rate (its state is kept as it was)."""
+
+
+class PhysicallyInvalidModelError(RobotLoadError):
+    """The URDF describes something no physical robot can be: a negative mass, an inertia that is
+    not positive (semi)definite or breaks the triangle inequality, a lower joint limit above the
+    upper one, a joint that moves no mass (the message names the link or joint)."""
