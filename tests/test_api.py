@@ -33,3 +33,10 @@ def test_unknown_attribute_is_an_attribute_error():
         assert "no_such_thing" in str(error)
     else:  # pragma: no cover
         raise AssertionError("no AttributeError")
+
+
+def test_help_builds_the_parser_without_numpy():
+    code = ("import sys, adaptive_tracking.cli as cli; cli.build_parser(); "
+            "print(','.join(m for m in ('numpy', 'pinocchio', 'scipy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

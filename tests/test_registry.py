@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from adaptive_tracking.commands import run as run_command
+from adaptive_tracking.choices import CONTROLLER_NAMES
 from adaptive_tracking.controllers import ABTTC, AJAC, registry
 from adaptive_tracking.exceptions import GainError, ParameterError
 from adaptive_tracking.gains import ABTTCGains, AJACGains
@@ -22,7 +22,7 @@ def test_names_classes_and_gains():
     with pytest.raises(ParameterError, match="unknown controller 'pid': use one of abttc, ajac"):
         registry.get("pid")
     # the CLI spells the names without importing numpy: they must be the registry's
-    assert tuple(run_command.CONTROLLER_NAMES) == registry.names()
+    assert CONTROLLER_NAMES == registry.names()
 
 
 def test_default_rule_builds_a_controller_for_the_model(robot_models):

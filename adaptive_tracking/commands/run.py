@@ -34,12 +34,9 @@ from adaptive_tracking.commands.arguments import (
     seed,
     vector,
 )
+from adaptive_tracking.choices import CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError
-from adaptive_tracking.experiments.writer import RunWriter
 
-# The controller registry's names, spelled here so `--help` needs no numpy (a test checks that
-# they are the registry's).
-CONTROLLER_NAMES = ("abttc", "ajac")
 
 
 # --------------------------------------------------------------------------- command
@@ -47,7 +44,7 @@ CONTROLLER_NAMES = ("abttc", "ajac")
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags shared by `run` (and reusable by other commands): the scenario's definition."""
-    from adaptive_tracking.scenario import DISTURBANCE_KINDS, TRAJECTORY_KINDS
+    from adaptive_tracking.choices import DISTURBANCE_KINDS, TRAJECTORY_KINDS
 
     parser.add_argument("--frame", default=None,
                         help="task frame (required for a URDF path; overrides a robot's default)")
@@ -206,12 +203,13 @@ def summary_lines(name: str, metrics: dict) -> list[str]:
 
 
 def execute(config, out: Path, view: bool = False, figures: bool = True, replay: bool = True,
-            echo=print) -> RunWriter:
+            echo=print) -> "RunWriter":
     """Build the scenario, simulate, and write metrics.json, the log, figures and replay into
     `out` (through the shared RunWriter); returns the writer (its `metrics` {controller: {...}}
     and `exit_code()`)."""
     import numpy as np
 
+    from adaptive_tracking.experiments.writer import RunWriter
     from adaptive_tracking.scenario import build_scenario
 
     scenario = build_scenario(config)

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptive_tracking.choices import DISTURBANCE_KINDS
 from adaptive_tracking.exceptions import ParameterError
 
-DISTURBANCE_KINDS = ("none", "paper", "constant", "sine")
 # Effective inertias 1 / (M^-1)_ii (kg m^2) of the paper's space robot at its initial posture
 # q = (0, pi/3, -2 pi/3): the yardstick that sizes the paper's disturbance on other arms.
 PAPER_EFFECTIVE_INERTIA = np.array([7.55072746, 1.80132971, 0.92331238])

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from adaptive_tracking.choices import TRAJECTORY_KINDS
 from adaptive_tracking.exceptions import TrajectoryError
 from adaptive_tracking.scenario.truth import support_joints
 
@@ -24,7 +25,6 @@ from adaptive_tracking.scenario.truth import support_joints
 # of the arm's reach (m/rad per m of reach): near there the damped inverse distorts tracking.
 SINGULARITY_FRACTION = 0.02
 IK_TOLERANCE = 1e-6  # m
-TRAJECTORY_KINDS = ("circle", "figure8", "ptp")
 
 
 class TaskKinematics:

@@ -1,0 +1,11 @@
+"""The named choices the command line offers, in a module that imports nothing, so building the
+parser (`adaptive-tracking --help`) needs no numpy.
+
+The scenario modules take their kinds from here (one source); the controller names are the
+controller registry's, spelled again here because the registry imports the controllers (a test
+checks the two agree).
+"""
+
+CONTROLLER_NAMES = ("abttc", "ajac")
+TRAJECTORY_KINDS = ("circle", "figure8", "ptp")
+DISTURBANCE_KINDS = ("none", "paper", "constant", "sine")
