@@ -101,11 +101,12 @@ class ABTTC(Controller):
     # ------------------------------------------------------------------ equation groups
 
     def tracking_errors(self, measurement: Measurement, reference: Reference):
-        """Eqs. 7 and 10: z1 = x - x_d, z1' = x' - x_d' (measured), s = z1' + alpha z1."""
-        z1 = measurement.x - reference.x
-        dz1 = measurement.dx - reference.dx
+        """Eqs. 7 and 10: z1 = x - x_d, z1' = x' - x_d' (measured), s = z1' + alpha z1, and the
+        desired rate r, r' (x_d', x_d''; on a pose task's orientation rows those of
+        `controllers.task`, which keep eq. 13's form). Returns (z1, z1', s, r, r', aux)."""
+        z1, dz1, r, dr, aux = self.task.errors(measurement, reference)
         s = dz1 + self.alpha * z1
-        return z1, dz1, s
+        return z1, dz1, s, r, dr, aux
 
     def kinematic_update(self, Y_k, z1, s, theta_k_hat, mu):
         """Eq. 17: theta_k_hat' = Gamma_k Y_k^T (z1 + 2 beta s) - diag(mu) theta_k_hat,
@@ -115,13 +116,14 @@ class ABTTC(Controller):
         dmu = self.mu_decay * mu
         return dtheta_k, dmu
 
-    def virtual_control(self, J_hat, J_hat_rate, z1, dz1, reference: Reference, q, dq):
+    def virtual_control(self, J_hat, J_hat_rate, z1, dz1, r, dr, q, dq):
         """Eq. 16 and its rate (Remark 5): phi = J_hat^+ w, w = x_d' - alpha z1, and
-        phi' = (d/dt J_hat^+) w + J_hat^+ w', w' = x_d'' - alpha z1'; plus the null-space
-        posture term and its rate when one is set. Returns (phi, phi', w)."""
+        phi' = (d/dt J_hat^+) w + J_hat^+ w', w' = x_d'' - alpha z1' (x_d', x_d'' being the
+        desired rate r, r'); plus the null-space posture term and its rate when one is set.
+        Returns (phi, phi', w)."""
         alpha = self.alpha
-        w = reference.dx - alpha * z1
-        dw = reference.ddx - alpha * dz1
+        w = r - alpha * z1
+        dw = dr - alpha * dz1
         phi, dphi = self._inverse_with_rate(J_hat, J_hat_rate, w, dw, q, dq)
         return phi, dphi, w
 
@@ -152,12 +154,13 @@ class ABTTC(Controller):
         theta_d_hat = state[self._d]
         nu = state[self._nu]
 
-        z1, dz1, s = self.tracking_errors(measurement, reference)
+        z1, dz1, s, r, dr, aux = self.tracking_errors(measurement, reference)
         Y_k = model.kinematic_regressor(q, dq)
         dtheta_k, dmu = self.kinematic_update(Y_k, z1, s, theta_k_hat, mu)
 
-        J_hat, J_hat_rate = self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k)
-        phi, dphi, w = self.virtual_control(J_hat, J_hat_rate, z1, dz1, reference, q, dq)
+        J_hat, J_hat_rate = self.task.jacobian(
+            *self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k), aux)
+        phi, dphi, w = self.virtual_control(J_hat, J_hat_rate, z1, dz1, r, dr, q, dq)
         z2 = dq - phi  # eq. 8
         s_hat = self.estimated_sliding(J_hat, dq, w)
 
@@ -172,9 +175,9 @@ class ABTTC(Controller):
         """z1, s, s_hat, z2 and phi at this instant (no rates): for logs, Lyapunov and Theorem 2."""
         q, dq = measurement.q, measurement.dq
         theta_k_hat = state[self._k]
-        z1, dz1, s = self.tracking_errors(measurement, reference)
-        J_hat = self.model.jacobian(q, theta_k_hat)
-        w = reference.dx - self.alpha * z1
+        z1, dz1, s, r, _, _ = self.tracking_errors(measurement, reference)
+        J_hat = self.task.jacobian_only(self.model.jacobian(q, theta_k_hat), measurement, reference)
+        w = r - self.alpha * z1
         phi = self._right_inverse(J_hat, w, q)  # eq. 16
         return {
             "z1": z1,

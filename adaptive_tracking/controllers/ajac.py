@@ -73,16 +73,18 @@ class AJAC(Controller):
     # ------------------------------------------------------------------ equation groups
 
     def task_errors(self, measurement: Measurement, reference: Reference):
-        """dx = x - x_d, dx' = x' - x_d', and the task feedback e = K_v dx' + K_p dx."""
-        dx = measurement.x - reference.x
-        ddx = measurement.dx - reference.dx
-        return dx, ddx, self.k_v * ddx + self.k_p * dx
+        """dx = x - x_d, dx' = x' - x_d', the task feedback e = K_v dx' + K_p dx, and the
+        desired rate r, r' (x_d', x_d''; on a pose task's orientation rows those of
+        `controllers.task`). Returns (dx, dx', e, r, r', aux)."""
+        dx, ddx, r, dr, aux = self.task.errors(measurement, reference)
+        return dx, ddx, self.k_v * ddx + self.k_p * dx, r, dr, aux
 
-    def reference_velocity(self, J_hat, J_hat_rate, dx, ddx, reference: Reference, q, dq):
+    def reference_velocity(self, J_hat, J_hat_rate, dx, ddx, r, dr, q, dq):
         """x_r' = x_d' - alpha dx, x_r'' = x_d'' - alpha dx', q_r' = J_hat^+ x_r',
-        q_r'' = J_hat^+ x_r'' + (d/dt J_hat^+) x_r' (plus the null-space posture term)."""
-        xr_dot = reference.dx - self.alpha * dx
-        xr_ddot = reference.ddx - self.alpha * ddx
+        q_r'' = J_hat^+ x_r'' + (d/dt J_hat^+) x_r' (plus the null-space posture term);
+        x_d', x_d'' being the desired rate r, r'."""
+        xr_dot = r - self.alpha * dx
+        xr_ddot = dr - self.alpha * ddx
         return self._inverse_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot, q, dq)
 
     def kinematic_update(self, Y_k, feedback):
@@ -106,11 +108,12 @@ class AJAC(Controller):
         theta_k_hat = state[self._k]
         theta_d_hat = state[self._d]
 
-        dx, ddx, feedback = self.task_errors(measurement, reference)
+        dx, ddx, feedback, r, dr, aux = self.task_errors(measurement, reference)
         Y_k = model.kinematic_regressor(q, dq)
         dtheta_k = self.kinematic_update(Y_k, feedback)
-        J_hat, J_hat_rate = self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k)
-        qr_dot, qr_ddot = self.reference_velocity(J_hat, J_hat_rate, dx, ddx, reference, q, dq)
+        J_hat, J_hat_rate = self.task.jacobian(
+            *self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k), aux)
+        qr_dot, qr_ddot = self.reference_velocity(J_hat, J_hat_rate, dx, ddx, r, dr, q, dq)
         s = dq - qr_dot
         Y_d = model.dynamic_regressor(q, dq, qr_dot, qr_ddot)
         tau = self.control_torque(J_hat, feedback, s, Y_d, theta_d_hat)
@@ -122,9 +125,10 @@ class AJAC(Controller):
     def signals(self, measurement: Measurement, reference: Reference, state: np.ndarray) -> dict:
         """dx, dx', s and q_r' at this instant (no rates)."""
         q, dq = measurement.q, measurement.dq
-        dx, ddx, _ = self.task_errors(measurement, reference)
-        J_hat = self.model.jacobian(q, state[self._k])
-        qr_dot = self._right_inverse(J_hat, reference.dx - self.alpha * dx, q)
+        dx, ddx, _, r, _, _ = self.task_errors(measurement, reference)
+        J_hat = self.task.jacobian_only(self.model.jacobian(q, state[self._k]), measurement,
+                                        reference)
+        qr_dot = self._right_inverse(J_hat, r - self.alpha * dx, q)
         return {"dx": dx, "ddx": ddx, "s": dq - qr_dot, "qr_dot": qr_dot}
 
     def lyapunov(self, state, measurement, reference, mass_matrix, theta_k_true, theta_d_true):

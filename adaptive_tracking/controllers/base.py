@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adaptive_tracking.control_model import ControlModel
+from adaptive_tracking.controllers.task import task_of
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.inverse import Factorization, RightInverse
 
@@ -37,15 +38,20 @@ class Measurement:
     dq: np.ndarray
     x: np.ndarray
     dx: np.ndarray
+    # pose tasks: the world rotation R (3, 3) of the TRUE task frame; x then holds the
+    # position rows and dx [position rows; world angular velocity] (`controllers.task`)
+    rotation: np.ndarray | None = None
 
 
 @dataclass(slots=True)
 class Reference:
-    """Desired task position x_d (m,), velocity x_d' and acceleration x_d''."""
+    """Desired task position x_d (m,), velocity x_d' and acceleration x_d''. Pose tasks:
+    `rotation` is R_d, and dx, ddx end with the desired angular velocity and acceleration."""
 
     x: np.ndarray
     dx: np.ndarray
     ddx: np.ndarray
+    rotation: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,7 @@ class Controller(ABC):
         self.n = int(model.n)
         self.nq = int(getattr(model, "nq", model.n))
         self.m = int(model.m)
+        self.task = task_of(model)  # position task (the paper's) or pose task
         self.n_kinematic = int(model.n_kinematic)
         self.n_dynamic = int(model.n_dynamic)
 

@@ -1,0 +1,145 @@
+"""The task error z1 of ABTTC and AJAC for position tasks and for pose tasks (position and
+orientation of the task frame), written so that the paper's derivation holds unchanged.
+
+Both controllers need, at each instant, the task error z1, its measured rate z1', and a
+"desired rate" r with its rate r', such that along the true robot
+
+    z1' = J_task(q) q' + Y_k th_k~ - r                                    (eq. 13, corrected)
+
+For position rows this is the paper's own case: z1 = x - x_d, J_task = J_hat, r = x_d',
+r' = x_d''. Everything downstream (eqs. 10, 11, 16, 17, 27, 30 and AJAC's laws) then only
+replaces x_d' by r and x_d'' by r', so every step of both proofs is kept.
+
+Orientation rows (pose tasks). R (world) and omega (world angular velocity) are the measured
+orientation of the TRUE task frame, R_d, omega_d, omega_d' the desired ones. With the error
+rotation R_e = R R_d^T, whose world angular velocity is omega_e = omega - R_e omega_d
+(R_e' = S(omega_e) R_e), the orientation error is the vector part of R_e's skew part,
+
+    z1_o  = vee(R_e - R_e^T) / 2                 (= sin(theta) n for a rotation theta about n)
+    z1_o' = E(R_e) omega_e,     E(R_e) = (tr(R_e) I - R_e) / 2
+
+because vee(S(w) A + A^T S(w)) = (tr(A) I - A) w for any matrix A. The angular Jacobian J_w
+carries no unknown length, so omega = J_w q' exactly and
+
+    z1_o' = E J_w q' - E R_e omega_d      so  J_task,o = E J_w,  r_o = E R_e omega_d,
+    r_o'  = E' R_e omega_d + E R_e' omega_d + E R_e omega_d',   E' = (tr(R_e') I - R_e') / 2,
+    J_task,o' = E' J_w + E J_w'
+
+all from measured signals (omega_e from the measured omega), no joint acceleration (Remark 5).
+The kinematic regressor's orientation rows are zero (Y_k th_k~ has no orientation part), and
+1/2 |z1|^2 in V2 (eq. 14) is 1/2 (|z1_p|^2 + sin^2 theta). E(R_e) has the eigenvalue cos(theta)
+along the rotation axis, so the error map is valid while the orientation error stays below
+90 degrees; there J_task loses rank and the run stops as a singular J_hat would.
+
+Measurement and Reference of a pose task: x, x_d hold the position rows (m_p entries);
+dx, dx_d, ddx_d hold the velocity-level rows [position rows; omega] (m = m_p + 3 entries, the
+rows of J); `rotation` holds R (measurement) or R_d (reference), and the reference's angular
+acceleration is the last three entries of ddx.
+
+Units: m, m/s, rad, rad/s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class PositionTask:
+    """The paper's task: z1 = x - x_d, J_task = J_hat (no extra work per step)."""
+
+    orientation = False
+
+    def __init__(self, m: int) -> None:
+        self.m = self.m_position = int(m)
+
+    def errors(self, measurement, reference):
+        """(z1, z1', r, r', aux): eq. 7, the measured z1', the desired rate x_d' and x_d''."""
+        return (measurement.x - reference.x, measurement.dx - reference.dx, reference.dx,
+                reference.ddx, None)
+
+    @staticmethod
+    def jacobian(J, J_rate, aux):
+        return J, J_rate
+
+    @staticmethod
+    def jacobian_only(J, measurement, reference):
+        return J
+
+
+def _vee_skew_part(R: np.ndarray) -> np.ndarray:
+    """vee(R - R^T) / 2."""
+    return 0.5 * np.array((R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]))
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    return np.array(((0.0, -w[2], w[1]), (w[2], 0.0, -w[0]), (-w[1], w[0], 0.0)))
+
+
+def _error_map(R_e: np.ndarray) -> np.ndarray:
+    """E(R_e) = (tr(R_e) I - R_e) / 2."""
+    E = -0.5 * R_e
+    E.flat[::4] += 0.5 * (R_e[0, 0] + R_e[1, 1] + R_e[2, 2])
+    return E
+
+
+class PoseTask:
+    """Position rows (m_p) followed by the three orientation rows (see the module docstring)."""
+
+    orientation = True
+
+    def __init__(self, m: int) -> None:
+        self.m = int(m)
+        self.m_position = self.m - 3
+        self._p = slice(0, self.m_position)
+        self._o = slice(self.m_position, self.m)
+
+    def errors(self, measurement, reference):
+        """(z1, z1', r, r', aux) with the orientation rows of the module docstring;
+        aux = (E, E') for `jacobian`."""
+        p, o = self._p, self._o
+        R_e = measurement.rotation @ reference.rotation.T
+        omega_d = reference.dx[o]
+        omega_e = measurement.dx[o] - R_e @ omega_d
+        E = _error_map(R_e)
+        R_e_rate = _skew(omega_e) @ R_e
+        E_rate = _error_map(R_e_rate)
+        R_e_omega_d = R_e @ omega_d
+        z1 = np.concatenate((measurement.x - reference.x, _vee_skew_part(R_e)))
+        dz1 = np.concatenate((measurement.dx[p] - reference.dx[p], E @ omega_e))
+        r = np.concatenate((reference.dx[p], E @ R_e_omega_d))
+        dr = np.concatenate((
+            reference.ddx[p],
+            E_rate @ R_e_omega_d + E @ (R_e_rate @ omega_d) + E @ (R_e @ reference.ddx[o]),
+        ))
+        return z1, dz1, r, dr, (E, E_rate)
+
+    def jacobian(self, J, J_rate, aux):
+        """(J_task, J_task'): orientation rows E J_w and E' J_w + E J_w'."""
+        E, E_rate = aux
+        o = self._o
+        J_task, J_task_rate = J.copy(), J_rate.copy()
+        J_task[o] = E @ J[o]
+        J_task_rate[o] = E_rate @ J[o] + E @ J_rate[o]
+        return J_task, J_task_rate
+
+    def jacobian_only(self, J, measurement, reference):
+        """J_task without rates (for logging and the Lyapunov function)."""
+        R_e = measurement.rotation @ reference.rotation.T
+        J_task = J.copy()
+        J_task[self._o] = _error_map(R_e) @ J[self._o]
+        return J_task
+
+
+def task_of(model):
+    """The task of a ControlModel: a pose task when it says `orientation` (its last three
+    Jacobian rows are angular), else the paper's position task."""
+    m = int(model.m)
+    return PoseTask(m) if getattr(model, "orientation", False) else PositionTask(m)
+
+
+def orientation_error_angle(R: np.ndarray, R_d: np.ndarray) -> float:
+    """The angle (rad) of the rotation R R_d^T, from its trace (robust near 0 and pi)."""
+    R_e = R @ R_d.T
+    cosine = 0.5 * (R_e[0, 0] + R_e[1, 1] + R_e[2, 2] - 1.0)
+    sine = float(np.linalg.norm(_vee_skew_part(R_e)))
+    return float(np.arctan2(sine, cosine))
