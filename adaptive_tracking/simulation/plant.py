@@ -1,14 +1,22 @@
 """The Pinocchio implementation of the plant seam (`simulation.protocol.Plant`): forward dynamics
 by `aba` and the true task-frame measurement.
 
-The plant holds the TRUTH (true inertias, payload, tool, true lengths) as a constant `pin.Model`
-and one reused `Data`. Controllers never see it; they receive only what `measure` returns.
+The plant holds the TRUTH (true inertias, payload, tool, true lengths, friction, armature) as a
+constant `pin.Model` and one reused `Data`. Controllers never see it; they receive only what
+`measure` returns.
 
-    M(q) q'' + C(q, q') q' + g(q) = sat(tau) + tau_d         q'' = aba(q, q', sat(tau) + tau_d)
+    (M(q) + diag(A)) q'' + C(q, q') q' + g(q) = sat(tau) + tau_d - D q' - F_c tanh(q' / w)
+    q'' = aba(q, q', sat(tau) + tau_d - D q' - F_c tanh(q' / w))      (armature A in the model)
     x = task rows of the frame's world position,  x' = task rows of its world linear velocity
 
 `effort_limit` (N m per joint, or "urdf" for the model's effortLimit) saturates the actuator
-torque; the disturbance is external and is not saturated.
+torque; the disturbance is external and is not saturated. `friction` (a
+`simulation.friction.JointFriction`) sets viscous damping D, Coulomb friction F_c (smooth sign of
+width w: see that module for why and for the step-size bound) and armature A; None keeps the
+frictionless truth of earlier releases (the model's own armature, no damping, no friction), and
+`JointFriction()` takes the URDF's `<dynamics damping friction>`, which Pinocchio parses but
+`aba` ignores. `PinocchioPlant.from_truth(true_plant, ...)` builds the plant of a scenario's
+`TruePlant` and says in `describe()` what it contains (payload, tool, lengths, friction).
 """
 
 from __future__ import annotations
@@ -16,20 +24,48 @@ from __future__ import annotations
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.simulation.friction import JointFriction
+
+# Passing friction=None: the frictionless truth of earlier releases (armature: the model's own).
+FRICTIONLESS = JointFriction(coulomb=0.0, viscous=0.0)
+
+
+def truth_description(true_plant) -> dict:
+    """What a scenario's `TruePlant` adds to the nominal robot (JSON-safe), for describe()."""
+    return {
+        "payload_kg": float(true_plant.payload_mass),
+        "tool_offset_m": np.asarray(true_plant.tool_offset, dtype=float).tolist(),
+        "length_factors": np.asarray(true_plant.length_factors, dtype=float).tolist(),
+    }
 
 
 class PinocchioPlant:
     """Truth of a closed loop. model: pin.Model (gravity set), frame_id: task frame index,
-    task_rows: which world axes form x (e.g. [0, 1] for xy)."""
+    task_rows: which world axes form x (e.g. [0, 1] for xy); effort_limit: see the module;
+    friction: a JointFriction, or None for none; description: extra describe() entries (JSON-safe:
+    what the truth contains that the model does not say, e.g. the payload)."""
 
     engine = "pinocchio"
+    coulomb_model = "smooth sign: F_c tanh(q'/w)"
 
-    def __init__(self, model, frame_id: int, task_rows, effort_limit=None) -> None:
+    def __init__(self, model, frame_id: int, task_rows, effort_limit=None, *,
+                 friction: JointFriction | None = None, description: dict | None = None) -> None:
         import pinocchio as pin
 
         self._pin = pin
+        if friction is None:
+            friction = FRICTIONLESS
+        if not isinstance(friction, JointFriction):
+            raise ParameterError(f"friction must be a JointFriction or None, got {type(friction).__name__}")
+        self.friction = friction.resolve(model)
+        if not np.array_equal(self.friction.armature, np.asarray(model.armature)):
+            # aba / crba / rnea read the armature from the model: a copy carries the truth's,
+            # and the caller's model stays untouched.
+            model = pin.Model(model)
+            model.armature = self.friction.armature.copy()
         self.model = model
         self.data = model.createData()
+        self._description = dict(description or {})
         self.n = int(model.nv)
         self.nq = int(model.nq)
         # Vector-space configurations (no continuous joint) integrate by addition, which is
@@ -44,7 +80,12 @@ class PinocchioPlant:
         self.m = int(self.task_rows.size)
         self.effort_limit = self._effort_limit(effort_limit)
         self._reference_frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        self._aba = pin.aba
+        # `_aba(model, data, q, v, tau)` is q'' with the plant's friction: pin.aba itself when
+        # there is none (the per-step path stays one call).
+        self._viscous = self.friction.viscous if self.friction.has_viscous else None
+        self._coulomb = self.friction.coulomb if self.friction.has_coulomb else None
+        self._inverse_width = 1.0 / self.friction.coulomb_width
+        self._aba = pin.aba if self._viscous is None and self._coulomb is None else self._aba_friction
         self._forward_kinematics = pin.forwardKinematics
         self._update_frame = pin.updateFramePlacement
         self._frame_velocity = pin.getFrameVelocity
@@ -52,9 +93,37 @@ class PinocchioPlant:
         self._lower, self._lower_mirror = lower, (lower[1], lower[0])
 
     @classmethod
-    def from_loaded(cls, loaded, effort_limit=None) -> "PinocchioPlant":
+    def from_loaded(cls, loaded, effort_limit=None, *, friction: JointFriction | None = None
+                    ) -> "PinocchioPlant":
         """Plant of a `robots.LoadedRobot` (its model, frame and task rows)."""
-        return cls(loaded.model, loaded.frame_id, loaded.task_rows, effort_limit=effort_limit)
+        return cls(loaded.model, loaded.frame_id, loaded.task_rows, effort_limit=effort_limit,
+                   friction=friction)
+
+    @classmethod
+    def from_truth(cls, true_plant, effort_limit=None, *, friction: JointFriction | None = None
+                   ) -> "PinocchioPlant":
+        """Plant of a `scenario.TruePlant` (model, tool-tip frame, task rows); describe() names
+        its payload, tool offset and length factors."""
+        return cls(true_plant.model, true_plant.frame_id, true_plant.task_rows,
+                   effort_limit=effort_limit, friction=friction,
+                   description=truth_description(true_plant))
+
+    def _aba_friction(self, model, data, q, dq, tau):
+        """aba under tau minus the plant's viscous and (smooth) Coulomb friction torques."""
+        if self._viscous is not None:
+            tau = tau - self._viscous * dq
+        if self._coulomb is not None:
+            tau = tau - self._coulomb * np.tanh(dq * self._inverse_width)
+        return self._pin.aba(model, data, q, dq, tau)
+
+    def friction_torque(self, dq: np.ndarray) -> np.ndarray:
+        """The joint torque the plant's friction adds at velocity dq (N m, <= 0 along dq)."""
+        tau = np.zeros(self.n)
+        if self._viscous is not None:
+            tau -= self._viscous * dq
+        if self._coulomb is not None:
+            tau -= self._coulomb * np.tanh(np.asarray(dq) * self._inverse_width)
+        return tau
 
     def _effort_limit(self, effort_limit):
         if effort_limit is None:
@@ -90,7 +159,8 @@ class PinocchioPlant:
         return np.clip(tau, -self.effort_limit, self.effort_limit)
 
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q'' = aba(q, q', tau) for the total joint torque tau (actuator + disturbance)."""
+        """q'' for the total joint torque tau (actuator + disturbance): aba, armature included,
+        under tau plus the plant's friction torque."""
         return self._aba(self.model, self.data, q, dq, tau)
 
     def integrate(self, q: np.ndarray, displacement: np.ndarray) -> np.ndarray:
@@ -106,8 +176,11 @@ class PinocchioPlant:
         return self._pin.difference(self.model, self._pin.neutral(self.model), q)
 
     def describe(self) -> dict:
-        """What this truth contains (JSON-safe)."""
+        """What this truth contains (JSON-safe): engine, joints, task frame, total mass, effort
+        limits, friction (per-joint Coulomb, viscous, armature, their sources, the Coulomb
+        model), and the description given (payload, tool offset, length factors)."""
         return {
+            **self._description,
             "engine": self.engine,
             "n": self.n,
             "nq": self.nq,
@@ -115,6 +188,8 @@ class PinocchioPlant:
             "task_rows": self.task_rows.tolist(),
             "mass_kg": float(sum(self.model.inertias[k].mass for k in range(1, self.model.njoints))),
             "effort_limit": None if self.effort_limit is None else self.effort_limit.tolist(),
+            "friction": self.friction.describe(
+                f"{self.coulomb_model}, w = {self.friction.coulomb_width:g} rad/s"),
         }
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
