@@ -31,6 +31,7 @@ def panda():
     ({"viscous": ()}, "viscous is empty"),
     ({"coulomb_width": 0.0}, "coulomb_width=0.0 must be > 0 rad/s"),
     ({"coulomb_width": "wide"}, "coulomb_width='wide' is not a number"),
+    ({"coulomb_model": "lugre"}, "coulomb_model='lugre': use one of soft, tanh"),
 ])
 def test_bad_friction_values_are_refused_in_one_line(kwargs, message):
     with pytest.raises(ParameterError) as error:
@@ -100,7 +101,8 @@ def test_friction_none_is_the_frictionless_plant_of_before(panda):
 def test_viscous_coulomb_and_armature_against_independent_dynamics(panda):
     _, true = panda
     coulomb = np.array([1.0, 2.0, 0.5, 1.0, 0.3, 0.3, 0.2])
-    friction = JointFriction(coulomb=tuple(coulomb), viscous=0.5, armature=0.1, coulomb_width=0.02)
+    friction = JointFriction(coulomb=tuple(coulomb), viscous=0.5, armature=0.1, coulomb_width=0.02,
+                             coulomb_model="tanh")
     plant = PinocchioPlant.from_truth(true, friction=friction)
     assert plant.model is not true.model and np.all(true.model.armature == 0)  # caller untouched
     np.testing.assert_array_equal(plant.model.armature, np.full(7, 0.1))
@@ -125,7 +127,8 @@ def test_coulomb_friction_dissipates_and_saturates(panda):
     """Away from rest the smooth sign is the sign: the friction torque is -F_c sgn(q') to
     tanh's precision, and it never adds energy (q'^T tau_f <= 0)."""
     _, true = panda
-    plant = PinocchioPlant.from_truth(true, friction=JointFriction(coulomb=2.0, viscous=0.0))
+    plant = PinocchioPlant.from_truth(true, friction=JointFriction(coulomb=2.0, viscous=0.0,
+                                                                   coulomb_model="tanh"))
     dq = np.array([1.0, -0.5, 0.2, -0.2, 1e-4, -1e-4, 0.0])
     torque = plant.friction_torque(dq)
     np.testing.assert_allclose(torque[:4], -2.0 * np.sign(dq[:4]), rtol=1e-7)
@@ -145,6 +148,49 @@ def test_describe_says_what_the_truth_contains(panda):
     assert friction["coulomb_Nm"] == [1.0] * 7 and friction["viscous_Nms_per_rad"] == [0.003] * 7
     assert friction["armature_kgm2"] == [0.1] * 7
     assert friction["sources"] == {"coulomb": "given", "viscous": "urdf", "armature": "given"}
-    assert "tanh" in friction["coulomb_model"]
+    assert friction["coulomb_model"].startswith("soft (MuJoCo frictionloss")
     with pytest.raises(ParameterError, match="friction must be a JointFriction"):
         PinocchioPlant.from_truth(true, friction=1.0)
+
+
+def test_soft_coulomb_model_meets_its_definition(panda):
+    """The "soft" model (MuJoCo's frictionloss) checked from its definition, with quantities
+    computed here: the friction force f = M (q'' - a0) is zero on frictionless joints, within
+    |f_i| <= F_i, equal to -(q''_i + b q'_i) / R_i inside the band and to -+F_i outside it,
+    R_i = (1 - 0.9) / 0.9 (M0^-1)_ii at the neutral configuration; the line-search Newton
+    fallback finds the same q''."""
+    from adaptive_tracking.simulation import friction as module
+
+    _, true = panda
+    coulomb = np.array([1.0, 2.0, 0.0, 1.0, 0.5, 0.5, 0.5])
+    plant = PinocchioPlant.from_truth(true, friction=JointFriction(coulomb=tuple(coulomb),
+                                                                   viscous=0.5, armature=0.1))
+    free = PinocchioPlant.from_truth(true, friction=JointFriction(coulomb=0.0, viscous=0.5,
+                                                                  armature=0.1))
+    M0 = plant.mass_matrix(pin.neutral(true.model))
+    R = (1 - 0.9) / 0.9 * np.diag(np.linalg.inv(M0))
+    b = 2.0 / (0.95 * 0.02)
+    rng = np.random.default_rng(11)
+    regimes = {"held": 0, "sliding": 0}
+    for k, q in enumerate(robots.sample_configurations(true.model, 40, seed=12)):
+        dq = rng.uniform(-1, 1, 7) * (0.0, 0.01, 0.3, 3.0)[k % 4]
+        tau = rng.uniform(-4, 4, 7)
+        a, a0 = plant.acceleration(q, dq, tau), free.acceleration(q, dq, tau)
+        M = plant.mass_matrix(q)
+        f = M @ (a - a0)
+        assert abs(f[2]) < 1e-10
+        for i in np.flatnonzero(coulomb):
+            assert abs(f[i]) <= coulomb[i] * (1 + 1e-12)
+            band = R[i] * coulomb[i]
+            residual = a[i] + b * dq[i]
+            if abs(residual) < band * (1 - 1e-9):
+                assert f[i] == pytest.approx(-residual / R[i], rel=1e-9, abs=1e-10)
+                regimes["held"] += 1
+            else:
+                assert f[i] == pytest.approx(-coulomb[i] * np.sign(residual), rel=1e-9)
+                regimes["sliding"] += 1
+        rows = np.flatnonzero(coulomb)
+        newton = module.soft_coulomb_acceleration(M, a0, dq, rows, R[rows], coulomb[rows],
+                                                  pattern_iterations=0)
+        np.testing.assert_allclose(newton, a, rtol=0, atol=1e-10 * np.abs(a).max())
+    assert min(regimes.values()) > 20  # both regimes were exercised

@@ -9,15 +9,20 @@ Per joint (generalized velocity) i, the plant adds to the joint torque
 - `armature` (kg m^2, kg): rotor inertia reflected through the gear, added to M's diagonal
   (Pinocchio's `model.armature`, which `aba`, `crba` and `rnea` include; MuJoCo's joint
   `armature`), identical on both plants.
-- `coulomb` (N m, N): dry friction. MuJoCo models it as its `frictionloss` soft constraint (a
-  bounded force, |f_i| <= coulomb_i, that also holds a joint at rest: stiction with MuJoCo's
-  default softness). The Pinocchio plant, which only evaluates q'' = f(q, q', tau) for the
-  simulator's fixed-step RK4, uses the smooth sign tanh(q'_i / coulomb_width): exact
-  sliding friction above a few widths, a steep linear damper (coulomb / width) through zero.
-  Its stiffness bounds the RK4 step: coulomb / (width * M_ii) * dt must stay below ~2.8 (the
-  default width 0.01 rad/s with 1 N m, a 1 ms step and 0.1 kg m^2 armature gives 1.0). The two
-  Coulomb models differ near zero velocity, so the two plants do not agree to rounding when
-  coulomb > 0 (they do with viscous friction and armature only).
+- `coulomb` (N m, N): dry friction, in one of two models, the same on both plants:
+  - "soft" (default): MuJoCo's `frictionloss`, a soft constraint per joint with MuJoCo's default
+    softness (solref 0.02 s, damping ratio 1; solimp dmin 0.9, dmax 0.95). It is stiction: q''
+    solves M (q'' - a0) = f with, per joint, f_i = clip(-(q''_i + b q'_i) / R_i, -F_i, F_i),
+    a0 the frictionless q'', b = 2 / (dmax 0.02 s) and R_i = (1 - dmin) / dmin (M0^-1)_ii (M0
+    at the neutral configuration, armature included): a joint at rest pushed below F_i is held
+    (only 10 % of the push leaks through and its speed decays at ~95 /s), sliding fast it meets
+    exactly -F_i sgn(q'_i). MuJoCo's solver computes it in `mj_forward`; the Pinocchio plant
+    solves the same convex problem exactly (`soft_coulomb_acceleration`), so the two plants
+    agree to rounding with Coulomb friction too. It is mild for a fixed-step RK4 (rates ~100 /s).
+  - "tanh": the smooth sign -F_i tanh(q'_i / coulomb_width), no stiction: exact sliding
+    friction above a few widths, a steep linear damper (F / width) through zero. Its stiffness
+    bounds the RK4 step: F / (width M_ii) dt must stay below ~2.8 (1 N m, width 0.01 rad/s,
+    1 ms and 0.1 kg m^2 give 1.0). MuJoCo applies it as a joint torque, frictionloss off.
 
 Where the numbers come from: a field left None takes the URDF's own value, which Pinocchio
 parses into `model.damping` / `model.friction` (`<dynamics damping friction>`) and MuJoCo's URDF
@@ -39,7 +44,14 @@ import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
 
-DEFAULT_COULOMB_WIDTH = 0.01  # rad/s (m/s): velocity scale of the Pinocchio plant's tanh sign
+DEFAULT_COULOMB_WIDTH = 0.01  # rad/s (m/s): velocity scale of the "tanh" model's smooth sign
+COULOMB_MODELS = ("soft", "tanh")
+# MuJoCo's default softness of a joint's frictionloss constraint (dof_solref, dof_solimp), which
+# the "soft" model reproduces on the Pinocchio plant (tests check the MjModel still has them).
+SOFT_TIME_CONSTANT = 0.02  # s (solref[0]; damping ratio solref[1] = 1 only enters stiffness)
+SOFT_DMIN = 0.9  # solimp[0]: impedance at zero violation, which a friction row always has
+SOFT_DMAX = 0.95  # solimp[1]
+SOFT_VELOCITY_GAIN = 2.0 / (SOFT_DMAX * SOFT_TIME_CONSTANT)  # 1/s: reference q'' = -b q'
 FIELDS = ("coulomb", "viscous", "armature")
 UNITS = {"coulomb": "N m", "viscous": "N m s/rad", "armature": "kg m^2"}
 
@@ -63,15 +75,20 @@ def _values(name: str, value) -> tuple[float, ...] | None:
 class JointFriction:
     """Friction and armature of a true plant (see the module docstring). Each of coulomb (N m),
     viscous (N m s/rad) and armature (kg m^2) is None (the URDF's value), a scalar (every joint)
-    or a sequence with one entry per joint; coulomb_width (rad/s) sets the Pinocchio plant's
-    smooth sign. Values are validated here; their count against the robot in `resolve`."""
+    or a sequence with one entry per joint; coulomb_model is "soft" (MuJoCo's frictionloss:
+    stiction) or "tanh" (smooth sign of width coulomb_width, rad/s). Values are validated
+    here, their count against the robot in `resolve`."""
 
     coulomb: float | tuple[float, ...] | None = None
     viscous: float | tuple[float, ...] | None = None
     armature: float | tuple[float, ...] | None = None
     coulomb_width: float = DEFAULT_COULOMB_WIDTH
+    coulomb_model: str = "soft"
 
     def __post_init__(self) -> None:
+        if self.coulomb_model not in COULOMB_MODELS:
+            raise ParameterError(f"coulomb_model={self.coulomb_model!r}: use one of "
+                                 f"{', '.join(COULOMB_MODELS)}")
         for name in FIELDS:
             values = _values(name, getattr(self, name))
             # stored as tuples: hashable, and a frozen dataclass compares them by value
@@ -93,7 +110,8 @@ class JointFriction:
 
     @classmethod
     def from_text(cls, friction: str | None = None, armature: str | None = None,
-                  coulomb_width: float = DEFAULT_COULOMB_WIDTH) -> "JointFriction":
+                  coulomb_width: float = DEFAULT_COULOMB_WIDTH, coulomb_model: str = "soft"
+                  ) -> "JointFriction":
         """`--friction C[,V]` and `--armature A` (None: the URDF's values). Each of C, V, A is
         a number or per-joint numbers separated by ':' (e.g. '2:2:2:2:1:1:1,0.5')."""
 
@@ -115,7 +133,8 @@ class JointFriction:
             if len(parts) == 2:
                 viscous = parse(parts[1], "viscous friction")
         arm = None if armature is None else parse(str(armature), "armature")
-        return cls(coulomb=coulomb, viscous=viscous, armature=arm, coulomb_width=coulomb_width)
+        return cls(coulomb=coulomb, viscous=viscous, armature=arm, coulomb_width=coulomb_width,
+                   coulomb_model=coulomb_model)
 
     def resolve(self, model) -> "ResolvedFriction":
         """Per-velocity arrays (nv,) for a Pinocchio model (the truth): explicit values, else
@@ -136,7 +155,7 @@ class JointFriction:
                 raise ParameterError(f"{name} has {array.size} entries, the robot has {nv} joints")
             arrays[name], sources[name] = array, "given"
         return ResolvedFriction(arrays["coulomb"], arrays["viscous"], arrays["armature"],
-                                self.coulomb_width, sources)
+                                self.coulomb_width, self.coulomb_model, sources)
 
 
 @dataclass(frozen=True)
@@ -147,6 +166,7 @@ class ResolvedFriction:
     viscous: np.ndarray  # N m s/rad
     armature: np.ndarray  # kg m^2
     coulomb_width: float  # rad/s
+    coulomb_model: str  # "soft" or "tanh"
     sources: dict  # field -> "given", "urdf" or "model"
 
     @property
@@ -157,15 +177,113 @@ class ResolvedFriction:
     def has_viscous(self) -> bool:
         return bool(np.any(self.viscous > 0))
 
-    def describe(self, coulomb_model: str) -> dict:
+    def describe(self) -> dict:
         """JSON-safe: per-joint values, where they came from, and how Coulomb is modelled."""
+        if not self.has_coulomb:
+            model = None
+        elif self.coulomb_model == "soft":
+            model = (f"soft (MuJoCo frictionloss: solref {SOFT_TIME_CONSTANT:g} s, solimp "
+                     f"{SOFT_DMIN:g}/{SOFT_DMAX:g}; stiction)")
+        else:
+            model = f"tanh (smooth sign, width {self.coulomb_width:g} rad/s; no stiction)"
         return {
             "coulomb_Nm": self.coulomb.tolist(),
             "viscous_Nms_per_rad": self.viscous.tolist(),
             "armature_kgm2": self.armature.tolist(),
-            "coulomb_model": coulomb_model if self.has_coulomb else None,
+            "coulomb_model": model,
             "sources": dict(self.sources),
         }
 
 
-__all__ = ["JointFriction", "ResolvedFriction", "DEFAULT_COULOMB_WIDTH"]
+def soft_regularization(inverse_mass_diagonal: np.ndarray) -> np.ndarray:
+    """R_i of the "soft" model from (M0^-1)_ii at the neutral configuration (MuJoCo's
+    dof_invweight0): (1 - dmin) / dmin times it."""
+    return (1.0 - SOFT_DMIN) / SOFT_DMIN * np.asarray(inverse_mass_diagonal, dtype=float)
+
+
+def _line_search(c0: float, curvature: float, r: np.ndarray, d: np.ndarray, R: np.ndarray,
+                 limit: np.ndarray) -> float:
+    """argmin over alpha >= 0 of the convex piecewise quadratic phi(alpha) = cost(a + alpha d),
+    from phi'(alpha) = c0 + alpha curvature + sum_i d_i clip((r_i + alpha d_i) / R_i, -F_i, F_i)
+    (nondecreasing, piecewise linear): exact, between the zone breakpoints that bracket the root."""
+    moving = d != 0
+    r, d, R, limit = r[moving], d[moving], R[moving], limit[moving]
+    points = np.concatenate(((limit * R - r) / d, (-limit * R - r) / d))
+    points = np.sort(points[points > 0])  # repeated points are harmless (see below)
+
+    # phi' at 0 and at every breakpoint at once (one vectorised evaluation, not a loop)
+    alphas = np.concatenate(([0.0], points))
+    slopes = c0 + alphas * curvature + np.clip(
+        (r + alphas[:, None] * d) / R, -limit, limit) @ d
+    if slopes[0] >= 0:
+        return 0.0
+    above = np.flatnonzero(slopes >= 0)
+    if above.size:  # the root is between two consecutive breakpoints, where phi' is linear
+        j = int(above[0])
+        left, right = alphas[j - 1], alphas[j]
+        if right == left:  # a repeated breakpoint: phi' jumps to >= 0 there
+            return float(right)
+        return float(left + (right - left) * (-slopes[j - 1]) / (slopes[j] - slopes[j - 1]))
+    # beyond the last breakpoint every row is saturated: phi' = slope + (alpha - last) curvature
+    return float(alphas[-1] - slopes[-1] / curvature)
+
+
+def soft_coulomb_acceleration(M: np.ndarray, free: np.ndarray, dq: np.ndarray,
+                              rows: np.ndarray, regularization: np.ndarray, limit: np.ndarray,
+                              iterations: int = 50, pattern_iterations: int = 8) -> np.ndarray:
+    """q'' of the "soft" model: the minimizer of MuJoCo's primal cost
+
+        1/2 (a - a0)^T M (a - a0) + sum_i h_i(a_i - aref_i),   aref = -b q' on `rows`,
+        h_i(x) = x^2 / (2 R_i) for |x| <= R_i F_i, else F_i |x| - R_i F_i^2 / 2,
+
+    M: the true mass matrix (armature included), free: a0, the frictionless q''; rows: the joints
+    with Coulomb friction F = `limit` and R = `regularization`. The cost is quadratic on each
+    zone pattern (every row quadratic, or saturated at +F or -F), so a full Newton step lands on
+    the minimizer of the current pattern: iterate patterns (2-3 solves in practice, exact), and
+    should they cycle, continue by Newton's method with an exact line search (MuJoCo's solver)."""
+    aref = -SOFT_VELOCITY_GAIN * dq[rows]
+    band = regularization * limit
+
+    def zones(a):  # +1 / -1: saturated at +F / -F, 0: quadratic
+        r = a[rows] - aref
+        return np.where(r > band, 1.0, np.where(r < -band, -1.0, 0.0))
+
+    Ma0 = M @ free
+    state = zones(free)
+    a = free
+    for _ in range(pattern_iterations):
+        quadratic = state == 0
+        hessian = M.copy()
+        rhs = Ma0.copy()
+        inside, outside = rows[quadratic], rows[~quadratic]
+        hessian[inside, inside] += 1.0 / regularization[quadratic]
+        rhs[inside] += aref[quadratic] / regularization[quadratic]
+        rhs[outside] -= state[~quadratic] * limit[~quadratic]
+        a = np.linalg.solve(hessian, rhs)
+        new = zones(a)
+        if np.array_equal(new, state):
+            return a
+        state = new
+    for _ in range(iterations):
+        r = a[rows] - aref
+        quadratic = np.abs(r) <= band
+        gradient = M @ (a - free)
+        gradient[rows] += np.clip(r / regularization, -limit, limit)
+        hessian = M.copy()
+        inside = rows[quadratic]
+        hessian[inside, inside] += 1.0 / regularization[quadratic]
+        d = -np.linalg.solve(hessian, gradient)
+        Md = M @ d
+        alpha = _line_search(float(Md @ (a - free)), float(Md @ d), r, d[rows], regularization,
+                             limit)
+        step = alpha * d
+        a = a + step
+        if alpha == 1.0 and np.array_equal(np.abs(a[rows] - aref) <= band, quadratic):
+            break  # a full step that stayed in its pattern: the exact minimizer
+        if np.max(np.abs(step)) <= 1e-15 * (1.0 + np.max(np.abs(a))):
+            break  # no descent left along Newton's direction: the minimizer, to rounding
+    return a
+
+
+__all__ = ["JointFriction", "ResolvedFriction", "DEFAULT_COULOMB_WIDTH", "COULOMB_MODELS",
+           "soft_coulomb_acceleration", "soft_regularization"]

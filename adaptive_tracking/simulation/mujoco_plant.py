@@ -23,12 +23,13 @@ of the URDF link `tool_tip`; its world position and the linear part of its body 
 are the measurement.
 
 Physics per call: `acceleration` sets qpos, qvel and qfrc_applied = tau and runs `mj_forward`;
-q'' is `qacc`: M^-1 (tau - bias + passive damping + constraint forces), armature in M, and the
-Coulomb friction as MuJoCo's `frictionloss` soft constraint (stiction, see
-`simulation.friction`). Friction, damping and armature come from a `JointFriction`, resolved on
-the Pinocchio truth exactly as `PinocchioPlant` does, and written into the MjModel's
-`dof_frictionloss`, `dof_damping` and `dof_armature` (MuJoCo's importer had put the URDF's
-damping and friction there; they are overwritten by the resolved values either way).
+q'' is `qacc`: M^-1 (tau - bias + passive damping + constraint forces), armature in M.
+Friction, damping and armature come from a `JointFriction`, resolved on the Pinocchio truth
+exactly as `PinocchioPlant` does, and written into the MjModel's `dof_frictionloss`,
+`dof_damping` and `dof_armature` (MuJoCo's importer had put the URDF's damping and friction
+there; they are overwritten by the resolved values either way). Coulomb friction "soft" is
+MuJoCo's own `frictionloss` constraint with its softness set explicitly to the values the
+Pinocchio plant reproduces; "tanh" is applied as a joint torque, frictionloss off.
 
 `mujoco_mass_matrix_residual` and `mujoco_bias_residual` compare MuJoCo's M and bias (C q' + g)
 with Pinocchio's `crba` and `rnea(q, q', 0)` on the same truth, relative, over seeded random
@@ -46,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError, RobotLoadError
-from adaptive_tracking.simulation.friction import JointFriction
+from adaptive_tracking.simulation.friction import SOFT_DMAX, SOFT_DMIN, SOFT_TIME_CONSTANT, JointFriction
 from adaptive_tracking.simulation.plant import FRICTIONLESS, truth_description
 
 TASK_BODY = "tool_tip"  # urdf_edit.TOOL_TIP_LINK: the true robot's task point
@@ -187,7 +188,6 @@ class MujocoPlant:
     """
 
     engine = "mujoco"
-    coulomb_model = "MuJoCo frictionloss (soft constraint, default solref/solimp: stiction)"
 
     def __init__(self, mj_model, pin_model, frame_id: int, task_rows, *, task_body: str = TASK_BODY,
                  effort_limit=None, friction: JointFriction | None = None,
@@ -296,9 +296,15 @@ class MujocoPlant:
     def _apply_friction(self) -> None:
         """The resolved friction into the MjModel (overwriting what the importer set)."""
         m, f = self.mj_model, self.friction
-        m.dof_frictionloss[self._dof] = f.coulomb
+        tanh = f.has_coulomb and f.coulomb_model == "tanh"
+        m.dof_frictionloss[self._dof] = 0.0 if tanh else f.coulomb
+        # the softness the Pinocchio plant's "soft" model assumes (MuJoCo's defaults), stated
+        m.dof_solref[:] = (SOFT_TIME_CONSTANT, 1.0)
+        m.dof_solimp[:, :2] = (SOFT_DMIN, SOFT_DMAX)
         m.dof_damping[self._dof] = f.viscous
         m.dof_armature[self._dof] = f.armature
+        self._tanh_coulomb = f.coulomb if tanh else None
+        self._inverse_width = 1.0 / f.coulomb_width
         # mj_setConst recomputes what depends on the armature (dof_invweight0 scales the
         # frictionloss constraint's softness).
         self._mujoco.mj_setConst(m, self.mj_data)
@@ -341,6 +347,8 @@ class MujocoPlant:
         MuJoCo's damping, armature and frictionloss included."""
         m, d = self.mj_model, self.mj_data
         self._set_state(q, dq)
+        if self._tanh_coulomb is not None:
+            tau = tau - self._tanh_coulomb * np.tanh(dq * self._inverse_width)
         if self._identity:
             d.qfrc_applied[:] = tau
             self._forward(m, d)
@@ -406,7 +414,7 @@ class MujocoPlant:
             "mujoco_version": self._mujoco.__version__,
             "task_body": self.task_body,
             "mass_kg": total_mass,
-            "friction": self.friction.describe(self.coulomb_model),
+            "friction": self.friction.describe(),
         }
 
 

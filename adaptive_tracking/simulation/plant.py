@@ -5,14 +5,15 @@ The plant holds the TRUTH (true inertias, payload, tool, true lengths, friction,
 constant `pin.Model` and one reused `Data`. Controllers never see it; they receive only what
 `measure` returns.
 
-    (M(q) + diag(A)) q'' + C(q, q') q' + g(q) = sat(tau) + tau_d - D q' - F_c tanh(q' / w)
-    q'' = aba(q, q', sat(tau) + tau_d - D q' - F_c tanh(q' / w))      (armature A in the model)
+    (M(q) + diag(A)) q'' + C(q, q') q' + g(q) = sat(tau) + tau_d - D q' + f_c
+    q'' = aba(q, q', sat(tau) + tau_d - D q') + M^-1 f_c                (armature A in the model)
     x = task rows of the frame's world position,  x' = task rows of its world linear velocity
 
 `effort_limit` (N m per joint, or "urdf" for the model's effortLimit) saturates the actuator
 torque; the disturbance is external and is not saturated. `friction` (a
-`simulation.friction.JointFriction`) sets viscous damping D, Coulomb friction F_c (smooth sign of
-width w: see that module for why and for the step-size bound) and armature A; None keeps the
+`simulation.friction.JointFriction`) sets viscous damping D, armature A and Coulomb friction:
+f_c is MuJoCo's frictionloss soft constraint solved exactly ("soft", stiction, the default) or
+-F_c tanh(q'/w) ("tanh"); see that module for both models and the step-size bound. None keeps the
 frictionless truth of earlier releases (the model's own armature, no damping, no friction), and
 `JointFriction()` takes the URDF's `<dynamics damping friction>`, which Pinocchio parses but
 `aba` ignores. `PinocchioPlant.from_truth(true_plant, ...)` builds the plant of a scenario's
@@ -24,7 +25,11 @@ from __future__ import annotations
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.simulation.friction import JointFriction
+from adaptive_tracking.simulation.friction import (
+    JointFriction,
+    soft_coulomb_acceleration,
+    soft_regularization,
+)
 
 # Passing friction=None: the frictionless truth of earlier releases (armature: the model's own).
 FRICTIONLESS = JointFriction(coulomb=0.0, viscous=0.0)
@@ -46,7 +51,6 @@ class PinocchioPlant:
     what the truth contains that the model does not say, e.g. the payload)."""
 
     engine = "pinocchio"
-    coulomb_model = "smooth sign: F_c tanh(q'/w)"
 
     def __init__(self, model, frame_id: int, task_rows, effort_limit=None, *,
                  friction: JointFriction | None = None, description: dict | None = None) -> None:
@@ -80,17 +84,30 @@ class PinocchioPlant:
         self.m = int(self.task_rows.size)
         self.effort_limit = self._effort_limit(effort_limit)
         self._reference_frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        lower = np.tril_indices(self.n, -1)
+        self._lower, self._lower_mirror = lower, (lower[1], lower[0])
         # `_aba(model, data, q, v, tau)` is q'' with the plant's friction: pin.aba itself when
         # there is none (the per-step path stays one call).
-        self._viscous = self.friction.viscous if self.friction.has_viscous else None
-        self._coulomb = self.friction.coulomb if self.friction.has_coulomb else None
-        self._inverse_width = 1.0 / self.friction.coulomb_width
-        self._aba = pin.aba if self._viscous is None and self._coulomb is None else self._aba_friction
+        friction = self.friction
+        self._viscous = friction.viscous if friction.has_viscous else None
+        soft = friction.has_coulomb and friction.coulomb_model == "soft"
+        self._coulomb = friction.coulomb if friction.has_coulomb and not soft else None
+        self._inverse_width = 1.0 / friction.coulomb_width
+        if soft:
+            # MuJoCo's frictionloss rows: joints with F > 0, their R from M^-1 at the neutral
+            # configuration (MuJoCo's dof_invweight0 at qpos0).
+            self._soft_rows = np.flatnonzero(friction.coulomb > 0)
+            inverse0 = self._inverse_mass(pin.neutral(model))
+            self._soft_R = soft_regularization(np.diag(inverse0))[self._soft_rows]
+            self._soft_limit = friction.coulomb[self._soft_rows]
+            self._aba = self._aba_soft
+        elif self._viscous is None and self._coulomb is None:
+            self._aba = pin.aba
+        else:
+            self._aba = self._aba_friction
         self._forward_kinematics = pin.forwardKinematics
         self._update_frame = pin.updateFramePlacement
         self._frame_velocity = pin.getFrameVelocity
-        lower = np.tril_indices(self.n, -1)
-        self._lower, self._lower_mirror = lower, (lower[1], lower[0])
 
     @classmethod
     def from_loaded(cls, loaded, effort_limit=None, *, friction: JointFriction | None = None
@@ -116,8 +133,28 @@ class PinocchioPlant:
             tau = tau - self._coulomb * np.tanh(dq * self._inverse_width)
         return self._pin.aba(model, data, q, dq, tau)
 
+    def _inverse_mass(self, q: np.ndarray) -> np.ndarray:
+        """M(q)^-1, symmetric (computeMinverse fills the upper triangle)."""
+        inverse = self._pin.computeMinverse(self.model, self.data, q).copy()
+        inverse[self._lower] = inverse[self._lower_mirror]
+        return inverse
+
+    def _aba_soft(self, model, data, q, dq, tau):
+        """q'' with MuJoCo's frictionloss on the rows with Coulomb friction (friction module)."""
+        if self._viscous is not None:
+            tau = tau - self._viscous * dq
+        free = self._pin.aba(model, data, q, dq, tau).copy()
+        M = self._pin.crba(model, data, q).copy()
+        M[self._lower] = M[self._lower_mirror]
+        return soft_coulomb_acceleration(M, free, dq, self._soft_rows, self._soft_R,
+                                         self._soft_limit)
+
     def friction_torque(self, dq: np.ndarray) -> np.ndarray:
-        """The joint torque the plant's friction adds at velocity dq (N m, <= 0 along dq)."""
+        """The joint torque the viscous and "tanh" Coulomb friction add at velocity dq (N m,
+        <= 0 along dq). The "soft" model's force depends on q and tau too: ParameterError."""
+        if self.friction.has_coulomb and self.friction.coulomb_model == "soft":
+            raise ParameterError("the soft Coulomb model's torque depends on the state and the "
+                                 "torque, not on q' alone")
         tau = np.zeros(self.n)
         if self._viscous is not None:
             tau -= self._viscous * dq
@@ -188,8 +225,7 @@ class PinocchioPlant:
             "task_rows": self.task_rows.tolist(),
             "mass_kg": float(sum(self.model.inertias[k].mass for k in range(1, self.model.njoints))),
             "effort_limit": None if self.effort_limit is None else self.effort_limit.tolist(),
-            "friction": self.friction.describe(
-                f"{self.coulomb_model}, w = {self.friction.coulomb_width:g} rad/s"),
+            "friction": self.friction.describe(),
         }
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
