@@ -133,6 +133,40 @@ def test_frictionloss_holds_below_and_slides_at_the_coulomb_torque(truths):
                                free.acceleration(q, dq, gravity - np.eye(7)[6]), rtol=0, atol=1e-6)
 
 
+@pytest.mark.parametrize("model", ["soft", "tanh"])
+def test_same_coulomb_friction_per_state(truths, model):
+    """Both Coulomb models give the same q'' on both plants, at rest, slow and fast."""
+    loaded, true = truths["panda"]
+    friction = JointFriction(coulomb=(1.0, 2.0, 1.0, 0.0, 0.5, 0.5, 0.5), viscous=0.5,
+                             armature=0.1, coulomb_model=model)
+    mj, reference = _plants(truths, "panda", friction)
+    rng = np.random.default_rng(21)
+    for k, q in enumerate(robots.sample_configurations(true.model, 24, seed=22)):
+        dq = rng.uniform(-1, 1, 7) * (0.0, 0.005, 0.1, 2.0)[k % 4]
+        tau = rng.uniform(-6, 6, 7)
+        a = reference.acceleration(q, dq, tau)
+        np.testing.assert_allclose(mj.acceleration(q, dq, tau), a, rtol=0, atol=1e-12 * np.abs(a).max())
+    expected = 0.0 if model == "tanh" else np.array([1.0, 2.0, 1.0, 0.0, 0.5, 0.5, 0.5])
+    np.testing.assert_array_equal(mj.mj_model.dof_frictionloss, expected)
+
+
+def test_soft_model_is_mujocos_default_softness(truths):
+    """The constants the Pinocchio plant's soft model uses are MuJoCo's defaults for a URDF
+    joint (so `frictionloss` means the same thing whether or not the plant states them)."""
+    from adaptive_tracking.simulation import friction as module
+
+    loaded, true = truths["ur5"]
+    imported = mujoco_model_from_urdf(loaded.spec.urdf_path, [0, 0, -9.81])
+    np.testing.assert_array_equal(imported.dof_solref, [[module.SOFT_TIME_CONSTANT, 1.0]] * 6)
+    np.testing.assert_array_equal(imported.dof_solimp[:, :2], [[module.SOFT_DMIN, module.SOFT_DMAX]] * 6)
+    mj = MujocoPlant.from_truth(loaded, true, friction=JointFriction(coulomb=1.0, armature=0.1))
+    q = robots.sample_configurations(true.model, 1, seed=4)[0]
+    mj.acceleration(q, np.full(6, 0.01), np.zeros(6))
+    M0 = mj.reference.mass_matrix(pin.neutral(true.model))
+    np.testing.assert_allclose(mj.mj_data.efc_R[:6], (1 - 0.9) / 0.9 * np.diag(np.linalg.inv(M0)),
+                               rtol=1e-12)
+
+
 def _scenario(rate, duration):
     return build_scenario(ScenarioConfig(robot="panda", payload=1.0, tool_offset=(0.0, 0.0, 0.1),
                                          param_error=0.3, rate=rate, duration=duration))
@@ -153,6 +187,20 @@ def test_one_closed_loop_on_both_plants(friction):
     np.testing.assert_allclose(result.x, reference.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.q, reference.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.lyapunov, reference.lyapunov, rtol=1e-9)
+
+
+def test_closed_loop_with_coulomb_friction_on_both_plants():
+    """With 1 N m of (soft) Coulomb friction too the plants give the same closed loop to 1e-9 m
+    (1e-15 m seen: with MuJoCo's default solver tolerance it was 3e-9 m after 1.5 s)."""
+    friction = JointFriction(coulomb=1.0, viscous=0.5, armature=0.1)
+    built = _scenario(1000.0, 1.5)
+    limit = built.plant.effort_limit
+    built.plant = PinocchioPlant.from_truth(built.true_plant, limit, friction=friction)
+    reference = built.simulate()
+    built = _scenario(1000.0, 1.5)
+    built.plant = MujocoPlant.from_truth(built.loaded, built.true_plant, limit, friction=friction)
+    result = built.simulate()
+    np.testing.assert_allclose(result.x, reference.x, rtol=0, atol=1e-9)
 
 
 def test_continuous_mode_runs_on_the_mujoco_plant():

@@ -14,8 +14,12 @@ MuJoCo's own URDF parser after three edits with lxml:
   disappear) and may alter inertias; with these the inertias are the URDF's, to rounding.
 Then gravity is the Pinocchio model's, the timestep 1 ms with RK4 (only for a user who steps the
 MjModel: this plant never calls mj_step), contacts and joint limits are disabled (the Pinocchio
-truth has neither: the URDF's ranges become a limit constraint in MuJoCo), and warm start is off,
-so that q'' is a function of (q, q', tau) alone, not of the previous call.
+truth has neither: the URDF's ranges become a limit constraint in MuJoCo), warm start is off, so
+that q'' is a function of (q, q', tau) alone, not of the previous call, and the constraint
+solver's tolerance is 1e-12 instead of 1e-8: at the default, MuJoCo's Newton solver stops one
+step short of the frictionloss solution at some stick-slip transitions (~1e-10 in q''), which a
+closed loop with Coulomb friction amplifies to 3e-9 m within 1.5 s; at 1e-12 it lands on the
+exact solution and the two plants agree to 1e-15 m over 3 s.
 
 Joints are matched by name to the Pinocchio truth (order, qpos and qvel addresses); a Pinocchio
 continuous joint (cos, sin) is a MuJoCo hinge angle atan2(sin, cos). The task point is the body
@@ -52,6 +56,7 @@ from adaptive_tracking.simulation.plant import FRICTIONLESS, truth_description
 
 TASK_BODY = "tool_tip"  # urdf_edit.TOOL_TIP_LINK: the true robot's task point
 TIMESTEP = 1e-3  # s, for a user stepping the MjModel; this plant only evaluates q''
+SOLVER_TOLERANCE = 1e-12  # MuJoCo's default 1e-8 stops short of the frictionloss solution
 COMPILER = {"discardvisual": "true", "fusestatic": "false", "balanceinertia": "false",
             "inertiafromgeom": "false"}
 # Joint sub-elements that make no sense on a joint made fixed.
@@ -139,7 +144,7 @@ def mujoco_xml_from_urdf(urdf_path, locked_joints=(), locked_values=None) -> str
 
 def mujoco_model_from_urdf(urdf_path, gravity, locked_joints=(), locked_values=None):
     """MjModel of a URDF (see `mujoco_xml_from_urdf`), gravity (3,) m/s^2 set, 1 ms RK4, no
-    contacts, no joint limits, no warm start."""
+    contacts, no joint limits, no warm start, solver tolerance 1e-12."""
     mujoco = import_mujoco()
     xml = mujoco_xml_from_urdf(urdf_path, locked_joints, locked_values)
     try:
@@ -150,6 +155,7 @@ def mujoco_model_from_urdf(urdf_path, gravity, locked_joints=(), locked_values=N
     model.opt.gravity[:] = np.asarray(gravity, dtype=float)
     model.opt.timestep = TIMESTEP
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    model.opt.tolerance = SOLVER_TOLERANCE
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT
                                   | mujoco.mjtDisableBit.mjDSBL_LIMIT
                                   | mujoco.mjtDisableBit.mjDSBL_WARMSTART)
