@@ -193,4 +193,8 @@ def test_soft_coulomb_model_meets_its_definition(panda):
         newton = module.soft_coulomb_acceleration(M, a0, dq, rows, R[rows], coulomb[rows],
                                                   pattern_iterations=0)
         np.testing.assert_allclose(newton, a, rtol=0, atol=1e-10 * np.abs(a).max())
+        guess = np.ones(rows.size)  # a wrong first pattern changes the path, not the answer
+        guessed = module.soft_coulomb_acceleration(M, a0, dq, rows, R[rows], coulomb[rows],
+                                                   zones=guess)
+        np.testing.assert_allclose(guessed, a, rtol=0, atol=1e-10 * np.abs(a).max())
     assert min(regimes.values()) > 20  # both regimes were exercised

@@ -230,7 +230,8 @@ def _line_search(c0: float, curvature: float, r: np.ndarray, d: np.ndarray, R: n
 
 def soft_coulomb_acceleration(M: np.ndarray, free: np.ndarray, dq: np.ndarray,
                               rows: np.ndarray, regularization: np.ndarray, limit: np.ndarray,
-                              iterations: int = 50, pattern_iterations: int = 8) -> np.ndarray:
+                              iterations: int = 50, pattern_iterations: int = 4,
+                              zones: np.ndarray | None = None) -> np.ndarray:
     """q'' of the "soft" model: the minimizer of MuJoCo's primal cost
 
         1/2 (a - a0)^T M (a - a0) + sum_i h_i(a_i - aref_i),   aref = -b q' on `rows`,
@@ -239,17 +240,20 @@ def soft_coulomb_acceleration(M: np.ndarray, free: np.ndarray, dq: np.ndarray,
     M: the true mass matrix (armature included), free: a0, the frictionless q''; rows: the joints
     with Coulomb friction F = `limit` and R = `regularization`. The cost is quadratic on each
     zone pattern (every row quadratic, or saturated at +F or -F), so a full Newton step lands on
-    the minimizer of the current pattern: iterate patterns (2-3 solves in practice, exact), and
-    should they cycle, continue by Newton's method with an exact line search (MuJoCo's solver)."""
+    the minimizer of the current pattern: iterate patterns (exact), and should they not settle
+    within `pattern_iterations` solves, continue by Newton's method with an exact line search
+    (MuJoCo's solver). `zones` (k,), if given, is the first pattern tried and receives the final
+    one: consecutive calls along a trajectory (RK4 stages) usually share it, so one solve
+    suffices. The result does not depend on it: the minimizer is unique."""
     aref = -SOFT_VELOCITY_GAIN * dq[rows]
     band = regularization * limit
 
-    def zones(a):  # +1 / -1: saturated at +F / -F, 0: quadratic
+    def zones_of(a):  # +1 / -1: saturated at +F / -F, 0: quadratic
         r = a[rows] - aref
         return np.where(r > band, 1.0, np.where(r < -band, -1.0, 0.0))
 
     Ma0 = M @ free
-    state = zones(free)
+    state = zones_of(free) if zones is None else zones.copy()
     a = free
     for _ in range(pattern_iterations):
         quadratic = state == 0
@@ -260,8 +264,10 @@ def soft_coulomb_acceleration(M: np.ndarray, free: np.ndarray, dq: np.ndarray,
         rhs[inside] += aref[quadratic] / regularization[quadratic]
         rhs[outside] -= state[~quadratic] * limit[~quadratic]
         a = np.linalg.solve(hessian, rhs)
-        new = zones(a)
+        new = zones_of(a)
         if np.array_equal(new, state):
+            if zones is not None:
+                zones[:] = state
             return a
         state = new
     for _ in range(iterations):
@@ -282,6 +288,8 @@ def soft_coulomb_acceleration(M: np.ndarray, free: np.ndarray, dq: np.ndarray,
             break  # a full step that stayed in its pattern: the exact minimizer
         if np.max(np.abs(step)) <= 1e-15 * (1.0 + np.max(np.abs(a))):
             break  # no descent left along Newton's direction: the minimizer, to rounding
+    if zones is not None:
+        zones[:] = zones_of(a)
     return a
 
 

@@ -100,6 +100,8 @@ class PinocchioPlant:
             inverse0 = self._inverse_mass(pin.neutral(model))
             self._soft_R = soft_regularization(np.diag(inverse0))[self._soft_rows]
             self._soft_limit = friction.coulomb[self._soft_rows]
+            # the last call's zone pattern, the first guess of the next (see the friction module)
+            self._soft_zones = np.zeros(self._soft_rows.size)
             self._aba = self._aba_soft
         elif self._viscous is None and self._coulomb is None:
             self._aba = pin.aba
@@ -147,7 +149,7 @@ class PinocchioPlant:
         M = self._pin.crba(model, data, q).copy()
         M[self._lower] = M[self._lower_mirror]
         return soft_coulomb_acceleration(M, free, dq, self._soft_rows, self._soft_R,
-                                         self._soft_limit)
+                                         self._soft_limit, zones=self._soft_zones)
 
     def friction_torque(self, dq: np.ndarray) -> np.ndarray:
         """The joint torque the viscous and "tanh" Coulomb friction add at velocity dq (N m,
