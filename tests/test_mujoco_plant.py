@@ -272,6 +272,21 @@ def test_continuous_joint_and_a_joint_locked_away_from_zero(tmp_path):
     assert mujoco_mass_matrix_residual(mj) < 1e-13 and mujoco_bias_residual(mj) < 1e-13
 
 
+def test_make_plant_builds_either_engine_from_one_truth(truths):
+    from adaptive_tracking.simulation.plant import make_plant
+
+    loaded, true = truths["ur5"]
+    friction = JointFriction(coulomb=0.5, viscous=0.2)
+    plants = [make_plant(engine, loaded, true, true.effort_limit, friction=friction)
+              for engine in ("pinocchio", "mujoco")]
+    assert [p.engine for p in plants] == ["pinocchio", "mujoco"]
+    q, dq, tau = np.full(6, 0.3), np.full(6, 0.05), np.full(6, 1.0)
+    np.testing.assert_allclose(*(p.acceleration(q, dq, tau) for p in plants), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(*(p.saturate(np.full(6, 1e4)) for p in plants))
+    with pytest.raises(ParameterError, match="unknown plant 'bullet': use pinocchio, mujoco"):
+        make_plant("bullet", loaded, true)
+
+
 def test_refusals(tmp_path, truths):
     path = tmp_path / "probe.urdf"
     path.write_text(URDF)
