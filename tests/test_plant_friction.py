@@ -198,3 +198,14 @@ def test_soft_coulomb_model_meets_its_definition(panda):
                                                    zones=guess)
         np.testing.assert_allclose(guessed, a, rtol=0, atol=1e-10 * np.abs(a).max())
     assert min(regimes.values()) > 20  # both regimes were exercised
+
+
+def test_mujoco_plant_without_mujoco_says_how_to_install(panda, monkeypatch):
+    import sys
+
+    from adaptive_tracking.simulation.plant import make_plant
+
+    loaded, true = panda
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now raises ImportError
+    with pytest.raises(ParameterError, match=r"needs the 'mujoco' package: pip install"):
+        make_plant("mujoco", loaded, true)

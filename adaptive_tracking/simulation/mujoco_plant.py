@@ -246,6 +246,7 @@ class MujocoPlant:
         DIR/true_robot.urdf, or a temporary file) and imported as described above."""
         from adaptive_tracking.urdf_edit import write_true_plant_urdf
 
+        import_mujoco()  # refuse before writing anything
         if urdf_path is None:
             with tempfile.TemporaryDirectory(prefix="adaptive_tracking_mujoco_") as directory:
                 return cls.from_truth(loaded, true_plant, effort_limit, friction=friction,
