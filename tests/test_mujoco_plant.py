@@ -12,12 +12,12 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco", reason="the MuJoCo plant needs the optional 'mujoco' package")
 
-from adaptive_tracking import robots, scenario  # noqa: E402
-from adaptive_tracking.exceptions import ParameterError, RobotLoadError  # noqa: E402
-from adaptive_tracking.scenario import ScenarioConfig, build_scenario  # noqa: E402
-from adaptive_tracking.simulation import PinocchioPlant, Plant  # noqa: E402
-from adaptive_tracking.simulation.friction import JointFriction  # noqa: E402
-from adaptive_tracking.simulation.mujoco_plant import (  # noqa: E402
+from adaptive_tracking import robots, scenario
+from adaptive_tracking.exceptions import ParameterError, RobotLoadError
+from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+from adaptive_tracking.simulation import PinocchioPlant, Plant
+from adaptive_tracking.simulation.friction import JointFriction
+from adaptive_tracking.simulation.mujoco_plant import (
     MujocoPlant,
     mujoco_bias_residual,
     mujoco_mass_matrix_residual,
@@ -136,7 +136,7 @@ def test_frictionloss_holds_below_and_slides_at_the_coulomb_torque(truths):
 @pytest.mark.parametrize("model", ["soft", "tanh"])
 def test_same_coulomb_friction_per_state(truths, model):
     """Both Coulomb models give the same q'' on both plants, at rest, slow and fast."""
-    loaded, true = truths["panda"]
+    _, true = truths["panda"]
     friction = JointFriction(coulomb=(1.0, 2.0, 1.0, 0.0, 0.5, 0.5, 0.5), viscous=0.5,
                              armature=0.1, coulomb_model=model)
     mj, reference = _plants(truths, "panda", friction)

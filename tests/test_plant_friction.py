@@ -62,7 +62,7 @@ def test_bad_command_line_friction(friction, message):
 def test_urdf_values_by_default_explicit_values_replace_them(panda):
     """Panda's URDF says damping 0.003, friction 0: a field left None takes it, a given one
     replaces it on every joint, and a per-joint list must match the joint count."""
-    loaded, true = panda
+    _, true = panda
     assert np.all(true.model.damping == 0.003)  # what the URDF holds (Pinocchio parses it)
     default = JointFriction().resolve(true.model)
     np.testing.assert_array_equal(default.viscous, np.full(7, 0.003))

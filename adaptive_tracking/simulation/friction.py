@@ -104,14 +104,14 @@ class JointFriction:
         object.__setattr__(self, "coulomb_width", width)
 
     @classmethod
-    def none(cls) -> "JointFriction":
+    def none(cls) -> JointFriction:
         """A frictionless truth without armature, whatever the URDF says."""
         return cls(coulomb=0.0, viscous=0.0, armature=0.0)
 
     @classmethod
     def from_text(cls, friction: str | None = None, armature: str | None = None,
                   coulomb_width: float = DEFAULT_COULOMB_WIDTH, coulomb_model: str = "soft"
-                  ) -> "JointFriction":
+                  ) -> JointFriction:
         """`--friction C[,V]` and `--armature A` (None: the URDF's values). Each of C, V, A is
         a number or per-joint numbers separated by ':' (e.g. '2:2:2:2:1:1:1,0.5')."""
 
@@ -136,7 +136,7 @@ class JointFriction:
         return cls(coulomb=coulomb, viscous=viscous, armature=arm, coulomb_width=coulomb_width,
                    coulomb_model=coulomb_model)
 
-    def resolve(self, model) -> "ResolvedFriction":
+    def resolve(self, model) -> ResolvedFriction:
         """Per-velocity arrays (nv,) for a Pinocchio model (the truth): explicit values, else
         the model's damping / friction / armature (from the URDF)."""
         nv = int(model.nv)
@@ -293,5 +293,11 @@ def soft_coulomb_acceleration(M: np.ndarray, free: np.ndarray, dq: np.ndarray,
     return a
 
 
-__all__ = ["JointFriction", "ResolvedFriction", "DEFAULT_COULOMB_WIDTH", "COULOMB_MODELS",
-           "soft_coulomb_acceleration", "soft_regularization"]
+__all__ = [
+    "COULOMB_MODELS",
+    "DEFAULT_COULOMB_WIDTH",
+    "JointFriction",
+    "ResolvedFriction",
+    "soft_coulomb_acceleration",
+    "soft_regularization",
+]

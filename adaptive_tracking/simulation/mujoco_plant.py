@@ -51,8 +51,13 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError, RobotLoadError
-from adaptive_tracking.simulation.friction import SOFT_DMAX, SOFT_DMIN, SOFT_TIME_CONSTANT, JointFriction
-from adaptive_tracking.simulation.plant import FRICTIONLESS, truth_description
+from adaptive_tracking.simulation.friction import (
+    SOFT_DMAX,
+    SOFT_DMIN,
+    SOFT_TIME_CONSTANT,
+    JointFriction,
+)
+from adaptive_tracking.simulation.plant import truth_description
 
 TASK_BODY = "tool_tip"  # urdf_edit.TOOL_TIP_LINK: the true robot's task point
 TIMESTEP = 1e-3  # s, for a user stepping the MjModel; this plant only evaluates q''
@@ -240,7 +245,7 @@ class MujocoPlant:
     @classmethod
     def from_truth(cls, loaded, true_plant, effort_limit=None, *,
                    friction: JointFriction | None = None,
-                   urdf_path: str | os.PathLike | None = None) -> "MujocoPlant":
+                   urdf_path: str | os.PathLike | None = None) -> MujocoPlant:
         """Plant of a scenario's `TruePlant` built from the nominal `loaded`: its URDF is
         written by `urdf_edit.write_true_plant_urdf` (to `urdf_path`, e.g. a run's
         DIR/true_robot.urdf, or a temporary file) and imported as described above."""
@@ -260,7 +265,7 @@ class MujocoPlant:
 
     @classmethod
     def from_loaded(cls, loaded, effort_limit=None, *, friction: JointFriction | None = None
-                    ) -> "MujocoPlant":
+                    ) -> MujocoPlant:
         """Plant of a nominal robot (no payload, no tool: the task point is the task frame)."""
         from adaptive_tracking.scenario import build_true_plant
 
@@ -468,5 +473,11 @@ def mujoco_bias_residual(plant: MujocoPlant, samples: int = 20, seed: int = 0) -
     return worst
 
 
-__all__ = ["MujocoPlant", "mujoco_model_from_urdf", "mujoco_xml_from_urdf",
-           "mujoco_mass_matrix_residual", "mujoco_bias_residual", "TASK_BODY"]
+__all__ = [
+    "TASK_BODY",
+    "MujocoPlant",
+    "mujoco_bias_residual",
+    "mujoco_mass_matrix_residual",
+    "mujoco_model_from_urdf",
+    "mujoco_xml_from_urdf",
+]

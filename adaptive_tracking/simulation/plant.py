@@ -115,14 +115,14 @@ class PinocchioPlant:
 
     @classmethod
     def from_loaded(cls, loaded, effort_limit=None, *, friction: JointFriction | None = None
-                    ) -> "PinocchioPlant":
+                    ) -> PinocchioPlant:
         """Plant of a `robots.LoadedRobot` (its model, frame and task rows)."""
         return cls(loaded.model, loaded.frame_id, loaded.task_rows, effort_limit=effort_limit,
                    friction=friction)
 
     @classmethod
     def from_truth(cls, true_plant, effort_limit=None, *, friction: JointFriction | None = None
-                   ) -> "PinocchioPlant":
+                   ) -> PinocchioPlant:
         """Plant of a `scenario.TruePlant` (model, tool-tip frame, task rows); describe() names
         its payload, tool offset and length factors."""
         return cls(true_plant.model, true_plant.frame_id, true_plant.task_rows,
