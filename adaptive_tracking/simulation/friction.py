@@ -29,8 +29,11 @@ parses into `model.damping` / `model.friction` (`<dynamics damping friction>`) a
 importer into `damping` / `frictionloss`; armature None is the model's `armature` (0 from a
 URDF). A field given explicitly REPLACES the URDF's value on every joint (it does not add to
 it): `JointFriction(coulomb=1.0)` is 1 N m of dry friction plus the URDF's damping;
-`JointFriction.none()` is a frictionless truth (what the Pinocchio plant simulated before this
-module existed). A value is a scalar (every joint) or one entry per joint.
+`JointFriction()` is the URDF's friction and damping; `JointFriction.none()` is a frictionless
+truth, and so is `friction=None` on a plant (the model's own armature kept): what the Pinocchio
+plant simulated before this module existed. A value is a scalar (every joint) or one entry per
+joint. (Some URDFs carry a lot: xarm7 damping 10..2 N m s/rad and friction 1 N m, z1 damping
+and friction 1..2.)
 
 `JointFriction.from_text("1,0.5", "0.1")` parses the command line form `--friction C[,V]`
 `--armature A`, where C, V and A are numbers or per-joint lists separated by ':'.
