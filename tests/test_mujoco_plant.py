@@ -117,7 +117,7 @@ def test_frictionloss_holds_below_and_slides_at_the_coulomb_torque(truths):
     friction = JointFriction(coulomb=(0.0,) * 6 + (1.0,), viscous=0.0, armature=0.1)
     mj = MujocoPlant.from_truth(loaded, true, friction=friction)
     free = PinocchioPlant.from_truth(true, friction=JointFriction(coulomb=0.0, viscous=0.0, armature=0.1))
-    q = np.array(scenario.READY_POSES["panda"])
+    q = np.array(robots.load("panda").spec.ready_pose)
     rest = np.zeros(7)
     gravity = pin.computeGeneralizedGravity(free.model, free.model.createData(), q)
     push = np.zeros(7)

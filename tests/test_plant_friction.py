@@ -117,10 +117,6 @@ def test_viscous_coulomb_and_armature_against_independent_dynamics(panda):
         M = plant.mass_matrix(q)
         M0 = pin.crba(true.model, true.model.createData(), q)
         np.testing.assert_allclose(M, np.triu(M0) + np.triu(M0, 1).T + 0.1 * np.eye(7), atol=1e-13)
-    # the continuous loop's entry point applies the same friction
-    q, dq = np.full(7, 0.2), np.full(7, 0.7)
-    np.testing.assert_array_equal(plant._aba(plant.model, plant.data, q, dq, np.zeros(7)),
-                                  plant.acceleration(q, dq, np.zeros(7)))
 
 
 def test_coulomb_friction_dissipates_and_saturates(panda):

@@ -369,19 +369,10 @@ class MujocoPlant:
         self._forward(m, d)
         return d.qacc[self._dof]
 
-    # The continuous loop of simulator.py (as of the plant seam's first commit) calls
-    # `plant._aba(plant.model, plant.data, q, v, tau)`; these let it run on this plant too until
-    # it calls `plant.acceleration`.
-    def _aba(self, _model, _data, q, dq, tau):
-        return self.acceleration(q, dq, tau)
-
     @property
     def model(self):
+        """The Pinocchio model of the same truth (placement and IK run on it)."""
         return self.pin_model
-
-    @property
-    def data(self):
-        return None
 
     def integrate(self, q: np.ndarray, displacement: np.ndarray) -> np.ndarray:
         """Configuration reached from q along the tangent displacement (n,): pin.integrate."""

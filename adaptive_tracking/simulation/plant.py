@@ -88,8 +88,7 @@ class PinocchioPlant:
         lower = np.tril_indices(self.n, -1)
         self._lower, self._lower_mirror = lower, (lower[1], lower[0])
         # `_aba(model, data, q, v, tau)` is q'' with the plant's friction: pin.aba itself when
-        # there is none (the per-step path stays one call). simulator.py's continuous loop calls
-        # `plant._aba` directly, so the friction must live there, not only in `acceleration`.
+        # there is none (the per-step path stays one call), chosen once here.
         friction = self.friction
         self._viscous = friction.viscous if friction.has_viscous else None
         soft = friction.has_coulomb and friction.coulomb_model == "soft"
