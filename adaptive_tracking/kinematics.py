@@ -265,7 +265,8 @@ class KinematicRegressor:
             # rows of R^T are the columns R e_c: cross each with w, then back to columns
             blocks[moving] = np.cross(omegas[:, None, :], rotations.transpose(0, 2, 1)).transpose(0, 2, 1)
         full = blocks[self.full_slots, :, self.full_components]  # (n_full, 3)
-        return full.T[self.task_rows]
+        # Lengths move the task point, never the frame's orientation: angular rows are zero.
+        return np.vstack((full.T, np.zeros((3, full.shape[0]))))[self.task_rows]
 
     def full_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Y_k(q, q') over the full unknown set, shape (m, n_full)."""

@@ -12,6 +12,9 @@
     theorem1_bound                     V2(0) / alpha (ABTTC, m^2 s): Theorem 1 bounds ise by it
     guaranteed_l2_gain                 gamma that the gains guarantee by eq. 47 with rho = 1 (ABTTC)
     wall_time_s                        wall-clock time of the simulation (s)
+    rms_orientation_error_tail,        RMS and max of the orientation error angle (rad) over the
+    max_orientation_error_tail         second half, on pose tasks (None on position tasks; the
+                                       error keys above always mean position)
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ METRIC_KEYS = (
     "theorem1_bound",
     "guaranteed_l2_gain",
     "wall_time_s",
+    "rms_orientation_error_tail",
+    "max_orientation_error_tail",
 )
 
 
@@ -63,7 +68,10 @@ def compute_metrics(
     error = result.error
     duration = result.duration or (float(t[-1]) if t.size else 0.0)
     tail_start = 0.5 * duration if tail_from is None else float(tail_from)
-    tail = error[t >= tail_start - 1e-9] if t.size else error
+    in_tail = t >= tail_start - 1e-9
+    tail = error[in_tail] if t.size else error
+    angle = result.extras.get("orientation_error")
+    angle_tail = None if angle is None else np.asarray(angle)[in_tail]
 
     lyapunov_increase = None
     if result.lyapunov is not None and result.lyapunov.size >= 2:
@@ -94,5 +102,9 @@ def compute_metrics(
         "theorem1_bound": theorem1,
         "guaranteed_l2_gain": l2_gain,
         "wall_time_s": float(result.wall_time_s),
+        "rms_orientation_error_tail": None if angle_tail is None or not angle_tail.size
+        else float(np.sqrt(np.mean(angle_tail**2))),
+        "max_orientation_error_tail": None if angle_tail is None or not angle_tail.size
+        else float(np.max(angle_tail)),
     }
     return json_safe(metrics)

@@ -53,6 +53,9 @@ class PinocchioControlModel:
         self.n = int(model.nv)
         self.nq = int(model.nq)
         self.m = int(loaded.task_rows.size)
+        # A pose task: the last three Jacobian rows are the frame's world angular velocity
+        # (exact: no length enters them; see controllers.task).
+        self.orientation = bool(np.any(np.asarray(loaded.task_rows) >= 3))
         self.n_kinematic = self.kinematic.n_base
         self.n_dynamic = self.dynamic.n_base
         self.dynamic_parameter_names: list[str] = list(self.dynamic.parameter_names)

@@ -57,8 +57,10 @@ class RobotSpec:
     name: str
     urdf_path: Path
     task_frame: str
-    task_axes: str = "xyz"
+    task_axes: str = "xyz"  # the position axes of the task
     gravity: tuple[float, float, float] = EARTH_GRAVITY
+    # A pose task: the task frame's orientation (rx, ry, rz rows) is tracked too.
+    orientation: bool = False
     locked_joints: tuple[str, ...] = ()
     # Joints off the task chain to control anyway (else they are locked at neutral), or
     # KEEP_ALL_JOINTS. A name here also overrides `locked_joints`.
@@ -78,11 +80,13 @@ class RobotSpec:
         task_axes: str | None = None,
         gravity: tuple[float, float, float] | None = None,
         keep_joints: tuple[str, ...] | str | None = None,
+        orientation: bool | None = None,
     ) -> "RobotSpec":
         return replace(
             self,
             task_frame=task_frame if task_frame is not None else self.task_frame,
             task_axes=task_axes if task_axes is not None else self.task_axes,
+            orientation=orientation if orientation is not None else self.orientation,
             gravity=tuple(gravity) if gravity is not None else self.gravity,
             keep_joints=parse_keep_joints(keep_joints) if keep_joints is not None else self.keep_joints,
         )
@@ -93,7 +97,8 @@ class LoadedRobot:
     """A loaded robot: the constant Pinocchio model plus where the task lives in it.
 
     `model` has the locked joints removed and the spec's gravity set. `task_rows` selects the
-    task axes from a world-frame position or linear velocity (3,) -> (m,).
+    task rows of the frame's world-aligned 6-D velocity (linear 0-2, angular 3-5): the position
+    axes, then 3, 4, 5 on a pose task.
     `locked_joints`: every joint of the URDF removed from the model (locked at
     `q_locked_reference`, the full model's neutral configuration), in URDF model order;
     `auto_locked_joints`: those of them locked because they are off the task chain (not asked
@@ -287,13 +292,35 @@ def _package_dirs_for(spec: RobotSpec) -> tuple[Path, ...]:
     return ()
 
 
-def parse_task_axes(text: str) -> str:
-    """Validate task axes: a non-empty string of distinct letters from x, y, z ('xy', 'xyz')."""
-    axes = text.strip().lower()
-    if not axes or any(c not in AXIS_INDEX for c in axes) or len(set(axes)) != len(axes):
+def parse_task(text: str) -> tuple[str, bool]:
+    """A task: (position axes, orientation) from 'xy', 'xyz', 'pose' (= xyz with orientation)
+    or position letters followed by 'rxryrz' ('xyzrxryrz', 'xy,rx,ry,rz', 'rxryrz' for
+    orientation only). Orientation rows come as rx, ry, rz together (a subset of them is not
+    supported: TaskSpecError)."""
+    cleaned = "".join(text.strip().lower().replace(",", " ").split())
+    if cleaned == "pose":
+        return "xyz", True
+    rotations = [axis for axis in ("rx", "ry", "rz") if axis in cleaned]
+    position = cleaned
+    for axis in rotations:
+        position = position.replace(axis, "", 1)
+    if rotations and len(rotations) != 3:
         raise TaskSpecError(
-            f"bad task axes {text!r}: use distinct letters from x, y, z such as 'xy' or 'xyz'"
-        )
+            f"bad task {text!r}: orientation rows come as rx, ry, rz together ('pose' or "
+            "'xyzrxryrz'); a subset of them is not supported")
+    if (not position and not rotations) or any(c not in AXIS_INDEX for c in position) \
+            or len(set(position)) != len(position):
+        raise TaskSpecError(
+            f"bad task axes {text!r}: use distinct letters from x, y, z such as 'xy' or 'xyz', "
+            "optionally with rx ry rz, or 'pose'")
+    return position, bool(rotations)
+
+
+def parse_task_axes(text: str) -> str:
+    """Validate position task axes: distinct letters from x, y, z ('xy', 'xyz')."""
+    axes, orientation = parse_task(text)
+    if orientation:
+        raise TaskSpecError(f"bad task axes {text!r}: position axes only here (x, y, z)")
     return axes
 
 
@@ -325,7 +352,7 @@ def resolve_robot(
     """
     registry = _registry()
     text = os.fspath(name_or_path)
-    task_axes = parse_task_axes(task) if task is not None else None
+    task_axes, orientation = parse_task(task) if task is not None else (None, None)
     gravity_vector = parse_gravity(gravity) if gravity is not None else None
     if text in registry:
         spec = registry[text]
@@ -337,7 +364,7 @@ def resolve_robot(
                 _resolve_path(spec.display_urdf_path) if spec.display_urdf_path else None
             ),
         )
-        return spec.with_overrides(frame, task_axes, gravity_vector, keep_joints)
+        return spec.with_overrides(frame, task_axes, gravity_vector, keep_joints, orientation)
     path = Path(text)
     looks_like_path = path.suffix.lower() in (".urdf", ".xml") or os.sep in text
     if not looks_like_path:
@@ -353,7 +380,8 @@ def resolve_robot(
         name=path.stem,
         urdf_path=path.resolve(),
         task_frame=frame,
-        task_axes=task_axes or "xyz",
+        task_axes=task_axes if task_axes is not None else "xyz",
+        orientation=bool(orientation),
         gravity=gravity_vector or EARTH_GRAVITY,
         keep_joints=parse_keep_joints(keep_joints),
         package_dirs=(path.resolve().parent,),
@@ -614,7 +642,7 @@ def load_robot(spec: RobotSpec) -> LoadedRobot:
     urdf_path = Path(spec.urdf_path)
     facts = _read_urdf_facts(urdf_path) if urdf_path.is_file() else None
     full_model = _build_pinocchio_model(urdf_path)
-    axes = parse_task_axes(spec.task_axes)
+    axes = spec.task_axes if spec.orientation and not spec.task_axes else parse_task_axes(spec.task_axes)
     if not full_model.existFrame(spec.task_frame):
         names = sorted({f.name for f in full_model.frames if f.name != "universe"})
         raise FrameNotFoundError(
@@ -643,7 +671,8 @@ def load_robot(spec: RobotSpec) -> LoadedRobot:
     _check_every_joint_moves_mass(model, urdf_path)
     model.gravity.linear = np.asarray(spec.gravity, dtype=float)
     frame_id = find_frame(model, spec.task_frame)
-    task_rows = np.array([AXIS_INDEX[c] for c in axes], dtype=int)
+    task_rows = np.array([AXIS_INDEX[c] for c in axes] + ([3, 4, 5] if spec.orientation else []),
+                         dtype=int)
     return LoadedRobot(spec=spec, model=model, frame_id=frame_id, task_rows=task_rows,
                        q_locked_reference=q_reference, locked_joints=tuple(locked),
                        auto_locked_joints=automatic,

@@ -245,16 +245,22 @@ class Blend(Trajectory):
                 "onto": self.trajectory.describe()}
 
 
-def check_trajectory(trajectory, m: int) -> None:
-    """Refuse a trajectory whose dimension is not the task's, or that is not finite at t = 0."""
+def check_trajectory(trajectory, m: int, orientation: bool = False) -> None:
+    """Refuse a trajectory whose dimension is not the task's (m position axes, plus an
+    orientation on a pose task), or that is not finite at t = 0."""
     if not hasattr(trajectory, "sample"):
         raise TrajectoryError(f"{type(trajectory).__name__} is not a trajectory (no sample(t))")
     if int(getattr(trajectory, "m", -1)) != m:
         raise TrajectoryError(
             f"trajectory is {getattr(trajectory, 'm', '?')}-D but the task has {m} axes"
         )
+    if bool(getattr(trajectory, "orientation", False)) != orientation:
+        raise TrajectoryError(
+            "the task tracks an orientation: use an orientation.PoseTrajectory" if orientation
+            else "the trajectory has an orientation but the task tracks position only")
     reference = trajectory.sample(0.0)
-    for name in ("x", "dx", "ddx"):
+    rates = m + 3 if orientation else m
+    for name, size in (("x", m), ("dx", rates), ("ddx", rates)):
         value = np.asarray(getattr(reference, name))
-        if value.shape != (m,) or not np.all(np.isfinite(value)):
-            raise TrajectoryError(f"trajectory {name}(0)={value!r} is not a finite {m}-vector")
+        if value.shape != (size,) or not np.all(np.isfinite(value)):
+            raise TrajectoryError(f"trajectory {name}(0)={value!r} is not a finite {size}-vector")

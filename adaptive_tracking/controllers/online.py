@@ -76,7 +76,9 @@ class OnlineController:
         self.max_late_periods = float(max_late_periods)
         self.n, self.m = controller.n, controller.m
         self.nq = int(getattr(controller.model, "nq", controller.n))
-        self._shapes = ((self.nq,), (self.n,), (self.m,), (self.m,))
+        task = controller.task
+        self._shapes = ((self.nq,), (self.n,), (task.m_position,), (self.m,))
+        self._orientation = task.orientation
         self._limit = None
         if effort_limit is not None:
             limit = np.array(effort_limit, dtype=float).ravel()
@@ -145,11 +147,18 @@ class OnlineController:
                 raise MeasurementError(
                     f"measurement {name} has shape {np.shape(value)}, expected {shape}; "
                     "the controller state is unchanged")
+        if self._orientation:
+            rotation = measurement.rotation
+            if getattr(rotation, "shape", None) != (3, 3):
+                raise MeasurementError(
+                    f"measurement rotation has shape {np.shape(rotation)}, expected (3, 3) on a "
+                    "pose task; the controller state is unchanged")
+            signals = signals + (rotation.ravel(),)
         total = 0.0
         for value in signals:
             total += value.dot(value)
         if not math.isfinite(total):
-            for value, name in zip(signals, ("q", "dq", "x", "dx")):
+            for value, name in zip(signals, ("q", "dq", "x", "dx", "rotation")):
                 if not np.all(np.isfinite(value)):
                     raise MeasurementError(
                         f"measurement {name} = {np.asarray(value).tolist()} is not finite; "

@@ -218,7 +218,12 @@ class MujocoPlant:
         self.pin_model = self.reference.model  # armature included
         self.frame_id = self.reference.frame_id
         self.task_rows = self.reference.task_rows
-        self.m = self.reference.m
+        if self.reference.orientation:
+            raise ParameterError("the MuJoCo plant measures position tasks only so far; run a pose "
+                                 "task on the Pinocchio plant")
+        self.orientation = False
+        self.position_rows = self.task_rows
+        self.m = self.m_position = self.reference.m
         self.n = self.reference.n
         self.nq = self.reference.nq
         self.effort_limit = self.reference.effort_limit

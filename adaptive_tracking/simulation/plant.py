@@ -80,9 +80,16 @@ class PinocchioPlant:
             raise ParameterError(f"frame id {frame_id} is not in the plant model")
         self.frame_id = int(frame_id)
         self.task_rows = np.asarray(task_rows, dtype=int).ravel()
-        if self.task_rows.size == 0 or np.any((self.task_rows < 0) | (self.task_rows > 2)):
-            raise ParameterError(f"task rows {task_rows!r} must be a subset of 0, 1, 2")
-        self.m = int(self.task_rows.size)
+        rows = self.task_rows
+        if rows.size == 0 or np.any((rows < 0) | (rows > 5)) or len(set(rows.tolist())) != rows.size:
+            raise ParameterError(f"task rows {task_rows!r} must be distinct entries of 0-5")
+        # position rows, then all three angular rows on a pose task (controllers.task)
+        self.position_rows = rows[rows < 3]
+        self.orientation = bool(np.any(rows >= 3))
+        if self.orientation and rows[self.position_rows.size:].tolist() != [3, 4, 5]:
+            raise ParameterError(f"task rows {task_rows!r}: a pose task ends with 3, 4, 5")
+        self.m = int(rows.size)
+        self.m_position = int(self.position_rows.size)
         self.effort_limit = self._effort_limit(effort_limit)
         self._reference_frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         lower = np.tril_indices(self.n, -1)
@@ -182,15 +189,23 @@ class PinocchioPlant:
             raise ParameterError(f"effort_limit {limit.tolist()} must be positive (inf = no limit)")
         return limit
 
-    def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x, x') of the true task frame, m and m/s, task axes only (fresh arrays)."""
-        model, data, frame_id, rows = self.model, self.data, self.frame_id, self.task_rows
+    def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple:
+        """(x, x') of the true task frame, m and m/s, task axes only (fresh arrays); on a pose
+        task (x, [x'; omega], R): the world angular velocity omega (rad/s) ends x', and the
+        frame's world rotation R (3, 3) comes third (the `Measurement` fields)."""
+        model, data, frame_id = self.model, self.data, self.frame_id
         self._forward_kinematics(model, data, q, dq)
         # updateFramePlacement returns the placement (cheaper than indexing data.oMf); fancy
         # indexing copies out of Pinocchio's buffers, which the next call overwrites.
-        x = self._update_frame(model, data, frame_id).translation[rows]
-        dx = self._frame_velocity(model, data, frame_id, self._reference_frame).linear[rows]
-        return x, dx
+        placement = self._update_frame(model, data, frame_id)
+        velocity = self._frame_velocity(model, data, frame_id, self._reference_frame)
+        if not self.orientation:
+            rows = self.task_rows
+            return placement.translation[rows], velocity.linear[rows]
+        rows = self.position_rows
+        return (placement.translation[rows],
+                np.concatenate((velocity.linear[rows], velocity.angular)),
+                placement.rotation.copy())
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """Actuator torque after the effort limits (the input unchanged when there are none)."""

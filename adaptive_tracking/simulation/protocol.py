@@ -27,11 +27,15 @@ class Plant(Protocol):
 
     n: int  # joints (generalized velocities)
     nq: int  # configuration entries (n unless continuous joints)
-    m: int  # task dimension
+    m: int  # task dimension: rows of x' (position rows, then 3 angular rows on a pose task)
+    m_position: int  # entries of x (m, or m - 3 on a pose task)
+    orientation: bool  # a pose task: measure also gives the frame's rotation
     effort_limit: np.ndarray | None  # (n,) N m, or None: no saturation
 
-    def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x, x') of the TRUE task frame along the task axes (fresh arrays)."""
+    def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple:
+        """(x, x') of the TRUE task frame along the task axes (fresh arrays); on a pose task
+        (x, [x'; omega], R) with the world angular velocity and rotation: the fields of
+        `controllers.Measurement` after q and q'."""
         ...
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:

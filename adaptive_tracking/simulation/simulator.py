@@ -28,6 +28,7 @@ import numpy as np
 
 from adaptive_tracking.controllers.base import Measurement
 from adaptive_tracking.controllers.online import OnlineController
+from adaptive_tracking.controllers.task import orientation_error_angle
 from adaptive_tracking.exceptions import ControllerOutputError, ParameterError, SimulationDiverged
 from adaptive_tracking.simulation.integrator import RK4, PlantStepper
 from adaptive_tracking.simulation.log import SimulationResult
@@ -97,7 +98,7 @@ def simulate(
         raise ParameterError(
             f"controller is for n={controller.n}, m={controller.m} but the plant has n={n}, m={m}"
         )
-    check_trajectory(trajectory, m)
+    check_trajectory(trajectory, plant.m_position, orientation=plant.orientation)
     nq = plant.nq
     if q0 is None and nq != n:
         raise ParameterError(f"the plant has continuous joints (nq={nq}, n={n}): give q0")
@@ -192,19 +193,25 @@ class _Logger:
         self.plant = plant
         self.joint_angles = plant.joint_angles  # logs hold readable angles, not cos/sin
         self.truth = truth
-        n, m = plant.n, plant.m
+        n, m, mp = plant.n, plant.m, plant.m_position
         self.count = 0
         self.t = np.empty(capacity)
         self.q = np.empty((capacity, n))
         self.dq = np.empty((capacity, n))
-        self.x = np.empty((capacity, m))
+        self.x = np.empty((capacity, mp))
         self.dx = np.empty((capacity, m))
-        self.x_d = np.empty((capacity, m))
+        self.x_d = np.empty((capacity, mp))
         self.dx_d = np.empty((capacity, m))
         self.ddx_d = np.empty((capacity, m))
         self.tau = np.empty((capacity, n))
         self.tau_d = np.empty((capacity, n)) if with_disturbance else None
         self.lyapunov = np.empty(capacity) if truth is not None else None
+        # pose tasks: the frame's and the desired rotation, and the angle between them
+        self.orientation = bool(plant.orientation)
+        if self.orientation:
+            self.rotation = np.empty((capacity, 3, 3))
+            self.rotation_d = np.empty((capacity, 3, 3))
+            self.orientation_error = np.empty(capacity)
         sample = controller.unpack(controller.initial_state())
         self.estimates = {k: np.empty((capacity, np.size(v))) for k, v in sample.items()}
 
@@ -223,6 +230,11 @@ class _Logger:
         self.tau[i] = tau
         if self.tau_d is not None:
             self.tau_d[i] = tau_d
+        if self.orientation:
+            self.rotation[i] = measurement.rotation
+            self.rotation_d[i] = reference.rotation
+            self.orientation_error[i] = orientation_error_angle(measurement.rotation,
+                                                                reference.rotation)
         for key, value in self.controller.unpack(state).items():
             self.estimates[key][i] = value
         if self.lyapunov is not None:
@@ -241,6 +253,10 @@ class _Logger:
         extras = {"ddx_d": self.ddx_d[:k].copy()}
         if self.tau_d is not None:
             extras["tau_d"] = self.tau_d[:k].copy()
+        if self.orientation:
+            extras["rotation"] = self.rotation[:k].copy()
+            extras["rotation_d"] = self.rotation_d[:k].copy()
+            extras["orientation_error"] = self.orientation_error[:k].copy()
         extras.update({key: v for key, v in estimates.items()
                        if key not in ("theta_k_hat", "theta_d_hat")})
         return SimulationResult(
@@ -341,8 +357,7 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
         if reference is None:
             reference = references[t] = sample(t)
         qq, vv, cc = yy[iq], yy[idq], yy[ic]
-        x, dx = measure(qq, vv)
-        measurement = Measurement(qq, vv, x, dx)
+        measurement = Measurement(qq, vv, *measure(qq, vv))
         tau, cdot = output(t, measurement, reference, cc)
         if saturating:
             tau = saturate(tau)
@@ -387,9 +402,8 @@ def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, s
     for tick in range(ticks + 1):
         t = book.t_now = tick * period
         qq, vv = y[:nq].copy(), y[nq:].copy()
-        x, dx = measure(qq, vv)
         reference = sample(t)
-        measurement = Measurement(qq, vv, x, dx)
+        measurement = Measurement(qq, vv, *measure(qq, vv))
         try:
             tau = saturate(online.step(t, measurement, reference))
         except ControllerOutputError as error:
