@@ -7,27 +7,40 @@ one run with its figures inline; any other path serves a file under the director
 
 Safety: only regular files under the served directory are served. The URL path is decoded
 once and must be relative, without `.`/`..` or hidden segments, backslashes or NUL; the file
-must resolve (symlinks followed) inside the directory. Anything else is 403 or 404. The
-server binds 127.0.0.1 by default, serves requests in threads (stdlib
-`ThreadingHTTPServer`), and `serve_forever` stops cleanly on Ctrl-C.
+must resolve (symlinks followed) inside the directory. Anything else is 403 or 404. A Host
+header that does not name this server is refused (403), against DNS rebinding (`HostPolicy`).
+
+Serving: the server binds 127.0.0.1 by default. One loop thread accepts connections and
+watches idle ones; a bounded pool of worker threads serves requests; idle keep-alive
+connections are closed after a timeout; the listen backlog is 512 (see `RunServer` for why
+the stdlib's ThreadingHTTPServer was not enough). A client that hangs up is logged as one line.
+`request_stop()` (signal-safe) ends `serve_forever`; `server_close()` then stops every worker at
+once, by shutting down their sockets.
 """
 
 from __future__ import annotations
 
+import collections
 import html
+import ipaddress
 import json
-import math
 import mimetypes
 import os
+import selectors
 import shutil
+import socket
+import socketserver
 import sys
 import threading
+import time
 import urllib.parse
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from http import HTTPStatus
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import BaseHTTPRequestHandler
 from pathlib import Path
 
+from adaptive_tracking import formatting
 from adaptive_tracking.exceptions import ServeError
 
 METRIC_COLUMNS = (
@@ -127,18 +140,16 @@ def _inside(root: Path, candidate: Path) -> bool:
 # --------------------------------------------------------------------------- pages
 
 
-def _format(value, unit: str) -> str:
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if value is None:
+def _format(key: str, value) -> str:
+    """A metric cell, rounded for people by `formatting` (settle times say 'not reached' or
+    'from the start'); a missing value is a dash; anything odd in metrics.json is shown as text."""
+    if value is None and key not in ("settle_time_1cm", "settle_time_1mm"):
         return "&ndash;"
-    if isinstance(value, (int, float)):
-        if not math.isfinite(value):
-            return html.escape(str(value))
-        if unit == "m":
-            return f"{value * 1000:.3g} mm"
-        return f"{value:.4g} {unit}".strip()
-    return html.escape(str(value))
+    try:
+        text = formatting.format_metric(key, value)
+    except (TypeError, ValueError, OverflowError):
+        text = str(value)
+    return html.escape(text)
 
 
 def _link(run: RunInfo, name: str) -> str:
@@ -168,10 +179,10 @@ def index_page(root: Path, runs: list[RunInfo]) -> str:
         entries = list(run.controllers.items()) or [("", {})]
         for k, (controller, metrics) in enumerate(entries):
             cells = []
-            for key, _, unit in METRIC_COLUMNS:
+            for key, _, _ in METRIC_COLUMNS:
                 value = metrics.get(key)
                 klass = "num bad" if key == "diverged" and value else "num"
-                cells.append(f'<td class="{klass}">{_format(value, unit) if metrics else ""}</td>')
+                cells.append(f'<td class="{klass}">{_format(key, value) if metrics else ""}</td>')
             first = (f'<td rowspan="{len(entries)}"><a href="{urllib.parse.quote("/" + run.path + "/" if run.path else "/")}">{name}</a>'
                      + (f'<br><span class="bad">{html.escape(run.error)}</span>' if run.error else "")
                      + "</td>") if k == 0 else ""
@@ -189,7 +200,7 @@ def run_page(run: RunInfo) -> str:
     title = html.escape(run.path or ".")
     metrics = "".join(
         f"<tr><td>{html.escape(c)}</td>"
-        + "".join(f"<td class='num'>{_format(m.get(k), u)}</td>" for k, _, u in METRIC_COLUMNS)
+        + "".join(f"<td class='num'>{_format(k, m.get(k))}</td>" for k, _, _ in METRIC_COLUMNS)
         + "</tr>" for c, m in run.controllers.items())
     header = "".join(f"<th>{html.escape(label)}</th>" for _, label, _ in METRIC_COLUMNS)
     replays = "".join(f'<li><a href="{_link(run, f)}">{html.escape(f)}</a></li>' for f in run.replays)
@@ -204,14 +215,100 @@ def run_page(run: RunInfo) -> str:
             "</body></html>")
 
 
+# --------------------------------------------------------------------------- Host check
+
+
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+WILDCARD_HOSTS = frozenset({"", "0.0.0.0", "::"})
+
+
+def host_name(header: str | None) -> str | None:
+    """The name in a Host header, lower case, without port, brackets or one trailing dot
+    ('LocalHost:8000' -> 'localhost', '[::1]:80' -> '::1'); None when it is malformed."""
+    if header is None:
+        return None
+    value = header.strip().lower()
+    if value.startswith("["):
+        end = value.find("]")
+        if end < 0:
+            return None
+        name, rest = value[1:end], value[end + 1:]
+        try:
+            ipaddress.IPv6Address(name)
+        except ValueError:
+            return None
+    else:
+        name, colon, port = value.partition(":")
+        rest = colon + port
+        if ":" in port:  # a bare IPv6 address must be bracketed in a Host header
+            return None
+        name = name[:-1] if name.endswith(".") else name
+    if rest and not (rest[0] == ":" and rest[1:].isdigit() or rest == ":"):
+        return None
+    return name or None
+
+
+def _is_ip_literal(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+        return True
+    except ValueError:
+        return False
+
+
+@dataclass(frozen=True)
+class HostPolicy:
+    """Which Host headers the server answers, against DNS rebinding: a page on evil.example
+    whose name the attacker re-points at 127.0.0.1 reaches the server with `Host: evil.example`,
+    so only names that mean this server are answered.
+
+    Always: localhost, 127.0.0.1 and [::1] (any port). `--host NAME` adds NAME. A wildcard bind
+    (0.0.0.0, ::) adds this machine's host name and any IP address literal: rebinding needs a
+    DNS name the attacker controls, so a Host that is an address is never a rebinding attack.
+    `extra` (`--allow-host`) adds names (e.g. a DNS name of this machine)."""
+
+    names: frozenset[str]
+    any_address: bool = False
+
+    @classmethod
+    def for_bind(cls, host: str, extra=()) -> "HostPolicy":
+        names = set(LOOPBACK_NAMES)
+        bound = (host or "").strip().lower().strip("[]")
+        any_address = bound in WILDCARD_HOSTS
+        if any_address:
+            names.add(socket.gethostname().lower())
+        elif bound:
+            names.add(bound)
+        for name in extra:
+            parsed = host_name(str(name))
+            if parsed is None:
+                raise ServeError(f"bad --allow-host {name!r}: give a host name or address")
+            names.add(parsed)
+        return cls(frozenset(names), any_address)
+
+    def allows(self, header: str | None) -> bool:
+        name = host_name(header)
+        if name is None:
+            return False
+        return name in self.names or (self.any_address and _is_ip_literal(name))
+
+
 # --------------------------------------------------------------------------- HTTP
 
 
+HANGUP_ERRORS = (ConnectionError, TimeoutError)  # BrokenPipe, ConnectionReset/Aborted, timeouts
+
+
 class RunRequestHandler(BaseHTTPRequestHandler):
-    """GET/HEAD only; see the module docstring for what is served."""
+    """GET/HEAD only; see the module docstring for what is served. One handler object lives as
+    long as its connection: `RunServer` calls `handle_one_request` once per request."""
 
     server_version = "adaptive-tracking-serve"
     protocol_version = "HTTP/1.1"
+    # Headers and body go out in separate writes; with Nagle's algorithm the body would wait
+    # for the client's delayed ACK of the headers (~40 ms on Linux) on every keep-alive request.
+    disable_nagle_algorithm = True
+    timeout = None  # RunServer sets the socket timeouts itself
 
     @property
     def root(self) -> Path:
@@ -221,17 +318,32 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         if not getattr(self.server, "quiet", False):
             sys.stderr.write(f"{self.address_string()} - {format % args}\n")
 
+    def log_request(self, code="-", size="-") -> None:
+        self.server.count_request()  # type: ignore[attr-defined]
+        super().log_request(code, size)
+
     def do_HEAD(self) -> None:
         self._respond(head=True)
 
     def do_GET(self) -> None:
         self._respond(head=False)
 
+    def _connection_headers(self) -> None:
+        """HTTP/1.1 keeps the connection unless the client said `Connection: close`; HTTP/1.0
+        closes it unless the client asked `Connection: keep-alive` (both decided by
+        parse_request). Say which, and how long an idle connection is kept."""
+        if self.close_connection or self.server.stopping:  # type: ignore[attr-defined]
+            self.send_header("Connection", "close")
+        else:
+            self.send_header("Connection", "keep-alive")
+            self.send_header("Keep-Alive", f"timeout={int(self.server.idle_timeout)}")  # type: ignore[attr-defined]
+
     def _send(self, status: int, body: bytes, content_type: str, head: bool) -> None:
         self.send_response(status)
         self.send_header("Content-Type", content_type)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("X-Content-Type-Options", "nosniff")
+        self._connection_headers()
         self.end_headers()
         if not head:
             self.wfile.write(body)
@@ -240,7 +352,25 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         body = f"{status} {HTTPStatus(status).phrase}: {reason}\n".encode()
         self._send(status, body, "text/plain; charset=utf-8", head)
 
+    def _check_host(self) -> str | None:
+        """None if the Host header names this server, else the reason to refuse."""
+        hosts = self.headers.get_all("Host") or []
+        if len(hosts) > 1:
+            return "more than one Host header"
+        if not hosts:
+            # HTTP/1.1 requires Host (RFC 9112 3.2); an HTTP/1.0 client may omit it, and a
+            # browser (the only rebinding vector) always sends it.
+            return None if self.request_version == "HTTP/1.0" else "missing Host header"
+        if self.server.host_policy.allows(hosts[0]):  # type: ignore[attr-defined]
+            return None
+        shown = hosts[0][:80].encode("ascii", "backslashreplace").decode()
+        return (f"Host {shown!r} is not a name of this server (DNS rebinding guard); "
+                "use the URL serve printed, or start serve with --allow-host")
+
     def _respond(self, head: bool) -> None:
+        refused = self._check_host()
+        if refused:
+            return self._error(403 if self.headers.get("Host") else 400, refused, head)
         # Not urlsplit: it would read "//etc/passwd" as a host name plus "/passwd".
         raw = self.path.split("?", 1)[0].split("#", 1)[0]
         try:
@@ -268,6 +398,7 @@ class RunRequestHandler(BaseHTTPRequestHandler):
                 self.send_response(301)
                 self.send_header("Location", urllib.parse.quote(decoded + "/"))
                 self.send_header("Content-Length", "0")
+                self._connection_headers()
                 self.end_headers()
                 return
             run = next((r for r in find_runs(target) if r.path == ""), None)
@@ -293,21 +424,95 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             self.send_header("Content-Type", content_type)
             self.send_header("Content-Length", str(size))
             self.send_header("X-Content-Type-Options", "nosniff")
+            self._connection_headers()
             self.end_headers()
             if not head:
                 shutil.copyfileobj(handle, self.wfile, 1 << 16)
 
 
-class RunServer(ThreadingHTTPServer):
-    """ThreadingHTTPServer serving `root`; `url` is where it listens."""
+class _Connection:
+    """One accepted socket and the handler that reads requests from it (its buffered rfile
+    may already hold the next, pipelined request)."""
 
-    daemon_threads = True
+    __slots__ = ("sock", "address", "handler", "deadline")
+
+    def __init__(self, server: "RunServer", sock: socket.socket, address) -> None:
+        self.sock = sock
+        self.address = address
+        self.deadline = 0.0
+        # Built without __init__, which would serve the connection to its end in one go.
+        handler = RunRequestHandler.__new__(RunRequestHandler)
+        handler.request, handler.client_address, handler.server = sock, address, server
+        handler.setup()
+        self.handler = handler
+
+    def close(self) -> None:
+        try:
+            self.handler.finish()
+        except OSError:
+            pass
+        try:
+            self.sock.close()
+        except OSError:
+            pass
+
+
+_LISTEN, _WAKE = object(), object()
+
+
+class RunServer(socketserver.TCPServer):
+    """The run browser's HTTP server over `root`; `url` is where it listens.
+
+    Why not the stdlib's ThreadingHTTPServer: it listens with a backlog of 5 (a burst of 200
+    clients overflows it and waits out SYN retransmits of 1, 3, 7... s), starts one thread per
+    connection without bound, and lets an idle keep-alive connection hold its thread forever.
+    Here one loop thread (the caller of `serve_forever`) accepts connections and watches idle
+    ones with a selector; when one has a request, a bounded pool of `workers` threads serves it
+    and hands the connection back. Idle connections cost no thread and are closed after
+    `idle_timeout` s (fresh ones too, if they never send a request); a request that starts but
+    stalls is dropped after `request_timeout` s per read or write. At most `max_connections`
+    are open; more wait in the kernel's listen queue (`request_queue_size`, capped by
+    net.core.somaxconn: see `listen_backlog`)."""
+
     allow_reuse_address = True
+    request_queue_size = 512
 
-    def __init__(self, root: Path, host: str, port: int, quiet: bool = False) -> None:
+    def __init__(self, root: Path, host: str, port: int, quiet: bool = False, *,
+                 workers: int = 16, idle_timeout: float = 10.0, request_timeout: float = 10.0,
+                 max_connections: int = 1024, allowed_hosts=()) -> None:
+        if workers < 1 or idle_timeout <= 0 or request_timeout <= 0 or max_connections < 1:
+            raise ServeError("workers, timeouts and max_connections must be positive")
         self.root = root
         self.quiet = quiet
-        super().__init__((host, port), RunRequestHandler)
+        self.workers = int(workers)
+        self.idle_timeout = float(idle_timeout)
+        self.request_timeout = float(request_timeout)
+        self.max_connections = int(max_connections)
+        self.host_policy = HostPolicy.for_bind(host, allowed_hosts)
+        self.thread_name_prefix = f"serve-worker-{id(self):x}"
+        self.stopping = False  # a plain flag: request_stop may run in a signal handler
+        self.requests_served = 0
+        self._count_lock = threading.Lock()
+        self._connections: set[_Connection] = set()
+        self._connections_lock = threading.Lock()
+        self._returned: collections.deque[_Connection] = collections.deque()
+        self._loop_running = False
+        self._loop_done = threading.Event()
+        self._loop_done.set()
+        self._wake_receive, self._wake_send = socket.socketpair()
+        self._wake_receive.setblocking(False)
+        self._wake_send.setblocking(False)
+        self._pool = ThreadPoolExecutor(max_workers=self.workers,
+                                        thread_name_prefix=self.thread_name_prefix)
+        if ":" in host:
+            self.address_family = socket.AF_INET6
+        try:
+            super().__init__((host, port), RunRequestHandler)
+        except BaseException:
+            self._release()
+            raise
+
+    # ---- public
 
     @property
     def url(self) -> str:
@@ -315,17 +520,219 @@ class RunServer(ThreadingHTTPServer):
         shown = f"[{host}]" if ":" in str(host) else host
         return f"http://{shown}:{port}/"
 
+    @property
+    def listen_backlog(self) -> int:
+        """The listen queue length in effect: Linux silently caps `listen()`'s argument at
+        net.core.somaxconn."""
+        try:
+            cap = int(Path("/proc/sys/net/core/somaxconn").read_text())
+        except (OSError, ValueError):
+            cap = socket.SOMAXCONN
+        return min(self.request_queue_size, cap)
+
+    @property
+    def open_connections(self) -> int:
+        with self._connections_lock:
+            return len(self._connections)
+
+    def count_request(self) -> None:
+        with self._count_lock:
+            self.requests_served += 1
+
+    def request_stop(self) -> None:
+        """Ask `serve_forever` to return; returns at once (safe in a signal handler or in the
+        loop thread itself, unlike `shutdown`)."""
+        self.stopping = True
+        self._wake()
+
+    def shutdown(self) -> None:
+        """Stop `serve_forever` (running in another thread) and wait until it has returned."""
+        self.request_stop()
+        if self._loop_running:
+            self._loop_done.wait()
+
+    def serve_forever(self, poll_interval: float = 0.5) -> None:
+        self._loop_running = True
+        self._loop_done.clear()
+        self.socket.setblocking(False)
+        idle: dict[_Connection, None] = {}  # parked connections, in the loop thread only
+        try:
+            with selectors.DefaultSelector() as selector:
+                selector.register(self._wake_receive, selectors.EVENT_READ, _WAKE)
+                listening = False
+                while not self.stopping:
+                    # Past max_connections, leave new clients in the kernel's listen queue.
+                    want = self.open_connections < self.max_connections
+                    if want != listening:
+                        if want:
+                            selector.register(self.socket, selectors.EVENT_READ, _LISTEN)
+                        else:
+                            selector.unregister(self.socket)
+                        listening = want
+                    while self._returned:
+                        connection = self._returned.popleft()
+                        idle[connection] = None
+                        selector.register(connection.sock, selectors.EVENT_READ, connection)
+                    now = time.monotonic()
+                    timeout = poll_interval
+                    if idle:
+                        soonest = min(c.deadline for c in idle)
+                        timeout = max(0.0, min(timeout, soonest - now))
+                    for key, _ in selector.select(timeout):
+                        if key.data is _WAKE:
+                            self._drain_wake()
+                        elif key.data is _LISTEN:
+                            self._accept(selector, idle)
+                        elif key.data in idle:
+                            connection = key.data
+                            selector.unregister(connection.sock)
+                            del idle[connection]
+                            self._submit(connection)
+                    now = time.monotonic()
+                    for connection in [c for c in idle if c.deadline <= now]:
+                        selector.unregister(connection.sock)
+                        del idle[connection]
+                        self._close(connection)
+                    self.service_actions()
+        finally:
+            for connection in list(idle):
+                self._close(connection)
+            self._loop_running = False
+            self._loop_done.set()
+
+    def server_close(self) -> None:
+        """Close the listening socket and every connection, and stop the workers. Sockets are
+        shut down first, so a worker blocked in a read or write returns at once instead of
+        after request_timeout: this is what lets SIGINT/SIGTERM stop `serve` in well under a
+        second."""
+        self.stopping = True
+        super().server_close()
+        with self._connections_lock:
+            connections = list(self._connections)
+        for connection in connections:
+            try:
+                connection.sock.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        with self._connections_lock:
+            connections = list(self._connections)  # those whose work was cancelled or parked
+            self._connections.clear()
+        for connection in connections:
+            connection.close()
+        self._returned.clear()
+        self._release()
+
+    # ---- internals
+
+    def _release(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for sock in (self._wake_receive, self._wake_send):
+            sock.close()
+
+    def _wake(self) -> None:
+        try:
+            self._wake_send.send(b"\0")
+        except OSError:  # buffer full (already awake) or closed (stopped)
+            pass
+
+    def _drain_wake(self) -> None:
+        try:
+            while self._wake_receive.recv(4096):
+                pass
+        except OSError:
+            pass
+
+    def _accept(self, selector, idle: dict) -> None:
+        deadline = time.monotonic() + self.idle_timeout
+        for _ in range(64):  # take a burst at once, but let the loop breathe
+            if self.open_connections >= self.max_connections:
+                return
+            try:
+                sock, address = self.socket.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as error:  # e.g. EMFILE: keep serving who we have
+                self._log(f"accept failed: {error}")
+                return
+            try:
+                connection = _Connection(self, sock, address)
+            except OSError:
+                sock.close()
+                continue
+            with self._connections_lock:
+                self._connections.add(connection)
+            # A fresh connection waits for its first request in the selector, like an idle
+            # one: a client that connects and says nothing holds no worker.
+            connection.deadline = deadline
+            idle[connection] = None
+            selector.register(sock, selectors.EVENT_READ, connection)
+
+    def _submit(self, connection: _Connection) -> None:
+        try:
+            self._pool.submit(self._serve_connection, connection)
+        except RuntimeError:  # the pool is shut down: we are stopping
+            self._close(connection)
+
+    def _serve_connection(self, connection: _Connection) -> None:
+        """Serve the requests the connection has ready, then park it (or close it)."""
+        handler = connection.handler
+        sock = connection.sock
+        try:
+            sock.settimeout(self.request_timeout)
+            while not self.stopping:
+                handler.requestline = ""
+                handler.handle_one_request()
+                if handler.close_connection or self.stopping:
+                    break
+                # Another request already buffered (pipelining)? A non-blocking peek reads
+                # what has arrived without waiting; the selector would not see buffered bytes.
+                sock.settimeout(0)
+                try:
+                    pending = handler.rfile.peek(1)
+                finally:
+                    sock.settimeout(self.request_timeout)
+                if not pending:
+                    connection.deadline = time.monotonic() + self.idle_timeout
+                    # If we are stopping, the loop may be gone; server_close closes it then.
+                    self._returned.append(connection)
+                    self._wake()
+                    return
+        except HANGUP_ERRORS as error:
+            if not self.stopping:
+                doing = f"during {handler.requestline!r}" if handler.requestline else "between requests"
+                self._log(f"{connection.address[0]} - client hung up {doing} "
+                          f"({type(error).__name__})")
+        except OSError as error:
+            if not self.stopping:
+                self._log(f"{connection.address[0]} - connection error: {error}")
+        except Exception:
+            self.handle_error(sock, connection.address)  # a bug of ours: keep the traceback
+        self._close(connection)
+
+    def _close(self, connection: _Connection) -> None:
+        with self._connections_lock:
+            self._connections.discard(connection)
+        connection.close()
+        if not self.stopping:
+            self._wake()  # the loop may be waiting to listen again (max_connections)
+
+    def _log(self, line: str) -> None:
+        if not self.quiet:
+            sys.stderr.write(line + "\n")
+
 
 def make_server(directory, host: str = "127.0.0.1", port: int = 8000,
-                quiet: bool = False) -> RunServer:
-    """Bind the server (not yet serving). Raises ServeError with a one-line reason."""
+                quiet: bool = False, **options) -> RunServer:
+    """Bind the server (not yet serving). `options` go to RunServer (workers, idle_timeout,
+    request_timeout, max_connections, allowed_hosts). Raises ServeError with a one-line reason."""
     root = Path(directory).expanduser()
     if not root.is_dir():
         raise ServeError(f"not a directory: {root}")
     if not (0 <= int(port) <= 65535):
         raise ServeError(f"bad --port {port}: use 0..65535")
     try:
-        return RunServer(root.resolve(), host, int(port), quiet=quiet)
+        return RunServer(root.resolve(), host, int(port), quiet=quiet, **options)
     except PermissionError as error:
         raise ServeError(f"cannot listen on {host}:{port}: permission denied "
                          "(ports below 1024 need privileges; try --port 8000)") from error
@@ -337,10 +744,10 @@ def make_server(directory, host: str = "127.0.0.1", port: int = 8000,
 
 
 def start_server(directory, host: str = "127.0.0.1", port: int = 0,
-                 quiet: bool = True) -> tuple[RunServer, threading.Thread]:
+                 quiet: bool = True, **options) -> tuple[RunServer, threading.Thread]:
     """Serve in a background thread (for tests and tools). Stop it with
     `server.shutdown(); server.server_close()`; port 0 picks a free port (`server.url`)."""
-    server = make_server(directory, host, port, quiet=quiet)
+    server = make_server(directory, host, port, quiet=quiet, **options)
     thread = threading.Thread(target=server.serve_forever, name="run-server", daemon=True)
     thread.start()
     return server, thread
