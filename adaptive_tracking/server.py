@@ -27,7 +27,6 @@ import json
 import mimetypes
 import os
 import selectors
-import shutil
 import socket
 import socketserver
 import sys
@@ -110,14 +109,25 @@ def find_runs(root: Path) -> list[RunInfo]:
         here = Path(folder)
         relative = here.relative_to(root).as_posix()
         info = RunInfo(path="" if relative == "." else relative)
+        # os.walk does not enter symlinked folders, so a regular file here is inside root:
+        # only symlinks need resolving (resolving every file was most of the index's cost).
         try:
-            info.controllers = _controllers(json.loads((here / "metrics.json").read_text()))
-            if not info.controllers:
-                info.error = "metrics.json has no controller metrics"
-        except (OSError, ValueError) as error:
-            info.error = f"unreadable metrics.json ({type(error).__name__})"
+            with os.scandir(here) as entries:
+                links = {entry.name for entry in entries if entry.is_symlink()}
+        except OSError:
+            links = set(files)
+        outside = {name for name in links if not _inside(root, here / name)}
+        if "metrics.json" in outside:
+            info.error = "metrics.json points outside the served directory"
+        else:
+            try:
+                info.controllers = _controllers(json.loads((here / "metrics.json").read_text()))
+                if not info.controllers:
+                    info.error = "metrics.json has no controller metrics"
+            except (OSError, ValueError) as error:
+                info.error = f"unreadable metrics.json ({type(error).__name__})"
         for name in sorted(files):
-            if name.startswith(".") or not _inside(root, here / name):
+            if name.startswith(".") or name in outside:
                 continue
             if name.endswith(".html"):
                 info.replays.append(name)
@@ -127,6 +137,54 @@ def find_runs(root: Path) -> list[RunInfo]:
                 info.others.append(name)
         runs.append(info)
     return sorted(runs, key=lambda r: r.path)
+
+
+def tree_signature(folder: Path) -> tuple:
+    """What `find_runs(folder)` depends on, cheaply: the modification time of every folder it
+    walks (adding, removing, renaming or re-linking an entry changes its folder's) and the
+    stat of every metrics.json (rewritten in place). Equal signatures, equal runs."""
+    parts = []
+    for here, dirs, files in os.walk(folder, followlinks=False):
+        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        try:
+            parts.append((here, os.stat(here).st_mtime_ns))
+            if "metrics.json" in files:
+                stat = os.stat(os.path.join(here, "metrics.json"))
+                parts.append((stat.st_mtime_ns, stat.st_size, stat.st_ino))
+        except OSError:
+            parts.append((here, None))
+    return tuple(parts)
+
+
+class PageCache:
+    """Rendered index and run pages, reused while `tree_signature` of what they show is
+    unchanged: a crowd asking for `/` costs one rendering, not one each. Bounded (LRU)."""
+
+    def __init__(self, size: int = 128) -> None:
+        self.size = size
+        self._pages: collections.OrderedDict = collections.OrderedDict()
+        self._lock = threading.Lock()
+        self._render_lock = threading.Lock()  # one rendering at a time: no thundering herd
+
+    def get(self, key, folder: Path, render):
+        signature = tree_signature(folder)
+        with self._lock:
+            hit = self._pages.get(key)
+            if hit is not None and hit[0] == signature:
+                self._pages.move_to_end(key)
+                return hit[1]
+        with self._render_lock:
+            with self._lock:
+                hit = self._pages.get(key)
+                if hit is not None and hit[0] == signature:
+                    return hit[1]
+            page = render()
+            with self._lock:
+                self._pages[key] = (signature, page)
+                self._pages.move_to_end(key)
+                while len(self._pages) > self.size:
+                    self._pages.popitem(last=False)
+            return page
 
 
 def _inside(root: Path, candidate: Path) -> bool:
@@ -318,6 +376,15 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         if not getattr(self.server, "quiet", False):
             sys.stderr.write(f"{self.address_string()} - {format % args}\n")
 
+    def parse_request(self) -> bool:
+        # A request completed by the shutdown itself (our SHUT_RDWR ends a stalled read, and
+        # the stdlib takes EOF as the end of the headers) is not served: nobody would read it.
+        parsed = super().parse_request()  # reads the headers: a stalled client waits here
+        if self.server.stopping:  # type: ignore[attr-defined]
+            self.close_connection = True
+            return False
+        return parsed
+
     def log_request(self, code="-", size="-") -> None:
         self.server.count_request()  # type: ignore[attr-defined]
         super().log_request(code, size)
@@ -352,25 +419,25 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         body = f"{status} {HTTPStatus(status).phrase}: {reason}\n".encode()
         self._send(status, body, "text/plain; charset=utf-8", head)
 
-    def _check_host(self) -> str | None:
-        """None if the Host header names this server, else the reason to refuse."""
+    def _check_host(self) -> tuple[int, str] | None:
+        """None if the Host header names this server, else (status, reason) to refuse with."""
         hosts = self.headers.get_all("Host") or []
         if len(hosts) > 1:
-            return "more than one Host header"
+            return 400, "more than one Host header"
         if not hosts:
             # HTTP/1.1 requires Host (RFC 9112 3.2); an HTTP/1.0 client may omit it, and a
             # browser (the only rebinding vector) always sends it.
-            return None if self.request_version == "HTTP/1.0" else "missing Host header"
+            return None if self.request_version == "HTTP/1.0" else (400, "missing Host header")
         if self.server.host_policy.allows(hosts[0]):  # type: ignore[attr-defined]
             return None
         shown = hosts[0][:80].encode("ascii", "backslashreplace").decode()
-        return (f"Host {shown!r} is not a name of this server (DNS rebinding guard); "
-                "use the URL serve printed, or start serve with --allow-host")
+        return 403, (f"Host {shown!r} is not a name of this server (DNS rebinding guard); "
+                     "use the URL serve printed, or start serve with --allow-host")
 
     def _respond(self, head: bool) -> None:
         refused = self._check_host()
         if refused:
-            return self._error(403 if self.headers.get("Host") else 400, refused, head)
+            return self._error(*refused, head)
         # Not urlsplit: it would read "//etc/passwd" as a host name plus "/passwd".
         raw = self.path.split("?", 1)[0].split("#", 1)[0]
         try:
@@ -388,9 +455,10 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         target = root.joinpath(*segments)
         if not _inside(root, target):
             return self._error(403, "path outside the served directory", head)
+        pages = self.server.pages  # type: ignore[attr-defined]
         if not segments:
-            page = index_page(root, find_runs(root))
-            return self._send(200, page.encode(), "text/html; charset=utf-8", head)
+            page = pages.get(("index",), root, lambda: index_page(root, find_runs(root)).encode())
+            return self._send(200, page, "text/html; charset=utf-8", head)
         if target.is_dir():
             if not (target / "metrics.json").is_file():
                 return self._error(404, "no run here", head)
@@ -401,11 +469,11 @@ class RunRequestHandler(BaseHTTPRequestHandler):
                 self._connection_headers()
                 self.end_headers()
                 return
-            run = next((r for r in find_runs(target) if r.path == ""), None)
-            if run is None:
+            folder = target.resolve()
+            page = pages.get(("run", folder), folder, lambda: _run_page_bytes(root, folder))
+            if page is None:
                 return self._error(404, "no run here", head)
-            run.path = target.resolve().relative_to(root).as_posix()
-            return self._send(200, run_page(run).encode(), "text/html; charset=utf-8", head)
+            return self._send(200, page, "text/html; charset=utf-8", head)
         if not target.is_file():
             return self._error(404, "not found", head)
         self._send_file(target, head)
@@ -426,8 +494,20 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             self.send_header("X-Content-Type-Options", "nosniff")
             self._connection_headers()
             self.end_headers()
-            if not head:
-                shutil.copyfileobj(handle, self.wfile, 1 << 16)
+            if not head and size:
+                # sendfile: the kernel copies the file, without the GIL or Python chunks.
+                # At most `size` bytes, as announced; if the file shrank meanwhile, the
+                # stream is out of step, so the connection is not reused.
+                if self.connection.sendfile(handle, 0, size) < size:
+                    self.close_connection = True
+
+
+def _run_page_bytes(root: Path, folder: Path) -> bytes | None:
+    run = next((r for r in find_runs(folder) if r.path == ""), None)
+    if run is None:
+        return None
+    run.path = folder.relative_to(root).as_posix()
+    return run_page(run).encode()
 
 
 class _Connection:
@@ -489,6 +569,7 @@ class RunServer(socketserver.TCPServer):
         self.request_timeout = float(request_timeout)
         self.max_connections = int(max_connections)
         self.host_policy = HostPolicy.for_bind(host, allowed_hosts)
+        self.pages = PageCache()
         self.thread_name_prefix = f"serve-worker-{id(self):x}"
         self.stopping = False  # a plain flag: request_stop may run in a signal handler
         self.requests_served = 0
@@ -497,6 +578,7 @@ class RunServer(socketserver.TCPServer):
         self._connections_lock = threading.Lock()
         self._returned: collections.deque[_Connection] = collections.deque()
         self._loop_running = False
+        self._listen_paused = False
         self._loop_done = threading.Event()
         self._loop_done.set()
         self._wake_receive, self._wake_send = socket.socketpair()
@@ -569,6 +651,7 @@ class RunServer(socketserver.TCPServer):
                         else:
                             selector.unregister(self.socket)
                         listening = want
+                        self._listen_paused = not want
                     while self._returned:
                         connection = self._returned.popleft()
                         idle[connection] = None
@@ -662,23 +745,35 @@ class RunServer(socketserver.TCPServer):
                 continue
             with self._connections_lock:
                 self._connections.add(connection)
-            # A fresh connection waits for its first request in the selector, like an idle
-            # one: a client that connects and says nothing holds no worker.
+            # Usually the request is already there: a worker serves it at once. If not, the
+            # worker parks the connection in the selector, like an idle one, so a client
+            # that connects and says nothing holds no worker.
             connection.deadline = deadline
-            idle[connection] = None
-            selector.register(sock, selectors.EVENT_READ, connection)
+            self._submit(connection, fresh=True)
 
-    def _submit(self, connection: _Connection) -> None:
+    def _submit(self, connection: _Connection, fresh: bool = False) -> None:
         try:
-            self._pool.submit(self._serve_connection, connection)
+            self._pool.submit(self._serve_connection, connection, fresh)
         except RuntimeError:  # the pool is shut down: we are stopping
             self._close(connection)
 
-    def _serve_connection(self, connection: _Connection) -> None:
-        """Serve the requests the connection has ready, then park it (or close it)."""
+    def _serve_connection(self, connection: _Connection, fresh: bool = False) -> None:
+        """Serve the requests the connection has ready, then park it (or close it). A `fresh`
+        connection (just accepted) may have sent nothing yet: then it is parked at once."""
         handler = connection.handler
         sock = connection.sock
         try:
+            if fresh:
+                sock.settimeout(0)
+                try:
+                    first = sock.recv(1, socket.MSG_PEEK)
+                except BlockingIOError:
+                    self._returned.append(connection)  # keeps the accept-time deadline
+                    self._wake()
+                    return
+                if not first:  # closed without a word (a browser's unused preconnect): no log
+                    self._close(connection)
+                    return
             sock.settimeout(self.request_timeout)
             while not self.stopping:
                 handler.requestline = ""
@@ -714,8 +809,8 @@ class RunServer(socketserver.TCPServer):
         with self._connections_lock:
             self._connections.discard(connection)
         connection.close()
-        if not self.stopping:
-            self._wake()  # the loop may be waiting to listen again (max_connections)
+        if self._listen_paused and not self.stopping:
+            self._wake()  # the loop waits to listen again (it was at max_connections)
 
     def _log(self, line: str) -> None:
         if not self.quiet:
