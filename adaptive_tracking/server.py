@@ -65,6 +65,7 @@ CONTENT_TYPES = {
     ".npz": "application/octet-stream",
 }
 FIGURE_SUFFIXES = (".png", ".svg")
+SMALL_FILE = 256 * 1024  # files up to this size go out with their headers in one write
 
 
 # --------------------------------------------------------------------------- runs
@@ -411,9 +412,19 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         self.send_header("Content-Length", str(len(body)))
         self.send_header("X-Content-Type-Options", "nosniff")
         self._connection_headers()
-        self.end_headers()
-        if not head:
-            self.wfile.write(body)
+        self._end_headers_with(b"" if head else body)
+
+    def _end_headers_with(self, body: bytes) -> None:
+        """end_headers, with `body` in the same write: one send per small response instead of
+        two (the stdlib buffers headers in `_headers_buffer` until `flush_headers`)."""
+        if body and isinstance(getattr(self, "_headers_buffer", None), list):
+            self._headers_buffer.append(b"\r\n")
+            self._headers_buffer.append(body)
+            self.flush_headers()
+        else:
+            self.end_headers()
+            if body:
+                self.wfile.write(body)
 
     def _error(self, status: int, reason: str, head: bool) -> None:
         body = f"{status} {HTTPStatus(status).phrase}: {reason}\n".encode()
@@ -488,13 +499,19 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             return self._error(404, "not found", head)
         with handle:
             size = os.fstat(handle.fileno()).st_size
+            small = size <= SMALL_FILE
+            body = handle.read(size) if small and not head else b""
+            if small and len(body) < size and not head:
+                size = len(body)  # it shrank between fstat and read: announce what we have
             self.send_response(200)
             self.send_header("Content-Type", content_type)
             self.send_header("Content-Length", str(size))
             self.send_header("X-Content-Type-Options", "nosniff")
             self._connection_headers()
+            if small:
+                return self._end_headers_with(body)
             self.end_headers()
-            if not head and size:
+            if not head:
                 # sendfile: the kernel copies the file, without the GIL or Python chunks.
                 # At most `size` bytes, as announced; if the file shrank meanwhile, the
                 # stream is out of step, so the connection is not reused.
@@ -654,8 +671,12 @@ class RunServer(socketserver.TCPServer):
                         self._listen_paused = not want
                     while self._returned:
                         connection = self._returned.popleft()
+                        try:
+                            selector.register(connection.sock, selectors.EVENT_READ, connection)
+                        except (ValueError, OSError):  # closed meanwhile: nothing to watch
+                            self._close(connection)
+                            continue
                         idle[connection] = None
-                        selector.register(connection.sock, selectors.EVENT_READ, connection)
                     now = time.monotonic()
                     timeout = poll_interval
                     if idle:

@@ -282,6 +282,24 @@ def test_a_burst_of_200_connections_fits_the_listen_queue(runs_dir):
         server.server_close()
 
 
+def test_cached_pages_follow_the_directory(tmp_path):
+    # The index and run pages are cached while the tree is unchanged: a new run, a rewritten
+    # metrics.json and a new file must show at once.
+    root = tmp_path / "runs"
+    write_run_folder(root / "a", metrics={"rms_error_tail": 0.001})
+    with _serving(root) as server:
+        assert b"1 mm" in _get(server, "/")[2] and b"/b/" not in _get(server, "/")[2]
+        write_run_folder(root / "b", metrics={"rms_error_tail": 0.002})
+        assert b'href="/b/"' in _get(server, "/")[2]
+        (root / "a" / "metrics.json").write_text(json.dumps({"rms_error_tail": 0.0042}))
+        page = _get(server, "/")[2]
+        assert b"4.2 mm" in page and b">1 mm<" not in page
+        assert b"extra.txt" not in _get(server, "/a/")[2]
+        (root / "a" / "extra.txt").write_text("x")
+        assert b"extra.txt" in _get(server, "/a/")[2]
+        assert b"extra.txt" in _get(server, "/")[2]
+
+
 def test_200_concurrent_requests_are_all_answered_by_a_bounded_pool(runs_dir):
     paths = ["/", "/case1/replay.html", "/case1/path.png", "/case1/metrics.json"] * 50
     expected = {p: (runs_dir / p.lstrip("/")).read_bytes() for p in paths if p != "/"}
@@ -454,9 +472,10 @@ def test_a_client_that_hangs_up_is_one_log_line(tmp_path):
             with urllib.request.urlopen(url + "big/metrics.json", timeout=10) as response:
                 assert response.status == 200  # still serving
             os.killpg(process.pid, signal.SIGTERM)
-            assert process.wait(timeout=10) == 128 + signal.SIGTERM
+            process.wait(timeout=10)  # its exit code is test_serve_stops_on_signals_repeatedly's
         finally:
             _stop(process)
+            process.stdout.close()
     text = log.read_text()
     assert "Traceback" not in text and "Exception" not in text, text[:2000]
     hung_up = [line for line in text.splitlines() if "hung up" in line]
