@@ -817,8 +817,10 @@ class RunServer(socketserver.TCPServer):
         except HANGUP_ERRORS as error:
             if not self.stopping:
                 doing = f"during {handler.requestline!r}" if handler.requestline else "between requests"
-                self._log(f"{connection.address[0]} - client hung up {doing} "
-                          f"({type(error).__name__})")
+                what = (f"client stalled {doing}; dropped after {self.request_timeout:g} s"
+                        if isinstance(error, TimeoutError) else
+                        f"client hung up {doing} ({type(error).__name__})")
+                self._log(f"{connection.address[0]} - {what}")
         except OSError as error:
             if not self.stopping:
                 self._log(f"{connection.address[0]} - connection error: {error}")
@@ -864,6 +866,9 @@ def start_server(directory, host: str = "127.0.0.1", port: int = 0,
     """Serve in a background thread (for tests and tools). Stop it with
     `server.shutdown(); server.server_close()`; port 0 picks a free port (`server.url`)."""
     server = make_server(directory, host, port, quiet=quiet, **options)
+    # Marked running before the thread starts, so that a shutdown() right away waits for it.
+    server._loop_running = True
+    server._loop_done.clear()
     thread = threading.Thread(target=server.serve_forever, name="run-server", daemon=True)
     thread.start()
     return server, thread
