@@ -274,8 +274,8 @@ def test_a_burst_of_200_connections_fits_the_listen_queue(runs_dir):
                 for key, _ in selector.select(0.2):
                     selector.unregister(key.fileobj)
                     connected += key.fileobj.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR) == 0
-        assert connected == 200
-        assert server.listen_backlog >= 200
+        assert connected == 200, f"{connected} of 200 connections completed"
+        assert server.listen_backlog >= 200, "net.core.somaxconn caps the listen queue below 200"
     finally:
         for client in clients:
             client.close()
@@ -435,7 +435,12 @@ def _start_serve(directory, *extra, stderr=subprocess.PIPE):
         [sys.executable, "-m", "adaptive_tracking", "serve", str(directory), "--port", "0",
          *extra], stdout=subprocess.PIPE, stderr=stderr, text=True,
         preexec_fn=_reset_sigint, start_new_session=True)
-    line = process.stdout.readline()
+    guard = threading.Timer(60, process.kill)  # a serve that never prints cannot hang the test
+    guard.start()
+    try:
+        line = process.stdout.readline()
+    finally:
+        guard.cancel()
     found = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
     if not found:
         process.kill()
