@@ -301,7 +301,7 @@ def host_name(header: str | None) -> str | None:
         rest = colon + port
         if ":" in port:  # a bare IPv6 address must be bracketed in a Host header
             return None
-        name = name[:-1] if name.endswith(".") else name
+        name = name.removesuffix(".")
     if rest and not (rest[0] == ":" and rest[1:].isdigit() or rest == ":"):
         return None
     return name or None
@@ -330,7 +330,7 @@ class HostPolicy:
     any_address: bool = False
 
     @classmethod
-    def for_bind(cls, host: str, extra=()) -> "HostPolicy":
+    def for_bind(cls, host: str, extra=()) -> HostPolicy:
         names = set(LOOPBACK_NAMES)
         bound = (host or "").strip().lower().strip("[]")
         any_address = bound in WILDCARD_HOSTS
@@ -404,7 +404,8 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             self.send_header("Connection", "close")
         else:
             self.send_header("Connection", "keep-alive")
-            self.send_header("Keep-Alive", f"timeout={int(self.server.idle_timeout)}")  # type: ignore[attr-defined]
+            idle = int(self.server.idle_timeout)  # type: ignore[attr-defined]
+            self.send_header("Keep-Alive", f"timeout={idle}")
 
     def _send(self, status: int, body: bytes, content_type: str, head: bool) -> None:
         self.send_response(status)
@@ -455,7 +456,7 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             decoded = urllib.parse.unquote(raw, errors="strict")
         except UnicodeDecodeError:
             return self._error(400, "the path is not valid UTF-8", head)
-        relative = decoded[1:] if decoded.startswith("/") else decoded
+        relative = decoded.removeprefix("/")
         segments = [s for s in relative.split("/") if s != ""]
         if (not decoded.startswith("/") or decoded.startswith("//") or "\\" in decoded
                 or "\x00" in decoded or any(s in (".", "..") for s in segments)):
@@ -531,9 +532,9 @@ class _Connection:
     """One accepted socket and the handler that reads requests from it (its buffered rfile
     may already hold the next, pipelined request)."""
 
-    __slots__ = ("sock", "address", "handler", "deadline")
+    __slots__ = ("address", "deadline", "handler", "sock")
 
-    def __init__(self, server: "RunServer", sock: socket.socket, address) -> None:
+    def __init__(self, server: RunServer, sock: socket.socket, address) -> None:
         self.sock = sock
         self.address = address
         self.deadline = 0.0
@@ -816,7 +817,8 @@ class RunServer(socketserver.TCPServer):
                     return
         except HANGUP_ERRORS as error:
             if not self.stopping:
-                doing = f"during {handler.requestline!r}" if handler.requestline else "between requests"
+                doing = (f"during {handler.requestline!r}" if handler.requestline
+                         else "between requests")
                 what = (f"client stalled {doing}; dropped after {self.request_timeout:g} s"
                         if isinstance(error, TimeoutError) else
                         f"client hung up {doing} ({type(error).__name__})")

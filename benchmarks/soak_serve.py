@@ -69,7 +69,8 @@ def make_runs(root: Path, count: int = 6) -> list[str]:
         metrics = {
             name: {"settle_time_1cm": rng.uniform(0.5, 5), "settle_time_1mm":
                    None if name == "ajac" else rng.uniform(2, 9),
-                   "rms_error_tail": rng.uniform(1e-4, 1e-2), "max_error_tail": rng.uniform(1e-3, 3e-2),
+                   "rms_error_tail": rng.uniform(1e-4, 1e-2),
+                   "max_error_tail": rng.uniform(1e-3, 3e-2),
                    "max_torque": rng.uniform(10, 100), "diverged": name == "ajac" and k == 3,
                    "diverged_at": None, "wall_time_s": rng.uniform(1, 5)}
             for name in ("abttc", "ajac")}
@@ -169,7 +170,10 @@ async def _read_response(reader) -> tuple[int, bytes, bool]:
     head = await reader.readuntil(b"\r\n\r\n")
     lines = head.decode("latin-1").split("\r\n")
     status = int(lines[0].split()[1])
-    headers = {k.strip().lower(): v.strip() for k, _, v in (l.partition(":") for l in lines[1:] if l)}
+    headers = {}
+    for line in lines[1:]:
+        name, _, value = line.partition(":")
+        headers[name.strip().lower()] = value.strip()
     body = await reader.readexactly(int(headers.get("content-length", 0)))
     return status, body, headers.get("connection", "").lower() != "close"
 
@@ -273,7 +277,8 @@ def describe(stats: Stats) -> str:
     errors = sum(stats.errors.values())
     return (f"{len(ms)} answered, {errors} errors {stats.errors or ''}, {stats.timeouts} timeouts; "
             f"latency p50 {percentile(ms, 50):.1f} ms, p90 {percentile(ms, 90):.1f} ms, "
-            f"p99 {percentile(ms, 99):.1f} ms, max {max(ms):.1f} ms (mean {statistics.fmean(ms):.1f})")
+            f"p99 {percentile(ms, 99):.1f} ms, max {max(ms):.1f} ms "
+            f"(mean {statistics.fmean(ms):.1f})")
 
 
 def main(argv=None) -> int:
@@ -324,7 +329,8 @@ def main(argv=None) -> int:
               f"{end.get('VmRSS', 0) / 1024:.1f} MB at end, {sampler.peak_rss / 1024:.1f} MB peak; "
               f"threads: {start.get('Threads', 0)} at start, {sampler.peak_threads} peak")
         print(f"server exit code on SIGTERM: {code}; its log: {len(text.splitlines())} line(s), "
-              f"{text.count('Traceback')} traceback(s); load average {os.getloadavg()[0]:.2f} at end")
+              f"{text.count('Traceback')} traceback(s); "
+              f"load average {os.getloadavg()[0]:.2f} at end")
         failed = stats.timeouts or sum(stats.errors.values()) or not stats.latencies
         return 1 if failed else 0
     finally:

@@ -112,10 +112,11 @@ def test_index_lists_runs_with_key_metrics_and_links(server):
     assert 'href="/case1/metrics.json"' in page
     assert "0.21 mm" in page and "12.3 mm" in page and "0.31 mm" in page  # rms_error_tail
     assert "4.2 s" in page and "88 N m" in page and "3.2 s" in page
-    row = re.search(r"<td>ajac</td>(.*?)</tr>", page, re.S).group(1)
+    row = re.search(r"<td>ajac</td>(.*?)</tr>", page, re.DOTALL).group(1)
     assert 'class="num bad">yes' in row  # AJAC diverged, flagged
     assert ">not reached<" in row  # settle_time_1mm None: still above 1 mm at the end
-    bench = re.search(r"<td>abttc</td>(.*?)</tr>", page.split("bench/panda-abttc", 1)[1], re.S)
+    bench = re.search(r"<td>abttc</td>(.*?)</tr>", page.split("bench/panda-abttc", 1)[1],
+                      re.DOTALL)
     assert ">from the start<" in bench.group(1)  # settle_time_1cm 0.0: never above 1 cm
     assert ">0.94 s<" in bench.group(1) and "0.9400000000000001" not in page
 
@@ -345,7 +346,8 @@ def test_200_concurrent_requests_are_all_answered_by_a_bounded_pool(runs_dir):
         if path != "/":
             assert body == expected[path]
     latencies = sorted(r[1] for r in results)
-    print(f"200 concurrent: median {latencies[100] * 1000:.0f} ms, max {latencies[-1] * 1000:.0f} ms")
+    print(f"200 concurrent: median {latencies[100] * 1000:.0f} ms, "
+          f"max {latencies[-1] * 1000:.0f} ms")
     # A thread per connection would reach ~200 here; the pool stays at its size.
     assert peak[0] - baseline <= pool_size + 1, (peak[0], baseline, pool_size)
 
@@ -366,7 +368,8 @@ def test_idle_connections_are_closed_by_the_server_and_hold_no_thread(runs_dir):
             # 50 idle connections and 4 workers: a new request is still answered at once.
             with urllib.request.urlopen(server.url + "case1/metrics.json", timeout=10) as r:
                 assert r.status == 200
-            workers = [t for t in threading.enumerate() if t.name.startswith(server.thread_name_prefix)]
+            workers = [t for t in threading.enumerate()
+                       if t.name.startswith(server.thread_name_prefix)]
             assert len(workers) <= 4
             open_sockets = set(silent + kept)
             deadline = time.monotonic() + 0.5 + 10.0  # the idle timeout plus generous slack
@@ -597,8 +600,8 @@ def test_serve_stops_on_signals_repeatedly(runs_dir, signum):
             err = process.stderr.read()
             assert "Traceback" not in err
             assert err.strip().splitlines() == [
-                f"adaptive-tracking serve: stopped on {signal.Signals(signum).name} after 2 "
-                "request(s); all connections closed"]
+                (f"adaptive-tracking serve: stopped on {signal.Signals(signum).name} after 2 "
+                 "request(s); all connections closed")]
             assert _closed_by_peer(idle) and _closed_by_peer(stalled)
             with pytest.raises(ProcessLookupError):
                 os.killpg(process.pid, 0)  # nothing left in its process group
