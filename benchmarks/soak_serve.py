@@ -275,7 +275,8 @@ def describe(stats: Stats) -> str:
         return f"no request answered; errors {stats.errors}, timeouts {stats.timeouts}"
     ms = [1000 * v for v in stats.latencies]
     errors = sum(stats.errors.values())
-    return (f"{len(ms)} answered, {errors} errors {stats.errors or ''}, {stats.timeouts} timeouts; "
+    kinds = f" {stats.errors}" if stats.errors else ""
+    return (f"{len(ms)} answered, {errors} errors{kinds}, {stats.timeouts} timeouts; "
             f"latency p50 {percentile(ms, 50):.1f} ms, p90 {percentile(ms, 90):.1f} ms, "
             f"p99 {percentile(ms, 99):.1f} ms, max {max(ms):.1f} ms "
             f"(mean {statistics.fmean(ms):.1f})")
