@@ -301,6 +301,18 @@ def test_cached_pages_follow_the_directory(tmp_path):
         assert b"extra.txt" in _get(server, "/")[2]
 
 
+def test_a_metrics_json_linking_outside_is_not_read(tmp_path):
+    outside = tmp_path / "private.json"
+    outside.write_text(json.dumps({"rms_error_tail": 0.0777}))
+    (tmp_path / "runs" / "sneaky").mkdir(parents=True)
+    (tmp_path / "runs" / "sneaky" / "metrics.json").symlink_to(outside)
+    [run] = find_runs(tmp_path / "runs")
+    assert run.controllers == {} and "outside the served directory" in run.error
+    with _serving(tmp_path / "runs") as server:
+        page = _get(server, "/")[2]
+        assert b"outside the served directory" in page and b"77.7 mm" not in page
+
+
 def test_200_concurrent_requests_are_all_answered_by_a_bounded_pool(runs_dir):
     paths = ["/", "/case1/replay.html", "/case1/path.png", "/case1/metrics.json"] * 50
     expected = {p: (runs_dir / p.lstrip("/")).read_bytes() for p in paths if p != "/"}
