@@ -168,36 +168,49 @@ def run_controller(setup: PaperSetup, name: str, duration: float, dt: float = 1e
 
 
 def comparison_table(metrics: dict, title: str = "") -> str:
-    """A plain-text table of the main metrics, one column per controller."""
+    """A plain-text table of the main metrics, one column per controller, with numbers rounded
+    for people (`formatting`: `0.94 s`, `not reached`); metrics.json keeps full precision."""
+    from adaptive_tracking import formatting
+
+    def settle(value):
+        return formatting.settle_time(value)
+
+    def number(value):
+        return formatting.significant(value, missing="-")
+
+    def diverged_at(value):
+        return "never" if value is None else formatting.seconds(value)
+
+    def millimetres(value):
+        return formatting.millimetres(value, missing="-")
+
+    def torque(value):
+        return formatting.newton_metres(value, missing="-")
+
+    def wall(value):
+        return formatting.seconds(value, missing="-")
+
     rows = [
-        ("settle time 1 cm (s)", "settle_time_1cm", "{:.2f}"),
-        ("settle time 1 mm (s)", "settle_time_1mm", "{:.2f}"),
-        ("ISE int|z1|^2 (m^2 s)", "ise", "{:.4g}"),
-        ("max |z1|, 2nd half (m)", "max_error_tail", "{:.3g}"),
-        ("RMS |z1|, 2nd half (m)", "rms_error_tail", "{:.3g}"),
-        ("final |z1| (m)", "final_error", "{:.3g}"),
-        ("max |tau| (N m)", "max_torque", "{:.4g}"),
-        ("diverged at (s)", "diverged_at", "{:.3f}"),
-        ("Lyapunov max increase", "lyapunov_max_increase", "{:.3g}"),
-        ("Theorem 1 bound V2(0)/alpha", "theorem1_bound", "{:.4g}"),
-        ("guaranteed L2 gain (rho=1)", "guaranteed_l2_gain", "{:.4f}"),
-        ("wall time (s)", "wall_time_s", "{:.2f}"),
+        ("within 1 cm from", "settle_time_1cm", settle),
+        ("within 1 mm from", "settle_time_1mm", settle),
+        ("ISE int|z1|^2 (m^2 s)", "ise", number),
+        ("max |z1|, 2nd half", "max_error_tail", millimetres),
+        ("RMS |z1|, 2nd half", "rms_error_tail", millimetres),
+        ("final |z1|", "final_error", millimetres),
+        ("max |tau|", "max_torque", torque),
+        ("diverged at", "diverged_at", diverged_at),
+        ("Lyapunov max increase", "lyapunov_max_increase", number),
+        ("Theorem 1 bound V2(0)/alpha", "theorem1_bound", number),
+        ("guaranteed L2 gain (rho=1)", "guaranteed_l2_gain", number),
+        ("wall time", "wall_time_s", wall),
     ]
     names = [n for n in metrics if n in CONTROLLERS]
     width = max(len(r[0]) for r in rows) + 2
     lines = [title] if title else []
-    lines.append("".ljust(width) + "".join(n.upper().rjust(14) for n in names))
-    for label, key, fmt in rows:
-        cells = []
-        for n in names:
-            value = metrics[n].get(key)
-            if value is None:
-                cells.append("-".rjust(14))
-            elif isinstance(value, bool):
-                cells.append(str(value).rjust(14))
-            else:
-                cells.append(fmt.format(value).rjust(14))
-        lines.append(label.ljust(width) + "".join(cells))
+    lines.append("".ljust(width) + "".join(n.upper().rjust(16) for n in names))
+    for label, key, show in rows:
+        lines.append(label.ljust(width) + "".join(show(metrics[n].get(key)).rjust(16)
+                                                  for n in names))
     return "\n".join(lines)
 
 
