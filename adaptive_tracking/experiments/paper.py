@@ -191,8 +191,8 @@ def comparison_table(metrics: dict, title: str = "") -> str:
         return formatting.seconds(value, missing="-")
 
     rows = [
-        ("within 1 cm from", "settle_time_1cm", settle),
-        ("within 1 mm from", "settle_time_1mm", settle),
+        ("settle time 1 cm", "settle_time_1cm", settle),
+        ("settle time 1 mm", "settle_time_1mm", settle),
         ("ISE int|z1|^2 (m^2 s)", "ise", number),
         ("max |z1|, 2nd half", "max_error_tail", millimetres),
         ("RMS |z1|, 2nd half", "rms_error_tail", millimetres),
