@@ -1,6 +1,7 @@
 """PNG figures of runs, mirroring the paper's Figs. 3-9: end-effector path, tracking error,
 control torque, kinematic and dynamic parameter estimates (true values dashed), with the
-controllers side by side (ABTTC left, AJAC right), plus the Lyapunov function.
+controllers side by side (ABTTC left, AJAC right), plus the Lyapunov function and, on pose
+tasks, the orientation error.
 
 Matplotlib with the Agg backend (no display). `write_figures(out_dir, runs, truth, case)` writes
 the files and returns their paths; `runs` maps a label ("abttc", "ajac") to a SimulationResult.
@@ -152,6 +153,20 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
                 ax.legend(fontsize=7, ncol=2)
             _mark_divergence(ax, r)
         save(fig, fname)
+
+    # Pose tasks: the orientation error angle (the error keys above are position)
+    if any("orientation_error" in r.extras for r in runs.values()):
+        fig, axes = _columns(plt, runs, f"Orientation error angle, log scale{suffix}")
+        for ax, (name, r) in zip(axes, runs.items()):
+            angle = r.extras.get("orientation_error")
+            if angle is not None:
+                ax.semilogy(r.t, np.maximum(np.asarray(angle), 1e-12), lw=1)
+            ax.axhline(0.002, color="grey", lw=0.6, ls=":")
+            ax.set_xlabel("t (s)")
+            ax.set_ylabel("angle of $R R_d^T$ (rad)")
+            ax.set_title(_label(name))
+            _mark_divergence(ax, r)
+        save(fig, "orientation_error.png")
 
     # Lyapunov function (where the truth was known)
     if any(r.lyapunov is not None for r in runs.values()):

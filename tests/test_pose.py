@@ -144,3 +144,14 @@ def test_pose_task_grammar():
         parse_task("xyzrz")
     loaded = at.load("ur5", task="pose")
     assert loaded.task_rows.tolist() == [0, 1, 2, 3, 4, 5] and loaded.m == 6
+
+
+def test_pose_runs_draw_an_orientation_figure(panda_pose, tmp_path):
+    from adaptive_tracking.figures import write_figures
+
+    _, model, _ = panda_pose
+    _, result = _pose_run(panda_pose, "abttc", model.nominal_kinematic_parameters(),
+                          model.nominal_dynamic_parameters(), 0.3, rate=0.2)
+    written = write_figures(tmp_path, {"abttc": result})
+    assert tmp_path / "orientation_error.png" in written
+    assert (tmp_path / "orientation_error.png").stat().st_size > 10_000
