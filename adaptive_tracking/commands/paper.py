@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from adaptive_tracking.commands.arguments import gain_overrides, positive
+from adaptive_tracking.commands.arguments import gain_overrides, integer_at_least, positive
 from adaptive_tracking.exceptions import ParameterError
 
 
@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=positive("--rate"), default=None,
                         help="run the controllers as digital controllers at this rate in Hz "
                              "(zero-order hold, plant sub-stepped); default: continuous")
+    parser.add_argument("--log-stride", type=integer_at_least("--log-stride", 1), default=None,
+                        help="log every N-th controller step (default: every 10 ms); a log "
+                             "that would not fit in memory is refused before the run")
     parser.add_argument("--out", type=Path, default=Path("paper_runs"),
                         help="output directory (default ./paper_runs)")
     parser.add_argument("--view", action="store_true",
@@ -61,8 +64,11 @@ def run(args: argparse.Namespace) -> int:
     exit_code = 0
     for case in cases:
         case_dir = out if args.case is not None else out / f"case{case}"
+        step = args.dt if args.rate is None else 1.0 / args.rate
+        log_every = 0.01 if args.log_stride is None else args.log_stride * step
         writer = run_case(case, case_dir, controllers=controllers, model_path=args.model,
                           duration=args.duration, dt=args.dt, view=args.view,
+                          log_every=log_every,
                           replay=not args.no_replay, rate=args.rate,
                           abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains)
         exit_code = max(exit_code, writer.exit_code())

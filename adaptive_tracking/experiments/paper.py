@@ -234,10 +234,18 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     from adaptive_tracking.metrics import compute_metrics
     from adaptive_tracking.viz.replay import ReplayRun, side_by_side
 
+    from adaptive_tracking.experiments.preflight import probe_sampling_rate
+    from adaptive_tracking.simulation.simulator import check_run_fits
+
     controllers = tuple(registry.get(name).name for name in controllers)
     setup = paper_setup(case, model_path)
     setup.abttc_gains = registry.with_overrides(setup.abttc_gains, abttc_gains, "--abttc-gains")
     setup.ajac_gains = registry.with_overrides(setup.ajac_gains, ajac_gains, "--ajac-gains")
+    for name in controllers:  # before anything is written
+        check_run_fits(setup.plant, setup.controller(name), duration, dt, rate, log_every)
+        probe_sampling_rate(
+            lambda seconds, name=name: run_controller(setup, name, seconds, dt=dt, rate=rate)[1],
+            rate, duration, what=name.upper())
     writer = RunWriter(out_dir, echo)
     with contextlib.ExitStack() as stack:
         live = _open_live_view(stack, setup) if view else None

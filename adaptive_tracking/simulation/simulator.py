@@ -139,6 +139,8 @@ def simulate(
 
     state = controller.initial_state()
     ns = state.size
+    check_log_fits(ticks // log_stride + 2, n, m, plant.m_position, ns, plant.orientation,
+                   log_stride * control_period, duration)
     logger = _Logger(controller, plant, truth, ticks // log_stride + 2, disturbance is not None)
     book = _TickBook(n, control_period, disturbance, logger, log_stride, observer, observer_stride)
     clock = time.perf_counter()
@@ -183,6 +185,53 @@ def simulate(
         dt=step,
         meta=run_meta,
     )
+
+
+# Refuse a log larger than this fraction of the memory available now: the run would otherwise
+# fail with a MemoryError after its set-up, or push the machine into swap.
+LOG_MEMORY_FRACTION = 0.5
+
+
+def available_memory_bytes() -> int | None:
+    """MemAvailable of /proc/meminfo (bytes), None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def log_bytes(rows: int, n: int, m: int, m_position: int, state_size: int,
+              orientation: bool = False) -> int:
+    """Bytes of a run's log with `rows` samples (the arrays `_Logger` allocates, float64)."""
+    per_row = 1 + 4 * n + 3 * m + 2 * m_position + 1 + state_size + (19 if orientation else 0)
+    return 8 * int(rows) * per_row
+
+
+def check_run_fits(plant, controller, duration: float, dt: float = 1e-3,
+                   rate: float | None = None, log_every: float = 0.01) -> None:
+    """The memory check `simulate` makes, for a command to run before it writes anything."""
+    period = dt if rate is None else 1.0 / rate
+    stride = max(1, int(round(log_every / period)))
+    rows = int(round(duration / period)) // stride + 2
+    check_log_fits(rows, plant.n, plant.m, plant.m_position, controller.initial_state().size,
+                   plant.orientation, stride * period, duration)
+
+
+def check_log_fits(rows: int, n: int, m: int, m_position: int, state_size: int,
+                   orientation: bool, log_period: float, duration: float) -> None:
+    """ParameterError (before any work) when the log would not fit in memory, with the size
+    and what to change."""
+    size = log_bytes(rows, n, m, m_position, state_size, orientation)
+    available = available_memory_bytes()
+    if available is not None and size > LOG_MEMORY_FRACTION * available:
+        raise ParameterError(
+            f"the log of a {duration:g} s run sampled every {log_period:g} s would take "
+            f"{size / 2**30:.3g} GiB, more than half the {available / 2**30:.3g} GiB available: "
+            "log less often (--log-stride, or log_every) or simulate a shorter time")
 
 
 class _Logger:

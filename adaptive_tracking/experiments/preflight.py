@@ -1,0 +1,35 @@
+"""Checks a command runs before its real work, so an input that cannot work is refused in a
+line and creates nothing.
+
+`probe_sampling_rate`: a digital controller whose rate is too low for its gains diverges within
+a fraction of a second (the paper's Table 2 gains need more than 300 Hz: at 300 Hz ABTTC's
+torque reaches 3e6 N m by 0.08 s). No closed-form bound predicts this well (the fast modes
+come from the joint gain eta, the task gains and the adaptation together, and depend on the
+state), so the check simulates the first `PROBE_SECONDS` of the very run at the requested rate:
+cheap (a few hundred controller steps) and exactly the run's own behaviour. `run` and `paper`
+both call it, so both refuse the same way.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from adaptive_tracking.exceptions import ParameterError
+
+PROBE_SECONDS = 0.5
+
+
+def probe_sampling_rate(simulate_for: Callable[[float], object], rate: float | None,
+                        duration: float, what: str = "the controller") -> None:
+    """Refuse (ParameterError) a sampled-data run that diverges within its first
+    PROBE_SECONDS; `simulate_for(seconds)` runs the same closed loop for that long and returns
+    its SimulationResult. Continuous runs (rate None) are not probed."""
+    if rate is None:
+        return
+    probe = min(PROBE_SECONDS, duration)
+    result = simulate_for(probe)
+    if result.diverged:
+        raise ParameterError(
+            f"at --rate {rate:g} Hz {what} diverges within {result.diverged_at:.3g} s "
+            f"({result.divergence_reason}): its gains need a faster digital controller; raise "
+            "--rate (1000 Hz is the default of the examples) or soften the gains")
