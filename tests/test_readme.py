@@ -27,3 +27,21 @@ def test_readme_python_example_runs_and_tracks(tmp_path):
     assert float(match.group(1)) < 8.0  # ABTTC reaches 1 mm within the 8 s simulated
     assert match.group(2) == "True"
     assert (tmp_path / "log_abttc.npz").is_file()
+
+
+def test_readme_user_loop_example_runs_and_tracks(tmp_path):
+    """The OnlineController example: a plain 1 kHz loop that tracks and checkpoints."""
+    blocks = python_blocks(README.read_text())
+    assert len(blocks) >= 2, "README.md lost its OnlineController example"
+    script = tmp_path / "loop.py"
+    script.write_text(blocks[1])
+    completed = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                               text=True, timeout=300)
+    assert completed.returncode == 0, completed.stderr
+    match = re.search(r"error ([0-9.]+) mm; tool tip z estimate ([0-9.]+) m \(started at "
+                      r"([0-9.]+), true ([0-9.]+)\)", completed.stdout)
+    assert match, completed.stdout
+    error, estimate, start, true = (float(v) for v in match.groups())
+    assert error < 2.0  # started 30 mm off the path, on it after the 1 s blend
+    assert abs(estimate - true) < 0.5 * abs(start - true)  # the unknown tool is being learnt
+    assert (tmp_path / "abttc_checkpoint.json").is_file()
