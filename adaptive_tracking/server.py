@@ -16,6 +16,10 @@ connections are closed after a timeout; the listen backlog is 512 (see `RunServe
 the stdlib's ThreadingHTTPServer was not enough). A client that hangs up is logged as one line.
 `request_stop()` (signal-safe) ends `serve_forever`; `server_close()` then stops every worker at
 once, by shutting down their sockets.
+
+This module is long because a server that holds a crowd on the standard library alone
+needs its own connection loop (bounded worker pool, idle timeouts, keep-alive, Host checks)
+beside the pages it serves; both halves change together when a page needs a new header.
 """
 
 from __future__ import annotations

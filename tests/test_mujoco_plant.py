@@ -273,7 +273,7 @@ def test_continuous_joint_and_a_joint_locked_away_from_zero(tmp_path):
 
 
 def test_make_plant_builds_either_engine_from_one_truth(truths):
-    from adaptive_tracking.simulation.plant import make_plant
+    from adaptive_tracking.simulation.engines import make_plant
 
     loaded, true = truths["ur5"]
     friction = JointFriction(coulomb=0.5, viscous=0.2)

@@ -199,7 +199,7 @@ def test_soft_coulomb_model_meets_its_definition(panda):
 def test_mujoco_plant_without_mujoco_says_how_to_install(panda, monkeypatch):
     import sys
 
-    from adaptive_tracking.simulation.plant import make_plant
+    from adaptive_tracking.simulation.engines import make_plant
 
     loaded, true = panda
     monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now raises ImportError

@@ -10,7 +10,7 @@ from adaptive_tracking import cli
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.experiments.writer import RunWriter
 from adaptive_tracking.simulation import SimulationResult
-from adaptive_tracking.simulation.simulator import check_log_fits, log_bytes
+from adaptive_tracking.simulation.recording import check_log_fits, log_bytes
 
 
 def test_paper_refuses_a_controller_rate_too_low_for_its_gains(tmp_path, capsys):

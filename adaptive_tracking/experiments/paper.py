@@ -235,7 +235,7 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     from adaptive_tracking.viz.replay import ReplayRun, side_by_side
 
     from adaptive_tracking.experiments.preflight import probe_sampling_rate
-    from adaptive_tracking.simulation.simulator import check_run_fits
+    from adaptive_tracking.simulation.recording import check_run_fits
 
     controllers = tuple(registry.get(name).name for name in controllers)
     setup = paper_setup(case, model_path)

@@ -18,7 +18,8 @@ frictionless truth of earlier releases (the model's own armature, no damping, no
 `JointFriction()` takes the URDF's `<dynamics damping friction>`, which Pinocchio parses but
 `aba` ignores. `PinocchioPlant.from_truth(true_plant, ...)` builds the plant of a scenario's
 `TruePlant` and says in `describe()` what it contains (payload, tool, lengths, friction);
-`make_plant(engine, loaded, true_plant, ...)` builds either engine's plant from the same truth.
+`simulation.engines.make_plant(engine, loaded, true_plant, ...)` builds either engine's plant
+from the same truth.
 """
 
 from __future__ import annotations
@@ -251,22 +252,3 @@ class PinocchioPlant:
         M = self._pin.crba(self.model, self.data, q)  # a fresh array
         M[self._lower] = M[self._lower_mirror]  # what triu(M) + triu(M, 1).T gives, 7x faster
         return M
-
-
-PLANT_ENGINES = ("pinocchio", "mujoco")
-
-
-def make_plant(engine: str, loaded, true_plant, effort_limit=None, *,
-               friction: JointFriction | None = None, urdf_path=None):
-    """The plant of a scenario's truth (`scenario.TruePlant`, built from the nominal `loaded`)
-    on `engine` ("pinocchio" or "mujoco"), with the same effort limits and friction.
-    urdf_path: where the MuJoCo plant writes the true robot's URDF (default: a temporary file).
-    ParameterError for an unknown engine or a missing `mujoco` package."""
-    if engine == "pinocchio":
-        return PinocchioPlant.from_truth(true_plant, effort_limit, friction=friction)
-    if engine == "mujoco":
-        from adaptive_tracking.simulation.mujoco_plant import MujocoPlant
-
-        return MujocoPlant.from_truth(loaded, true_plant, effort_limit, friction=friction,
-                                      urdf_path=urdf_path)
-    raise ParameterError(f"unknown plant {engine!r}: use {', '.join(PLANT_ENGINES)}")

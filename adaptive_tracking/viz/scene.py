@@ -11,6 +11,10 @@ Design:
   clustering (`mesh_resolution`, metres), which keeps replays light.
 - The space robot (a spec with `display_urdf_path`) is drawn as the physical free-floating
   robot: models and configurations come from `adaptive_tracking.space_robot`.
+
+This module is long because the scene helpers are shared by the replay and the live
+view and are only used together; meshes live in `viz.meshes`, the replay format in
+`viz.replay_html`.
 """
 
 from __future__ import annotations
