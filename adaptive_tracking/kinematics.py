@@ -45,7 +45,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.dynamics import joint_tree_signature, pivoted_qr_base_columns, single_blas_thread
+from adaptive_tracking.dynamics import (
+    joint_tree_signature,
+    pivoted_qr_base_columns,
+    single_blas_thread,
+)
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.joint_coordinates import JointCoordinates
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from adaptive_tracking.controllers.base import Reference
 from adaptive_tracking.exceptions import TrajectoryError
+from adaptive_tracking.validation import positive_number
 
 
 def _vector(name: str, value, size: int | None = None) -> np.ndarray:
@@ -35,13 +36,7 @@ def _vector(name: str, value, size: int | None = None) -> np.ndarray:
 
 
 def _positive(name: str, value) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as error:
-        raise TrajectoryError(f"trajectory {name}={value!r} is not a number") from error
-    if not (math.isfinite(number) and number > 0):
-        raise TrajectoryError(f"trajectory {name}={value!r} must be positive and finite")
-    return number
+    return positive_number(f"trajectory {name}", value, TrajectoryError)
 
 
 def _finite(name: str, value) -> float:

@@ -16,7 +16,6 @@ import numpy as np
 
 from adaptive_tracking.exceptions import PhysicallyInvalidModelError
 
-
 # Tolerances of the inertia checks: relative to the largest principal moment, with an absolute
 # floor (kg m^2) so that an inertia of round-off size (icub's 1e-35) counts as zero. CAD exports
 # round their inertias, and physical limits (a point mass, a thin rod) sit exactly on the edge.

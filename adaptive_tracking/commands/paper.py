@@ -12,7 +12,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from adaptive_tracking.commands.arguments import gain_overrides, integer_at_least, positive
+from adaptive_tracking.commands.arguments import (
+    gain_overrides,
+    integer_at_least,
+    positive,
+)
 from adaptive_tracking.exceptions import ParameterError
 
 

@@ -26,6 +26,7 @@ import contextlib
 import math
 from pathlib import Path
 
+from adaptive_tracking.choices import CONTROLLER_NAMES
 from adaptive_tracking.commands.arguments import (
     fraction,
     gain_overrides,
@@ -34,10 +35,7 @@ from adaptive_tracking.commands.arguments import (
     seed,
     vector,
 )
-from adaptive_tracking.choices import CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError
-
-
 
 # --------------------------------------------------------------------------- command
 

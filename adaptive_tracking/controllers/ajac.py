@@ -24,7 +24,12 @@ from __future__ import annotations
 import numpy as np
 
 from adaptive_tracking.control_model import ControlModel
-from adaptive_tracking.controllers.base import Controller, Measurement, NullSpacePosture, Reference
+from adaptive_tracking.controllers.base import (
+    Controller,
+    Measurement,
+    NullSpacePosture,
+    Reference,
+)
 from adaptive_tracking.gains import AJACGains
 
 

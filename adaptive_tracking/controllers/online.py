@@ -47,6 +47,7 @@ from adaptive_tracking.exceptions import (
     MeasurementError,
     ParameterError,
 )
+from adaptive_tracking.validation import positive_number
 
 CHECKPOINT_FORMAT = "adaptive_tracking.OnlineController/1"
 
@@ -62,12 +63,7 @@ class OnlineController:
 
     def __init__(self, controller: Controller, rate: float, max_late_periods: float = 5.0,
                  effort_limit=None) -> None:
-        try:
-            rate = float(rate)
-        except (TypeError, ValueError) as error:
-            raise ParameterError(f"rate={rate!r} is not a number (Hz)") from error
-        if not (math.isfinite(rate) and rate > 0):
-            raise ParameterError(f"rate={rate!r} must be a positive, finite number of Hz")
+        rate = positive_number("rate", rate, unit="Hz")
         if not (math.isfinite(max_late_periods) and max_late_periods >= 1):
             raise ParameterError(f"max_late_periods={max_late_periods!r} must be >= 1")
         self.controller = controller

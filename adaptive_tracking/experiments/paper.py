@@ -231,11 +231,10 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     """Run one case for `controllers` and write the outputs into `out_dir`; returns the
     RunWriter (its `metrics` dict, `results` and `exit_code()`). `abttc_gains` / `ajac_gains`
     override some of the paper's gains ({'eta': 400.0})."""
-    from adaptive_tracking.metrics import compute_metrics
-    from adaptive_tracking.viz.replay import ReplayRun, side_by_side
-
     from adaptive_tracking.experiments.preflight import probe_sampling_rate
+    from adaptive_tracking.metrics import compute_metrics
     from adaptive_tracking.simulation.recording import check_run_fits
+    from adaptive_tracking.viz.replay import ReplayRun, side_by_side
 
     controllers = tuple(registry.get(name).name for name in controllers)
     setup = paper_setup(case, model_path)

@@ -55,7 +55,10 @@ from adaptive_tracking.scenario.disturbance import (
     effective_inertia,
     make_disturbance,
 )
-from adaptive_tracking.scenario.knowledge import nominal_estimates, perturbed_nominal_model
+from adaptive_tracking.scenario.knowledge import (
+    nominal_estimates,
+    perturbed_nominal_model,
+)
 from adaptive_tracking.scenario.placement import (
     IK_TOLERANCE,
     SINGULARITY_FRACTION,

@@ -16,7 +16,11 @@ from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.payload import PAYLOAD_RADIUS
 from adaptive_tracking.scenario.disturbance import make_disturbance
 from adaptive_tracking.scenario.knowledge import nominal_estimates
-from adaptive_tracking.scenario.placement import Placement, TaskKinematics, place_trajectory
+from adaptive_tracking.scenario.placement import (
+    Placement,
+    TaskKinematics,
+    place_trajectory,
+)
 from adaptive_tracking.scenario.truth import TruePlant, build_true_plant
 
 

@@ -27,11 +27,16 @@ import numpy as np
 
 from adaptive_tracking.controllers.base import Measurement
 from adaptive_tracking.controllers.online import OnlineController
-from adaptive_tracking.exceptions import ControllerOutputError, ParameterError, SimulationDiverged
+from adaptive_tracking.exceptions import (
+    ControllerOutputError,
+    ParameterError,
+    SimulationDiverged,
+)
 from adaptive_tracking.simulation.integrator import RK4, PlantStepper
 from adaptive_tracking.simulation.log import SimulationResult
 from adaptive_tracking.simulation.recording import Logger, TickBook, check_log_fits
 from adaptive_tracking.trajectories import check_trajectory
+from adaptive_tracking.validation import positive_number
 
 MODES = ("continuous", "sampled")
 
@@ -42,16 +47,6 @@ class Truth:
 
     theta_k: np.ndarray
     theta_d: np.ndarray
-
-
-def _positive(name: str, value) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as error:
-        raise ParameterError(f"{name}={value!r} is not a number") from error
-    if not (math.isfinite(number) and number > 0):
-        raise ParameterError(f"{name}={value!r} must be positive and finite")
-    return number
 
 
 class _Diverged(Exception):
@@ -87,9 +82,9 @@ def simulate(
     initial state (default zeros); log_every: log period (s, rounded to a multiple of the step);
     observer(t, q, x, x_d): called about `observer_rate` times per simulated second.
     """
-    duration = _positive("duration", duration)
-    dt = _positive("dt", dt)
-    log_every = _positive("log_every", log_every)
+    duration = positive_number("duration", duration)
+    dt = positive_number("dt", dt)
+    log_every = positive_number("log_every", log_every)
     if mode not in MODES:
         raise ParameterError(f"mode={mode!r}: use one of {', '.join(MODES)}")
     n, m = plant.n, plant.m
@@ -121,7 +116,7 @@ def simulate(
     if mode == "sampled":
         if rate is None:
             raise ParameterError("sampled mode needs the controller rate (Hz)")
-        period = 1.0 / _positive("rate", rate)
+        period = 1.0 / positive_number("rate", rate)
         substeps = max(1, int(math.ceil(period / dt - 1e-9)))
         step = period / substeps
         control_period = period

@@ -24,7 +24,13 @@ import numpy as np
 
 from adaptive_tracking.robots import RobotSpec
 from adaptive_tracking.viz import scene
-from adaptive_tracking.viz.replay_html import REPLAY_FORMAT, read_replay, replay_summary, render_html
+from adaptive_tracking.viz.replay_html import (
+    REPLAY_FORMAT,
+    read_replay,
+    render_html,
+    replay_summary,
+)
+
 MAX_PATH_POINTS = 2000  # polyline vertices per path: plenty for a smooth curve, few bytes
 _LOOP_REPEAT = 2201  # THREE.LoopRepeat
 
