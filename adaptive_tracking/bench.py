@@ -16,18 +16,24 @@ default gains of `adaptive_tracking.default_gains`, torques saturated at the URD
 Each run gives ISE, settle times (1 cm, 1 mm), RMS and max error over the second half (after
 the transient), max torque and its ratio to the effort limit, divergence and wall time. Runs go
 in parallel over a process pool (each worker builds and caches its own models); a text progress
-bar goes to stderr. Outputs: bench.md (Markdown table), bench.csv, bench.json.
+bar goes to stderr. Outputs: DIR/cases/<case>.json as each case finishes, then bench.md
+(Markdown table), bench.csv, bench.json; see "the store" below for --resume, --overwrite and
+interrupts.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import hashlib
+import io
 import json
 import os
+import re
+import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +137,7 @@ class ProgressBar:
         self.stream = stream
         self.width = width
         self.start = time.perf_counter()
+        self._closed = False
         self._draw("")
 
     def _draw(self, label: str) -> None:
@@ -144,28 +151,225 @@ class ProgressBar:
         self.done += 1
         self._draw(label)
         if self.done >= self.total:
+            self.close()
+
+    def close(self) -> None:
+        """End the bar's line (once), e.g. before an interrupt's message."""
+        if not self._closed:
+            self._closed = True
             self.stream.write("\n")
             self.stream.flush()
 
 
-def run_bench(cases: list[BenchCase], jobs: int | None = None, stream=sys.stderr) -> list[dict]:
-    """Run `cases` over `jobs` processes (default: the machine's cores); rows in grid order."""
+def run_bench(cases: list[BenchCase], jobs: int | None = None, stream=sys.stderr,
+              on_result=None) -> list[dict]:
+    """Run `cases` over `jobs` processes (default: the machine's cores); rows in grid order.
+
+    `on_result(case, row)` is called in this process as each case finishes (the bench store
+    writes the case's file there), so an interrupt loses only the cases still running. On any
+    exit (an interrupt included) the workers are stopped before this returns or raises."""
     jobs = jobs or os.cpu_count() or 1
     rows: list[dict | None] = [None] * len(cases)
     bar = ProgressBar(len(cases), stream)
-    if jobs == 1:
-        for i, case in enumerate(cases):
-            rows[i] = run_case(case)
-            bar.advance(f"{case.robot} {case.controller} {case.scenario}")
-        return rows  # type: ignore[return-value]
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(run_case, case): i for i, case in enumerate(cases)}
-        for future in as_completed(futures):
-            i = futures[future]
-            rows[i] = future.result()
-            case = cases[i]
-            bar.advance(f"{case.robot} {case.controller} {case.scenario}")
+    try:
+        if jobs == 1 or len(cases) <= 1:
+            results = ((i, run_case(case)) for i, case in enumerate(cases))
+            for i, row in results:
+                rows[i] = row
+                if on_result is not None:
+                    on_result(cases[i], row)
+                bar.advance(_label(cases[i]))
+            return rows  # type: ignore[return-value]
+        with WorkerPool(min(jobs, len(cases)), run_case) as pool:
+            for i, row in pool.map_unordered(cases):
+                rows[i] = row
+                if on_result is not None:
+                    on_result(cases[i], row)
+                bar.advance(_label(cases[i]))
+    finally:
+        bar.close()
     return rows  # type: ignore[return-value]
+
+
+def _label(case: BenchCase) -> str:
+    return f"{case.robot} {case.controller} {case.scenario}"
+
+
+# --------------------------------------------------------------------------- worker pool
+
+
+class BenchWorkerError(AdaptiveTrackingError):
+    """A bench worker died or raised an unexpected error; the finished cases are kept."""
+
+
+# Why a small pool of our own rather than concurrent.futures or multiprocessing.Pool: both share
+# one call queue guarded by a lock between the workers, and a worker interrupted or killed
+# while holding it leaves the others (and the parent's shutdown) waiting forever - the hang
+# a Ctrl-C into `bench` met about one time in three. Here each worker has its own pipe, the
+# parent alone decides when to stop, and stopping is SIGKILL + join: nothing to wait for.
+#
+# Start method: fork. The parent has numpy (and often the robot registry) imported already, so
+# a forked worker starts at once, while spawn or forkserver would re-import numpy, scipy and
+# pinocchio in every worker (about 1 s each here, more on a loaded machine). The parent is
+# single-threaded apart from OpenBLAS's pool, which handles fork itself (pthread_atfork).
+# Elsewhere than Linux (macOS: fork is unsafe with system frameworks) spawn is used.
+_START_METHOD = "fork" if sys.platform.startswith("linux") else "spawn"
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Make the kernel SIGKILL this worker when its parent dies, whatever kills the parent
+    (SIGKILL included); elsewhere a watchdog thread polls the parent."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl")
+    except (OSError, AttributeError):
+        import threading
+
+        def watch():
+            while os.getppid() == parent_pid:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _worker_main(connection, parent_pid: int, function) -> None:
+    # The parent blocked SIGINT/SIGTERM around the fork, so nothing can interrupt this set-up.
+    # Ctrl-C reaches the whole process group: the parent decides, a worker ignores it. A forked
+    # worker also inherits the parent's Python SIGTERM handler; the default (die) is wanted.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent(parent_pid)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+    while True:
+        try:
+            message = connection.recv()
+        except (EOFError, OSError):
+            return  # the parent is gone
+        if message is None:
+            return
+        index, item = message
+        try:
+            reply = ("row", index, function(item))
+        except BaseException:  # noqa: BLE001 - reported to the parent, which stops the bench
+            import traceback
+
+            reply = ("crash", index, traceback.format_exc())
+        try:
+            connection.send(reply)
+        except OSError:
+            return
+
+
+class WorkerPool:
+    """`count` forked worker processes, each with its own pipe, applying `function` to items.
+
+    `map_unordered(items)` yields (index, result) as results arrive. Leaving the `with` block
+    (normally or by an exception, e.g. KeyboardInterrupt) ends every worker: politely when all
+    work is done, by SIGKILL otherwise, and joins them, so no worker outlives the pool. A
+    worker also dies with its parent (PR_SET_PDEATHSIG) if the parent is killed outright."""
+
+    def __init__(self, count: int, function) -> None:
+        import multiprocessing
+
+        self._context = multiprocessing.get_context(_START_METHOD)
+        self._function = function
+        self._count = count
+        self._workers: list[tuple] = []  # (process, connection)
+        self._finished = False
+
+    def __enter__(self) -> "WorkerPool":
+        try:
+            for _ in range(self._count):
+                self._start_worker()
+        except BaseException:
+            self._stop()
+            raise
+        return self
+
+    def _start_worker(self) -> None:
+        parent_end, child_end = self._context.Pipe(duplex=True)
+        # Blocked across the fork and the bookkeeping: an interrupt landing between "child
+        # forked" and "child recorded" would leave a worker nobody stops. Pending signals are
+        # delivered right after the unblock, with the worker already in the list.
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        try:
+            process = self._context.Process(target=_worker_main, daemon=True,
+                                            args=(child_end, os.getpid(), self._function))
+            try:
+                process.start()
+                self._workers.append((process, parent_end))
+            finally:
+                child_end.close()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+    def map_unordered(self, items):
+        from collections import deque
+        from multiprocessing.connection import wait
+
+        pending = deque(enumerate(items))
+        idle = [connection for _, connection in self._workers]
+        process_of = {connection: process for process, connection in self._workers}
+        busy: dict = {}
+        while pending or busy:
+            while idle and pending:
+                connection = idle.pop()
+                index, item = pending.popleft()
+                try:
+                    connection.send((index, item))
+                except OSError:
+                    raise self._died(process_of[connection], items[index]) from None
+                busy[connection] = index
+            for connection in wait(list(busy)):
+                index = busy.pop(connection)
+                try:
+                    kind, _, payload = connection.recv()
+                except (EOFError, OSError):
+                    raise self._died(process_of[connection], items[index]) from None
+                if kind == "crash":
+                    sys.stderr.write("\n" + payload)
+                    raise BenchWorkerError(f"a bench worker raised an unexpected error running "
+                                           f"{items[index]} (traceback above)")
+                idle.append(connection)
+                yield index, payload
+        self._finished = True
+
+    def _died(self, process, item) -> BenchWorkerError:
+        process.join(timeout=1.0)
+        return BenchWorkerError(f"a bench worker died (exit code {process.exitcode}) running "
+                                f"{item}")
+
+    def _stop(self) -> None:
+        if self._finished:
+            for _, connection in self._workers:
+                with contextlib.suppress(OSError):
+                    connection.send(None)
+            for process, _ in self._workers:
+                process.join(timeout=1.0)
+        # Whatever is still alive (interrupted, or slow to leave) is killed: a worker holds
+        # nothing that must be saved, the parent writes every finished case itself.
+        for process, _ in self._workers:
+            if process.is_alive():
+                process.kill()
+        for process, connection in self._workers:
+            process.join(timeout=5.0)
+            connection.close()
+        self._workers.clear()
+
+    def __exit__(self, *exc) -> None:
+        from adaptive_tracking.outputs import deferred_signals
+
+        # A second Ctrl-C must not cut the stop short and leave a worker running.
+        with deferred_signals():
+            self._stop()
 
 
 # --------------------------------------------------------------------------- reports
@@ -231,22 +435,228 @@ def markdown_table(summary: list[dict], duration: float) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(out: Path, rows: list[dict], duration: float, settings: dict) -> dict[str, Path]:
-    """bench.md, bench.csv (one row per run), bench.json (rows, summary, settings)."""
-    from adaptive_tracking.simulation.log import _json_safe
+def _plain(value):
+    """JSON-able copy: numpy scalars and arrays as Python values, NaN and inf as None.
+
+    (simulation.log has the same helper, but importing it pulls scipy and the controllers
+    into the parent process, about a second that the parent of a worker pool never needs.)"""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_outputs(out: Path, rows: list[dict], duration: float, settings: dict,
+                  missing: int = 0) -> dict[str, Path]:
+    """bench.md, bench.csv (one row per run), bench.json (settings, completeness, rows,
+    summary), each written atomically. `missing` > 0 (an interrupted bench) makes the reports
+    say that they cover only the finished runs."""
+    from adaptive_tracking.outputs import atomic_write_text
 
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(rows)
     paths = {"md": out / "bench.md", "csv": out / "bench.csv", "json": out / "bench.json"}
-    paths["md"].write_text(markdown_table(summary, duration) + "\n")
-    with paths["csv"].open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(COLUMNS))
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: ("" if row[k] is None else row[k]) for k in COLUMNS})
-    paths["json"].write_text(json.dumps(
-        _json_safe({"settings": settings, "rows": rows, "summary": summary}), indent=2) + "\n")
+    table = markdown_table(summary, duration)
+    if missing:
+        table += (f"\n\nIncomplete: {len(rows)} of {len(rows) + missing} runs finished; "
+                  f"`adaptive-tracking bench --resume` with the same settings runs the other "
+                  f"{missing}.")
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=list(COLUMNS))
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in COLUMNS})
+    document = {"settings": settings, "complete": missing == 0, "finished": len(rows),
+                "missing": missing, "rows": rows, "summary": summary}
+    # Written last-to-first: bench.json (the machine-readable record) goes in last, so a reader
+    # that sees it sees the table and CSV of the same rows.
+    atomic_write_text(paths["md"], table + "\n")
+    atomic_write_text(paths["csv"], buffer.getvalue())
+    atomic_write_text(paths["json"], json.dumps(_plain(document), indent=2) + "\n")
     return paths
+
+
+# --------------------------------------------------------------------------- the store
+#
+# A bench's --out is an incremental store, not a one-shot output:
+#
+#     DIR/cases/<key>.json   one per finished case ({"key", "case", "row"}), written atomically
+#                            by the parent process the moment the case finishes
+#     DIR/bench.md, .csv, .json   derived from the case files of the requested grid, rewritten
+#                            atomically at the end, and on an interrupt from what was kept
+#
+# so every file in DIR is whole at every moment, an interrupted bench keeps what it finished,
+# and `--resume` runs only the cases whose file is missing. The key is a digest of everything
+# that defines a case (robot, controller, scenario and its settings, seed, duration, package
+# version), so a resume with other settings reruns what differs and never mixes it in.
+# A non-empty DIR is refused unless --resume (continue that store) or --overwrite (replace it
+# whole when the bench starts). A lock beside DIR refuses a second bench writing it at once.
+
+CASES_DIRNAME = "cases"
+
+
+def case_definition(case: BenchCase) -> dict:
+    """Everything that determines a case's result, as JSON-able values."""
+    from adaptive_tracking import __version__
+
+    return {"robot": case.robot, "controller": case.controller, "scenario": case.scenario,
+            "scenario_settings": SCENARIOS[case.scenario], "seed": case.seed,
+            "duration": float(case.duration), "version": __version__}
+
+
+def case_key(case: BenchCase) -> str:
+    """A stable file name for a case: readable prefix + digest of `case_definition`."""
+    definition = json.dumps(case_definition(case), sort_keys=True)
+    digest = hashlib.sha256(definition.encode()).hexdigest()[:12]
+    readable = re.sub(r"[^A-Za-z0-9_.-]+", "_",
+                      f"{case.robot}-{case.controller}-{case.scenario}-seed{case.seed}")
+    return f"{readable[:80]}-{digest}"
+
+
+class BenchStore:
+    """The case files of one bench directory (see above)."""
+
+    def __init__(self, root: Path, fresh: bool = False) -> None:
+        self.root = Path(root)
+        self.cases_dir = self.root / CASES_DIRNAME
+        self.fresh = fresh  # created by this bench (removed again if it keeps nothing)
+
+    @staticmethod
+    def is_store(path) -> bool:
+        return (Path(path) / CASES_DIRNAME).is_dir()
+
+    def case_path(self, case: BenchCase) -> Path:
+        return self.cases_dir / f"{case_key(case)}.json"
+
+    def save(self, case: BenchCase, row: dict) -> Path:
+        from adaptive_tracking.outputs import atomic_write_text
+
+        record = {"key": case_key(case), "case": case_definition(case), "row": row}
+        return atomic_write_text(self.case_path(case), json.dumps(_plain(record), indent=2) + "\n")
+
+    def load(self) -> tuple[dict[str, dict], list[Path]]:
+        """({key: row} of every readable case file, [unreadable files]). Hidden files (the
+        temporary names of atomic writes) are not cases."""
+        rows, unreadable = {}, []
+        if not self.cases_dir.is_dir():
+            return rows, unreadable
+        for path in sorted(self.cases_dir.glob("*.json")):
+            if path.name.startswith("."):
+                continue
+            try:
+                record = json.loads(path.read_text())
+                row, key = record["row"], record["key"]
+                if key != path.stem or not isinstance(row, dict) or set(COLUMNS) - set(row):
+                    raise ValueError("not a bench case")
+            except (OSError, ValueError, KeyError, TypeError):
+                unreadable.append(path)
+                continue
+            rows[key] = row
+        return rows, unreadable
+
+    def finished(self, cases: list[BenchCase]) -> list[dict]:
+        """The rows of `cases` that have a case file, in grid order."""
+        rows, _ = self.load()
+        return [rows[case_key(case)] for case in cases if case_key(case) in rows]
+
+    def missing(self, cases: list[BenchCase]) -> list[BenchCase]:
+        rows, _ = self.load()
+        return [case for case in cases if case_key(case) not in rows]
+
+    def remove_leftovers(self) -> None:
+        """Temporary files of atomic writes cut short by SIGKILL or a power loss."""
+        for directory in (self.root, self.cases_dir):
+            for path in directory.glob(".*.tmp-*"):
+                with contextlib.suppress(OSError):
+                    path.unlink()
+
+
+def check_bench_target(out, resume: bool = False, overwrite: bool = False) -> None:
+    """Refuse an --out a bench cannot use, before any case runs and creating nothing (one
+    line, OutputError): see `outputs.check_target`, plus a non-empty DIR that is not a bench
+    store under --resume, and a bench store without --resume or --overwrite."""
+    from adaptive_tracking.exceptions import OutputError
+    from adaptive_tracking.outputs import check_target
+
+    if resume and overwrite:
+        raise ParameterError("--resume continues a bench and --overwrite replaces it: "
+                             "choose one")
+    check_target(out, overwrite=overwrite, what="--out", existing_ok=True)
+    target = Path(out)
+    if overwrite or not target.is_dir() or not any(target.iterdir()):
+        return
+    if BenchStore.is_store(target):
+        if not resume:
+            count = len(BenchStore(target).load()[0])
+            raise OutputError(f"--out {out} already holds a bench ({count} finished case(s)): "
+                              f"use --resume to run only the missing cases, or --overwrite "
+                              f"to replace it")
+        return
+    if resume:
+        raise OutputError(f"--out {out} holds files but no bench (no {CASES_DIRNAME}/ folder) "
+                          f"to resume: choose another --out, or --overwrite to replace it")
+    check_target(out, overwrite=False, what="--out")  # the generic "already holds" refusal
+
+
+@contextlib.contextmanager
+def open_store(out, resume: bool = False, overwrite: bool = False):
+    """Validate `out`, take its lock, prepare DIR and DIR/cases (with `overwrite`: the old
+    directory is replaced whole here, by rename aside + remove) and yield the BenchStore.
+    On the way out the lock is released, and a store this call created that kept no case is
+    removed again with the parents it created."""
+    from adaptive_tracking.outputs import (
+        OutputLock,
+        output_error_from,
+        remove_tree,
+        deferred_signals,
+        make_parents,
+        remove_empty,
+    )
+
+    check_bench_target(out, resume, overwrite)
+    target = Path(os.path.realpath(os.path.abspath(out)))
+    created = make_parents(target.parent, "--out", Path(out))
+    lock = OutputLock(out)
+    store = None
+    try:
+        lock.acquire()
+        check_bench_target(out, resume, overwrite)  # again, under the lock
+        fresh = not target.exists()
+        try:
+            with deferred_signals():
+                aside = None
+                if overwrite and target.exists() and any(target.iterdir()):
+                    aside = target.with_name(f".{target.name}.old-{os.getpid()}")
+                    os.rename(target, aside)
+                    fresh = True
+                target.mkdir(exist_ok=True)
+                (target / CASES_DIRNAME).mkdir(exist_ok=True)
+            if aside is not None:
+                remove_tree(aside)
+        except OSError as error:
+            raise output_error_from("--out", Path(out), "prepare it", error) from None
+        store = BenchStore(target, fresh=fresh)
+        store.remove_leftovers()
+        yield store
+    finally:
+        with deferred_signals():  # never leave the lock or an empty store half cleaned up
+            if store is not None and store.fresh and not store.load()[0]:
+                remove_tree(target)
+                remove_empty(created)
+            elif store is None:
+                remove_empty(created)
+            lock.release()
 
 
 def default_robots() -> list[str]:

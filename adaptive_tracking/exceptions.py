@@ -42,3 +42,8 @@ class ServeError(AdaptiveTrackingError):
 class SingularJacobianError(SimulationDiverged):
     """The estimated Jacobian J_hat became singular, so its right inverse does not exist
     (use the damped inverse, or keep the trajectory away from singularities)."""
+
+
+class OutputError(AdaptiveTrackingError):
+    """An output directory cannot be written: a file, under a file, read-only, already full
+    (without --overwrite), or being written by another process."""

@@ -1,16 +1,23 @@
 """`adaptive-tracking bench`: robot x controller x scenario comparison table.
 
     adaptive-tracking bench [--robots R ...] [--controllers abttc ajac] [--scenarios S ...]
-                            [--seeds N] [--duration S] [--jobs N] --out DIR
+                            [--seeds N] [--duration S] [--jobs N] [--resume | --overwrite]
+                            --out DIR
 
-Writes DIR/bench.md (Markdown table), DIR/bench.csv and DIR/bench.json; a progress bar goes to
-stderr and the table to stdout. Scenarios and metrics: `adaptive_tracking.bench`.
+DIR is an incremental store: each finished case is written at once as DIR/cases/<case>.json,
+then DIR/bench.md (Markdown table), DIR/bench.csv and DIR/bench.json are written from the case
+files; a progress bar goes to stderr and the table to stdout. A non-empty DIR is refused unless
+--resume (run only the cases whose file is missing) or --overwrite (replace DIR whole). Ctrl-C
+or SIGTERM stops the bench within a second (exit 130 / 143), workers included, keeps the
+finished cases, writes the reports from them and says so. Scenarios, metrics and the store:
+`adaptive_tracking.bench`.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from adaptive_tracking.commands.arguments import integer_at_least, positive
@@ -30,28 +37,105 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated time per run, s (default 10)")
     parser.add_argument("--jobs", type=integer_at_least("--jobs", 1), default=None,
                         help=f"parallel processes (default: the {os.cpu_count()} cores)")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output directory: cases/ (one file per finished case), bench.md, "
+                             "bench.csv, bench.json")
+    again = parser.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue the bench in --out: run only the cases it lacks")
+    again.add_argument("--overwrite", action="store_true",
+                       help="replace a non-empty --out whole")
+
+
+def _stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
+    from adaptive_tracking.outputs import (
+        forget_caught_interrupt,
+        interrupt_exit_code,
+        interrupt_name,
+        sigterm_as_interrupt,
+    )
+
+    # SIGTERM becomes an exception for the whole command, so the workers are stopped and the
+    # finished cases reported exactly as for Ctrl-C.
+    # What an interrupt outside the store's own handler (while starting, or after the end)
+    # leaves behind; _bench updates it.
+    state = {"kept": "before any case ran; nothing was written"}
+    with sigterm_as_interrupt():
+        try:
+            return _bench(args, state)
+        except KeyboardInterrupt as interrupt:
+            _stderr(f"adaptive-tracking bench: interrupted ({interrupt_name(interrupt)}); "
+                    f"{state['kept']}")
+            forget_caught_interrupt()
+            return interrupt_exit_code(interrupt)
+
+
+def _bench(args: argparse.Namespace, state: dict) -> int:
     from adaptive_tracking import bench
-    from adaptive_tracking.exceptions import AdaptiveTrackingError
+    from adaptive_tracking.outputs import (
+        deferred_signals,
+        forget_caught_interrupt,
+        interrupt_exit_code,
+        interrupt_name,
+    )
     from adaptive_tracking.robots import resolve_robot
 
     out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise AdaptiveTrackingError(f"--out {out} exists and is not a directory")
     robots = args.robots or bench.default_robots()
     for robot in robots:
         resolve_robot(robot)  # unknown names fail here, listing the registered ones
     scenarios = args.scenarios or list(bench.SCENARIOS)
     cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration)
+    # Every refusal of --out comes before any case runs, and creates nothing.
+    bench.check_bench_target(out, resume=args.resume, overwrite=args.overwrite)
     jobs = min(args.jobs or os.cpu_count() or 1, len(cases))
-    print(f"bench: {len(cases)} runs of {args.duration:g} s on {jobs} process(es) ...")
-    rows = bench.run_bench(cases, jobs=jobs)
     settings = {"robots": robots, "controllers": args.controllers, "scenarios": scenarios,
                 "seeds": args.seeds, "duration": args.duration, "jobs": jobs}
-    paths = bench.write_outputs(out, rows, args.duration, settings)
+
+    with bench.open_store(out, resume=args.resume, overwrite=args.overwrite) as store:
+        try:
+            todo = store.missing(cases)
+            done = len(cases) - len(todo)
+            print(f"bench: {len(cases)} runs of {args.duration:g} s on "
+                  f"{min(jobs, max(len(todo), 1))} process(es)"
+                  + (f"; {done} already in {out}, {len(todo)} to run" if done else "") + " ...",
+                  flush=True)
+            if todo:
+                bench.run_bench(todo, jobs=jobs, on_result=store.save)
+            rows = store.finished(cases)
+            paths = bench.write_outputs(store.root, rows, args.duration, settings,
+                                        missing=len(cases) - len(rows))
+            state["kept"] = (f"the bench had finished: its {len(rows)} case(s) and reports are "
+                             f"in {out}")
+        except KeyboardInterrupt as interrupt:
+            # The workers are stopped already (run_bench's pool); a second signal must not cut
+            # short writing the reports of what was kept.
+            with deferred_signals(reraise=False):
+                state["kept"] = _report_partial(bench, store, out, cases, settings)
+            _stderr(f"adaptive-tracking bench: interrupted ({interrupt_name(interrupt)}); "
+                    f"{state['kept']}")
+            forget_caught_interrupt()
+            return interrupt_exit_code(interrupt)
+        except bench.BenchWorkerError as error:
+            kept = _report_partial(bench, store, out, cases, settings)
+            raise bench.BenchWorkerError(f"{error}; {kept}") from None
     print(paths["md"].read_text())
-    print(f"outputs: {', '.join(str(p) for p in paths.values())}")
+    print(f"outputs: {', '.join(str(out / p.name) for p in paths.values())} "
+          f"and {len(rows)} case file(s) in {out / bench.CASES_DIRNAME}")
     return 0
+
+
+def _report_partial(bench, store, out: Path, cases, settings: dict) -> str:
+    """Write the reports of the kept cases (if any); the sentence that says what was kept."""
+    rows = store.finished(cases)
+    missing = len(cases) - len(rows)
+    if not rows and store.fresh:
+        return "no case had finished, so nothing was kept"
+    bench.write_outputs(store.root, rows, settings["duration"], settings, missing=missing)
+    return (f"kept {len(rows)} of {len(cases)} finished case(s) in "
+            f"{out / bench.CASES_DIRNAME} (bench.md, bench.csv, bench.json cover them); "
+            f"run it again with --resume to run the other {missing}")
