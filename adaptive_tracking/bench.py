@@ -33,7 +33,7 @@ import re
 import signal
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -131,10 +131,10 @@ def grid(robots, controllers, scenarios, seeds: int, duration: float) -> list[Be
 class ProgressBar:
     """A one-line text progress bar on a stream (stderr), redrawn in place."""
 
-    def __init__(self, total: int, stream=sys.stderr, width: int = 30) -> None:
+    def __init__(self, total: int, stream=None, width: int = 30) -> None:
         self.total = max(total, 1)
         self.done = 0
-        self.stream = stream
+        self.stream = stream if stream is not None else sys.stderr  # looked up now: redirectable
         self.width = width
         self.start = time.perf_counter()
         self._closed = False
@@ -161,7 +161,7 @@ class ProgressBar:
             self.stream.flush()
 
 
-def run_bench(cases: list[BenchCase], jobs: int | None = None, stream=sys.stderr,
+def run_bench(cases: list[BenchCase], jobs: int | None = None, stream=None,
               on_result=None) -> list[dict]:
     """Run `cases` over `jobs` processes (default: the machine's cores); rows in grid order.
 
@@ -285,7 +285,7 @@ class WorkerPool:
         self._workers: list[tuple] = []  # (process, connection)
         self._finished = False
 
-    def __enter__(self) -> "WorkerPool":
+    def __enter__(self) -> WorkerPool:
         try:
             for _ in range(self._count):
                 self._start_worker()
@@ -328,7 +328,10 @@ class WorkerPool:
                 except OSError:
                     raise self._died(process_of[connection], items[index]) from None
                 busy[connection] = index
-            for connection in wait(list(busy)):
+            # A timeout, so the main thread runs Python's signal handlers at least this often
+            # even when the kernel handed the signal to another thread (OpenBLAS's) and left
+            # this one asleep in poll().
+            for connection in wait(list(busy), timeout=0.25):
                 index = busy.pop(connection)
                 try:
                     kind, _, payload = connection.recv()
@@ -617,11 +620,11 @@ def open_store(out, resume: bool = False, overwrite: bool = False):
     removed again with the parents it created."""
     from adaptive_tracking.outputs import (
         OutputLock,
-        output_error_from,
-        remove_tree,
         deferred_signals,
         make_parents,
+        output_error_from,
         remove_empty,
+        remove_tree,
     )
 
     check_bench_target(out, resume, overwrite)

@@ -45,8 +45,8 @@ import shutil
 import signal
 import sys
 import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 from adaptive_tracking.exceptions import OutputError
 
@@ -314,7 +314,7 @@ class OutputLock:
     def held(self) -> bool:
         return self._fd is not None
 
-    def acquire(self) -> "OutputLock":
+    def acquire(self) -> OutputLock:
         while True:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
@@ -352,7 +352,7 @@ class OutputLock:
         os.close(self._fd)
         self._fd = None
 
-    def __enter__(self) -> "OutputLock":
+    def __enter__(self) -> OutputLock:
         return self.acquire()
 
     def __exit__(self, *exc) -> None:
@@ -417,13 +417,13 @@ class OutputDirectory:
             raise RuntimeError("OutputDirectory.path is only valid inside the `with` block")
         return self._staging
 
-    def __enter__(self) -> "OutputDirectory":
+    def __enter__(self) -> OutputDirectory:
         try:
             self._created = make_parents(self._target.parent, self.what, self.final)
             self._lock.acquire()
+            self._recover()
             # Checked again under the lock: another writer may have finished meanwhile.
             check_target(self.final, overwrite=self.overwrite, what=self.what)
-            self._recover()
             staging = self._sibling("partial")
             try:
                 staging.mkdir()

@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from process_helpers import (
     kill_session,
     start_cli,

@@ -1,10 +1,9 @@
-"""`adaptive-tracking run` and `bench` end to end: outputs, a URDF given by path, the sampled-data
-mode, bad inputs (one-line messages naming the flag, non-zero exit, nothing simulated), viz
-failures that keep the metrics, and the bench table."""
+"""`adaptive-tracking run` end to end: outputs, a URDF given by path, the sampled-data mode, bad
+inputs (one-line messages naming the flag, non-zero exit, nothing simulated) and viz failures
+that keep the metrics. `bench` is tested in test_bench.py."""
 
 from __future__ import annotations
 
-import csv
 import json
 import subprocess
 import sys
@@ -130,33 +129,6 @@ def test_cli_exit_code_and_message_in_a_real_process(tmp_path):
     assert completed.returncode == 2
     assert completed.stderr.strip().startswith("adaptive-tracking run: error: unknown robot")
     assert "Traceback" not in completed.stderr
-
-
-def test_bench_table_csv_json_and_progress(tmp_path, capsys):
-    out = tmp_path / "bench"
-    code, stdout, stderr = _run(["bench", "--robots", "space_robot_2link", "--controllers",
-                                 "abttc", "ajac", "--scenarios", "nominal", "payload_tool",
-                                 "--duration", "1", "--jobs", "2", "--out", str(out)], capsys)
-    assert code == 0
-    table = (out / "bench.md").read_text()
-    assert table.startswith("| robot | controller | scenario | ISE")
-    assert table.count("| space_robot_2link |") == 4
-    assert "[##############################] 4/4" in stderr
-    with (out / "bench.csv").open() as handle:
-        rows = list(csv.DictReader(handle))
-    assert len(rows) == 4 and {r["controller"] for r in rows} == {"abttc", "ajac"}
-    assert all(r["diverged"] == "False" and r["error"] == "" for r in rows)
-    data = json.loads((out / "bench.json").read_text())
-    assert len(data["summary"]) == 4 and data["settings"]["jobs"] == 2
-    assert all(float(r["wall_time_s"]) > 0 for r in rows)
-    assert "space_robot_2link" in stdout
-
-
-def test_bench_refuses_unknown_names(tmp_path, capsys):
-    code, _, stderr = _run(["bench", "--scenarios", "moonwalk", "--out", str(tmp_path)], capsys)
-    assert code == 2 and "unknown scenario 'moonwalk'" in stderr
-    code, _, stderr = _run(["bench", "--robots", "robbie", "--out", str(tmp_path)], capsys)
-    assert code == 2 and "registered robots are" in stderr
 
 
 def test_urdf_path_without_frame_or_missing_file_is_refused(tmp_path, capsys):

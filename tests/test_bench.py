@@ -1,0 +1,287 @@
+"""`adaptive-tracking bench`: the table, its store (a file per finished case, --resume,
+--overwrite), refusals of a bad --out before any case runs (creating nothing), a second
+bench into the same --out refused, and the worker pool's failures.
+
+Issue 11's rows for bench: today `--out file/sub` and a read-only --out run every case and then
+crash with a traceback, an existing folder is silently written into, and an interrupted bench
+keeps nothing (tests/test_interrupts.py)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+import os
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+from process_helpers import cli_env, read_only_prefix, start_cli, wait_exit
+
+from adaptive_tracking import bench
+from adaptive_tracking.cli import main
+from adaptive_tracking.outputs import OutputLock
+
+FAST = ["bench", "--robots", "space_robot_2link", "--controllers", "abttc",
+        "--duration", "0.2", "--jobs", "1"]
+
+
+def _run(argv, capsys):
+    code = main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def tree(root):
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+def test_bench_table_csv_json_and_progress(tmp_path, capsys):
+    out = tmp_path / "bench"
+    code, stdout, stderr = _run(["bench", "--robots", "space_robot_2link", "--controllers",
+                                 "abttc", "ajac", "--scenarios", "nominal", "payload_tool",
+                                 "--duration", "1", "--jobs", "2", "--out", str(out)], capsys)
+    assert code == 0
+    table = (out / "bench.md").read_text()
+    assert table.startswith("| robot | controller | scenario | ISE")
+    assert table.count("| space_robot_2link |") == 4
+    assert "[##############################] 4/4" in stderr
+    with (out / "bench.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 4 and {r["controller"] for r in rows} == {"abttc", "ajac"}
+    assert all(r["diverged"] == "False" and r["error"] == "" for r in rows)
+    data = json.loads((out / "bench.json").read_text())
+    assert len(data["summary"]) == 4 and data["settings"]["jobs"] == 2
+    assert data["complete"] is True and data["finished"] == 4 and data["missing"] == 0
+    assert all(float(r["wall_time_s"]) > 0 for r in rows)
+    assert "space_robot_2link" in stdout
+    # One whole file per case, named by its key, holding the same row.
+    files = sorted((out / "cases").glob("*.json"))
+    assert len(files) == 4 and "Incomplete" not in table
+    assert {json.loads(f.read_text())["row"]["scenario"] for f in files} == {"nominal",
+                                                                              "payload_tool"}
+    assert tree(tmp_path) == sorted(["bench", "bench/bench.md", "bench/bench.csv",
+                                     "bench/bench.json", "bench/cases"]
+                                    + [f"bench/cases/{f.name}" for f in files])
+
+
+def test_bench_refuses_unknown_names(tmp_path, capsys):
+    code, _, stderr = _run(["bench", "--scenarios", "moonwalk", "--out", str(tmp_path)], capsys)
+    assert code == 2 and "unknown scenario 'moonwalk'" in stderr
+    code, _, stderr = _run(["bench", "--robots", "robbie", "--out", str(tmp_path)], capsys)
+    assert code == 2 and "registered robots are" in stderr
+
+
+# --------------------------------------------------------------------------- refusals
+
+
+@pytest.mark.parametrize("case", ["under_file", "file", "run_folder", "store_without_resume",
+                                  "resume_of_a_run_folder", "unknown_robot"])
+def test_a_bad_out_is_refused_before_any_case_runs_and_creates_nothing(tmp_path, capsys,
+                                                                       case):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("a file")
+    run_folder = tmp_path / "run"
+    run_folder.mkdir()
+    (run_folder / "metrics.json").write_text('{"abttc": {}}')
+    store = tmp_path / "old_bench"
+    (store / "cases").mkdir(parents=True)
+    (store / "bench.md").write_text("old table")
+    argv, message = {
+        "under_file": (["--out", str(notes / "sub")], "is a file, so no directory"),
+        "file": (["--out", str(notes)], "is a file, not a directory"),
+        "run_folder": (["--out", str(run_folder)], "use --overwrite to replace it"),
+        "store_without_resume": (["--out", str(store)], "use --resume to run only the missing"),
+        "resume_of_a_run_folder": (["--out", str(run_folder), "--resume"], "no bench"),
+        "unknown_robot": (["--out", str(tmp_path / "new" / "bench"), "--robots", "robbie"],
+                          "registered robots are"),
+    }[case]
+    before = tree(tmp_path)
+    code, stdout, stderr = _run(FAST + argv, capsys)
+    assert code == 2 and message in stderr, stderr
+    assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr
+    assert "[" not in stderr and "bench:" not in stdout  # no progress bar: no case ran
+    assert tree(tmp_path) == before
+
+
+def test_read_only_out_is_refused_before_any_case_runs(tmp_path):
+    read_only = tmp_path / "ro"
+    read_only.mkdir()
+    prefix = read_only_prefix(read_only)
+    if prefix is None:
+        pytest.skip("no way to make a read-only directory here (root without unshare)")
+    completed = subprocess.run(
+        prefix + [sys.executable, "-m", "adaptive_tracking", *FAST,
+                  "--out", str(read_only / "bench")],
+        capture_output=True, text=True, timeout=120, env=cli_env())
+    assert completed.returncode == 2, completed.stderr
+    assert completed.stderr.startswith("adaptive-tracking bench: error: --out ")
+    assert "not writable (read-only?)" in completed.stderr
+    assert len(completed.stderr.strip().splitlines()) == 1 and "bench:" not in completed.stdout
+    read_only.chmod(0o755)
+    assert tree(tmp_path) == ["ro"]
+
+
+def test_resume_and_overwrite_together_are_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(FAST + ["--out", str(tmp_path / "b"), "--resume", "--overwrite"])
+    assert exit_info.value.code == 2 and "not allowed with argument" in capsys.readouterr().err
+    assert tree(tmp_path) == []
+
+
+# --------------------------------------------------------------------------- the store
+
+
+def test_resume_runs_only_the_missing_cases(tmp_path, capsys):
+    out = tmp_path / "bench"
+    code, _, _ = _run(FAST + ["--scenarios", "nominal", "--out", str(out)], capsys)
+    assert code == 0
+    (first,) = (out / "cases").glob("*.json")
+    first_record = first.read_text()
+    first_mtime = first.stat().st_mtime_ns
+    code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "payload_tool",
+                                        "param_error", "--resume", "--out", str(out)], capsys)
+    assert code == 0
+    assert "1 already in" in stdout and "2 to run" in stdout
+    assert "2/2" in stderr and "3/3" not in stderr  # only the two missing cases ran
+    assert first.read_text() == first_record and first.stat().st_mtime_ns == first_mtime
+    data = json.loads((out / "bench.json").read_text())
+    assert data["complete"] and {r["scenario"] for r in data["rows"]} == {
+        "nominal", "payload_tool", "param_error"}
+    # A resume of a complete bench runs nothing and rewrites the same reports.
+    code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "payload_tool",
+                                        "param_error", "--resume", "--out", str(out)], capsys)
+    assert code == 0 and "3 already in" in stdout and "[" not in stderr
+
+
+def test_resume_reruns_a_damaged_case_file_and_ignores_other_grids(tmp_path, capsys):
+    out = tmp_path / "bench"
+    assert _run(FAST + ["--scenarios", "nominal", "payload_tool", "--out", str(out)],
+                capsys)[0] == 0
+    damaged = sorted((out / "cases").glob("*payload_tool*.json"))[0]
+    damaged.write_text('{"key": "')  # e.g. edited by hand
+    # Another duration is another case: the 0.2 s files are left alone and left out.
+    code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "payload_tool",
+                                        "--resume", "--out", str(out)], capsys)
+    assert code == 0 and "1 already in" in stdout and "1/1" in stderr
+    assert json.loads(damaged.read_text())["row"]["scenario"] == "payload_tool"
+    code, _, _ = _run([*FAST[:-4], "--duration", "0.3", "--jobs", "1", "--scenarios",
+                       "nominal", "--resume", "--out", str(out)], capsys)
+    assert code == 0
+    data = json.loads((out / "bench.json").read_text())
+    assert len(data["rows"]) == 1 and data["settings"]["duration"] == 0.3
+    assert len(list((out / "cases").glob("*.json"))) == 3
+
+
+def test_overwrite_replaces_the_folder_whole(tmp_path, capsys):
+    out = tmp_path / "bench"
+    out.mkdir()
+    (out / "metrics.json").write_text('{"abttc": {}}')
+    (out / "log_abttc.npz").write_bytes(b"old")
+    code, _, _ = _run(FAST + ["--scenarios", "nominal", "--overwrite", "--out", str(out)],
+                      capsys)
+    assert code == 0
+    assert sorted(p.name for p in out.iterdir()) == ["bench.csv", "bench.json", "bench.md",
+                                                      "cases"]
+    assert [p.name for p in tmp_path.iterdir()] == ["bench"]  # nothing aside, no lock left
+
+
+def test_case_keys_name_everything_that_defines_a_case(monkeypatch):
+    case = bench.BenchCase("panda", "abttc", "payload_tool", 0, 10.0)
+    key = bench.case_key(case)
+    assert key.startswith("panda-abttc-payload_tool-seed0-")
+    assert bench.case_key(bench.BenchCase("panda", "abttc", "payload_tool", 0, 10)) == key
+    others = [bench.BenchCase("panda", "ajac", "payload_tool", 0, 10.0),
+              bench.BenchCase("panda", "abttc", "payload_tool", 1, 10.0),
+              bench.BenchCase("panda", "abttc", "payload_tool", 0, 5.0),
+              bench.BenchCase("ur5", "abttc", "payload_tool", 0, 10.0)]
+    assert len({bench.case_key(c) for c in others} | {key}) == 5
+    monkeypatch.setitem(bench.SCENARIOS, "payload_tool", {"payload": 2.0, "tool_length": 0.1})
+    assert bench.case_key(case) != key  # the scenario's definition is part of the key
+
+
+# --------------------------------------------------------------------------- concurrency
+
+
+def test_a_second_bench_into_the_same_out_is_refused(tmp_path, capsys):
+    out = tmp_path / "bench"
+    first = start_cli(["bench", "--robots", "space_robot_2link", "--scenarios", "nominal",
+                       "payload_tool", "param_error", "--duration", "0.3", "--jobs", "1",
+                       "--out", str(out)], tmp_path, name="first")
+    try:
+        assert first.wait_for_line("bench:", timeout=90), first.stderr()
+        code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "--resume",
+                                            "--out", str(out)], capsys)
+        assert code == 2, stderr
+        assert (f"is being written by another adaptive-tracking process (pid {first.pid})"
+                in stderr)
+        assert "bench:" not in stdout
+        assert wait_exit(first, 120) is not None
+    finally:
+        if first.process.poll() is None:
+            first.process.kill()
+            first.process.wait()
+    assert first.process.returncode == 0, first.stderr()
+    data = json.loads((out / "bench.json").read_text())
+    assert data["complete"] and len(data["rows"]) == 6  # the first bench, alone and whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bench", "first.stderr",
+                                                           "first.stdout"]
+
+
+def test_a_held_lock_refuses_and_creates_nothing(tmp_path, capsys):
+    out = tmp_path / "deeper" / "bench"
+    out.parent.mkdir()
+    with OutputLock(out):
+        code, _, stderr = _run(FAST + ["--out", str(out)], capsys)
+    assert code == 2 and "being written by another" in stderr and not out.exists()
+    assert tree(tmp_path) == ["deeper"]
+
+
+# --------------------------------------------------------------------------- worker pool
+
+
+def _square_or_fail(item):
+    if item == "crash":
+        raise ValueError("a bug in a case")
+    if item == "die":
+        os._exit(3)
+    if item == "slow":
+        time.sleep(60)
+    return item * item
+
+
+def test_worker_pool_results_and_a_crash_in_a_worker():
+    with bench.WorkerPool(2, _square_or_fail) as pool:
+        assert sorted(pool.map_unordered([1, 2, 3, 4, 5])) == [(0, 1), (1, 4), (2, 9),
+                                                                 (3, 16), (4, 25)]
+    assert multiprocessing.active_children() == []
+    for item, message in (("crash", "raised an unexpected error running crash"),
+                          ("die", "died (exit code 3) running die")):
+        with pytest.raises(bench.BenchWorkerError, match=re.escape(message)):
+            with bench.WorkerPool(2, _square_or_fail) as pool:
+                list(pool.map_unordered([1, item, 2]))
+        assert multiprocessing.active_children() == []
+
+
+def test_worker_pool_stops_busy_workers_at_once():
+    """Ctrl-C (here a timer raising SIGINT, delivered to the main thread as a terminal's
+    would be) while both workers are deep in a case: the pool kills them and is gone fast."""
+    import signal
+    import threading
+
+    timer = threading.Timer(1.0, signal.raise_signal, args=(signal.SIGINT,))
+    start = time.monotonic()
+    # Under a non-interactive shell (CI) SIGINT may be inherited ignored: make it Ctrl-C.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with bench.WorkerPool(2, _square_or_fail) as pool:
+                timer.start()
+                list(pool.map_unordered(["slow", "slow", 3]))
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+    assert time.monotonic() - start < 5  # not the 60 s the cases would take
+    assert multiprocessing.active_children() == []
