@@ -623,6 +623,7 @@ def open_store(out, resume: bool = False, overwrite: bool = False):
         deferred_signals,
         make_parents,
         output_error_from,
+        recover_leftovers,
         remove_empty,
         remove_tree,
     )
@@ -634,6 +635,7 @@ def open_store(out, resume: bool = False, overwrite: bool = False):
     store = None
     try:
         lock.acquire()
+        recover_leftovers(target)
         check_bench_target(out, resume, overwrite)  # again, under the lock
         fresh = not target.exists()
         try:

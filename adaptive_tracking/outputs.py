@@ -210,6 +210,11 @@ def _is_ancestor_or_same(candidate: Path, path: Path) -> bool:
     return candidate == path or candidate in path.parents
 
 
+def _is_cwd_or_ancestor(path: Path) -> bool:
+    cwd = Path(os.path.realpath(Path.cwd()))
+    return _is_ancestor_or_same(Path(os.path.realpath(path)), cwd)
+
+
 def _entries(directory: Path, what: str, shown: Path) -> list[str]:
     try:
         return sorted(entry.name for entry in directory.iterdir())
@@ -362,6 +367,20 @@ class OutputLock:
 # --------------------------------------------------------------------------- transaction
 
 
+def recover_leftovers(target: Path) -> None:
+    """Call holding the target's lock: nobody else writes it then, so its dot-siblings are
+    leftovers of a killed process (SIGKILL, power loss). An `.<name>.old-*` with no target is
+    the previous output, caught between the two renames of an overwrite: put it back. Drop
+    staging (`.partial-*`) and half-removed (`.stale-incomplete-*`) directories."""
+    parent, name = target.parent, target.name
+    olds = sorted(parent.glob(f".{name}.old-*"))
+    if olds and not target.exists():
+        os.rename(olds.pop(), target)
+    stale = [*parent.glob(f".{name}.partial-*"), *parent.glob(f".{name}.stale-incomplete-*")]
+    for leftover in olds + sorted(stale):
+        remove_tree(leftover)
+
+
 def _stderr_line(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -429,7 +448,7 @@ class OutputDirectory:
                 staging.mkdir()
             except OSError as error:
                 raise output_error_from(self.what, self.final, "create its staging directory",
-                               error) from None
+                                        error) from None
             self._staging = staging
         except BaseException:
             self._release()
@@ -437,15 +456,7 @@ class OutputDirectory:
         return self
 
     def _recover(self) -> None:
-        """Under the lock nobody else writes this target, so dot-siblings of it are leftovers of
-        a killed process (SIGKILL, power loss). An `.old-*` with no target is the previous run,
-        caught between the two renames of an overwrite: put it back; drop the rest."""
-        parent, name = self._target.parent, self._target.name
-        olds = sorted(parent.glob(f".{name}.old-*"))
-        if olds and not self._target.exists():
-            os.rename(olds.pop(), self._target)
-        for leftover in olds + sorted(parent.glob(f".{name}.partial-*")):
-            remove_tree(leftover)
+        recover_leftovers(self._target)
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         try:
@@ -469,12 +480,20 @@ class OutputDirectory:
                 os.rename(target, aside)
                 os.rename(staging, target)
                 remove_tree(aside)
+            elif target.exists() and _is_cwd_or_ancestor(target):
+                # `--out .` (empty): replacing the directory would leave this process and the
+                # user's shell in a deleted one, so move the entries in instead (under the lock,
+                # into an empty directory: nothing old to mix with).
+                for entry in sorted(staging.iterdir()):
+                    os.rename(entry, target / entry.name)
+                staging.rmdir()
             else:
                 # rename(2) replaces an empty directory atomically.
                 os.rename(staging, target)
             _fsync_path(target.parent, directory=True)
         except OSError as error:
-            failure = output_error_from(self.what, self.final, "move the outputs into place", error)
+            failure = output_error_from(self.what, self.final, "move the outputs into place",
+                                        error)
             self._keep(failure)
             raise failure from None
         except OutputError as failure:
@@ -495,12 +514,12 @@ class OutputDirectory:
             return
         kept = self.incomplete_path
         if kept.exists():
-            old = self._sibling("old-incomplete")
+            old = self._sibling("stale-incomplete")  # not ".old-*": that is _recover's
             os.rename(kept, old)
             remove_tree(old)
         os.rename(staging, kept)
         self.kept = kept
-        kept_shown = self.final.with_name(kept.name)
+        kept_shown = self.final.parent / kept.name if self.final.name else kept
         reason = ("interrupt" if isinstance(error, (KeyboardInterrupt, SystemExit))
                   else f"error ({type(error).__name__})")
         untouched = (f"{self.final} is unchanged" if self._target.exists()

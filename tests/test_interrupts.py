@@ -29,9 +29,10 @@ BENCH = ["bench", "--robots", "space_robot_2link", "--duration", "0.3", "--jobs"
 HANG = 10.0  # s: a bench still running this long after the signal hangs
 
 
-def _interrupt_once(workdir: Path, signum: int, delay: float, to_group: bool) -> dict:
+def _interrupt_once(workdir: Path, signum: int, delay: float, to_group: bool,
+                    extra: list[str] | None = None) -> dict:
     out = workdir / "out"
-    child = start_cli(BENCH + ["--out", str(out)], workdir, name="bench")
+    child = start_cli(BENCH + (extra or []) + ["--out", str(out)], workdir, name="bench")
     try:
         assert child.wait_for_line("bench:", timeout=90), child.stderr()
         time.sleep(delay)
@@ -120,3 +121,42 @@ def test_sigterm_stops_the_workers_too(tmp_path, to_group):
         result = _interrupt_once(workdir, signal.SIGTERM, rng.uniform(0.3, 2.0), to_group)
         _check_kept(result, 143)
         assert result["took"] < 5.0
+
+
+@pytest.mark.slow
+def test_sigint_with_one_job_runs_in_process_and_keeps_its_cases(tmp_path):
+    rng = random.Random(5)
+    for trial in range(2):
+        workdir = tmp_path / f"trial{trial}"
+        workdir.mkdir()
+        result = _interrupt_once(workdir, signal.SIGINT, rng.uniform(0.5, 2.0), to_group=True,
+                                 extra=["--jobs", "1"])
+        _check_kept(result, 130)
+
+
+@pytest.mark.slow
+def test_killed_parent_takes_its_workers_along_and_resume_finishes(tmp_path):
+    """SIGKILL can't be handled: the workers must still go (the kernel's parent-death signal),
+    every case file written is whole, the stale lock does not block, and --resume completes."""
+    out = tmp_path / "out"
+    child = start_cli(BENCH + ["--out", str(out)], tmp_path, name="killed")
+    try:
+        assert child.wait_for_line("bench:", timeout=90), child.stderr()
+        deadline = time.monotonic() + 60
+        while not list((out / "cases").glob("*.json")) and time.monotonic() < deadline:
+            time.sleep(0.05)  # let at least one case finish first
+        child.process.kill()  # the parent alone, as the OOM killer would
+        assert wait_exit(child, HANG) is not None
+        left = wait_session_empty(child.pid, timeout=5.0)
+        assert not left, f"workers outlived their killed parent: {left}"
+    finally:
+        kill_session(child.pid)
+    kept = sorted((out / "cases").glob("*.json"))
+    assert kept and all(json.loads(p.read_text())["row"] for p in kept)
+    resumed = start_cli(BENCH + ["--out", str(out), "--resume"], tmp_path, name="resumed")
+    assert wait_exit(resumed, 120) is not None
+    assert resumed.process.returncode == 0, resumed.stderr()
+    assert f"{len(kept)} already in" in resumed.stdout()
+    report = json.loads((out / "bench.json").read_text())
+    assert report["complete"] and len(report["rows"]) == 10
+    assert not list(tmp_path.glob(".out.*")), "a stale lock or staging file is left"

@@ -216,6 +216,19 @@ def test_a_failed_run_keeps_what_it_computed_beside_an_untouched_target(tmp_path
                               "run/log_abttc.npz", "run/metrics.json", "run/replay.html"]
 
 
+def test_an_empty_current_directory_as_target_stays_the_same_directory(tmp_path,
+                                                                       monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    inode = work.stat().st_ino
+    with OutputDirectory(Path(".")) as directory:
+        (directory.path / "metrics.json").write_text("{}")
+    # The shell sitting in it still sees the outputs (the same directory, not a new one).
+    assert work.stat().st_ino == inode and Path.cwd() == work
+    assert tree(tmp_path) == ["work", "work/metrics.json"]
+
+
 def test_a_newer_failure_replaces_the_older_incomplete_and_success_removes_it(tmp_path):
     target = tmp_path / "run"
     for attempt in ("first", "second"):
