@@ -585,7 +585,8 @@ class BenchStore:
                     path.unlink()
 
 
-def check_bench_target(out, resume: bool = False, overwrite: bool = False) -> None:
+def check_bench_target(out, resume: bool = False, overwrite: bool = False,
+                       lock_held: bool = False) -> None:
     """Refuse an --out a bench cannot use, before any case runs and creating nothing (one
     line, OutputError): see `outputs.check_target`, plus a non-empty DIR that is not a bench
     store under --resume, and a bench store without --resume or --overwrite."""
@@ -595,7 +596,7 @@ def check_bench_target(out, resume: bool = False, overwrite: bool = False) -> No
     if resume and overwrite:
         raise ParameterError("--resume continues a bench and --overwrite replaces it: "
                              "choose one")
-    check_target(out, overwrite=overwrite, what="--out", existing_ok=True)
+    check_target(out, overwrite=overwrite, what="--out", existing_ok=True, lock_held=lock_held)
     target = Path(out)
     if overwrite or not target.is_dir() or not any(target.iterdir()):
         return
@@ -609,7 +610,7 @@ def check_bench_target(out, resume: bool = False, overwrite: bool = False) -> No
     if resume:
         raise OutputError(f"--out {out} holds files but no bench (no {CASES_DIRNAME}/ folder) "
                           f"to resume: choose another --out, or --overwrite to replace it")
-    check_target(out, overwrite=False, what="--out")  # the generic "already holds" refusal
+    check_target(out, what="--out", lock_held=True)  # the generic "already holds" refusal
 
 
 @contextlib.contextmanager
@@ -636,7 +637,7 @@ def open_store(out, resume: bool = False, overwrite: bool = False):
     try:
         lock.acquire()
         recover_leftovers(target)
-        check_bench_target(out, resume, overwrite)  # again, under the lock
+        check_bench_target(out, resume, overwrite, lock_held=True)  # again, under the lock
         fresh = not target.exists()
         try:
             with deferred_signals():

@@ -223,13 +223,17 @@ def _entries(directory: Path, what: str, shown: Path) -> list[str]:
 
 
 def check_target(final, overwrite: bool = False, what: str = "--out",
-                 existing_ok: bool = False) -> None:
+                 existing_ok: bool = False, lock_held: bool = False) -> None:
     """Refuse, with one line naming the path and the fix, an output directory that cannot be
-    written: a file, a path under a file, an unwritable or read-only parent, a broken symbolic
-    link, or (unless `overwrite` or `existing_ok`) a directory that already holds files.
+    written: one another process is writing (unless `lock_held`: the caller holds its lock),
+    a file, a path under a file, an unwritable or read-only parent, a broken symbolic link,
+    or (unless `overwrite` or `existing_ok`) a directory that already holds files.
     Creates nothing."""
     shown = Path(final)
     target = Path(os.path.abspath(shown))
+    if not lock_held:
+        # First, so that a run still being written is reported as such, not as "already holds".
+        OutputLock(shown, what).refuse_if_held()
     if shown.is_symlink() and not shown.exists():
         raise OutputError(f"{what} {shown} is a broken symbolic link: remove it or choose "
                           f"another {what}")
@@ -319,6 +323,27 @@ class OutputLock:
     def held(self) -> bool:
         return self._fd is not None
 
+    def _refusal(self, fd: int) -> OutputError:
+        owner = os.pread(fd, 32, 0).decode(errors="replace").strip()
+        by = f" (pid {owner})" if owner.isdigit() else ""
+        return OutputError(f"{self.what} {self.shown} is being written by another "
+                           f"adaptive-tracking process{by}: wait for it to finish or choose "
+                           f"another {self.what}")
+
+    def refuse_if_held(self) -> None:
+        """Raise the one-line refusal if another process holds the lock now; creates nothing
+        (a probe with a shared lock, which an exclusive holder makes fail)."""
+        try:
+            fd = os.open(self.path, os.O_RDONLY | os.O_CLOEXEC)
+        except OSError:
+            return  # no lock file (or no parent): nobody is writing
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise self._refusal(fd) from None
+        finally:
+            os.close(fd)  # closing drops the probe's shared lock
+
     def acquire(self) -> OutputLock:
         while True:
             try:
@@ -328,12 +353,9 @@ class OutputLock:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                owner = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                refusal = self._refusal(fd)
                 os.close(fd)
-                by = f" (pid {owner})" if owner.isdigit() else ""
-                raise OutputError(f"{self.what} {self.shown} is being written by another "
-                                  f"adaptive-tracking process{by}: wait for it to finish or "
-                                  f"choose another {self.what}") from None
+                raise refusal from None
             # The previous owner unlinks the file on release; if that happened between our
             # open and our flock we hold a lock on a file nobody else will see: start again.
             try:
@@ -442,7 +464,7 @@ class OutputDirectory:
             self._lock.acquire()
             self._recover()
             # Checked again under the lock: another writer may have finished meanwhile.
-            check_target(self.final, overwrite=self.overwrite, what=self.what)
+            check_target(self.final, overwrite=self.overwrite, what=self.what, lock_held=True)
             staging = self._sibling("partial")
             try:
                 staging.mkdir()

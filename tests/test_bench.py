@@ -212,12 +212,13 @@ def test_a_second_bench_into_the_same_out_is_refused(tmp_path, capsys):
                        "--out", str(out)], tmp_path, name="first")
     try:
         assert first.wait_for_line("bench:", timeout=90), first.stderr()
-        code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "--resume",
-                                            "--out", str(out)], capsys)
-        assert code == 2, stderr
-        assert (f"is being written by another adaptive-tracking process (pid {first.pid})"
-                in stderr)
-        assert "bench:" not in stdout
+        for again in ([], ["--resume"], ["--overwrite"]):
+            code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "--out", str(out),
+                                                *again], capsys)
+            assert code == 2, stderr
+            assert (f"is being written by another adaptive-tracking process (pid {first.pid})"
+                    in stderr)
+            assert "bench:" not in stdout
         assert wait_exit(first, 120) is not None
     finally:
         if first.process.poll() is None:

@@ -257,11 +257,14 @@ def test_a_second_writer_is_refused_in_one_line(tmp_path):
     target = tmp_path / "run"
     with OutputDirectory(target) as first:
         (first.path / "metrics.json").write_text("{}")
-        second = OutputDirectory(target)  # the checks before work still pass: target absent
+        # Refused by the checks before any work, and by the lock itself (a writer that
+        # passed the checks just before the first one took the lock).
         with pytest.raises(OutputError) as refused:
-            second.__enter__()
+            OutputDirectory(target, overwrite=True)
         assert f"is being written by another adaptive-tracking process (pid {os.getpid()})" \
             in str(refused.value)
+        with pytest.raises(OutputError, match="is being written by another"):
+            OutputLock(target).acquire()
     assert tree(tmp_path) == ["run", "run/metrics.json"]  # the first run, alone
 
 
