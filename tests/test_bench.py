@@ -166,10 +166,11 @@ def test_resume_reruns_a_damaged_case_file_and_ignores_other_grids(tmp_path, cap
     code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "payload_tool",
                                         "--resume", "--out", str(out)], capsys)
     assert code == 0 and "1 already in" in stdout and "1/1" in stderr
+    assert f"warning: {damaged} is not a whole case file; its case runs again" in stderr
     assert json.loads(damaged.read_text())["row"]["scenario"] == "payload_tool"
-    code, _, _ = _run([*FAST[:-4], "--duration", "0.3", "--jobs", "1", "--scenarios",
-                       "nominal", "--resume", "--out", str(out)], capsys)
-    assert code == 0
+    code, stdout, _ = _run([*FAST[:-4], "--duration", "0.3", "--jobs", "1", "--scenarios",
+                            "nominal", "--resume", "--out", str(out)], capsys)
+    assert code == 0 and "(2 stored case(s) of other settings left out" in stdout
     data = json.loads((out / "bench.json").read_text())
     assert len(data["rows"]) == 1 and data["settings"]["duration"] == 0.3
     assert len(list((out / "cases").glob("*.json"))) == 3

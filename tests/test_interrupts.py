@@ -30,11 +30,18 @@ HANG = 10.0  # s: a bench still running this long after the signal hangs
 
 
 def _interrupt_once(workdir: Path, signum: int, delay: float, to_group: bool,
-                    extra: list[str] | None = None) -> dict:
+                    extra: list[str] | None = None, after_first_case: bool = False) -> dict:
+    """Start the bench, wait for its first line (and, with `after_first_case`, for its first
+    case file, so that the moment falls among finishing cases however loaded the machine
+    is), wait `delay` more, signal, and check that it stops and leaves no process."""
     out = workdir / "out"
     child = start_cli(BENCH + (extra or []) + ["--out", str(out)], workdir, name="bench")
     try:
         assert child.wait_for_line("bench:", timeout=90), child.stderr()
+        deadline = time.monotonic() + 90
+        while (after_first_case and not list((out / "cases").glob("*.json"))
+               and child.process.poll() is None and time.monotonic() < deadline):
+            time.sleep(0.01)
         time.sleep(delay)
         sent = time.monotonic()
         if child.process.poll() is None:
@@ -99,13 +106,17 @@ def test_twenty_sigints_at_random_moments(tmp_path):
     for trial in range(20):
         workdir = tmp_path / f"trial{trial}"
         workdir.mkdir()
-        result = _interrupt_once(workdir, signal.SIGINT, rng.uniform(0.0, 2.0), to_group=True)
+        # Even trials: any moment of the run; odd ones: among the first finished cases.
+        late = trial % 2 == 1
+        delay = rng.uniform(0.0, 0.6) if late else rng.uniform(0.0, 2.0)
+        result = _interrupt_once(workdir, signal.SIGINT, delay, to_group=True,
+                                 after_first_case=late)
         kept.append(_check_kept(result, 130))
         took.append(result["took"])
     # A stop within a second on an idle machine; allow for two loaded shared cores.
     assert max(took) < 5.0, took
     assert sorted(took)[len(took) // 2] < 1.0, took
-    # The moments were spread: some trials kept nothing, some kept part of the grid.
+    # The moments were spread: some trials kept part of the grid.
     assert any(0 < k < 10 for k in kept), kept
     print(f"\nSIGINT x20: stop times max {max(took):.2f} s, median "
           f"{sorted(took)[10]:.2f} s; kept {kept}")

@@ -98,12 +98,17 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
 
     with bench.open_store(out, resume=args.resume, overwrite=args.overwrite) as store:
         try:
+            stored, unreadable = store.load()
             todo = store.missing(cases)
             done = len(cases) - len(todo)
+            others = len(stored) - done
+            for path in unreadable:
+                _stderr(f"warning: {path} is not a whole case file; its case runs again")
             print(f"bench: {len(cases)} runs of {args.duration:g} s on "
                   f"{min(jobs, max(len(todo), 1))} process(es)"
-                  + (f"; {done} already in {out}, {len(todo)} to run" if done else "") + " ...",
-                  flush=True)
+                  + (f"; {done} already in {out}, {len(todo)} to run" if done else "")
+                  + (f" ({others} stored case(s) of other settings left out of the reports)"
+                     if others else "") + " ...", flush=True)
             if todo:
                 bench.run_bench(todo, jobs=jobs, on_result=store.save)
             rows = store.finished(cases)
