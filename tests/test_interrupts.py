@@ -39,7 +39,7 @@ def _interrupt_once(workdir: Path, signum: int, delay: float, to_group: bool,
     try:
         assert child.wait_for_line("bench:", timeout=90), child.stderr()
         deadline = time.monotonic() + 90
-        while (after_first_case and not list((out / "cases").glob("*.json"))
+        while (after_first_case and not _case_files(out)
                and child.process.poll() is None and time.monotonic() < deadline):
             time.sleep(0.01)
         time.sleep(delay)
@@ -62,11 +62,18 @@ def _interrupt_once(workdir: Path, signum: int, delay: float, to_group: bool,
             "stdout": child.stdout(), "out": out}
 
 
+def _case_files(out: Path) -> list[Path]:
+    """The case files of a store (pathlib's glob also matches the hidden temporary names)."""
+    if not (out / "cases").is_dir():
+        return []
+    return sorted(p for p in (out / "cases").glob("*.json") if not p.name.startswith("."))
+
+
 def _check_kept(result: dict, expected_code: int, total: int = 10) -> int:
     """The exit code, the one line, and the kept case files; returns the number kept."""
     stderr, out = result["stderr"], result["out"]
     assert "Traceback" not in stderr, stderr
-    kept_files = sorted((out / "cases").glob("*.json")) if out.exists() else []
+    kept_files = _case_files(out)
     if out.exists():
         assert not list(out.rglob(".*.tmp-*")), "a temporary file is left"
     for path in kept_files:
@@ -154,7 +161,7 @@ def test_killed_parent_takes_its_workers_along_and_resume_finishes(tmp_path):
     try:
         assert child.wait_for_line("bench:", timeout=90), child.stderr()
         deadline = time.monotonic() + 60
-        while not list((out / "cases").glob("*.json")) and time.monotonic() < deadline:
+        while not _case_files(out) and time.monotonic() < deadline:
             time.sleep(0.05)  # let at least one case finish first
         child.process.kill()  # the parent alone, as the OOM killer would
         assert wait_exit(child, HANG) is not None
@@ -162,7 +169,7 @@ def test_killed_parent_takes_its_workers_along_and_resume_finishes(tmp_path):
         assert not left, f"workers outlived their killed parent: {left}"
     finally:
         kill_session(child.pid)
-    kept = sorted((out / "cases").glob("*.json"))
+    kept = _case_files(out)  # (a temporary file cut short by the kill may be beside them)
     assert kept and all(json.loads(p.read_text())["row"] for p in kept)
     resumed = start_cli(BENCH + ["--out", str(out), "--resume"], tmp_path, name="resumed")
     assert wait_exit(resumed, 120) is not None
@@ -171,3 +178,4 @@ def test_killed_parent_takes_its_workers_along_and_resume_finishes(tmp_path):
     report = json.loads((out / "bench.json").read_text())
     assert report["complete"] and len(report["rows"]) == 10
     assert not list(tmp_path.glob(".out.*")), "a stale lock or staging file is left"
+    assert not list(out.rglob(".*.tmp-*")), "a temporary file of the killed bench is left"
