@@ -16,14 +16,16 @@ Directories.
             (directory.path / "metrics.json").write_text(...)   # directory.path: the staging dir
 
     Refusals come first and create nothing: the constructor refuses (OutputError, one line) a
-    target that is a file, lies under a file, has an unwritable parent, or is a non-empty
-    directory without `overwrite`. On entering, a lock (`.<name>.lock` beside the target, flock)
-    refuses a second concurrent writer, and the work goes into a hidden sibling
+    target that another process is writing, is a file, lies under a file, has an unwritable
+    parent, or is a non-empty directory without `overwrite`. On entering, a lock
+    (`.<name>.lock` beside the target, flock) refuses a second concurrent writer that passed
+    those checks at the same moment, and the work goes into a hidden sibling
     `.<name>.partial-<pid>`. On success that sibling is renamed into place; with `overwrite` the
     old directory is renamed aside first and removed after, so the target is always the old run
     or the new one, never a mix. On an error or an interrupt the target is left as it was and
     whatever was computed is kept in `<name>.incomplete` (replacing an older one); `kept` and
-    `message` say so and the message is printed as one line. If nothing was written (a refusal
+    `message` say so and the message is printed as one line (a later success at the same target
+    removes that `.incomplete`, now superseded). If nothing was written (a refusal
     raised inside the block) nothing is kept and no folder is left behind, not even the parents
     the transaction created.
 
@@ -32,6 +34,8 @@ Signals.
     `exit_code` is 128 + the signal number (143), and `interrupt_exit_code(error)` gives 130 for
     a plain Ctrl-C. `deferred_signals()` holds SIGINT/SIGTERM for a few milliseconds of renames
     so an interrupt cannot fall between "old directory moved aside" and "new one moved in".
+    `forget_caught_interrupt()` works around a CPython quirk that turns a handled Ctrl-C into
+    death by SIGINT under `python -m` (call it before returning 130).
 """
 
 from __future__ import annotations
