@@ -60,3 +60,8 @@ class PhysicallyInvalidModelError(RobotLoadError):
     """The URDF describes something no physical robot can be: a negative mass, an inertia that is
     not positive (semi)definite or breaks the triangle inequality, a lower joint limit above the
     upper one, a joint that moves no mass (the message names the link or joint)."""
+
+
+class OutputError(AdaptiveTrackingError):
+    """An output directory cannot be written: a file, under a file, read-only, already full
+    (without --overwrite), or being written by another process."""

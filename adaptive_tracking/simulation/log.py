@@ -16,29 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from adaptive_tracking.jsonsafe import json_safe
+
 REQUIRED_KEYS = (
     "t", "q", "dq", "x", "dx", "x_d", "dx_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov",
 )
-
-
-def json_safe(value):
-    """Numbers, strings, lists and dicts only (numpy scalars/arrays converted, NaN/inf -> None)."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        number = float(value)
-        return number if np.isfinite(number) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.bool_,)):
-        return bool(value)
-    if isinstance(value, Path):
-        return str(value)
-    return value
 
 
 @dataclass
