@@ -39,16 +39,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    command = "?"
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command
         return int(args._run(args) or 0)
     except AdaptiveTrackingError as error:
-        print(f"adaptive-tracking {args.command}: error: {error}", file=sys.stderr)
+        print(f"adaptive-tracking {command}: error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"adaptive-tracking {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as interrupt:  # Ctrl-C, or SIGTERM where a command turned it into one
+        from adaptive_tracking.outputs import (
+            forget_caught_interrupt,
+            interrupt_exit_code,
+            interrupt_name,
+        )
+
+        forget_caught_interrupt()
+        print(f"adaptive-tracking {command}: interrupted ({interrupt_name(interrupt)})",
+              file=sys.stderr)
+        return interrupt_exit_code(interrupt)
     except BrokenPipeError:
         # The reader went away (`... | head`): not an error of ours. Point stdout at /dev/null
         # so the interpreter's final flush does not raise again.

@@ -4,7 +4,10 @@
                             [--duration 40] [--dt 0.001] [--rate HZ] [--out DIR] [--view]
 
 Without --case both cases run, into DIR/case1 and DIR/case2. Each case directory gets
-metrics.json, log_<controller>.npz, PNG figures (cf. Figs. 3-9) and replay.html.
+metrics.json, log_<controller>.npz, PNG figures (cf. Figs. 3-9) and replay.html. DIR is written
+whole or not at all (`adaptive_tracking.outputs.OutputDirectory`): a non-empty DIR is refused
+unless --overwrite, a second writer is refused, and an interrupted or failed run keeps what it
+computed in DIR.incomplete.
 """
 
 from __future__ import annotations
@@ -39,7 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="log every N-th controller step (default: every 10 ms); a log "
                              "that would not fit in memory is refused before the run")
     parser.add_argument("--out", type=Path, default=Path("paper_runs"),
-                        help="output directory (default ./paper_runs)")
+                        help="output directory (default ./paper_runs); written whole or not at "
+                             "all: an interrupted or failed run leaves DIR unchanged and keeps "
+                             "what it computed in DIR.incomplete")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing, non-empty --out whole")
     parser.add_argument("--view", action="store_true",
                         help="stream the simulation to a meshcat viewer on 127.0.0.1")
     parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
@@ -55,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from adaptive_tracking.experiments.paper import run_case
+    from adaptive_tracking.outputs import OutputDirectory, sigterm_as_interrupt
 
     if args.dt > 0.05:
         raise ParameterError(f"--dt {args.dt} s is too coarse for the paper's dynamics (use <= 0.05)")
@@ -62,20 +70,22 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--duration {args.duration} s is shorter than one step --dt {args.dt}")
     controllers = ("abttc", "ajac") if args.controller == "both" else (args.controller,)
     cases = (args.case,) if args.case is not None else (1, 2)
-    out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out {out} exists and is not a directory")
+    # One transaction over DIR (both cases): refused before any work, renamed into place whole.
+    directory = OutputDirectory(args.out, args.overwrite)
+    step = args.dt if args.rate is None else 1.0 / args.rate
+    log_every = 0.01 if args.log_stride is None else args.log_stride * step
     exit_code = 0
-    for case in cases:
-        case_dir = out if args.case is not None else out / f"case{case}"
-        step = args.dt if args.rate is None else 1.0 / args.rate
-        log_every = 0.01 if args.log_stride is None else args.log_stride * step
-        writer = run_case(case, case_dir, controllers=controllers, model_path=args.model,
-                          duration=args.duration, dt=args.dt, view=args.view,
-                          log_every=log_every,
-                          replay=not args.no_replay, rate=args.rate,
-                          abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains)
-        exit_code = max(exit_code, writer.exit_code())
-        print()
-    print(f"outputs in {out.resolve()}")
+    with sigterm_as_interrupt(), directory:
+        for case in cases:
+            case_dir = directory.path if args.case is not None else directory.path / f"case{case}"
+            writer = run_case(case, case_dir, controllers=controllers, model_path=args.model,
+                              duration=args.duration, dt=args.dt, view=args.view,
+                              log_every=log_every,
+                              replay=not args.no_replay, rate=args.rate,
+                              abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains,
+                              shown_directory=(args.out if args.case is not None
+                                               else args.out / f"case{case}"))
+            exit_code = max(exit_code, writer.exit_code())
+            print()
+    print(f"outputs in {directory.final.resolve()}")
     return exit_code

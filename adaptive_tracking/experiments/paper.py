@@ -227,10 +227,11 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
              duration: float = 40.0, dt: float = 1e-3, log_every: float = 0.01,
              view: bool = False, figures: bool = True, replay: bool = True,
              rate: float | None = None, echo=print, abttc_gains: dict | None = None,
-             ajac_gains: dict | None = None) -> RunWriter:
+             ajac_gains: dict | None = None, shown_directory=None) -> RunWriter:
     """Run one case for `controllers` and write the outputs into `out_dir`; returns the
     RunWriter (its `metrics` dict, `results` and `exit_code()`). `abttc_gains` / `ajac_gains`
-    override some of the paper's gains ({'eta': 400.0})."""
+    override some of the paper's gains ({'eta': 400.0}); `shown_directory` is the name printed
+    for `out_dir` (the final directory when the outputs are staged elsewhere)."""
     from adaptive_tracking.experiments.preflight import probe_sampling_rate
     from adaptive_tracking.metrics import compute_metrics
     from adaptive_tracking.simulation.recording import check_run_fits
@@ -278,5 +279,6 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     timing = "continuous" if rate is None else f"sampled at {rate:g} Hz"
     echo(comparison_table(writer.metrics,
                           f"case {case} ({'no disturbance' if case == 1 else 'disturbance eq. 57'}),"
-                          f" {model_path} model, {duration:g} s, {timing} -> {writer.directory}"))
+                          f" {model_path} model, {duration:g} s, {timing} -> "
+                          f"{shown_directory or writer.directory}"))
     return writer
