@@ -19,6 +19,10 @@ in parallel over a process pool (each worker builds and caches its own models); 
 bar goes to stderr. Outputs: DIR/cases/<case>.json as each case finishes, then bench.md
 (Markdown table), bench.csv, bench.json; see "the store" below for --resume, --overwrite and
 interrupts.
+
+This module is long because a bench that survives interrupts holds four parts that
+change together: the grid and its case keys, the store of finished cases, its own forked
+worker pool (signals, parent-death, no shared queue), and the reports built from the store.
 """
 
 from __future__ import annotations

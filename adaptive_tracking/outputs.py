@@ -36,6 +36,10 @@ Signals.
     so an interrupt cannot fall between "old directory moved aside" and "new one moved in".
     `forget_caught_interrupt()` works around a CPython quirk that turns a handled Ctrl-C into
     death by SIGINT under `python -m` (call it before returning 130).
+
+This module is long because whole-or-absent outputs need their refusals, the lock, the
+staging and the recovery of a killed writer's leftovers in one place, with the signal
+handling that protects the renames.
 """
 
 from __future__ import annotations
