@@ -27,8 +27,9 @@ class TrajectoryError(AdaptiveTrackingError):
     """A trajectory is ill-formed, leaves the reachable workspace or passes a singularity."""
 
 
-class ParameterError(AdaptiveTrackingError):
-    """A parameter vector (estimate, true value, payload) has the wrong size or a bad value."""
+class ParameterError(AdaptiveTrackingError, ValueError):
+    """A parameter (a vector, an estimate, a true value, a payload, a setting) has the wrong size
+    or a bad value. Also a ValueError, so code that catches ValueError keeps working."""
 
 
 class SimulationDiverged(AdaptiveTrackingError):

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-from adaptive_tracking.exceptions import SingularJacobianError
+from adaptive_tracking.exceptions import ParameterError, SingularJacobianError
 
 _potrf = lapack.dpotrf
 _potri = lapack.dpotri
@@ -276,7 +276,7 @@ class DampedRightInverse:
 
     def __init__(self, w0: float = 0.05, lambda_max: float = 0.05) -> None:
         if not (np.isfinite(w0) and w0 > 0 and np.isfinite(lambda_max) and lambda_max > 0):
-            raise ValueError(f"damping needs positive finite w0 and lambda_max, got {w0}, {lambda_max}")
+            raise ParameterError(f"damping needs positive finite w0 and lambda_max, got {w0}, {lambda_max}")
         self.w0 = float(w0)
         self.lambda_max = float(lambda_max)
         self._d0 = self.w0**2

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.space_robot.parameters import TABLE1, SpaceRobotTable
 
 FLOATING_URDF_NAME = "space_robot_2link_floating.urdf"
@@ -55,7 +56,7 @@ def base_position(q_equivalent: np.ndarray, table: SpaceRobotTable = TABLE1) -> 
     r0 = -[(m1 + m2) b0 e0 + ((m1 + m2) a1 + m2 b1) e1 + m2 a2 e2] / M."""
     q = np.asarray(q_equivalent, dtype=float)
     if q.shape[-1] != 3:
-        raise ValueError(f"space-robot configuration must have 3 entries, got shape {q.shape}")
+        raise ParameterError(f"space-robot configuration must have 3 entries, got shape {q.shape}")
     p = table
     s = np.cumsum(q, axis=-1)
     lever = np.array(

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adaptive_tracking.exceptions import ParameterError
+
 
 @dataclass(frozen=True)
 class SpaceRobotTable:
@@ -40,11 +42,11 @@ class SpaceRobotTable:
         for name in ("m0", "I0", "m1", "I1", "m2", "I2"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"space robot parameter {name} = {value!r} must be positive")
+                raise ParameterError(f"space robot parameter {name} = {value!r} must be positive")
         for name in ("b0", "a1", "b1", "a2", "b2"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"space robot length {name} = {value!r} must be >= 0")
+                raise ParameterError(f"space robot length {name} = {value!r} must be >= 0")
 
     @property
     def total_mass(self) -> float:

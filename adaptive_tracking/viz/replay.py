@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.robots import RobotSpec
 from adaptive_tracking.viz import scene
 from adaptive_tracking.viz.replay_html import (
@@ -61,18 +62,18 @@ def _checked(run: ReplayRun) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     m = len(run.robot.task_axes)
     for name, array in (("q", q), ("x", x), ("x_d", x_d)):
         if len(array) != len(t):
-            raise ValueError(f"replay run {run.label!r}: {name} has {len(array)} rows, t has {len(t)}")
+            raise ParameterError(f"replay run {run.label!r}: {name} has {len(array)} rows, t has {len(t)}")
     if x.shape[1] != m or x_d.shape[1] != m:
-        raise ValueError(
+        raise ParameterError(
             f"replay run {run.label!r}: x and x_d need {m} columns (task axes {run.robot.task_axes!r})"
         )
     finite = np.isfinite(t) & np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(x), axis=1)
     bad = np.flatnonzero(~finite)
     stop = int(bad[0]) if bad.size else len(t)
     if stop == 0:
-        raise ValueError(f"replay run {run.label!r}: no finite sample to show")
+        raise ParameterError(f"replay run {run.label!r}: no finite sample to show")
     if np.any(np.diff(t[:stop]) < 0):
-        raise ValueError(f"replay run {run.label!r}: t must be non-decreasing")
+        raise ParameterError(f"replay run {run.label!r}: t must be non-decreasing")
     return t[:stop], q[:stop], x[:stop], x_d[:stop]
 
 
@@ -165,9 +166,9 @@ def write_replay(path, runs: list[ReplayRun], fps: int = 30, title: str | None =
     import meshcat.geometry as mg
 
     if not runs:
-        raise ValueError("write_replay needs at least one run")
+        raise ParameterError("write_replay needs at least one run")
     if not (isinstance(fps, int) and 1 <= fps <= 240):
-        raise ValueError(f"fps must be an integer in 1..240, got {fps!r}")
+        raise ParameterError(f"fps must be an integer in 1..240, got {fps!r}")
     checked = [_checked(run) for run in runs]
     duration = max(float(t[-1] - t[0]) for t, *_ in checked)
     frames = int(np.floor(duration * fps + 1e-9)) + 1
