@@ -7,5 +7,5 @@ checks the two agree).
 """
 
 CONTROLLER_NAMES = ("abttc", "ajac")
-TRAJECTORY_KINDS = ("circle", "figure8", "ptp")
+TRAJECTORY_KINDS = ("circle", "figure8", "ptp", "waypoints")
 DISTURBANCE_KINDS = ("none", "paper", "constant", "sine")

@@ -9,6 +9,8 @@ m/s, m/s^2 at time t (s). All are validated on construction (TrajectoryError nam
     MinimumJerk   point to point in `duration` with the 10-15-6 quintic, at rest at both ends
     Blend         starts at the robot's position at rest and blends onto another trajectory
                   over `blend_time` with the quintic, so the reference never jumps
+    Waypoints     a user's points through a quintic spline, at rest (zero velocity and
+                  acceleration) at both ends
 """
 
 from __future__ import annotations
@@ -258,3 +260,68 @@ def check_trajectory(trajectory, m: int) -> None:
         value = np.asarray(getattr(reference, name))
         if value.shape != (m,) or not np.all(np.isfinite(value)):
             raise TrajectoryError(f"trajectory {name}(0)={value!r} is not a finite {m}-vector")
+
+
+class Waypoints(Trajectory):
+    """A user's path through waypoints x_i (m) at times t_i (s, strictly increasing, t_0 >= 0):
+    the quintic interpolating spline (degree 5, C4) with zero velocity AND zero acceleration at
+    both ends, holding the first point before t_0 and the last after t_N.
+
+    Why a quintic with four end conditions rather than a clamped cubic: both pass through every
+    point with continuous acceleration, but a clamped cubic stops with a non-zero acceleration,
+    which jumps to zero when the path holds its end (a torque step the controller would chase);
+    the quintic's acceleration and jerk are continuous on the whole time line. With two points
+    it is exactly the minimum-jerk stroke (`MinimumJerk`'s 10-15-6 quintic). The spline is
+    `scipy.interpolate.make_interp_spline(k=5)`, turned once into per-segment polynomials
+    (Taylor coefficients at each waypoint), so `sample` costs a few microseconds.
+    """
+
+    def __init__(self, times, points) -> None:
+        from scipy.interpolate import make_interp_spline
+
+        t = np.asarray(times, dtype=float).ravel()
+        x = np.atleast_2d(np.asarray(points, dtype=float))
+        if x.shape[0] != t.size:
+            raise TrajectoryError(f"waypoints: {t.size} times but {x.shape[0]} points")
+        if t.size < 2:
+            raise TrajectoryError(f"waypoints: {t.size} point(s); at least 2 are needed")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+            raise TrajectoryError("waypoints must be finite")
+        if t[0] < 0:
+            raise TrajectoryError(f"waypoint times must start at t >= 0 s, got {t[0]:g} s")
+        if np.any(np.diff(t) <= 0):
+            k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+            raise TrajectoryError(f"waypoint times must increase: t[{k}]={t[k]:g} s after "
+                                  f"t[{k - 1}]={t[k - 1]:g} s")
+        self.times, self.points = t, x
+        self.m = int(x.shape[1])
+        zero = np.zeros(self.m)
+        spline = make_interp_spline(t, x, k=5, bc_type=([(1, zero), (2, zero)],
+                                                        [(1, zero), (2, zero)]))
+        # coefficients[i, j] = (d^j x / dt^j)(t_i) / j! for segment i: derivatives 0..4 are
+        # continuous at the knots; the 5th is constant on a segment, read at its middle
+        middles = 0.5 * (t[:-1] + t[1:])
+        factorials = np.array([1.0, 1.0, 2.0, 6.0, 24.0, 120.0])
+        derivatives = [spline(t[:-1], nu=j) for j in range(5)] + [spline(middles, nu=5)]
+        self._coefficients = np.stack(derivatives, axis=1) / factorials[None, :, None]
+        self.end_time = float(t[-1])
+        self.center = 0.5 * (x.min(axis=0) + x.max(axis=0))
+
+    def sample(self, t: float) -> Reference:
+        times = self.times
+        if t <= times[0]:
+            return Reference(self.points[0].copy(), np.zeros(self.m), np.zeros(self.m))
+        if t >= times[-1]:
+            return Reference(self.points[-1].copy(), np.zeros(self.m), np.zeros(self.m))
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        c = self._coefficients[i]
+        h = t - times[i]
+        # Horner on x = sum_j c_j h^j and its first two derivatives
+        x = c[0] + h * (c[1] + h * (c[2] + h * (c[3] + h * (c[4] + h * c[5]))))
+        dx = c[1] + h * (2 * c[2] + h * (3 * c[3] + h * (4 * c[4] + h * 5 * c[5])))
+        ddx = 2 * c[2] + h * (6 * c[3] + h * (12 * c[4] + h * 20 * c[5]))
+        return Reference(x, dx, ddx)
+
+    def describe(self) -> dict:
+        return {"trajectory": "waypoints", "points": int(self.times.size),
+                "t_first": float(self.times[0]), "t_last": self.end_time}

@@ -2,7 +2,9 @@
 tool and parameter error, end to end.
 
     adaptive-tracking run ROBOT [--frame F] [--task xy|xyz] [--controller abttc|ajac]
-        [--trajectory circle|figure8|ptp] [--size M] [--period S] [--center X,Y,Z] [--plane xy]
+        [--trajectory circle|figure8|ptp|waypoints] [--waypoints FILE.csv] [--size M]
+        [--period S] [--center X,Y,Z] [--plane xy] [--rest-posture Q1,Q2,...]
+        [--keep-joints NAMES|all] [--gravity GX,GY,GZ]
         [--duration S] [--payload KG] [--tool-offset X,Y,Z] [--param-error FRACTION]
         [--length-error FRACTION] [--length-perturbation FRACTION]
         [--disturbance none|paper|constant|sine] [--rate HZ] [--dt S] [--seed N] [--view]
@@ -16,7 +18,10 @@ which the replay draws with its tool and payload (the nominal robot if the expor
 scenario
 (true plant, knowledge, placement) is `adaptive_tracking.scenario`; the gains are
 `adaptive_tracking.default_gains`. Unreachable or singular trajectories are refused before
-simulating.
+simulating; when no rest posture fits the path, the refusal says the largest size that does.
+Joints off the task chain are locked (one line says which; `--keep-joints` controls them) and
+URDF warnings print as `warning: ...` on stderr. The meta block's q_rest and q0 are readable
+joint coordinates (rad, m for prismatic joints), as `--rest-posture` takes them.
 """
 
 from __future__ import annotations
@@ -53,6 +58,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         help="controller (default abttc)")
     parser.add_argument("--trajectory", choices=TRAJECTORY_KINDS, default="circle",
                         help="desired path (default circle)")
+    parser.add_argument("--waypoints", type=Path, default=None, metavar="FILE.csv",
+                        help="with --trajectory waypoints: CSV with a header t,x,y,z (s, m, world "
+                             "frame); a quintic spline through the points, at rest at both ends")
     parser.add_argument("--size", type=positive("--size"), default=0.1,
                         help="circle radius / figure-eight half-width / ptp half-stroke, m "
                              "(default 0.1)")
@@ -63,6 +71,15 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                              "of a comfortable rest posture)")
     parser.add_argument("--plane", default="xy",
                         help="two task axes spanning the path's plane (default xy)")
+    parser.add_argument("--rest-posture", type=vector("--rest-posture", None), default=None,
+                        metavar="Q1,Q2,...",
+                        help="rest posture, one readable coordinate per controlled joint (rad, or "
+                             "m for prismatic joints); overrides the ready pose and the search")
+    parser.add_argument("--keep-joints", default=None, metavar="NAMES|all",
+                        help="joints off the task chain to control anyway, comma-separated, or "
+                             "'all' (default: lock them at their neutral position)")
+    parser.add_argument("--gravity", type=vector("--gravity"), default=None, metavar="GX,GY,GZ",
+                        help="gravity in the world frame, m/s^2 (default: the robot's)")
     parser.add_argument("--duration", type=positive("--duration"), default=20.0,
                         help="simulated time, s (default 20)")
     parser.add_argument("--payload", type=non_negative("--payload"), default=0.0,
@@ -118,6 +135,16 @@ def config_from_args(args: argparse.Namespace):
         raise ParameterError(f"--duration {args.duration} s is shorter than one sample at "
                              f"--rate {args.rate} Hz")
     plane = args.plane.strip().lower()
+    if args.trajectory == "waypoints" and args.waypoints is None:
+        raise ParameterError("--trajectory waypoints needs --waypoints FILE.csv")
+    if args.waypoints is not None and args.trajectory != "waypoints":
+        raise ParameterError(f"--waypoints is read only with --trajectory waypoints, not "
+                             f"{args.trajectory!r}")
+    keep_joints = None
+    if args.keep_joints is not None:
+        from adaptive_tracking.robots import parse_keep_joints
+
+        keep_joints = parse_keep_joints(args.keep_joints)
     return ScenarioConfig(
         robot=args.robot,
         frame=args.frame,
@@ -140,6 +167,10 @@ def config_from_args(args: argparse.Namespace):
         seed=args.seed,
         effort_limits=not args.no_effort_limits,
         gains=tuple(sorted((args.gains or {}).items())),
+        keep_joints=keep_joints,
+        gravity=args.gravity,
+        rest_posture=args.rest_posture,
+        waypoints=None if args.waypoints is None else str(args.waypoints),
     )
 
 
@@ -181,6 +212,26 @@ def _replay_of(writer, robot, label, result):
     return write_replay(writer.directory / "replay.html", [run])
 
 
+def announce_model(scenario, echo=print) -> None:
+    """One line saying which joints were locked off the task chain (if any), each URDF warning
+    as 'warning: ...' on stderr, the scenario's notes (ignored waypoint columns), and where the
+    rest posture came from when the placement had to search for it."""
+    import sys
+
+    loaded = scenario.loaded
+    if loaded.notice:
+        echo(loaded.notice)
+    for warning in loaded.warnings:
+        print(warning if warning.startswith("warning:") else f"warning: {warning}",
+              file=sys.stderr)
+    for note in scenario.meta.get("notes", []):
+        echo(note)
+    search = scenario.placement.search
+    if search.get("tried", 1) > 1:
+        echo(f"placement: rest posture from the {search['rest_posture']} ({search['tried']} "
+             f"tried, {search['seconds']:.1f} s)")
+
+
 def summary_lines(name: str, metrics: dict) -> list[str]:
     """A short human-readable summary of one run's metrics."""
 
@@ -216,6 +267,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     writer = RunWriter(out, echo)
     name = config.controller
     spec = scenario.loaded.spec
+    announce_model(scenario, echo)
     echo(f"{spec.name}: {name.upper()} on a {config.trajectory} of size {config.size:g} m around "
          + "(" + ", ".join(f"{v:.3f}" for v in scenario.placement.center) + ") m, "
          f"payload {config.payload:g} kg, tool ({', '.join(f'{v:g}' for v in config.tool_offset)})"
@@ -245,7 +297,11 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
         "task_frame": spec.task_frame,
         "divergence_reason": result.divergence_reason,
         "scenario": scenario.meta["scenario"],
-        "q_rest": scenario.meta["q_rest"],
+        "q_rest": scenario.meta["q_rest"],  # readable angles (rad, m for prismatic joints)
+        "q0": scenario.meta["q0"],
+        "joint_names": scenario.meta["joint_names"],
+        "locked_joints": scenario.meta["locked_joints"],
+        "placement_search": scenario.meta["placement_search"],
         "trajectory_center": scenario.meta["trajectory_center"],
         "path_min_singular_value": scenario.meta["path_min_singular_value"],
         "gains": scenario.controller.gains.as_dict(),

@@ -54,6 +54,14 @@ class ScenarioConfig:
     # (name, value) pairs replacing some of the controller's default gains, e.g.
     # (("eta", 400.0),); validated by the gains dataclass, recorded in the meta block
     gains: tuple[tuple[str, Any], ...] = ()
+    # joints off the task chain to control anyway (names, or "all"); None: lock them (robots.load)
+    keep_joints: tuple[str, ...] | str | None = None
+    gravity: tuple[float, float, float] | None = None  # m/s^2, world frame; None: the robot's
+    # readable joint coordinates (n: rad, or m for prismatic joints) of the rest posture; None:
+    # the ready pose or the placement search
+    rest_posture: tuple[float, ...] | None = None
+    # CSV file (t, x, y, z) for trajectory="waypoints"; the path is in world coordinates (m)
+    waypoints: str | None = None
 
 
 @dataclass
@@ -124,6 +132,29 @@ def _effort_limit_or_none(limit: np.ndarray):
     return limit
 
 
+def rest_configuration(kinematics: TaskKinematics, angles) -> np.ndarray:
+    """The configuration (nq) of a rest posture given as readable joint coordinates (n: rad, or
+    m for prismatic joints); ParameterError naming the joint when a value is outside its limits
+    or the count is wrong."""
+    coordinates = kinematics.coordinates
+    values = np.asarray(angles, dtype=float).ravel()
+    names = coordinates.joint_names
+    if values.size != coordinates.n:
+        raise ParameterError(
+            f"rest posture has {values.size} values, the robot has {coordinates.n} joints "
+            f"({', '.join(names)})")
+    for v, (value, kind) in enumerate(zip(values, coordinates.kinds)):
+        unit = "m" if kind == "prismatic" else "rad"
+        if not np.isfinite(value):
+            raise ParameterError(f"rest posture of joint {names[v]!r} is not finite: {value}")
+        if kind != "continuous" and not (
+                coordinates.lower[v] - 1e-9 <= value <= coordinates.upper[v] + 1e-9):
+            raise ParameterError(
+                f"rest posture of joint {names[v]!r} is {value:g} {unit}, outside its limits "
+                f"[{coordinates.lower[v]:g}, {coordinates.upper[v]:g}] {unit}")
+    return coordinates.configuration(values)
+
+
 def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> Scenario:
     """Assemble a scenario. The controller is built from the NOMINAL `loaded` robot and its
     control model only; the truth (payload, tool, lengths) lives in the plant and in `truth`.
@@ -142,7 +173,8 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     if c.rate is not None and (not np.isfinite(c.rate) or c.rate <= 0):
         raise ParameterError(f"rate must be > 0 Hz, got {c.rate}")
     if loaded is None:
-        loaded = robots.load(c.robot, frame=c.frame, task=c.task)
+        loaded = robots.load(c.robot, frame=c.frame, task=c.task, gravity=c.gravity,
+                             keep_joints=c.keep_joints)
     if control_model is None:
         control_model = PinocchioControlModel(loaded, unknown_tool_offset=True)
     name = loaded.spec.name
@@ -162,11 +194,23 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     kinematics = TaskKinematics(plant)
     axes = "".join("xyz"[r] for r in true_plant.task_rows)
     plane = c.plane if len(axes) > 2 else axes[:2]
+    q_rest = None if c.rest_posture is None else rest_configuration(kinematics, c.rest_posture)
+    waypoints = None
+    if c.trajectory == "waypoints":
+        from adaptive_tracking.scenario.waypoints import read_waypoints
+
+        if c.waypoints is None:
+            raise ParameterError("trajectory 'waypoints' needs a waypoint file (--waypoints FILE.csv)")
+        waypoints = read_waypoints(c.waypoints, axes)
+    elif c.waypoints is not None:
+        raise ParameterError(f"a waypoint file is only read with trajectory 'waypoints', "
+                             f"not {c.trajectory!r}")
     placement = place_trajectory(
         kinematics, name, kind=c.trajectory, size=c.size, period=c.period, duration=c.duration,
         center=None if c.center is None else np.asarray(c.center, dtype=float), plane=plane,
         start_offset=c.start_offset, blend_time=c.blend_time, seed=c.seed,
-        ready_pose=loaded.spec.ready_pose,
+        ready_pose=loaded.spec.ready_pose, q_rest=q_rest,
+        trajectory=None if waypoints is None else waypoints.trajectory,
     )
 
     step = 1.0 / c.rate if c.rate else c.dt
@@ -191,8 +235,20 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         "payload_radius_m": PAYLOAD_RADIUS,
         "tool_offset_m": true_plant.tool_offset.tolist(),
         "length_factors": true_plant.length_factors.tolist(),
-        "q_rest": placement.q_rest.tolist(),
-        "q0": placement.q0.tolist(),
+        # readable joint coordinates (rad, or m for prismatic joints; n entries), what a person
+        # reads and what --rest-posture takes; the configurations (nq) are in "*_configuration"
+        "q_rest": kinematics.angles(placement.q_rest).tolist(),
+        "q0": kinematics.angles(placement.q0).tolist(),
+        "q_rest_configuration": placement.q_rest.tolist(),
+        "q0_configuration": placement.q0.tolist(),
+        "joint_names": list(kinematics.coordinates.joint_names),
+        "joint_kinds": list(kinematics.coordinates.kinds),
+        "locked_joints": list(loaded.locked_joints),
+        "auto_locked_joints": list(loaded.auto_locked_joints),
+        "placement_search": dict(placement.search),
+        "waypoints": None if waypoints is None else waypoints.describe(),
+        # one-line notes for the person running it (run prints them): what was ignored
+        "notes": [] if waypoints is None else list(waypoints.notes),
         "trajectory_center": placement.center.tolist(),
         "path_min_singular_value": placement.path.min_singular_value,
         "gain_rule": details,

@@ -12,7 +12,7 @@ Units: SI (m, rad, s).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,13 +27,25 @@ SINGULARITY_FRACTION = 0.02
 IK_TOLERANCE = 1e-6  # m
 
 
+class OutOfReach(TrajectoryError):
+    """A reference point beyond the arm's reach bound: no rest posture can help."""
+
+
 class TaskKinematics:
     """Position of the true task point along the task axes and its Jacobian, for placement and
     inverse kinematics: the position is the plant's own `measure`, the Jacobian Pinocchio's
-    frame Jacobian on the plant's model (a `PinocchioPlant`: model, frame_id, task_rows)."""
+    frame Jacobian on the plant's model (a `PinocchioPlant`: model, frame_id, task_rows).
+
+    Configurations q are the model's (nq entries: a continuous joint is (cos, sin)); steps,
+    posture moves and limits live in the tangent / readable coordinates of `coordinates`
+    (`JointCoordinates`): an IK step is `integrate(q, step)`, a move towards a posture
+    `difference(q, q_rest)`, and `lower` / `upper` are the n readable limits (rad or m;
+    [-pi, pi] for continuous joints, which `clip` never bounds)."""
 
     def __init__(self, plant) -> None:
         import pinocchio as pin
+
+        from adaptive_tracking.joint_coordinates import JointCoordinates
 
         self._pin = pin
         self.plant = plant
@@ -42,14 +54,20 @@ class TaskKinematics:
         self.frame_id = int(plant.frame_id)
         self.rows = np.asarray(plant.task_rows, dtype=int)
         self._no_velocity = np.zeros(plant.n)
-        self.lower = np.array(self.model.lowerPositionLimit, dtype=float)
-        self.upper = np.array(self.model.upperPositionLimit, dtype=float)
-        bad = ~np.isfinite(self.lower) | ~np.isfinite(self.upper) | (self.upper <= self.lower)
-        self.lower[bad], self.upper[bad] = -np.pi, np.pi
+        self.coordinates = JointCoordinates(self.model)
+        self.lower = np.array(self.coordinates.lower)
+        self.upper = np.array(self.coordinates.upper)
+        self.bounded = ~self.coordinates.continuous
 
     def position(self, q: np.ndarray) -> np.ndarray:
         """x (m) of the true task point at configuration q."""
         return self.plant.measure(q, self._no_velocity)[0]
+
+    def position_3d(self, q: np.ndarray) -> np.ndarray:
+        """World position (3,) of the true task point (all three axes, whatever the task's)."""
+        pin = self._pin
+        pin.forwardKinematics(self.model, self.data, q)
+        return np.array(pin.updateFramePlacement(self.model, self.data, self.frame_id).translation)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         pin = self._pin
@@ -59,16 +77,62 @@ class TaskKinematics:
         return J[self.rows].copy()
 
     def reach(self) -> float:
-        """Upper bound (m) on the distance from the first joint's origin to the task point."""
+        """Upper bound (m) on the distance from the first joint's origin to the task point
+        (prismatic joints counted at their full upper travel)."""
         joints = support_joints(self.model, self.frame_id)
         lengths = [np.linalg.norm(self.model.jointPlacements[j].translation) for j in joints[1:]]
         lengths.append(np.linalg.norm(self.model.frames[self.frame_id].placement.translation))
+        for j in joints:
+            if self.coordinates.kinds[j - 1] == "prismatic":
+                v = self.model.joints[j].idx_v
+                lengths.append(max(abs(self.lower[v]), abs(self.upper[v])))
         return float(sum(lengths))
 
-    def base_point(self) -> np.ndarray:
-        """The first support joint's origin in the world (it does not move with q)."""
+    def base_point_3d(self) -> np.ndarray:
+        """The first support joint's origin in the world (3,) (it does not move with q)."""
         first = support_joints(self.model, self.frame_id)[0]
-        return np.array(self.model.jointPlacements[first].translation)[self.rows]
+        return np.array(self.model.jointPlacements[first].translation)
+
+    def base_point(self) -> np.ndarray:
+        """The first support joint's origin in the world along the task axes."""
+        return self.base_point_3d()[self.rows]
+
+    def down(self) -> np.ndarray | None:
+        """Unit vector along gravity, or None without gravity (a space robot has no floor)."""
+        g = np.asarray(self.model.gravity.linear, dtype=float)
+        norm = float(np.linalg.norm(g))
+        return g / norm if norm > 1e-9 else None
+
+    def angles(self, q: np.ndarray) -> np.ndarray:
+        """Readable joint coordinates (n,) of q (rad or m)."""
+        return self.coordinates.angles(q)
+
+    def configuration(self, angles) -> np.ndarray:
+        """Configuration (nq,) of readable joint coordinates (n,)."""
+        return self.coordinates.configuration(np.asarray(angles, dtype=float))
+
+    def joints_at_limits(self, q: np.ndarray, fraction: float = 1e-3) -> list[str]:
+        """'name at its lower limit -1.80 rad' for every bounded joint within `fraction` of its
+        span of a limit (what stops an IK that cannot meet its target)."""
+        angles = self.angles(q)
+        span = self.upper - self.lower
+        found = []
+        for v in np.flatnonzero(self.bounded):
+            unit = "m" if self.coordinates.kinds[v] == "prismatic" else "rad"
+            for side, limit in (("lower", self.lower[v]), ("upper", self.upper[v])):
+                if abs(angles[v] - limit) <= fraction * span[v]:
+                    found.append(f"{self.coordinates.joint_names[v]!r} at its {side} limit "
+                                 f"{limit:.3g} {unit}")
+        return found
+
+    def limit_clearance(self, q: np.ndarray) -> float:
+        """Smallest distance of a bounded joint from its limits, as a fraction of its span
+        (0.5: every joint mid-range; 1.0 with no bounded joint)."""
+        if not self.bounded.any():
+            return 1.0
+        angles = self.angles(q)[self.bounded]
+        lower, upper = self.lower[self.bounded], self.upper[self.bounded]
+        return float(np.min(np.minimum(angles - lower, upper - angles) / (upper - lower)))
 
     def solve_ik(
         self,
@@ -80,10 +144,12 @@ class TaskKinematics:
     ) -> tuple[np.ndarray, float]:
         """Position IK by Levenberg-Marquardt within the joint limits (a step is kept only if it
         reduces the error; the damping adapts), then, on redundant arms, a few null-space steps
-        towards `q_rest` that keep the point. Returns (q, residual norm in m)."""
+        towards `q_rest` that keep the point. Steps are tangent vectors integrated on the
+        configuration manifold and clipped to the limits. Returns (q, residual norm in m)."""
+        coordinates = self.coordinates
         target = np.asarray(target, dtype=float)
-        q = np.clip(np.array(q_start, dtype=float), self.lower, self.upper)
-        n = q.size
+        q = coordinates.clip(np.array(q_start, dtype=float))
+        n = self.lower.size
         error = target - self.position(q)
         residual = float(np.linalg.norm(error))
         damping = 1e-4
@@ -96,7 +162,7 @@ class TaskKinematics:
             largest = np.max(np.abs(step))
             if largest > 0.5:  # keep steps local
                 step *= 0.5 / largest
-            candidate = np.clip(q + step, self.lower, self.upper)
+            candidate = coordinates.clip(coordinates.integrate(q, step))
             candidate_error = target - self.position(candidate)
             candidate_residual = float(np.linalg.norm(candidate_error))
             if candidate_residual < residual:
@@ -112,16 +178,18 @@ class TaskKinematics:
         return q, residual
 
     def _posture_steps(self, target, q, q_rest, tolerance, steps: int = 5):
-        """Move towards q_rest in the Jacobian's null space, re-projecting onto the target;
-        a step that loses the target is undone."""
+        """Move towards q_rest in the Jacobian's null space (along `difference(q, q_rest)`),
+        re-projecting onto the target; a step that loses the target is undone."""
+        coordinates = self.coordinates
+        n = self.lower.size
         for _ in range(steps):
             J = self.jacobian(q)
             JJt = J @ J.T
             J_pinv = J.T @ np.linalg.solve(JJt + 1e-12 * np.eye(JJt.shape[0]), np.eye(J.shape[0]))
-            move = (np.eye(q.size) - J_pinv @ J) @ (0.2 * (q_rest - q))
-            candidate = np.clip(q + move, self.lower, self.upper)
+            move = (np.eye(n) - J_pinv @ J) @ (0.2 * coordinates.difference(q, q_rest))
+            candidate = coordinates.clip(coordinates.integrate(q, move))
             error = target - self.position(candidate)
-            candidate = np.clip(candidate + J_pinv @ error, self.lower, self.upper)
+            candidate = coordinates.clip(coordinates.integrate(candidate, J_pinv @ error))
             if np.linalg.norm(target - self.position(candidate)) < tolerance:
                 q = candidate
             else:
@@ -132,29 +200,38 @@ class TaskKinematics:
 # --------------------------------------------------------------------------- placement
 
 
-def comfortable_configuration(
-    kinematics: TaskKinematics, ready_pose=None, seed: int = 0, candidates: int = 64
-) -> np.ndarray:
-    """A rest posture: the robot's ready pose (`RobotSpec.ready_pose`, registered robots), or
-    else the best of `candidates` seeded samples (20% away from the joint limits) by the smallest
-    singular value of the task Jacobian (distance from singularity) minus a penalty for the
-    distance from mid-range."""
-    if ready_pose is not None and len(ready_pose) == kinematics.model.nq:
-        return np.array(ready_pose, dtype=float)
+def _scored_samples(kinematics: TaskKinematics, seed: int, candidates: int):
+    """The mid-range posture and `candidates` seeded samples (20% away from the joint limits;
+    continuous joints anywhere on the circle), each with its score: the smallest singular value
+    of the task Jacobian per m of reach (distance from singularity) minus a penalty for the
+    distance of the bounded joints from mid-range. Returns (configurations, scores)."""
     from adaptive_tracking.robots import sample_configurations
 
     lower, upper = kinematics.lower, kinematics.upper
     middle = 0.5 * (lower + upper)
-    samples = np.vstack([middle, sample_configurations(kinematics.model, candidates, seed, 0.2)])
+    samples = np.vstack([kinematics.configuration(middle),
+                         sample_configurations(kinematics.model, candidates, seed, 0.2)])
     reach = max(kinematics.reach(), 1e-3)
-    best, best_score = samples[0], -np.inf
-    for q in samples:
+    bounded = kinematics.bounded
+    scores = np.empty(len(samples))
+    for k, q in enumerate(samples):
         sigma = np.linalg.svd(kinematics.jacobian(q), compute_uv=False)[-1] / reach
-        centring = np.mean(((q - middle) / (upper - lower)) ** 2)
-        score = sigma - 0.1 * centring
-        if score > best_score:
-            best, best_score = q, score
-    return best.copy()
+        offset = ((kinematics.angles(q) - middle) / (upper - lower))[bounded]
+        centring = float(np.mean(offset ** 2)) if offset.size else 0.0
+        scores[k] = sigma - 0.1 * centring
+    return samples, scores
+
+
+def comfortable_configuration(
+    kinematics: TaskKinematics, ready_pose=None, seed: int = 0, candidates: int = 64
+) -> np.ndarray:
+    """A rest posture (a configuration, nq entries): the robot's ready pose
+    (`RobotSpec.ready_pose`, readable angles, registered robots), or else the best of the
+    mid-range posture and `candidates` seeded samples (see `_scored_samples`)."""
+    if ready_pose is not None and len(ready_pose) == kinematics.lower.size:
+        return kinematics.configuration(ready_pose)
+    samples, scores = _scored_samples(kinematics, seed, candidates)
+    return samples[int(np.argmax(scores))].copy()
 
 
 @dataclass
@@ -172,6 +249,12 @@ def _format_point(x: np.ndarray) -> str:
     return "(" + ", ".join(f"{v:.3f}" for v in x) + ") m"
 
 
+def _format_distance(metres: float) -> str:
+    """A small distance readably: '12.3 mm', '0.042 mm', never '0.0 mm'."""
+    millimetres = metres * 1000.0
+    return f"{millimetres:.1f} mm" if millimetres >= 0.1 else f"{millimetres:.2g} mm"
+
+
 def check_path(
     kinematics: TaskKinematics,
     reference,
@@ -180,13 +263,24 @@ def check_path(
     q_rest: np.ndarray | None = None,
     step: float = 0.02,
     robot_name: str = "the robot",
+    threshold_factor: float = 1.0,
+    limit_margin: float = 0.0,
+    floor: float | None = None,
 ) -> PathCheck:
     """Follow `reference` by inverse kinematics of the (true) arm from `q_start`, every `step`
     s over [0, duration]; raise TrajectoryError at the first point out of reach (beyond the
-    reach bound, or IK cannot meet it within the joint limits) or too close to a singularity."""
+    reach bound: `OutOfReach`; or IK cannot meet it within the joint limits) or too close to a
+    singularity. The placement search asks for more (margins): a singular-value threshold
+    `threshold_factor` times the refusal threshold, every bounded joint at least `limit_margin`
+    (fraction of its span) inside its limits, and, when `floor` is given, the task point at
+    least `floor` m above the base's mounting plane (the plane through the first joint's origin
+    normal to gravity)."""
     reach = kinematics.reach()
     base = kinematics.base_point()
     threshold = SINGULARITY_FRACTION * reach
+    demanded = threshold_factor * threshold
+    down = kinematics.down() if floor is not None else None
+    base_3d = kinematics.base_point_3d()
     times = np.arange(0.0, duration + 0.5 * step, step)
     q = np.asarray(q_start, dtype=float).copy()
     joint_path = np.empty((times.size, q.size))
@@ -197,16 +291,20 @@ def check_path(
             raise TrajectoryError(f"trajectory is not finite at t={t:.2f} s")
         distance = float(np.linalg.norm(x - base))
         if distance > reach:
-            raise TrajectoryError(
+            raise OutOfReach(
                 f"trajectory leaves the reachable workspace of {robot_name} at t={t:.2f} s: point "
                 f"{_format_point(x)} is {distance:.3f} m from the base, beyond its reach "
                 f"{reach:.3f} m"
             )
         q, residual = kinematics.solve_ik(x, q, q_rest)
         sigma = float(np.linalg.svd(kinematics.jacobian(q), compute_uv=False)[-1])
-        if sigma < threshold:
+        if sigma < demanded:
             closest = "" if residual <= 10 * IK_TOLERANCE else (
-                f"; closest reachable point {residual * 1000:.1f} mm away")
+                f"; closest reachable point {_format_distance(residual)} away")
+            if sigma >= threshold:  # a search margin, not a refusal of the path itself
+                raise TrajectoryError(
+                    f"trajectory comes within {threshold_factor:g}x the singularity margin of "
+                    f"{robot_name} at t={t:.2f} s (smallest singular value {sigma:.4f} m/rad)")
             raise TrajectoryError(
                 f"trajectory passes near a singularity of {robot_name} at t={t:.2f} s, point "
                 f"{_format_point(x)}: smallest singular value of the task Jacobian "
@@ -214,11 +312,23 @@ def check_path(
                 + closest
             )
         if residual > 10 * IK_TOLERANCE:
+            blocking = kinematics.joints_at_limits(q)
+            why = f"; stopped by {', '.join(blocking)}" if blocking else ""
             raise TrajectoryError(
                 f"trajectory leaves the reachable workspace of {robot_name} at t={t:.2f} s: point "
                 f"{_format_point(x)} cannot be reached within the joint limits (closest "
-                f"{residual * 1000:.1f} mm away)"
+                f"{_format_distance(residual)} away{why})"
             )
+        if limit_margin > 0 and kinematics.limit_clearance(q) < limit_margin:
+            raise TrajectoryError(
+                f"trajectory brings a joint of {robot_name} within {limit_margin:.0%} of its "
+                f"limit at t={t:.2f} s")
+        if down is not None:
+            height = -float(down @ (kinematics.position_3d(q) - base_3d))
+            if height < floor:
+                raise TrajectoryError(
+                    f"trajectory goes {height:.3f} m above the mounting plane of {robot_name} at "
+                    f"t={t:.2f} s (wanted at least {floor:.3f} m)")
         if sigma < smallest:
             smallest, smallest_at = sigma, float(t)
         joint_path[k] = q
@@ -244,6 +354,9 @@ def make_trajectory(
     axes = task_axes
     if kind not in TRAJECTORY_KINDS:
         raise TrajectoryError(f"unknown trajectory {kind!r}: use {', '.join(TRAJECTORY_KINDS)}")
+    if kind == "waypoints":
+        raise TrajectoryError("trajectory 'waypoints' is read from a file (--waypoints FILE.csv), "
+                              "not generated")
     if not np.isfinite(size) or size <= 0:
         raise TrajectoryError(f"trajectory size must be > 0 m, got {size}")
     if not np.isfinite(period) or period <= 0:
@@ -267,7 +380,9 @@ def make_trajectory(
 
 @dataclass
 class Placement:
-    """Where and how the arm tracks: rest posture, start state and the (blended) reference."""
+    """Where and how the arm tracks: rest posture, start state and the (blended) reference.
+    q_rest and q0 are configurations (nq entries); `search` says how the rest posture was found
+    (which candidate, how many were tried, how long it took)."""
 
     q_rest: np.ndarray
     q0: np.ndarray
@@ -277,6 +392,44 @@ class Placement:
     base_trajectory: Any
     reference: Any
     path: PathCheck
+    search: dict = field(default_factory=dict)
+
+
+# The placement search: rest postures tried after the ready pose and the most comfortable
+# sample, best score first. A searched posture must fit its path with margins (a singular value
+# 1.5x the refusal threshold, joints 2% of their span inside their limits, the path 5% of the
+# reach above the mounting plane) so that the tracking error transient has room too.
+SEARCH_SAMPLES = 64
+SEARCH_SINGULARITY_FACTOR = 1.5
+SEARCH_LIMIT_MARGIN = 0.02
+SEARCH_FLOOR_FRACTION = 0.05
+SEARCH_SECONDS = 4.0  # s: stop trying new postures after this (a refusal then says so)
+SEARCH_STEP = 0.05  # s between the samples of the quick check of a searched posture
+SMALLEST_SIZE = 1e-3  # m: below this the bisection on the size gives up
+
+
+def _rest_candidates(kinematics: TaskKinematics, ready_pose, seed: int):
+    """(label, configuration, searched) in the order they are tried: the ready pose (kept
+    first so a registered robot's results never move), the most comfortable sample (what an
+    unregistered URDF always got), then the other samples by score."""
+    if ready_pose is not None and len(ready_pose) == kinematics.lower.size:
+        yield "ready pose", kinematics.configuration(ready_pose), False
+    samples, scores = _scored_samples(kinematics, seed, SEARCH_SAMPLES)
+    order = np.argsort(-scores, kind="stable")
+    yield "most comfortable sample", samples[order[0]].copy(), False
+    for rank, k in enumerate(order[1:], start=2):
+        yield f"search candidate {rank}", samples[k].copy(), True
+
+
+def _check_horizon(kind: str, base, period: float, duration: float) -> float:
+    """How long the quick check of a searched posture follows the base path: one cycle of a
+    periodic curve covers all of it; a stroke or waypoints until they stop."""
+    if kind in ("circle", "figure8"):
+        return min(duration, period)
+    end = getattr(base, "end_time", None)
+    if end is None:
+        end = getattr(base, "duration", period) + getattr(base, "t0", 0.0)
+    return min(duration, float(end))
 
 
 def place_trajectory(
@@ -293,58 +446,154 @@ def place_trajectory(
     q_rest: np.ndarray | None = None,
     seed: int = 0,
     ready_pose=None,
+    trajectory=None,
+    time_budget: float = SEARCH_SECONDS,
 ) -> Placement:
     """Place a trajectory where the (true) arm can follow it and check the whole path.
 
-    The trajectory is centred on the rest posture's tool point unless `center` is given; the
-    robot starts at rest `start_offset` m off the trajectory's first point (towards the centre,
-    or along the diagonal of the task axes when the path starts at its centre) and the reference
-    blends from there onto the trajectory over `blend_time` s.
-    Raises TrajectoryError (time, point, reason) when any reference point is out of reach or near
-    a singularity.
+    Rest postures are tried in turn (`_rest_candidates`: the ready pose, the most comfortable
+    sample, then the other seeded samples, which must fit with margins; only `q_rest`, a
+    configuration, when given). For each, the trajectory is centred on the rest posture's tool
+    point unless `center` is given (or `trajectory`, an already placed path such as waypoints,
+    is given); the robot starts at rest `start_offset` m off the trajectory's first point
+    (towards the centre, or along the diagonal of the task axes when the path starts at its
+    centre) and the reference blends from there onto the trajectory over `blend_time` s; the
+    whole reference is then followed by inverse kinematics (`check_path`). The first posture
+    that passes is kept.
+
+    When none does, TrajectoryError names the first posture's reason (time, point, why) and, for
+    a path centred by the search, the largest size that fits (bisection on the size over the
+    best postures, verified by a full placement).
     """
+    import time
+
     from adaptive_tracking import trajectories
 
     axes = "".join("xyz"[r] for r in kinematics.rows)
-    if q_rest is None:
-        q_rest = comfortable_configuration(kinematics, ready_pose, seed)
-    q_rest = np.asarray(q_rest, dtype=float)
-    if center is None:
-        center = kinematics.position(q_rest)
-    center = np.asarray(center, dtype=float)
-    if center.shape != (len(axes),):
-        raise TrajectoryError(
-            f"trajectory centre needs {len(axes)} coordinates for task axes {axes!r}, "
-            f"got {center.size}"
-        )
-    base = make_trajectory(kind, center, size, axes, period, duration, plane)
-    x_first = np.asarray(base.sample(0.0).x, dtype=float)
-    check_path(kinematics, base, 0.0, q_rest, q_rest, robot_name=robot_name)
-    inward = center - x_first
-    if np.linalg.norm(inward) > 1e-9:  # towards the centre: stays inside the reach
-        direction = inward / np.linalg.norm(inward)
-    else:
-        direction = np.ones(len(axes)) / np.sqrt(len(axes))
-    x_off = x_first + start_offset * direction
-    q_first, _ = kinematics.solve_ik(x_first, q_rest, q_rest)
-    q0, residual = kinematics.solve_ik(x_off, q_first, q_rest)
-    if residual > 10 * IK_TOLERANCE:
-        raise TrajectoryError(
-            f"the start point {_format_point(x_off)}, {start_offset * 100:.0f} cm off the "
-            f"trajectory, is out of reach of {robot_name}"
-        )
-    x0 = kinematics.position(q0)
+    if trajectory is None:
+        # validate the kind and the size once, before any search
+        make_trajectory(kind, np.zeros(len(axes)), size, axes, period, duration, plane)
+    if center is not None:
+        center = np.asarray(center, dtype=float)
+        if center.shape != (len(axes),):
+            raise TrajectoryError(
+                f"trajectory centre needs {len(axes)} coordinates for task axes {axes!r}, "
+                f"got {center.size}"
+            )
     if not np.isfinite(blend_time) or blend_time < 0:
         raise TrajectoryError(f"blend time must be >= 0 s, got {blend_time}")
-    reference = trajectories.Blend(base, x0, blend_time) if blend_time > 0 else base
-    path = check_path(kinematics, reference, duration, q0, q_rest, robot_name=robot_name)
-    return Placement(
-        q_rest=q_rest,
-        q0=q0,
-        dq0=np.zeros_like(q0),
-        x0=x0,
-        center=center,
-        base_trajectory=base,
-        reference=reference,
-        path=path,
-    )
+    fixed_path = center is not None or trajectory is not None
+    floor = SEARCH_FLOOR_FRACTION * kinematics.reach() if kinematics.down() is not None else None
+
+    def attempt(q_candidate, searched: bool, path_size: float, quick: bool = False):
+        where = kinematics.position(q_candidate) if center is None else center
+        if trajectory is not None:
+            base = trajectory
+            where = getattr(trajectory, "center", where)
+        else:
+            base = make_trajectory(kind, where, path_size, axes, period, duration, plane)
+        if searched or quick:  # cheap first: one cycle of the base path, coarsely
+            margins = {"threshold_factor": SEARCH_SINGULARITY_FACTOR,
+                       "limit_margin": SEARCH_LIMIT_MARGIN, "floor": floor} if searched else {}
+            check_path(kinematics, base, _check_horizon(kind, base, period, duration),
+                       q_candidate, q_candidate, step=SEARCH_STEP, robot_name=robot_name,
+                       **margins)
+            if quick:
+                return None
+        x_first = np.asarray(base.sample(0.0).x, dtype=float)
+        check_path(kinematics, base, 0.0, q_candidate, q_candidate, robot_name=robot_name)
+        inward = np.asarray(where, dtype=float) - x_first
+        if np.linalg.norm(inward) > 1e-9:  # towards the centre: stays inside the reach
+            direction = inward / np.linalg.norm(inward)
+        else:
+            direction = np.ones(len(axes)) / np.sqrt(len(axes))
+        x_off = x_first + start_offset * direction
+        q_first, _ = kinematics.solve_ik(x_first, q_candidate, q_candidate)
+        q0, residual = kinematics.solve_ik(x_off, q_first, q_candidate)
+        if residual > 10 * IK_TOLERANCE:
+            raise TrajectoryError(
+                f"the start point {_format_point(x_off)}, {start_offset * 100:.0f} cm off the "
+                f"trajectory, is out of reach of {robot_name}"
+            )
+        x0 = kinematics.position(q0)
+        reference = trajectories.Blend(base, x0, blend_time) if blend_time > 0 else base
+        path = check_path(kinematics, reference, duration, q0, q_candidate,
+                          robot_name=robot_name)
+        return Placement(q_rest=np.array(q_candidate, dtype=float), q0=q0,
+                         dq0=np.zeros(kinematics.lower.size), x0=x0,
+                         center=np.asarray(where, dtype=float), base_trajectory=base,
+                         reference=reference, path=path)
+
+    if q_rest is not None:
+        candidates = iter([("given rest posture", np.asarray(q_rest, dtype=float), False)])
+    else:
+        candidates = _rest_candidates(kinematics, ready_pose, seed)
+    started = time.perf_counter()
+    failures: list[tuple[str, np.ndarray, bool, TrajectoryError]] = []
+    for label, q_candidate, searched in candidates:
+        if failures and time.perf_counter() - started > time_budget:
+            break
+        try:
+            placement = attempt(q_candidate, searched, size)
+        except OutOfReach as error:
+            if fixed_path:  # the path does not move with the posture: no posture can help
+                raise
+            failures.append((label, q_candidate, searched, error))
+            continue
+        except TrajectoryError as error:
+            failures.append((label, q_candidate, searched, error))
+            continue
+        placement.search = {"rest_posture": label, "tried": len(failures) + 1,
+                            "seconds": round(time.perf_counter() - started, 3)}
+        return placement
+
+    first = str(failures[0][3]) if failures else "no rest posture to try"
+    seconds = time.perf_counter() - started
+    tried = f"{len(failures)} rest posture{'s' if len(failures) != 1 else ''} tried in {seconds:.1f} s"
+    if fixed_path:
+        raise TrajectoryError(f"{first} ({tried})")
+    largest = _largest_size(attempt, kind, size, failures[:3])
+    if largest is None:
+        raise TrajectoryError(
+            f"{first}; no placement of {robot_name} fits a {kind} of size {size:g} m, nor one "
+            f"of {SMALLEST_SIZE * 1000:g} mm ({tried})")
+    raise TrajectoryError(
+        f"{first}; no placement of {robot_name} fits a {kind} of size {size:g} m ({tried}); "
+        f"the largest that fits is {largest:.3f} m (--size {largest:.3f})")
+
+
+def _largest_size(attempt, kind: str, size: float, failures) -> float | None:
+    """Largest size (m, 3 decimals, rounded down) for which `attempt` places the path from one
+    of the failed postures: bisection on [SMALLEST_SIZE, size] per posture with the quick check
+    (one cycle), then the winner verified by a full placement, shrunk by 10% at a time when
+    the quick check was optimistic."""
+    best, best_posture = None, None
+    for _, q_candidate, searched, _ in failures:
+        def fits(s, q_candidate=q_candidate, searched=searched):
+            try:
+                attempt(q_candidate, searched, s, quick=True)
+                return True
+            except TrajectoryError:
+                return False
+
+        low, high = SMALLEST_SIZE, size
+        if best is not None:
+            low = max(low, best)
+        if not fits(low):
+            continue
+        for _ in range(7):
+            middle = 0.5 * (low + high)
+            if fits(middle):
+                low = middle
+            else:
+                high = middle
+        low = np.floor(low * 1000) / 1000
+        if low >= SMALLEST_SIZE and (best is None or low > best):
+            best, best_posture = low, (q_candidate, searched)
+    while best is not None and best >= SMALLEST_SIZE:
+        try:
+            attempt(best_posture[0], best_posture[1], best)
+            return best
+        except TrajectoryError:
+            best = np.floor(0.9 * best * 1000) / 1000
+    return None

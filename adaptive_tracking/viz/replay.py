@@ -31,8 +31,10 @@ _LOOP_REPEAT = 2201  # THREE.LoopRepeat
 
 @dataclass
 class ReplayRun:
-    """One run to show. Units: t in s, q in rad (m for prismatic joints), x and x_d in m on the
-    robot's task axes (T, m), offset in m (where this run's world origin is drawn)."""
+    """One run to show. Units: t in s, q the logged readable joint coordinates (T, n: rad, m for
+    prismatic joints; a continuous joint's angle, not its cos/sin), x and x_d in m on the
+    robot's task axes (T, m), offset in m (where this run's world origin is drawn). The drawn
+    model locks the joints `robots.load` locks for `robot`, so its joints are the logged ones."""
 
     label: str
     robot: RobotSpec
@@ -192,6 +194,7 @@ def write_replay(path, runs: list[ReplayRun], fps: int = 30, title: str | None =
         # Robot: geometry once, then one clip per moving body; frame 0 shown as the static pose.
         nodes = scene.draw_robot(group["robot"], robot, resolution=mesh_resolution)
         run_times = np.minimum(times, t[-1] - t[0])
+        q = robot.unwrapped(q)  # continuous joints: interpolate the short way, not across +-pi
         q_grid = _resample(t, q, run_times)
         poses = robot.body_poses(robot.configurations(q_grid))
         body_paths = []

@@ -138,22 +138,49 @@ class DisplayRobot:
     moving_joints: list[int]
     floating: bool = False
     data: object = field(default=None, repr=False)
+    _coordinates: object = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.data is None:
             self.data = self.model.createData()
 
     def configurations(self, q: np.ndarray) -> np.ndarray:
-        """Control-model configurations (T, n) -> display configurations (T, nq)."""
+        """Logged joint coordinates (T, n: readable angles, rad or m, as the simulator logs
+        them) -> display configurations (T, nq): a continuous joint becomes (cos, sin) through
+        `JointCoordinates(display model).configuration`. Rows that already are configurations
+        (T, nq with nq != n: what a live observer receives from the plant) pass through."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if self.floating:
             from adaptive_tracking import space_robot
 
             return np.atleast_2d(np.asarray(space_robot.floating_configuration(q), dtype=float))
-        if q.shape[1] != self.model.nq:
+        if q.shape[1] == self.model.nq and self.model.nq != self.model.nv:
+            return q.copy()
+        if q.shape[1] != self.model.nv:
             raise ValueError(
-                f"{self.spec.name}: q has {q.shape[1]} columns, the robot has {self.model.nq} joints"
+                f"{self.spec.name}: q has {q.shape[1]} columns, the drawn robot has "
+                f"{self.model.nv} joints ({', '.join(self.coordinates.joint_names)})"
             )
+        return self.coordinates.configuration(q)
+
+    @property
+    def coordinates(self):
+        """`JointCoordinates` of the drawn model (built once)."""
+        if self._coordinates is None:
+            from adaptive_tracking.joint_coordinates import JointCoordinates
+
+            self._coordinates = JointCoordinates(self.model)
+        return self._coordinates
+
+    def unwrapped(self, q: np.ndarray) -> np.ndarray:
+        """Logged angles (T, n) with each continuous joint's angle unwrapped (logs hold it in
+        (-pi, pi]), so resampling between frames never spins the joint the long way round."""
+        q = np.array(np.atleast_2d(q), dtype=float)
+        if self.floating or q.shape[1] != self.model.nv:
+            return q
+        mask = self.coordinates.continuous
+        if mask.any() and len(q) > 1:
+            q[:, mask] = np.unwrap(q[:, mask], axis=0)
         return q
 
     def body_poses(self, q_display: np.ndarray) -> np.ndarray:
@@ -225,6 +252,18 @@ def stick_figure(model) -> object:
     return visual
 
 
+def _locked_joint_names(spec: RobotSpec) -> tuple[str, ...]:
+    """The joints `robots.load` removes for `spec` (its own and the automatic off-chain ones);
+    the spec's own list when the URDF does not load as a controlled robot (drawing still works)."""
+    from adaptive_tracking import robots
+    from adaptive_tracking.exceptions import AdaptiveTrackingError
+
+    try:
+        return tuple(robots.locked_joint_names(spec))
+    except AdaptiveTrackingError:
+        return tuple(spec.locked_joints)
+
+
 def display_robot(spec: RobotSpec) -> DisplayRobot:
     """Build the visual model drawn for `spec` (built once per call; cheap: ~0.5 s for panda).
     A URDF whose visual meshes cannot be found is drawn as a stick figure (with a warning)."""
@@ -252,8 +291,11 @@ def display_robot(spec: RobotSpec) -> DisplayRobot:
             print(f"warning: {urdf}: visual geometry unavailable ({first}); drawing a stick "
                   "figure", file=sys.stderr)
             visual = stick_figure(model)
-        if spec.locked_joints:
-            ids = [model.getJointId(j) for j in spec.locked_joints if model.existJointName(j)]
+        # lock what the loaded robot locks: the spec's joints AND those off the task chain
+        # (fingers, mimic joints), so the drawn model has the logged joints, in their order
+        locked = _locked_joint_names(spec)
+        if locked:
+            ids = [model.getJointId(j) for j in locked if model.existJointName(j)]
             model, visuals = pin.buildReducedModel(model, [visual], ids, pin.neutral(model))
             visual = visuals[0]
     carrying = sorted({int(g.parentJoint) for g in visual.geometryObjects})
