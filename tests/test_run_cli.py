@@ -90,7 +90,8 @@ def test_replay_failure_keeps_the_metrics(tmp_path, capsys, monkeypatch):
         (["run", "ur5", "--center", "3,0,0.5"], "trajectory leaves the reachable workspace of ur5 "
                                                 "at t=0.00 s"),
         (["run", "space_robot_2link", "--trajectory", "ptp", "--center", "2.2,0", "--size",
-          "0.0825", "--duration", "4"], "trajectory passes near a singularity"),
+          "0.0825", "--duration", "4", "--rest-posture", "0,1.0471976,-2.0943951"],
+         "trajectory passes near a singularity"),
         (["run", "ur5", "--center", "0.4,0"], "trajectory centre needs 3 coordinates"),
         (["run", "ur5", "--plane", "xq"], "trajectory plane 'xq'"),
     ],

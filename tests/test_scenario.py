@@ -203,10 +203,11 @@ def test_unreachable_and_singular_trajectories_are_refused_with_where_and_why(mo
         scenario.place_trajectory(kinematics, "space_robot_2link", center=np.array([5.0, 0.0]),
                                   duration=4.0, ready_pose=loaded.spec.ready_pose)
     # a stroke ending 5 mm short of full stretch: reachable, but through a near-singularity
+    # from the paper's posture (given, so the search cannot pick another elbow configuration)
     with pytest.raises(TrajectoryError, match=r"singularity.*t=1\.\d\d s.*smallest singular value"):
         scenario.place_trajectory(kinematics, "space_robot_2link", kind="ptp",
                                   center=np.array([2.2, 0.0]), size=0.0825, duration=4.0,
-                                  ready_pose=loaded.spec.ready_pose)
+                                  q_rest=np.array(loaded.spec.ready_pose))
     with pytest.raises(TrajectoryError, match="unknown trajectory"):
         scenario.place_trajectory(kinematics, "space_robot_2link", kind="spiral")
 

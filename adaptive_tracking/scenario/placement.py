@@ -134,6 +134,18 @@ class TaskKinematics:
         lower, upper = self.lower[self.bounded], self.upper[self.bounded]
         return float(np.min(np.minimum(angles - lower, upper - angles) / (upper - lower)))
 
+    def clip(self, q: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """q inside the joint limits shrunk by `margin` (a fraction of each bounded joint's span,
+        at both ends); continuous joints back on the unit circle. A fresh array."""
+        if margin <= 0:
+            return self.coordinates.clip(q)
+        angles = self.angles(q)
+        shrink = margin * (self.upper - self.lower)
+        bounded = self.bounded
+        angles[bounded] = np.clip(angles[bounded], (self.lower + shrink)[bounded],
+                                  (self.upper - shrink)[bounded])
+        return self.configuration(angles)
+
     def solve_ik(
         self,
         target: np.ndarray,
@@ -141,43 +153,68 @@ class TaskKinematics:
         q_rest: np.ndarray | None = None,
         iterations: int = 200,
         tolerance: float = IK_TOLERANCE,
+        margin: float = 0.0,
     ) -> tuple[np.ndarray, float]:
-        """Position IK by Levenberg-Marquardt within the joint limits (a step is kept only if it
-        reduces the error; the damping adapts), then, on redundant arms, a few null-space steps
-        towards `q_rest` that keep the point. Steps are tangent vectors integrated on the
-        configuration manifold and clipped to the limits. Returns (q, residual norm in m)."""
+        """Position IK by Levenberg-Marquardt within the joint limits (shrunk by `margin`, a
+        fraction of each span: the placement search keeps joints off their limits that way; a
+        step is kept only if it reduces the error; the damping adapts), then, on redundant
+        arms, a few null-space steps towards `q_rest` that keep the point. Steps are tangent
+        vectors integrated on the configuration manifold and clipped to the limits. Returns
+        (q, residual norm in m)."""
         coordinates = self.coordinates
         target = np.asarray(target, dtype=float)
-        q = coordinates.clip(np.array(q_start, dtype=float))
+        clip = (lambda q: self.clip(q, margin)) if margin > 0 else coordinates.clip
+        q = clip(np.array(q_start, dtype=float))
         n = self.lower.size
         error = target - self.position(q)
         residual = float(np.linalg.norm(error))
         damping = 1e-4
+        stalled = 0
+        shrink = max(margin, 0.0) * (self.upper - self.lower)
+        low, high = self.lower + shrink, self.upper - shrink
+        check_limits = bool(self.bounded.any())
         for _ in range(iterations):
             if residual < tolerance:
                 break
             J = self.jacobian(q)
             JJt = J @ J.T
             step = J.T @ np.linalg.solve(JJt + damping * np.eye(JJt.shape[0]), error)
+            if check_limits:
+                # joints held at a limit that the step pushes further out: solve without them
+                # (clipping their share of the step away leaves a poor step, and the solver
+                # would crawl along the limit for hundreds of iterations)
+                angles = self.angles(q)
+                blocked = self.bounded & (((angles <= low + 1e-12) & (step < 0))
+                                          | ((angles >= high - 1e-12) & (step > 0)))
+                if blocked.any():
+                    J = J.copy()
+                    J[:, blocked] = 0.0
+                    JJt = J @ J.T
+                    step = J.T @ np.linalg.solve(JJt + damping * np.eye(JJt.shape[0]), error)
             largest = np.max(np.abs(step))
             if largest > 0.5:  # keep steps local
                 step *= 0.5 / largest
-            candidate = coordinates.clip(coordinates.integrate(q, step))
+            candidate = clip(coordinates.integrate(q, step))
             candidate_error = target - self.position(candidate)
             candidate_residual = float(np.linalg.norm(candidate_error))
             if candidate_residual < residual:
+                # 20 accepted steps in a row that each gain < 0.1%: blocked at a joint limit
+                # (Levenberg-Marquardt converges far faster than that when it can converge)
+                stalled = stalled + 1 if candidate_residual > 0.999 * residual else 0
                 q, error, residual = candidate, candidate_error, candidate_residual
                 damping = max(damping * 0.3, 1e-12)
+                if stalled >= 20:
+                    break
             else:
                 damping = damping * 10.0
                 if damping > 1e6:
                     break
         if q_rest is not None and n > self.rows.size and residual < tolerance:
-            q = self._posture_steps(target, q, np.asarray(q_rest, dtype=float), tolerance)
+            q = self._posture_steps(target, q, np.asarray(q_rest, dtype=float), tolerance, clip)
             residual = float(np.linalg.norm(target - self.position(q)))
         return q, residual
 
-    def _posture_steps(self, target, q, q_rest, tolerance, steps: int = 5):
+    def _posture_steps(self, target, q, q_rest, tolerance, clip, steps: int = 5):
         """Move towards q_rest in the Jacobian's null space (along `difference(q, q_rest)`),
         re-projecting onto the target; a step that loses the target is undone."""
         coordinates = self.coordinates
@@ -187,9 +224,9 @@ class TaskKinematics:
             JJt = J @ J.T
             J_pinv = J.T @ np.linalg.solve(JJt + 1e-12 * np.eye(JJt.shape[0]), np.eye(J.shape[0]))
             move = (np.eye(n) - J_pinv @ J) @ (0.2 * coordinates.difference(q, q_rest))
-            candidate = coordinates.clip(coordinates.integrate(q, move))
+            candidate = clip(coordinates.integrate(q, move))
             error = target - self.position(candidate)
-            candidate = coordinates.clip(coordinates.integrate(candidate, J_pinv @ error))
+            candidate = clip(coordinates.integrate(candidate, J_pinv @ error))
             if np.linalg.norm(target - self.position(candidate)) < tolerance:
                 q = candidate
             else:
@@ -272,15 +309,14 @@ def check_path(
     reach bound: `OutOfReach`; or IK cannot meet it within the joint limits) or too close to a
     singularity. The placement search asks for more (margins): a singular-value threshold
     `threshold_factor` times the refusal threshold, every bounded joint at least `limit_margin`
-    (fraction of its span) inside its limits, and, when `floor` is given, the task point at
-    least `floor` m above the base's mounting plane (the plane through the first joint's origin
-    normal to gravity)."""
+    (fraction of its span) inside its limits (the IK solves within the shrunk limits), and, when `floor` is given, the task point at
+    least `floor` m above the base's mounting plane (the plane through the world origin normal
+    to gravity: the root link is mounted at the world origin)."""
     reach = kinematics.reach()
     base = kinematics.base_point()
     threshold = SINGULARITY_FRACTION * reach
     demanded = threshold_factor * threshold
     down = kinematics.down() if floor is not None else None
-    base_3d = kinematics.base_point_3d()
     times = np.arange(0.0, duration + 0.5 * step, step)
     q = np.asarray(q_start, dtype=float).copy()
     joint_path = np.empty((times.size, q.size))
@@ -296,7 +332,7 @@ def check_path(
                 f"{_format_point(x)} is {distance:.3f} m from the base, beyond its reach "
                 f"{reach:.3f} m"
             )
-        q, residual = kinematics.solve_ik(x, q, q_rest)
+        q, residual = kinematics.solve_ik(x, q, q_rest, margin=limit_margin)
         sigma = float(np.linalg.svd(kinematics.jacobian(q), compute_uv=False)[-1])
         if sigma < demanded:
             closest = "" if residual <= 10 * IK_TOLERANCE else (
@@ -319,12 +355,12 @@ def check_path(
                 f"{_format_point(x)} cannot be reached within the joint limits (closest "
                 f"{_format_distance(residual)} away{why})"
             )
-        if limit_margin > 0 and kinematics.limit_clearance(q) < limit_margin:
+        if limit_margin > 0 and kinematics.limit_clearance(q) < 0.999 * limit_margin:
             raise TrajectoryError(
                 f"trajectory brings a joint of {robot_name} within {limit_margin:.0%} of its "
                 f"limit at t={t:.2f} s")
         if down is not None:
-            height = -float(down @ (kinematics.position_3d(q) - base_3d))
+            height = -float(down @ kinematics.position_3d(q))
             if height < floor:
                 raise TrajectoryError(
                     f"trajectory goes {height:.3f} m above the mounting plane of {robot_name} at "
@@ -395,8 +431,8 @@ class Placement:
     search: dict = field(default_factory=dict)
 
 
-# The placement search: rest postures tried after the ready pose and the most comfortable
-# sample, best score first. A searched posture must fit its path with margins (a singular value
+# The placement search: rest postures tried after the ready pose, best score first (the
+# mid-range posture and SEARCH_SAMPLES seeded samples). A searched posture must fit its path with margins (a singular value
 # 1.5x the refusal threshold, joints 2% of their span inside their limits, the path 5% of the
 # reach above the mounting plane) so that the tracking error transient has room too.
 SEARCH_SAMPLES = 64
@@ -406,18 +442,19 @@ SEARCH_FLOOR_FRACTION = 0.05
 SEARCH_SECONDS = 4.0  # s: stop trying new postures after this (a refusal then says so)
 SEARCH_STEP = 0.05  # s between the samples of the quick check of a searched posture
 SMALLEST_SIZE = 1e-3  # m: below this the bisection on the size gives up
+LARGEST_SIZE_POSTURES = 8  # the best postures tried in the bisection on the size
+BISECTION_STEP = 0.2  # s between the samples of the bisection's checks (the answer is verified)
 
 
 def _rest_candidates(kinematics: TaskKinematics, ready_pose, seed: int):
     """(label, configuration, searched) in the order they are tried: the ready pose (kept
-    first so a registered robot's results never move), the most comfortable sample (what an
-    unregistered URDF always got), then the other samples by score."""
+    first and checked as it always was, so a registered robot's results never move), then the
+    mid-range posture and the seeded samples by score (`_scored_samples`), which must fit with
+    the search's margins."""
     if ready_pose is not None and len(ready_pose) == kinematics.lower.size:
         yield "ready pose", kinematics.configuration(ready_pose), False
     samples, scores = _scored_samples(kinematics, seed, SEARCH_SAMPLES)
-    order = np.argsort(-scores, kind="stable")
-    yield "most comfortable sample", samples[order[0]].copy(), False
-    for rank, k in enumerate(order[1:], start=2):
+    for rank, k in enumerate(np.argsort(-scores, kind="stable"), start=1):
         yield f"search candidate {rank}", samples[k].copy(), True
 
 
@@ -451,9 +488,9 @@ def place_trajectory(
 ) -> Placement:
     """Place a trajectory where the (true) arm can follow it and check the whole path.
 
-    Rest postures are tried in turn (`_rest_candidates`: the ready pose, the most comfortable
-    sample, then the other seeded samples, which must fit with margins; only `q_rest`, a
-    configuration, when given). For each, the trajectory is centred on the rest posture's tool
+    Rest postures are tried in turn (`_rest_candidates`: the ready pose, then the mid-range
+    posture and seeded samples by score, which must fit with margins; only `q_rest`, a
+    configuration, when given), until `time_budget` s have gone. For each, the trajectory is centred on the rest posture's tool
     point unless `center` is given (or `trajectory`, an already placed path such as waypoints,
     is given); the robot starts at rest `start_offset` m off the trajectory's first point
     (towards the centre, or along the diagonal of the task axes when the path starts at its
@@ -485,7 +522,8 @@ def place_trajectory(
     fixed_path = center is not None or trajectory is not None
     floor = SEARCH_FLOOR_FRACTION * kinematics.reach() if kinematics.down() is not None else None
 
-    def attempt(q_candidate, searched: bool, path_size: float, quick: bool = False):
+    def attempt(q_candidate, searched: bool, path_size: float, quick: bool = False,
+                step: float = SEARCH_STEP):
         where = kinematics.position(q_candidate) if center is None else center
         if trajectory is not None:
             base = trajectory
@@ -496,8 +534,7 @@ def place_trajectory(
             margins = {"threshold_factor": SEARCH_SINGULARITY_FACTOR,
                        "limit_margin": SEARCH_LIMIT_MARGIN, "floor": floor} if searched else {}
             check_path(kinematics, base, _check_horizon(kind, base, period, duration),
-                       q_candidate, q_candidate, step=SEARCH_STEP, robot_name=robot_name,
-                       **margins)
+                       q_candidate, q_candidate, step=step, robot_name=robot_name, **margins)
             if quick:
                 return None
         x_first = np.asarray(base.sample(0.0).x, dtype=float)
@@ -549,51 +586,72 @@ def place_trajectory(
 
     first = str(failures[0][3]) if failures else "no rest posture to try"
     seconds = time.perf_counter() - started
-    tried = f"{len(failures)} rest posture{'s' if len(failures) != 1 else ''} tried in {seconds:.1f} s"
+    tried = (f"{len(failures)} rest posture{'s' if len(failures) != 1 else ''} tried in "
+             f"{seconds:.2f} s")
     if fixed_path:
         raise TrajectoryError(f"{first} ({tried})")
-    largest = _largest_size(attempt, kind, size, failures[:3])
+    postures = [(q, searched) for _, q, searched, _ in failures[:LARGEST_SIZE_POSTURES]]
+    largest = _largest_size(attempt, size, postures, time_budget)
     if largest is None:
         raise TrajectoryError(
-            f"{first}; no placement of {robot_name} fits a {kind} of size {size:g} m, nor one "
-            f"of {SMALLEST_SIZE * 1000:g} mm ({tried})")
+            f"no placement of {robot_name} fits a {kind} of size {size:g} m, nor one of "
+            f"{SMALLEST_SIZE * 1000:g} mm ({tried}; with the first: {first})")
     raise TrajectoryError(
-        f"{first}; no placement of {robot_name} fits a {kind} of size {size:g} m ({tried}); "
-        f"the largest that fits is {largest:.3f} m (--size {largest:.3f})")
+        f"no placement of {robot_name} fits a {kind} of size {size:g} m ({tried}; with the "
+        f"first: {first}); the largest that fits is {largest:.3f} m (--size {largest:.3f})")
 
 
-def _largest_size(attempt, kind: str, size: float, failures) -> float | None:
-    """Largest size (m, 3 decimals, rounded down) for which `attempt` places the path from one
-    of the failed postures: bisection on [SMALLEST_SIZE, size] per posture with the quick check
-    (one cycle), then the winner verified by a full placement, shrunk by 10% at a time when
-    the quick check was optimistic."""
-    best, best_posture = None, None
-    for _, q_candidate, searched, _ in failures:
-        def fits(s, q_candidate=q_candidate, searched=searched):
+def _largest_size(attempt, size: float, postures, time_budget: float) -> float | None:
+    """Largest size (m, rounded down to the mm) that some posture of `postures` ((q, searched)
+    pairs, in search order) places: bisection on [SMALLEST_SIZE, size], where a size fits when
+    the quick check (one cycle of the base path, margins for searched postures) passes from
+    any posture (the last one that passed is tried first); the answer is then verified by a
+    full placement from its posture, shrunk by 10% at a time if the quick check was
+    optimistic. After `time_budget` s a size counts as not fitting (the answer stays a size
+    that was verified, only smaller). None when not even SMALLEST_SIZE fits."""
+    import time
+
+    order = list(range(len(postures)))
+    deadline = time.perf_counter() + time_budget
+
+    def fits(s) -> int | None:
+        for k in order:
+            if time.perf_counter() > deadline and s > SMALLEST_SIZE:
+                return None
+            q, searched = postures[k]
             try:
-                attempt(q_candidate, searched, s, quick=True)
-                return True
+                attempt(q, searched, s, quick=True, step=BISECTION_STEP)
             except TrajectoryError:
-                return False
+                continue
+            order.remove(k)
+            order.insert(0, k)
+            return k
+        return None
 
-        low, high = SMALLEST_SIZE, size
-        if best is not None:
-            low = max(low, best)
-        if not fits(low):
-            continue
-        for _ in range(7):
-            middle = 0.5 * (low + high)
-            if fits(middle):
-                low = middle
-            else:
-                high = middle
-        low = np.floor(low * 1000) / 1000
-        if low >= SMALLEST_SIZE and (best is None or low > best):
-            best, best_posture = low, (q_candidate, searched)
-    while best is not None and best >= SMALLEST_SIZE:
-        try:
-            attempt(best_posture[0], best_posture[1], best)
-            return best
-        except TrajectoryError:
-            best = np.floor(0.9 * best * 1000) / 1000
+    low, high = SMALLEST_SIZE, size
+    winner = fits(low)
+    if winner is None:
+        return None
+    for _ in range(8):
+        middle = 0.5 * (low + high)
+        found = fits(middle)
+        if found is not None:
+            low, winner = middle, found
+        else:
+            high = middle
+    best = np.floor(low * 1000) / 1000
+    while best >= SMALLEST_SIZE:
+        verified = 0
+        for k in list(order):  # the bisection's winner first, then others that pass quickly
+            q, searched = postures[k]
+            try:
+                attempt(q, searched, best, quick=k != winner)
+                if k != winner:
+                    attempt(q, searched, best)
+                return float(best)
+            except TrajectoryError:
+                verified += 1
+                if verified >= 3:
+                    break
+        best = np.floor(0.9 * best * 1000) / 1000
     return None
