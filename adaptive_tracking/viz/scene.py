@@ -291,6 +291,14 @@ def display_robot(spec: RobotSpec) -> DisplayRobot:
             print(f"warning: {urdf}: visual geometry unavailable ({first}); drawing a stick "
                   "figure", file=sys.stderr)
             visual = stick_figure(model)
+        # a URDF that gives some moving links no visual geometry (hand-written or kinematic-only
+        # files) would be drawn with those links invisible: give them stick-figure parts
+        drawn = {int(g.parentJoint) for g in visual.geometryObjects}
+        bare = set(range(1, model.njoints)) - drawn
+        if bare:
+            for part in stick_figure(model).geometryObjects:
+                if int(part.parentJoint) in bare:
+                    visual.addGeometryObject(part)
         # lock what the loaded robot locks: the spec's joints AND those off the task chain
         # (fingers, mimic joints), so the drawn model has the logged joints, in their order
         locked = _locked_joint_names(spec)
