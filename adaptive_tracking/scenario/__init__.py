@@ -24,12 +24,15 @@ A scenario is the experiment a control engineer sets up on a real arm:
   (`PinocchioControlModel(..., unknown_tool_offset=True)`).
 - **Truth for the Lyapunov function**: the true model mapped through the controller model's
   `true_dynamic_parameters` / `true_kinematic_parameters` (only the simulator sees it).
-- **Placement** (`place_trajectory`): a comfortable rest posture, a trajectory centred on its
-  tool point, a check along the whole path (inverse kinematics of the TRUE arm at every sample:
-  in reach, within joint limits, smallest singular value of the task Jacobian above a threshold),
-  and a start at rest a few centimetres off the path with a smooth blend onto it. A path the arm
-  cannot follow raises `TrajectoryError` naming the time, the point and the reason, before any
-  simulation.
+- **Placement** (`place_trajectory`): a rest posture, a trajectory centred on its tool point,
+  a check along the whole path (inverse kinematics of the TRUE arm at every sample, on the
+  configuration manifold: in reach, within joint limits, smallest singular value of the task
+  Jacobian above a threshold), and a start at rest a few centimetres off the path with a smooth
+  blend onto it. The rest posture is the robot's ready pose, a user's (`--rest-posture`), or
+  found by a seeded search that asks for margins (singularity, joint limits, height above the
+  mounting plane). A path the arm cannot follow raises `TrajectoryError` naming the time, the
+  point and the reason, before any simulation; when the search centred the path, it also says
+  the largest size that fits. A user's path comes from a CSV file (`waypoints.read_waypoints`).
 - **Disturbances** (`make_disturbance`): the paper's eq. 57 (exactly, on the space robot; on
   other arms rescaled joint by joint by effective inertia), constant or sinusoidal.
 
@@ -41,6 +44,7 @@ The package has one module per concern, each importing only those before it:
     truth         TruePlant, build_true_plant (payload, tool, lengths)
     knowledge     perturbed_nominal_model, nominal_estimates
     placement     TaskKinematics (IK through the plant's measure), check_path, place_trajectory
+    waypoints     read_waypoints: a user's CSV path, checked line by line
     disturbance   make_disturbance and the paper's eq. 57 scaled by effective inertia
     build         ScenarioConfig, Scenario, build_scenario
 
@@ -48,7 +52,12 @@ Units: SI throughout (m, kg, kg m^2, rad, s).
 """
 
 from adaptive_tracking.payload import PAYLOAD_RADIUS, payload_inertia
-from adaptive_tracking.scenario.build import Scenario, ScenarioConfig, build_scenario
+from adaptive_tracking.scenario.build import (
+    Scenario,
+    ScenarioConfig,
+    build_scenario,
+    rest_configuration,
+)
 from adaptive_tracking.scenario.disturbance import (
     DISTURBANCE_KINDS,
     ScaledPaperDisturbance,
@@ -59,6 +68,7 @@ from adaptive_tracking.scenario.knowledge import nominal_estimates, perturbed_no
 from adaptive_tracking.scenario.placement import (
     IK_TOLERANCE,
     SINGULARITY_FRACTION,
+    OutOfReach,
     TRAJECTORY_KINDS,
     PathCheck,
     Placement,
@@ -77,13 +87,16 @@ from adaptive_tracking.scenario.truth import (
     scale_lengths,
     support_joints,
 )
+from adaptive_tracking.scenario.waypoints import read_waypoints
 
 __all__ = [
     "DISTURBANCE_KINDS", "IK_TOLERANCE", "PAYLOAD_RADIUS", "SINGULARITY_FRACTION",
-    "TOOL_TIP_FRAME", "TRAJECTORY_KINDS", "PathCheck", "Placement", "ScaledPaperDisturbance",
+    "TOOL_TIP_FRAME", "TRAJECTORY_KINDS", "OutOfReach", "PathCheck", "Placement",
+    "ScaledPaperDisturbance",
     "Scenario", "ScenarioConfig", "TaskKinematics", "TruePlant", "build_scenario",
     "build_true_plant", "check_path", "comfortable_configuration", "default_tool_direction",
     "effective_inertia", "make_disturbance", "make_trajectory", "nominal_estimates",
     "parse_vector3", "payload_inertia", "perturbed_nominal_model", "place_trajectory",
+    "read_waypoints", "rest_configuration",
     "scale_lengths", "support_joints",
 ]

@@ -520,7 +520,10 @@ def place_trajectory(
     if not np.isfinite(blend_time) or blend_time < 0:
         raise TrajectoryError(f"blend time must be >= 0 s, got {blend_time}")
     fixed_path = center is not None or trajectory is not None
-    floor = SEARCH_FLOOR_FRACTION * kinematics.reach() if kinematics.down() is not None else None
+    # the mounting plane matters where the search centres the path; a path the user placed
+    # (centre, waypoints) is where they want it
+    floor = (SEARCH_FLOOR_FRACTION * kinematics.reach()
+             if kinematics.down() is not None and not fixed_path else None)
 
     def attempt(q_candidate, searched: bool, path_size: float, quick: bool = False,
                 step: float = SEARCH_STEP):
@@ -584,6 +587,18 @@ def place_trajectory(
                             "seconds": round(time.perf_counter() - started, 3)}
         return placement
 
+    # the margins are a preference: before refusing, the best postures try without them
+    for label, q_candidate, searched, _ in failures[:LARGEST_SIZE_POSTURES]:
+        if not searched:
+            continue
+        try:
+            placement = attempt(q_candidate, False, size)
+        except TrajectoryError:
+            continue
+        placement.search = {"rest_posture": f"{label} (without the search margins)",
+                            "tried": len(failures),
+                            "seconds": round(time.perf_counter() - started, 3)}
+        return placement
     first = str(failures[0][3]) if failures else "no rest posture to try"
     seconds = time.perf_counter() - started
     tried = (f"{len(failures)} rest posture{'s' if len(failures) != 1 else ''} tried in "
