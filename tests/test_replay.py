@@ -283,3 +283,18 @@ def test_urdf_without_meshes_is_drawn_as_a_stick_figure(tmp_path, capsys):
     assert "/meshcat/replay/stick/robot/shoulder/rod_tip" in summary["objects"]
     clip = _animations(tmp_path / "r.html")["/meshcat/replay/stick/robot/shoulder"]
     assert np.allclose(_track(clip, ".position"), [0.0, 0.0, 0.3], atol=1e-6)
+
+
+def test_stick_figure_parts_name_valid_parent_frames():
+    """buildReducedModel re-maps each geometry's parent frame; an unset one (2**64 - 1) made it
+    read past the frames and crash intermittently when a URDF without visuals had joints locked."""
+    from pathlib import Path
+
+    model = pin.buildModelFromUrdf(str(Path(__file__).parent / "fixtures"
+                                       / "arm5_continuous_prismatic.urdf"))
+    figure = scene.stick_figure(model)
+    assert len(figure.geometryObjects) > 0
+    for k in range(len(figure.geometryObjects)):
+        part = figure.geometryObjects[k]
+        assert part.parentFrame < model.nframes
+        assert model.frames[part.parentFrame].parentJoint == part.parentJoint

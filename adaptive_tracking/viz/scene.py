@@ -225,6 +225,19 @@ def stick_figure(model) -> object:
     radius = max(0.005, 0.06 * longest)
     color = np.array([0.55, 0.6, 0.7, 1.0])
 
+    def joint_frame(joint: int) -> int:
+        # buildReducedModel re-maps each object's parentFrame: an unset one (the largest
+        # unsigned integer) indexes past the frames and crashes it
+        if joint == 0:
+            return 0
+        return int(model.getFrameId(model.names[joint], pin.FrameType.JOINT))
+
+    def add(name, parent, placement, shape):
+        geometry = pin.GeometryObject(name, parent, placement, shape, "", np.ones(3), False,
+                                      color)
+        geometry.parentFrame = joint_frame(parent)
+        visual.addGeometryObject(geometry)
+
     def rod(name, parent, start, end):
         vector = np.asarray(end) - np.asarray(start)
         length = float(np.linalg.norm(vector))
@@ -236,14 +249,10 @@ def stick_figure(model) -> object:
         x /= np.linalg.norm(x)
         rotation = np.column_stack([x, np.cross(z, x), z])
         placement = pin.SE3(rotation, (np.asarray(start) + np.asarray(end)) / 2.0)
-        visual.addGeometryObject(pin.GeometryObject(
-            name, parent, placement, coal.Cylinder(0.6 * radius, length), "", np.ones(3),
-            False, color))
+        add(name, parent, placement, coal.Cylinder(0.6 * radius, length))
 
     for j in range(1, model.njoints):
-        visual.addGeometryObject(pin.GeometryObject(
-            f"joint_{model.names[j]}", j, pin.SE3.Identity(), coal.Sphere(radius), "",
-            np.ones(3), False, color))
+        add(f"joint_{model.names[j]}", j, pin.SE3.Identity(), coal.Sphere(radius))
         rod(f"rod_{model.names[j]}", int(model.parents[j]), np.zeros(3),
             model.jointPlacements[j].translation)
     for frame in model.frames:
@@ -296,7 +305,10 @@ def display_robot(spec: RobotSpec) -> DisplayRobot:
         drawn = {int(g.parentJoint) for g in visual.geometryObjects}
         bare = set(range(1, model.njoints)) - drawn
         if bare:
-            for part in stick_figure(model).geometryObjects:
+            # keep the figure alive while reading it (`.geometryObjects` is a view into it)
+            figure = stick_figure(model)
+            for k in range(len(figure.geometryObjects)):
+                part = figure.geometryObjects[k]
                 if int(part.parentJoint) in bare:
                     visual.addGeometryObject(part)
         # lock what the loaded robot locks: the spec's joints AND those off the task chain
