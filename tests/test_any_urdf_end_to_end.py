@@ -182,3 +182,20 @@ class _no_exit:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_the_drawn_model_takes_logged_angles_and_live_configurations():
+    """The display model locks what the loaded robot locks (the fingers here), converts logged
+    angles (n) to its configurations (nq), and passes a live observer's configurations through."""
+    from adaptive_tracking.viz import scene
+
+    spec = robots.resolve_robot(str(FIXTURE), frame="tool")
+    drawn = scene.display_robot(spec)
+    assert (drawn.model.nq, drawn.model.nv) == (6, 5)
+    assert not drawn.model.existJointName("finger_left_joint")
+    angles = np.array([[0.1, 0.2, 2.5, 0.05, -0.3], [0.1, 0.2, -2.9, 0.1, 0.3]])
+    configurations = drawn.configurations(angles)
+    np.testing.assert_allclose(configurations, JointCoordinates(drawn.model).configuration(angles))
+    np.testing.assert_array_equal(drawn.configurations(configurations), configurations)
+    with pytest.raises(ValueError, match="q has 7 columns, the drawn robot has 5 joints"):
+        drawn.configurations(np.zeros((1, 7)))
