@@ -1,9 +1,21 @@
-"""Where a scenario tracks: a comfortable rest posture, a trajectory centred on its tool point,
-a check along the whole path (inverse kinematics of the TRUE arm at every sample: in reach,
-within joint limits, smallest singular value of the task Jacobian above a threshold), and a start
-at rest a few centimetres off the path with a smooth blend onto it. A path the arm cannot follow
-raises `TrajectoryError` naming the time, the point and the reason, before any simulation.
+"""Where a scenario tracks: a rest posture, a trajectory centred on its tool point, a check
+along the whole path (inverse kinematics of the TRUE arm at every sample: in reach, within joint
+limits, smallest singular value of the task Jacobian above a threshold), and a start at rest a
+few centimetres off the path with a smooth blend onto it. A path the arm cannot follow raises
+`TrajectoryError` naming the time, the point and the reason, before any simulation.
 
+The rest posture is the robot's ready pose (registered robots: tried first and checked as
+always, so their results never move), a posture the user gives, or found by a seeded search
+(`place_trajectory`): the mid-range posture and 64 samples 20% inside the limits, best score
+(distance from singularity, centring) first, each tried until one fits its whole path with
+margins (singular value 1.5x the threshold, joints 2% of their span inside their limits, the path
+5% of the reach above the mounting plane where gravity says "down"). When none fits, the refusal
+says the largest size that does (bisection on the size over the best postures, verified). About
+0.3-0.8 s on the 5- to 7-DOF arms tried; a refusal with the largest size 1-3 s.
+
+Configurations q have the model's nq entries (a continuous joint is (cos, sin)); the IK steps in
+the tangent space and moves on the manifold (`JointCoordinates.integrate`, `difference` for
+posture moves, `clip`), never q + step in cos/sin slots; limits are the readable ones (rad, m).
 The inverse kinematics measure the task point through the true plant's own `measure` (the
 same computation the closed loop uses), so the two cannot disagree.
 
