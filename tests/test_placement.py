@@ -144,3 +144,16 @@ def test_waypoints_are_placed_as_given(arm5, tmp_path):
     for t, p in zip([1.0, 2.0, 3.0, 4.0], points):
         np.testing.assert_allclose(placed.reference.sample(t).x, p, atol=1e-12)
     np.testing.assert_allclose(placed.reference.sample(4.5).dx, 0.0, atol=1e-12)
+
+
+def test_the_search_keeps_paths_above_the_mounting_plane(arm5):
+    """A path below the plane through the base normal to gravity is refused by the search's
+    check (and a posture whose tool point sits below it is never chosen)."""
+    _, kinematics = arm5
+    low = kinematics.configuration([0.0, 1.5, 1.2, 0.1, 0.0])  # tool point below z = 0
+    assert kinematics.position_3d(low)[2] < 0
+    path = scenario.make_trajectory("circle", kinematics.position(low), 0.05, "xyz",
+                                    2 * np.pi, 4.0)
+    with pytest.raises(TrajectoryError, match=r"m below the mounting plane of arm5 at t=0\.00 s"):
+        scenario.check_path(kinematics, path, 1.0, low, low, robot_name="arm5", floor=0.06)
+    scenario.check_path(kinematics, path, 1.0, low, low, robot_name="arm5")  # no floor: fits

@@ -374,9 +374,11 @@ def check_path(
         if down is not None:
             height = -float(down @ kinematics.position_3d(q))
             if height < floor:
+                where = (f"{-height:.3f} m below" if height < 0
+                         else f"only {height:.3f} m above")
                 raise TrajectoryError(
-                    f"trajectory goes {height:.3f} m above the mounting plane of {robot_name} at "
-                    f"t={t:.2f} s (wanted at least {floor:.3f} m)")
+                    f"trajectory goes {where} the mounting plane of {robot_name} at t={t:.2f} s "
+                    f"(wanted at least {floor:.3f} m above)")
         if sigma < smallest:
             smallest, smallest_at = sigma, float(t)
         joint_path[k] = q
