@@ -221,6 +221,11 @@ def joint_damping(
         )
     effective_inertia = 1.0 / inverse_diagonal
     J = control_model.jacobian(q_rest, theta_k0)
+    if getattr(control_model, "orientation", False):
+        from adaptive_tracking.controllers.task import ORIENTATION_SCALE
+
+        J = J.copy()
+        J[-3:] *= ORIENTATION_SCALE  # the pose task's weighted orientation rows (controllers.task)
     fastest_per_bandwidth = float(
         np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, np.diag(effective_inertia)))))
     )

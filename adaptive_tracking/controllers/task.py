@@ -31,6 +31,13 @@ The kinematic regressor's orientation rows are zero (Y_k th_k~ has no orientatio
 along the rotation axis, so the error map is valid while the orientation error stays below
 90 degrees; there J_task loses rank and the run stops as a singular J_hat would.
 
+Units of the orientation rows. z1 mixes metres and radians, so every orientation row is
+weighted by a length l (`ORIENTATION_SCALE`, m/rad): z1_o = l vee(R_e - R_e^T)/2, and E, E'
+above carry the same factor. This is a change of units of the task (the derivation is
+unchanged): an orientation error of 0.01 rad counts as a 1 mm position error. Without it, the
+angular rows (about 1 rad/s per rad/s) would dominate beta J^T J on light wrist joints, and
+the default-gain rule's step-stability cap would lower every joint gain to serve them.
+
 Measurement and Reference of a pose task: x, x_d hold the position rows (m_p entries);
 dx, dx_d, ddx_d hold the velocity-level rows [position rows; omega] (m = m_p + 3 entries, the
 rows of J); `rotation` holds R (measurement) or R_d (reference), and the reference's angular
@@ -42,6 +49,9 @@ Units: m, m/s, rad, rad/s.
 from __future__ import annotations
 
 import numpy as np
+
+# m/rad: the weight of the orientation rows of a pose task (see the module docstring).
+ORIENTATION_SCALE = 0.1
 
 
 class PositionTask:
@@ -83,11 +93,13 @@ def _error_map(R_e: np.ndarray) -> np.ndarray:
 
 
 class PoseTask:
-    """Position rows (m_p) followed by the three orientation rows (see the module docstring)."""
+    """Position rows (m_p) followed by the three orientation rows (see the module docstring),
+    weighted by `scale` (m/rad)."""
 
     orientation = True
 
-    def __init__(self, m: int) -> None:
+    def __init__(self, m: int, scale: float = ORIENTATION_SCALE) -> None:
+        self.scale = float(scale)
         self.m = int(m)
         self.m_position = self.m - 3
         self._p = slice(0, self.m_position)
@@ -97,14 +109,15 @@ class PoseTask:
         """(z1, z1', r, r', aux) with the orientation rows of the module docstring;
         aux = (E, E') for `jacobian`."""
         p, o = self._p, self._o
+        scale = self.scale
         R_e = measurement.rotation @ reference.rotation.T
         omega_d = reference.dx[o]
         omega_e = measurement.dx[o] - R_e @ omega_d
-        E = _error_map(R_e)
+        E = scale * _error_map(R_e)
         R_e_rate = _skew(omega_e) @ R_e
-        E_rate = _error_map(R_e_rate)
+        E_rate = scale * _error_map(R_e_rate)
         R_e_omega_d = R_e @ omega_d
-        z1 = np.concatenate((measurement.x - reference.x, _vee_skew_part(R_e)))
+        z1 = np.concatenate((measurement.x - reference.x, scale * _vee_skew_part(R_e)))
         dz1 = np.concatenate((measurement.dx[p] - reference.dx[p], E @ omega_e))
         r = np.concatenate((reference.dx[p], E @ R_e_omega_d))
         dr = np.concatenate((
@@ -126,7 +139,7 @@ class PoseTask:
         """J_task without rates (for logging and the Lyapunov function)."""
         R_e = measurement.rotation @ reference.rotation.T
         J_task = J.copy()
-        J_task[self._o] = _error_map(R_e) @ J[self._o]
+        J_task[self._o] = (self.scale * _error_map(R_e)) @ J[self._o]
         return J_task
 
 

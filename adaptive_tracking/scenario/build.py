@@ -66,6 +66,28 @@ class ScenarioConfig:
     rest_posture: tuple[float, ...] | None = None
     # CSV file (t, x, y, z) for trajectory="waypoints"; the path is in world coordinates (m)
     waypoints: str | None = None
+    # pose tasks: the desired orientation turns at this rate (rad/s) about this world axis,
+    # from the tool's orientation at the rest posture (0: a constant orientation)
+    orientation_rate: float = 0.0
+    orientation_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+
+def with_orientation(placement: Placement, plant, config) -> Placement:
+    """A pose task's placement: the position reference joined to a desired orientation that
+    starts at the tool's orientation in q0 (at rest) and blends, over the position's blend
+    time, onto the orientation at the rest posture, turning at `orientation_rate` about
+    `orientation_axis` (orientation.OrientationReference)."""
+    import dataclasses
+
+    from adaptive_tracking.orientation import OrientationReference, PoseTrajectory
+
+    at_rest = np.zeros(plant.n)
+    R_rest = plant.measure(placement.q_rest, at_rest)[2]
+    R_start = plant.measure(placement.q0, at_rest)[2]
+    orientation = OrientationReference(
+        R_rest, axis=config.orientation_axis, rate=config.orientation_rate, start=R_start,
+        blend_time=config.blend_time if config.blend_time > 0 else 1.0)
+    return dataclasses.replace(placement, reference=PoseTrajectory(placement.reference, orientation))
 
 
 @dataclass
@@ -86,8 +108,9 @@ class Scenario:
     disturbance: Any
     meta: dict = field(default_factory=dict)
 
-    def simulate(self, observer=None):
-        """Run the closed loop; returns simulation.SimulationResult (kept up to any divergence)."""
+    def simulate(self, observer=None, duration: float | None = None):
+        """Run the closed loop (for the configured duration, or `duration` s: a probe); returns
+        simulation.SimulationResult (kept up to any divergence)."""
         from adaptive_tracking.simulation import simulate
 
         c = self.config
@@ -95,7 +118,7 @@ class Scenario:
             self.plant,
             self.controller,
             self.placement.reference,
-            c.duration,
+            c.duration if duration is None else duration,
             dt=c.dt,
             mode="sampled" if c.rate else "continuous",
             rate=c.rate,
@@ -196,7 +219,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     plant = PinocchioPlant(true_plant.model, true_plant.frame_id, true_plant.task_rows,
                            effort_limit=limit)
     kinematics = TaskKinematics(plant)
-    axes = "".join("xyz"[r] for r in true_plant.task_rows)
+    axes = "".join("xyz"[r] for r in plant.position_rows)
     plane = c.plane if len(axes) > 2 else axes[:2]
     q_rest = None if c.rest_posture is None else rest_configuration(kinematics, c.rest_posture)
     waypoints = None
@@ -216,6 +239,9 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         ready_pose=loaded.spec.ready_pose, q_rest=q_rest,
         trajectory=None if waypoints is None else waypoints.trajectory,
     )
+
+    if plant.orientation:
+        placement = with_orientation(placement, plant, c)
 
     step = 1.0 / c.rate if c.rate else c.dt
     gains, posture, details = entry.default_gains(

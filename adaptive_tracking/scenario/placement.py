@@ -20,6 +20,10 @@ The inverse kinematics measure the task point through the true plant's own `meas
 same computation the closed loop uses), so the two cannot disagree.
 
 Units: SI (m, rad, s).
+
+This module is long because placing a path on an unknown arm is one search (inverse
+kinematics on the manifold, the rest-posture candidates, the path check and the largest size
+that fits) whose parts share the same kinematics and margins.
 """
 
 from __future__ import annotations
@@ -64,7 +68,9 @@ class TaskKinematics:
         self.model = plant.model
         self.data = plant.model.createData()
         self.frame_id = int(plant.frame_id)
-        self.rows = np.asarray(plant.task_rows, dtype=int)
+        # position IK: the task's position rows (a pose task's orientation is set by the
+        # scenario's orientation reference, see scenario.build)
+        self.rows = np.asarray(plant.position_rows, dtype=int)
         self._no_velocity = np.zeros(plant.n)
         self.coordinates = JointCoordinates(self.model)
         self.lower = np.array(self.coordinates.lower)
