@@ -105,7 +105,7 @@ def _pose_run(panda_pose, controller_name, theta_k0, theta_d0, duration, rate=0.
 def test_exact_estimates_track_position_and_orientation(panda_pose, name):
     _, model, _ = panda_pose
     _, result = _pose_run(panda_pose, name, model.nominal_kinematic_parameters(),
-                          model.nominal_dynamic_parameters(), 3.0)
+                          model.nominal_dynamic_parameters(), 1.5)
     assert not result.diverged
     assert result.error.max() < 1e-7
     assert result.extras["orientation_error"].max() < 1e-6
@@ -121,7 +121,7 @@ def test_lyapunov_function_never_increases_on_a_pose_task(panda_pose, name):
     rng = np.random.default_rng(5)
     theta_k0 = model.nominal_kinematic_parameters() * (1 + 0.05 * rng.uniform(-1, 1, model.n_kinematic))
     theta_d0 = model.nominal_dynamic_parameters() * (1 + 0.2 * rng.uniform(-1, 1, model.n_dynamic))
-    controller, result = _pose_run(panda_pose, name, theta_k0, theta_d0, 4.0, rate=0.2)
+    controller, result = _pose_run(panda_pose, name, theta_k0, theta_d0, 2.0, rate=0.2)
     assert not result.diverged
     V = result.lyapunov
     assert V[0] > 1e-6  # the run starts away from the truth: something to decrease

@@ -30,17 +30,21 @@ import argparse
 import contextlib
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from adaptive_tracking.choices import CONTROLLER_NAMES
 from adaptive_tracking.commands.arguments import (
     fraction,
     gain_overrides,
+    integer_at_least,
     non_negative,
     positive,
     seed,
     vector,
 )
-from adaptive_tracking.exceptions import AdaptiveTrackingError
+
+if TYPE_CHECKING:
+    from adaptive_tracking.experiments.writer import RunWriter
 
 # --------------------------------------------------------------------------- command
 
@@ -51,7 +55,14 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--frame", default=None,
                         help="task frame (required for a URDF path; overrides a robot's default)")
-    parser.add_argument("--task", default=None, help="task axes, e.g. xy or xyz")
+    parser.add_argument("--task", default=None,
+                        help="task: position axes (xy, xyz), or 'pose' (position and orientation "
+                             "of the task frame), or axes with rxryrz, e.g. xyzrxryrz")
+    parser.add_argument("--rotation-rate", type=float, default=0.0, metavar="RAD_PER_S",
+                        help="pose tasks: the desired orientation turns at this rate about "
+                             "--rotation-axis (default 0: a constant orientation)")
+    parser.add_argument("--rotation-axis", type=vector("--rotation-axis"), default=(0.0, 0.0, 1.0),
+                        help="pose tasks: world axis of that rotation (default 0,0,1)")
     parser.add_argument("--controller", choices=CONTROLLER_NAMES, default="abttc",
                         help="controller (default abttc)")
     parser.add_argument("--trajectory", choices=TRAJECTORY_KINDS, default="circle",
@@ -67,8 +78,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--center", type=vector("--center", None), default=None,
                         help="trajectory centre in task coordinates, m (default: the tool point "
                              "of a comfortable rest posture)")
-    parser.add_argument("--plane", default="xy",
-                        help="two task axes spanning the path's plane (default xy)")
+    parser.add_argument("--plane", default=None,
+                        help="two task axes spanning the path's plane (default xy; only for "
+                             "circle, figure8 and ptp paths on a task with three position axes)")
     parser.add_argument("--rest-posture", type=vector("--rest-posture", None), default=None,
                         metavar="Q1,Q2,...",
                         help="rest posture, one readable coordinate per controlled joint (rad, or "
@@ -117,7 +129,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory (metrics.json, log, figures, replay.html, "
-                             "true_robot.urdf)")
+                             "true_robot.urdf), written whole or not at all: an interrupted or "
+                             "failed run leaves it unchanged and keeps what it computed in "
+                             "DIR.incomplete")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing, non-empty --out whole")
+    parser.add_argument("--log-stride", type=integer_at_least("--log-stride", 1), default=None,
+                        help="log every N-th controller step (default: every 10 ms); a log "
+                             "that would not fit in memory is refused before the run")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -132,7 +151,7 @@ def config_from_args(args: argparse.Namespace):
     if args.rate is not None and args.duration * args.rate < 1:
         raise ParameterError(f"--duration {args.duration} s is shorter than one sample at "
                              f"--rate {args.rate} Hz")
-    plane = args.plane.strip().lower()
+    plane = _plane(args)
     if args.trajectory == "waypoints" and args.waypoints is None:
         raise ParameterError("--trajectory waypoints needs --waypoints FILE.csv")
     if args.waypoints is not None and args.trajectory != "waypoints":
@@ -169,7 +188,30 @@ def config_from_args(args: argparse.Namespace):
         gravity=args.gravity,
         rest_posture=args.rest_posture,
         waypoints=None if args.waypoints is None else str(args.waypoints),
+        orientation_rate=args.rotation_rate,
+        orientation_axis=tuple(args.rotation_axis),
+        log_every=0.01 if args.log_stride is None else args.log_stride * (
+            args.dt if args.rate is None else 1.0 / args.rate),
     )
+
+
+def _plane(args: argparse.Namespace) -> str:
+    """The path's plane; a --plane that would not be used is refused (ParameterError)."""
+    from adaptive_tracking.exceptions import ParameterError
+    from adaptive_tracking.robots import parse_task
+
+    if args.plane is None:
+        return "xy"
+    plane = args.plane.strip().lower()
+    if args.trajectory == "waypoints":
+        raise ParameterError(f"--plane {plane} is not used by --trajectory waypoints (the file "
+                             "gives the path); drop --plane")
+    if args.task is not None:
+        axes, _ = parse_task(args.task)
+        if len(axes) < 3:
+            raise ParameterError(f"--plane {plane} is not used: the task's position axes are "
+                                 f"{axes!r}, so the path lies in them; drop --plane")
+    return plane
 
 
 def write_true_robot(writer, scenario):
@@ -231,37 +273,53 @@ def announce_model(scenario, echo=print) -> None:
 
 
 def summary_lines(name: str, metrics: dict) -> list[str]:
-    """A short human-readable summary of one run's metrics."""
-
-    def mm(value):
-        return "-" if value is None else f"{value * 1000:.3f} mm"
+    """A short summary of one run's metrics, rounded for people (`formatting`); metrics.json
+    keeps full precision."""
+    from adaptive_tracking import formatting as f
 
     ratio = metrics.get("max_torque_ratio")
     lines = [
-        f"{name.upper()}: RMS error (2nd half) {mm(metrics.get('rms_error_tail'))}, "
-        f"max (2nd half) {mm(metrics.get('max_error_tail'))}, final {mm(metrics.get('final_error'))}",
-        f"  settle 1 cm {metrics.get('settle_time_1cm')} s, 1 mm {metrics.get('settle_time_1mm')} s;"
-        f" max |tau| {metrics.get('max_torque'):.4g} N m"
-        + ("" if ratio is None else f" ({ratio:.0%} of the effort limit at its worst joint)"),
-        f"  diverged: {metrics.get('diverged')}"
-        + (f" at {metrics.get('diverged_at'):.3f} s" if metrics.get("diverged") else "")
-        + f"; Lyapunov max increase {metrics.get('lyapunov_max_increase')}; "
-        f"wall time {metrics.get('wall_time_s'):.2f} s",
+        f"{name.upper()}: RMS error (2nd half) {f.millimetres(metrics.get('rms_error_tail'))}, "
+        f"max (2nd half) {f.millimetres(metrics.get('max_error_tail'))}, "
+        f"final {f.millimetres(metrics.get('final_error'))}",
+    ]
+    if metrics.get("rms_orientation_error_tail") is not None:
+        lines.append(f"  orientation error (2nd half): RMS "
+                     f"{f.quantity(metrics['rms_orientation_error_tail'], 'rad')}, max "
+                     f"{f.quantity(metrics.get('max_orientation_error_tail'), 'rad')}")
+    lines += [
+        f"  within 1 cm {f.settle_time(metrics.get('settle_time_1cm'))}, within 1 mm "
+        f"{f.settle_time(metrics.get('settle_time_1mm'))}; max |tau| "
+        f"{f.newton_metres(metrics.get('max_torque'))}"
+        + ("" if ratio is None else f" ({f.percent(ratio)} of the effort limit at its worst "
+                                    "joint)"),
+        f"  diverged: {f.yes_no(metrics.get('diverged'))}"
+        + (f" at {f.seconds(metrics.get('diverged_at'))}" if metrics.get("diverged") else "")
+        + f"; Lyapunov max increase {f.significant(metrics.get('lyapunov_max_increase'))}; "
+        f"wall time {f.seconds(metrics.get('wall_time_s'))}",
     ]
     return lines
 
 
 def execute(config, out: Path, view: bool = False, figures: bool = True, replay: bool = True,
-            echo=print) -> "RunWriter":
-    """Build the scenario, simulate, and write metrics.json, the log, figures and replay into
-    `out` (through the shared RunWriter); returns the writer (its `metrics` {controller: {...}}
-    and `exit_code()`)."""
+            echo=print, shown: Path | None = None) -> RunWriter:
+    """Build the scenario, check it can run (memory of the log, controller rate), simulate,
+    and write metrics.json, the log, figures and replay into `out` (through the shared
+    RunWriter); returns the writer (its `metrics` {controller: {...}} and `exit_code()`).
+    `shown`: the directory's final name when `out` is a staging directory."""
     import numpy as np
 
+    from adaptive_tracking.experiments.preflight import probe_sampling_rate
     from adaptive_tracking.experiments.writer import RunWriter
     from adaptive_tracking.scenario import build_scenario
+    from adaptive_tracking.simulation.recording import check_run_fits
 
+    shown = out if shown is None else shown
     scenario = build_scenario(config)
+    check_run_fits(scenario.plant, scenario.controller, config.duration, config.dt, config.rate,
+                   config.log_every)
+    probe_sampling_rate(lambda seconds: scenario.simulate(duration=seconds), config.rate,
+                        config.duration, what=config.controller.upper())
     writer = RunWriter(out, echo)
     name = config.controller
     spec = scenario.loaded.spec
@@ -276,7 +334,9 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     # The space robot is drawn as its physical free-floating robot (the nominal spec's display
     # URDF), not as the equivalent arm its true_robot.urdf describes.
     drawn = true_robot if true_robot is not None and spec.display_urdf_path is None else spec
-    scenario.meta["true_robot_urdf"] = None if true_robot is None else str(true_robot.urdf_path)
+    # the URDF's final place (the run is written into a staging directory first)
+    scenario.meta["true_robot_urdf"] = None if true_robot is None else str(
+        (shown / Path(true_robot.urdf_path).name).resolve())
 
     with contextlib.ExitStack() as stack:
         live = None
@@ -316,15 +376,16 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
         write_run_replay(writer, scenario, result, robot=drawn)
     for line in summary_lines(name, entry):
         echo(line)
-    echo(f"outputs in {out.resolve()}")
+    echo(f"outputs in {shown.resolve()}")
     return writer
 
 
 def run(args: argparse.Namespace) -> int:
-    out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise AdaptiveTrackingError(f"--out {out} exists and is not a directory")
+    from adaptive_tracking.outputs import OutputDirectory, sigterm_as_interrupt
+
     config = config_from_args(args)
-    writer = execute(config, out, view=args.view, figures=not args.no_figures,
-                     replay=not args.no_replay)
+    directory = OutputDirectory(args.out, args.overwrite)  # refused here, before any work
+    with sigterm_as_interrupt(), directory:
+        writer = execute(config, directory.path, view=args.view, figures=not args.no_figures,
+                         replay=not args.no_replay, shown=directory.final)
     return writer.exit_code()
