@@ -77,6 +77,11 @@ class GainRule:
     prior_tool_length: float = 0.1  # m
     prior_payload_mass: float = 1.0  # kg
     null_space_gain: float = 1.0  # k0, 1/s
+    # Prior uncertainty of the per-joint model terms (dynamics.JointTerms), when the model has
+    # them: typical of a geared arm (a Panda's joints have ~1 N m of dry friction).
+    prior_coulomb: float = 1.0  # N m
+    prior_viscous: float = 0.5  # N m s/rad
+    prior_armature: float = 0.05  # kg m^2
     # AJAC: task stiffness/damping for the same task rate as ABTTC
     ajac_k_v: float = 2.0  # 1/s
     ajac_adaptation_scale: float = 1.0
@@ -152,6 +157,21 @@ def payload_parameter_change(control_model, mass: float, distance: float) -> np.
     return np.sqrt(np.mean(np.square(changes), axis=0))
 
 
+def joint_term_prior_sigma(control_model, rule: GainRule) -> np.ndarray:
+    """Prior uncertainty of each dynamic base parameter due to the per-joint armature, viscous
+    and Coulomb terms of the model (zeros without them): |E| times the full-parameter sigmas
+    (`prior_armature`, `prior_viscous`, `prior_coulomb` per joint)."""
+    dynamic = getattr(control_model, "dynamic", None)
+    extra = getattr(dynamic, "_extra_columns", None)
+    if extra is None:
+        return np.zeros(int(control_model.n_dynamic))
+    per_kind = {"armature": rule.prior_armature, "viscous": rule.prior_viscous,
+                "coulomb": rule.prior_coulomb}
+    sigma_full = np.zeros(dynamic.n_full)
+    sigma_full[dynamic.n_full - len(extra):] = [per_kind[kind] for kind, _ in extra]
+    return np.abs(np.asarray(dynamic.E)) @ sigma_full
+
+
 def dynamic_prior_sigma(control_model, theta_d0: np.ndarray, rule: GainRule) -> np.ndarray:
     """Prior uncertainty of each dynamic base parameter (its own units)."""
     sigma = rule.prior_inertial_error * np.abs(np.asarray(theta_d0, dtype=float))
@@ -159,7 +179,101 @@ def dynamic_prior_sigma(control_model, theta_d0: np.ndarray, rule: GainRule) -> 
         sigma = sigma + payload_parameter_change(
             control_model, rule.prior_payload_mass, rule.prior_tool_length
         )
+    if getattr(getattr(control_model, "joint_terms", None), "any", False):
+        sigma = sigma + joint_term_prior_sigma(control_model, rule)
     return _positive_floor(sigma)
+
+
+@dataclass(frozen=True)
+class BoundRule:
+    """Constants of the default projection bounds (`default_bounds`); SI units.
+
+    Kinematic: a placement parameter within `length_fraction` * max(|nominal|, `length_floor`)
+    of its nominal value; the task frame's offset (the unknown tool) within +- `tool_reach` of
+    nominal per axis. Dynamic: a box on the FULL per-link parameters around the nominal URDF,
+    mapped to base parameters by interval arithmetic (projection.interval_image): mass within
+    `mass_fraction` of nominal, first moments within `moment_fraction` |m c|, rotational
+    inertia entries within `inertia_fraction` max_i |I_ii| (about the joint origin), plus, on
+    the link that holds the task frame, a payload allowance of `payload_mass` kg anywhere within
+    `payload_distance` m of the task frame; armature in [-0.1, 1] `armature_max`, viscous and
+    Coulomb friction in [-0.1, 1] times `friction_fraction` of the joint's effort limit (per
+    1 rad/s for viscous), or `friction_fallback` N m without a finite limit. The small negative
+    lower ends put a frictionless truth (0) inside the inner box, where the projection's
+    Lyapunov argument holds. `layer_fraction`: the boundary layer, a fraction of each half-width.
+
+    These contain every scenario's truth and initial estimate with margin: 30 % inertial error
+    scales mass, lever and rotational inertia by up to 1.3 each (first moments by up to 1.69,
+    inertias about the joint by up to 2.2 of nominal), lengths are off by 10 %, tools are
+    0.1-0.15 m and payloads 1 kg; the inner boxes (90 % of each half-width) hold 0.45 (mass),
+    0.9 (moments), 1.35 (inertias), 0.27 (lengths) relative error and 0.27 m of tool."""
+
+    length_fraction: float = 0.3
+    length_floor: float = 0.05  # m
+    tool_reach: float = 0.3  # m
+    mass_fraction: float = 0.5
+    moment_fraction: float = 1.0
+    inertia_fraction: float = 1.5
+    payload_mass: float = 2.0  # kg
+    payload_distance: float = 0.3  # m
+    armature_max: float = 1.0  # kg m^2
+    friction_fraction: float = 0.25  # of the effort limit
+    friction_fallback: float = 10.0  # N m (N m s/rad)
+    layer_fraction: float = 0.1
+
+
+DEFAULT_BOUND_RULE = BoundRule()
+
+
+def default_bounds(control_model, rule: BoundRule = DEFAULT_BOUND_RULE):
+    """(kinematic BoxBounds, dynamic BoxBounds) of a PinocchioControlModel by `BoundRule`, built
+    from the nominal model only (never the truth)."""
+    from adaptive_tracking.controllers.projection import BoxBounds, interval_image
+
+    loaded = control_model.loaded
+    model = loaded.model
+    # kinematic
+    nominal_k = np.asarray(control_model.nominal_kinematic_parameters(), dtype=float)
+    radius_k = rule.length_fraction * np.maximum(np.abs(nominal_k), rule.length_floor)
+    for j, name in enumerate(control_model.kinematic_parameter_names):
+        if ".offset_" in name:
+            radius_k[j] = rule.tool_reach
+    kinematic = BoxBounds.around(nominal_k, radius_k, rule.layer_fraction,
+                                 names=control_model.kinematic_parameter_names)
+    # dynamic: a box on the full parameters
+    dynamic = control_model.dynamic
+    full = np.asarray(dynamic.full_parameters(), dtype=float)
+    radius = np.zeros(full.size)
+    lower_extra = np.zeros(full.size, dtype=bool)
+    holder = int(model.frames[loaded.frame_id].parentJoint)
+    reach = np.linalg.norm(model.frames[loaded.frame_id].placement.translation) + rule.payload_distance
+    for k in range(1, model.njoints):
+        block = slice(10 * (k - 1), 10 * k)
+        p = full[block]
+        mass, moment, inertia = p[0], p[1:4], p[4:10]
+        r = np.empty(10)
+        r[0] = rule.mass_fraction * abs(mass)
+        r[1:4] = rule.moment_fraction * np.linalg.norm(moment)
+        r[4:10] = rule.inertia_fraction * max(abs(inertia[0]), abs(inertia[2]), abs(inertia[5]))
+        if k == holder and rule.payload_mass > 0:
+            r[0] += rule.payload_mass
+            r[1:4] += rule.payload_mass * reach
+            r[4:10] += rule.payload_mass * reach**2
+        radius[block] = r
+    effort = np.asarray(model.effortLimit, dtype=float)
+    friction_top = np.where(np.isfinite(effort) & (effort > 0), rule.friction_fraction * effort,
+                            rule.friction_fallback)
+    inertia_columns = 10 * (model.njoints - 1)
+    lower_full = full - radius
+    upper_full = full + radius
+    for j in range(inertia_columns, full.size):
+        kind, dof = dynamic._extra_columns[j - inertia_columns]
+        top = rule.armature_max if kind == "armature" else friction_top[dof]
+        lower_full[j], upper_full[j] = -0.1 * top, top
+        lower_extra[j] = True
+    lower, upper = interval_image(dynamic.E, lower_full, upper_full)
+    dynamic_box = BoxBounds(lower, upper, rule.layer_fraction * (upper - lower) / 2,
+                            names=control_model.dynamic_parameter_names)
+    return kinematic, dynamic_box
 
 
 def torque_uncertainty(control_model, q: np.ndarray, sigma_d: np.ndarray) -> np.ndarray:

@@ -23,6 +23,36 @@ vector gets one extra parameter `<joint>.armature` (kg m^2 or kg) with regressor
 so the identity stays exact; URDFs carry no armature, so for them the full vector is just the
 inertias.
 
+Joint friction and armature in the model (`JointTerms`, optional). Per DoF i, extra columns of
+Y_d and entries of theta_d, adapted like every other dynamic parameter:
+
+    <joint>.armature   column a_i e_i                 (kg m^2)     M(q) a  ->  (M(q) + diag(A)) a
+    <joint>.viscous    column v_i e_i                 (N m s/rad)  viscous friction F_v at the
+                                                                   REFERENCE velocity v
+    <joint>.coulomb    column tanh(v_i / width) e_i   (N m)        smooth sign of the reference
+                                                                   velocity, `width` in rad/s
+
+so that Y_d theta = (M + A) a + C(q, q') v + g + F_v v + F_c tanh(v / width). Why this is right
+for Slotine-Li (the Lyapunov argument, with z = q' - v the velocity error that ABTTC calls z2 and
+AJAC s, and a true plant (M + A) q'' + C q' + g + F_v q' + f_c(q') = tau):
+- armature: A is constant, so z^T (M + A) z / 2 has the rate z^T (M + A) z' + z^T M' z / 2, the
+  skew-symmetry of M' - 2C is untouched and A a is linear in A: exact, like any inertia.
+- viscous: the plant's F_v q' = F_v v + F_v z; the model cancels F_v v, the rest adds
+  -z^T F_v z <= 0 to V': dissipative, so V' <= (its frictionless bound) - z^T F_v z holds exactly.
+- Coulomb: the plant's f_c(q') (sgn, MuJoCo's frictionloss, a tanh of the true velocity) is
+  compensated at the reference velocity: z^T (f_c(q') - F_c tanh(v/width)) =
+  z^T (f_c(q') - f_c(v)) + z^T (f_c(v) - F_c tanh(v/width)). The first term is >= 0 for any
+  monotone f_c (sign, set-valued sign, tanh), so it only dissipates. The second is an
+  approximation error, zero when the plant's friction is F_c tanh(q'/width) with the same width,
+  otherwise bounded by F_c |z| max|sgn(v) - tanh(v/width)|, nonzero only where |v| < a few
+  widths (and for MuJoCo's soft frictionloss, stiction, by its deviation from sgn): a bounded
+  disturbance, covered by Theorem 2's L2 gain, not by the exact V' <= 0. So Coulomb is NOT exact.
+Base parameters: the viscous and Coulomb columns are independent of every rigid-body column (the
+rigid-body part depends on v only through C(q, q') v, bilinear in (q', v)); an armature column is
+independent too except on a joint whose link's rotational inertia about the joint axis enters
+only that joint's torque (the first joint of a fixed-base arm about a fixed vertical axis), where
+`joint1.armature` and `link1.I_zz` regroup into one base parameter. The pivoted QR finds that.
+
 Any joints JointCoordinates supports (revolute, continuous with q as (cos, sin), prismatic):
 q has nq entries, every velocity, acceleration and torque n = nv.
 
@@ -36,6 +66,7 @@ matrix E = [I | K] (scattered to the original column order): theta_base = E thet
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,6 +74,47 @@ from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.joint_coordinates import JointCoordinates
 
 INERTIA_PARAMETER_SUFFIXES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
+DEFAULT_MODEL_COULOMB_WIDTH = 0.05  # rad/s: see JointTerms
+JOINT_TERM_KINDS = ("armature", "viscous", "coulomb")
+
+
+@dataclass(frozen=True)
+class JointTerms:
+    """Which per-joint friction and armature columns the dynamic regressor adds (module
+    docstring): armature (q_r'' column), viscous (q_r' column), Coulomb (tanh(q_r' / width)).
+
+    coulomb_width (rad/s, m/s for prismatic joints): the velocity scale of the smooth sign. Small
+    widths approach sgn (less approximation error away from zero) but switch the compensation
+    faster as the reference velocity crosses zero; 0.05 rad/s makes that switch last ~0.1 s on a
+    10 cm circle at 1 rad/s (joint reference accelerations ~0.5-1 rad/s^2), well resolved at
+    1 kHz, and the compensation is within 2 % of F_c beyond 0.12 rad/s. `JointTerms.none()`
+    adds nothing (armature columns still appear on DoFs whose model armature is non-zero)."""
+
+    armature: bool = True
+    viscous: bool = True
+    coulomb: bool = True
+    coulomb_width: float = DEFAULT_MODEL_COULOMB_WIDTH
+
+    def __post_init__(self) -> None:
+        try:
+            width = float(self.coulomb_width)
+        except (TypeError, ValueError) as error:
+            raise ParameterError(f"coulomb_width={self.coulomb_width!r} is not a number") from error
+        if not (np.isfinite(width) and width > 0):
+            raise ParameterError(f"coulomb_width={width!r} must be > 0 rad/s")
+        object.__setattr__(self, "coulomb_width", width)
+
+    @classmethod
+    def none(cls) -> JointTerms:
+        return cls(armature=False, viscous=False, coulomb=False)
+
+    @property
+    def any(self) -> bool:
+        return self.armature or self.viscous or self.coulomb
+
+    def describe(self) -> dict:
+        return {"armature": self.armature, "viscous": self.viscous, "coulomb": self.coulomb,
+                "coulomb_width_rad_s": self.coulomb_width}
 
 
 def single_blas_thread():
@@ -133,7 +205,8 @@ class DynamicRegressor:
     Units: q in rad or m, velocities per s, accelerations per s^2, torques in N m or N.
     """
 
-    def __init__(self, model, samples: int = 300, seed: int = 0) -> None:
+    def __init__(self, model, samples: int = 300, seed: int = 0,
+                 joint_terms: JointTerms | None = None) -> None:
         import pinocchio as pin
 
         if samples < 1:
@@ -146,16 +219,32 @@ class DynamicRegressor:
         self._pin = pin
         self._zero = np.zeros(self.n)
 
+        terms = JointTerms.none() if joint_terms is None else joint_terms
+        if not isinstance(terms, JointTerms):
+            raise ParameterError(f"joint_terms must be a JointTerms or None, got {type(terms).__name__}")
+        self.joint_terms = terms
+        self.coulomb_width = terms.coulomb_width
         inertia_columns = 10 * (model.njoints - 1)
         armature = np.asarray(model.armature, dtype=float)
-        self.armature_dofs = np.flatnonzero(armature != 0.0)
-        self.n_full = inertia_columns + self.armature_dofs.size
+        every_dof = np.arange(self.n)
+        self.armature_dofs = every_dof if terms.armature else np.flatnonzero(armature != 0.0)
+        # The extra (per-DoF) columns after the inertias, in the full vector's order:
+        # armature, viscous, Coulomb. `_extra` holds (kind, DoFs) per block.
+        self._extra = [("armature", self.armature_dofs)]
+        if terms.viscous:
+            self._extra.append(("viscous", every_dof))
+        if terms.coulomb:
+            self._extra.append(("coulomb", every_dof))
+        self.n_full = inertia_columns + sum(dofs.size for _, dofs in self._extra)
 
         bodies = _body_names(model)
         names = [f"{body}.{suffix}" for body in bodies for suffix in INERTIA_PARAMETER_SUFFIXES]
         dof_joint = self._dof_joint_names(model)
-        names += [f"{dof_joint[i]}.armature" for i in self.armature_dofs]
+        for kind, dofs in self._extra:
+            names += [f"{dof_joint[i]}.{kind}" for i in dofs]
         self.full_parameter_names: list[str] = names
+        # (kind, DoF) of every full column after the inertias
+        self._extra_columns = [(kind, int(i)) for kind, dofs in self._extra for i in dofs]
 
         rng = np.random.default_rng(seed)
         configurations = self.coordinates.random_configurations(samples, seed=seed)
@@ -169,12 +258,36 @@ class DynamicRegressor:
             self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
         self.n_base = int(self.base_indices.size)
         self.parameter_names: list[str] = [names[i] for i in self.base_indices]
-        # Base columns split by origin: inertia columns come from the torque regressor, armature
-        # columns are a_i e_i.
+        # Base columns split by origin: inertia columns come from the torque regressor; the
+        # per-DoF columns are a_i e_i, v_i e_i, tanh(v_i / width) e_i, filled by fancy indexing
+        # (row DoFs, base column positions) per kind.
         self._base_inertia = self.base_indices[self.base_indices < inertia_columns]
-        base_armature = self.base_indices[self.base_indices >= inertia_columns] - inertia_columns
-        self._base_armature_dofs = self.armature_dofs[base_armature]
-        self._base_armature_columns = np.flatnonzero(self.base_indices >= inertia_columns)
+        self._base_extra = {}
+        for position in np.flatnonzero(self.base_indices >= inertia_columns):
+            kind, dof = self._extra_columns[self.base_indices[position] - inertia_columns]
+            self._base_extra.setdefault(kind, ([], []))
+            self._base_extra[kind][0].append(dof)
+            self._base_extra[kind][1].append(int(position))
+        self._base_extra = {kind: (np.array(d), np.array(c))
+                            for kind, (d, c) in self._base_extra.items()}
+        self._has_base_extra = bool(self._base_extra)
+        self._inverse_width = 1.0 / self.coulomb_width
+        # Per step the extra base columns are one block after the inertia columns (base indices
+        # are ascending and the extra columns come last in the full vector): its non-zero
+        # entries, in the order [a of armature DoFs, v of viscous DoFs, tanh of Coulomb DoFs],
+        # go in by one flat `put` into a zero block (one call, not three fancy assignments).
+        inertia_count = int(self._base_inertia.size)
+        flat, sources = [], []
+        for kind in JOINT_TERM_KINDS:
+            if kind in self._base_extra:
+                dofs, columns = self._base_extra[kind]
+                flat.append(dofs * (self.n_base - inertia_count) + (columns - inertia_count))
+                sources.append((kind, dofs))
+        self._extra_flat = np.concatenate(flat) if flat else np.zeros(0, dtype=int)
+        self._extra_shape = (self.n, self.n_base - inertia_count)
+        self._extra_armature = next((d for k, d in sources if k == "armature"), None)
+        self._extra_viscous = next((d for k, d in sources if k == "viscous"), None)
+        self._extra_coulomb = next((d for k, d in sources if k == "coulomb"), None)
         # Per-step constants: the model copy without gravity (and its Data) for the polarization's
         # second call, its factor 1/2 as an array (an array-array product costs less than an
         # array-Python float one), and the flat indices of the base inertia columns in the
@@ -203,22 +316,39 @@ class DynamicRegressor:
         """Regressor of rnea(q, v, a) (not Slotine-Li) over the full parameters, (n, n_full)."""
         torque = self._pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
         torque = torque.reshape(self.n, -1)  # 1-D when n == 1 (eigenpy)
-        if self.armature_dofs.size == 0:
+        if not self._extra_columns:
             return torque
-        armature = np.zeros((self.n, self.armature_dofs.size))
-        armature[self.armature_dofs, np.arange(self.armature_dofs.size)] = a[self.armature_dofs]
-        return np.hstack([torque, armature])
+        return np.hstack([torque, self._extra_block(v, a)])
+
+    def _extra_block(self, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The per-DoF columns (n, n_full - inertia columns) for velocity argument v and
+        acceleration argument a: a_i e_i, v_i e_i, tanh(v_i / width) e_i."""
+        block = np.zeros((self.n, len(self._extra_columns)))
+        column = 0
+        for kind, dofs in self._extra:
+            values = {"armature": a, "viscous": v}.get(kind)
+            if values is None:
+                values = np.tanh(np.asarray(v) / self.coulomb_width)
+            block[dofs, column + np.arange(dofs.size)] = values[dofs]
+            column += dofs.size
+        return block
 
     def full_regressor(
         self, q: np.ndarray, dq: np.ndarray, v: np.ndarray, a: np.ndarray
     ) -> np.ndarray:
         """Slotine-Li Y_d(q, q', v, a) over the full parameters, shape (n, n_full)."""
         zero = self._zero
-        result = self._full_rnea_regressor(q, zero, a)
-        result = result + 0.25 * (
-            self._full_rnea_regressor(q, dq + v, zero) - self._full_rnea_regressor(q, dq - v, zero)
-        )
-        return result
+        pin = self._pin
+
+        def torque(u, b):
+            return pin.computeJointTorqueRegressor(self.model, self.data, q, u, b).reshape(self.n, -1)
+
+        result = torque(zero, a) + 0.25 * (torque(dq + v, zero) - torque(dq - v, zero))
+        if not self._extra_columns:
+            return result
+        # the per-DoF columns are evaluated at the reference arguments v, a themselves (they are
+        # not quadratic in the velocity, so they are not polarized)
+        return np.hstack([result, self._extra_block(v, a)])
 
     # ------------------------------------------------------------------ per-step path
 
@@ -236,14 +366,18 @@ class DynamicRegressor:
         total -= pin.computeJointTorqueRegressor(
             self._model_without_gravity, self._data_without_gravity, q, dq - p, self._zero)
         inertia_part = total.take(self._take_base)
-        if self._base_armature_columns.size == 0:
+        if not self._has_base_extra:
             return inertia_part
-        result = np.empty((self.n, self.n_base))
-        inertia_count = self._base_inertia.size
-        result[:, :inertia_count] = inertia_part
-        result[:, inertia_count:] = 0.0
-        result[self._base_armature_dofs, self._base_armature_columns] = a[self._base_armature_dofs]
-        return result
+        values = []
+        if self._extra_armature is not None:
+            values.append(a[self._extra_armature])
+        if self._extra_viscous is not None:
+            values.append(v[self._extra_viscous])
+        if self._extra_coulomb is not None:
+            values.append(np.tanh(v[self._extra_coulomb] * self._inverse_width))
+        extra = np.zeros(self._extra_shape)
+        extra.put(self._extra_flat, np.concatenate(values))
+        return np.concatenate((inertia_part, extra), axis=1)
 
     # ------------------------------------------------------------------ parameters
 
@@ -254,15 +388,36 @@ class DynamicRegressor:
                 "the model's joint tree (names, types, parents, DoFs) differs from the regressor's model"
             )
 
-    def full_parameters(self, model=None) -> np.ndarray:
+    def full_parameters(self, model=None, friction=None) -> np.ndarray:
         """Full parameter vector of `model` (default: the regressor's own), shape (n_full,):
-        the stacked inertias[k].toDynamicParameters(), then the armature entries."""
+        the stacked inertias[k].toDynamicParameters(), then the armature, viscous and Coulomb
+        entries. friction: a `simulation.friction.JointFriction` (resolved on `model`) or its
+        `ResolvedFriction` (a plant's `.friction`): the truth's armature, viscous and Coulomb
+        values; None: the model's own `armature`, `damping` and `friction` fields (what
+        Pinocchio parsed from the URDF's <dynamics damping friction>). Terms of a given
+        friction that have no column here (unmodelled) are left out."""
         model = self.model if model is None else model
         self.check_structure(model)
         inertias = [model.inertias[k].toDynamicParameters() for k in range(1, model.njoints)]
-        armature = np.asarray(model.armature, dtype=float)
+        if friction is None:
+            values = {"armature": np.asarray(model.armature, dtype=float),
+                      "viscous": np.asarray(model.damping, dtype=float),
+                      "coulomb": np.asarray(model.friction, dtype=float)}
+        else:
+            if hasattr(friction, "resolve"):
+                friction = friction.resolve(model)
+            values = {kind: np.asarray(getattr(friction, kind), dtype=float).ravel()
+                      for kind in JOINT_TERM_KINDS}
+            for kind, array in values.items():
+                if array.size != self.n:
+                    raise ParameterError(f"friction {kind} has {array.size} entries, the robot "
+                                         f"has {self.n} joints")
+        armature = values["armature"]
         extra = np.flatnonzero(armature != 0.0)
-        unexpected = np.setdiff1d(extra, self.armature_dofs)
+        # A given friction's terms without columns here are unmodelled dynamics: the truth in
+        # this parameterization is the part the model can represent. A model's own armature
+        # without columns is a mistake in building the regressor: refused.
+        unexpected = np.setdiff1d(extra, self.armature_dofs) if friction is None else extra[:0]
         if unexpected.size:
             names = self._dof_joint_names(model)
             raise ParameterError(
@@ -271,10 +426,11 @@ class DynamicRegressor:
                 + " but the regressor's model has none there: build the regressor from a model "
                 "with (any) non-zero armature on those DoFs"
             )
-        return np.concatenate(
-            [np.concatenate(inertias) if inertias else np.zeros(0), armature[self.armature_dofs]]
-        )
+        blocks = [np.concatenate(inertias) if inertias else np.zeros(0)]
+        blocks += [values[kind][dofs] for kind, dofs in self._extra]
+        return np.concatenate(blocks)
 
-    def base_parameters(self, model=None) -> np.ndarray:
-        """Base parameters theta_base = E theta_full of `model` (default: the regressor's own)."""
-        return self.E @ self.full_parameters(model)
+    def base_parameters(self, model=None, friction=None) -> np.ndarray:
+        """Base parameters theta_base = E theta_full of `model` (default: the regressor's own);
+        friction as in `full_parameters`."""
+        return self.E @ self.full_parameters(model, friction)

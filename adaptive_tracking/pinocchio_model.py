@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.dynamics import DynamicRegressor
+from adaptive_tracking.dynamics import DynamicRegressor, JointTerms
 from adaptive_tracking.kinematics import KinematicRegressor
 from adaptive_tracking.robots import LoadedRobot
 
@@ -36,10 +36,14 @@ class PinocchioControlModel:
         unknown_tool_offset: bool = False,
         samples: int = 300,
         seed: int = 0,
+        joint_terms: JointTerms | None = None,
     ) -> None:
         self.loaded = loaded
         model = loaded.model
-        self.dynamic = DynamicRegressor(model, samples=samples, seed=seed)
+        # joint_terms: per-joint armature / viscous / Coulomb columns of Y_d (dynamics.JointTerms;
+        # None: none, the rigid-body regressor only, as the paper's model)
+        self.dynamic = DynamicRegressor(model, samples=samples, seed=seed, joint_terms=joint_terms)
+        self.joint_terms = self.dynamic.joint_terms
         self.kinematic = KinematicRegressor(
             model,
             loaded.frame_id,
@@ -99,10 +103,13 @@ class PinocchioControlModel:
 
     # ------------------------------------------------------------------ parameters
 
-    def true_dynamic_parameters(self, model) -> np.ndarray:
+    def true_dynamic_parameters(self, model, friction=None) -> np.ndarray:
         """Base theta_d of any pin.Model with the same joint tree (e.g. the true plant with a
-        payload merged into its inertias). Raises ParameterError on a different tree."""
-        return self.dynamic.base_parameters(model)
+        payload merged into its inertias). friction: the truth's JointFriction or a plant's
+        `.friction` (ResolvedFriction) for the armature / viscous / Coulomb entries; None: the
+        model's own armature, damping and friction fields. Raises ParameterError on a
+        different tree."""
+        return self.dynamic.base_parameters(model, friction)
 
     def true_kinematic_parameters(self, model, frame_id: int) -> np.ndarray:
         """Base theta_k of `model`'s placements and the offset of its frame `frame_id` (which must
@@ -111,7 +118,7 @@ class PinocchioControlModel:
         return self.kinematic.base_parameters(model, frame_id)
 
     def nominal_dynamic_parameters(self) -> np.ndarray:
-        """Base theta_d of the nominal URDF."""
+        """Base theta_d of the nominal URDF (friction entries: the URDF's damping, friction)."""
         return self.dynamic.base_parameters()
 
     def nominal_kinematic_parameters(self) -> np.ndarray:

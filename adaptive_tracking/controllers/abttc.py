@@ -21,6 +21,11 @@ Gains may be diagonal (per task axis: alpha, beta; per joint: eta; per parameter
 Gamma_d, nu): every step of the proof holds with diagonal matrices. An optional null-space posture
 term is added to phi for redundant arms; J_hat phi = x_d' - alpha z1 still holds, so does V2'.
 
+Drift protection (optional, `kinematic_bounds` / `dynamic_bounds`, controllers.projection):
+eqs. 17 and 30 become theta_hat' = Proj(theta_hat, their right-hand side), a smooth projection
+onto a box in the Gamma^-1 metric, which keeps the estimates in the box and V2' at or below the
+bound above whenever the truth is inside the box's inner part (projection module docstring).
+
 State layout: [theta_k_hat (nk), mu (nk), theta_d_hat (nd), nu (nd)].
 """
 
@@ -39,7 +44,8 @@ class ABTTC(Controller):
     model: a ControlModel; gains: ABTTCGains (default Table 2); theta_k0, theta_d0: initial
     estimates theta_k_hat(0) (m), theta_d_hat(0) (model's base parameters); inverse: how
     J_hat^+ is formed (RightInverse, or DampedRightInverse near singularities); posture: an
-    optional NullSpacePosture for redundant arms.
+    optional NullSpacePosture for redundant arms; kinematic_bounds, dynamic_bounds: optional
+    projection boxes (controllers.projection.BoxBounds) of theta_k_hat, theta_d_hat.
     """
 
     name = "abttc"
@@ -53,6 +59,8 @@ class ABTTC(Controller):
         theta_d0=None,
         inverse=None,
         posture: NullSpacePosture | None = None,
+        kinematic_bounds=None,
+        dynamic_bounds=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else ABTTCGains()
@@ -71,6 +79,7 @@ class ABTTC(Controller):
         self.mu_decay = -self.inv_gamma_k  # mu' = -Gamma_k^-1 mu
         self.nu_decay = -self.inv_gamma_d  # nu' = -Gamma_d^-1 nu
         self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
+        self._set_up_bounds(kinematic_bounds, dynamic_bounds)
         # State slices: [theta_k_hat, mu, theta_d_hat, nu].
         nk, nd = self.n_kinematic, self.n_dynamic
         self._k = slice(0, nk)
@@ -95,6 +104,7 @@ class ABTTC(Controller):
     def describe(self) -> dict:
         return {
             **self._describe_gains_inverse_and_posture(),
+            **self._describe_bounds(),
             "guaranteed_l2_gain_rho1": guaranteed_l2_gain(self.gains, 1.0),
         }
 
@@ -110,9 +120,11 @@ class ABTTC(Controller):
 
     def kinematic_update(self, Y_k, z1, s, theta_k_hat, mu):
         """Eq. 17: theta_k_hat' = Gamma_k Y_k^T (z1 + 2 beta s) - diag(mu) theta_k_hat,
-        mu' = -Gamma_k^-1 mu."""
+        mu' = -Gamma_k^-1 mu; projected onto the kinematic bounds when set."""
         # e.dot(Y) is Y^T e without the transpose view (here and below)
         dtheta_k = self.gamma_k * (z1 + self.two_beta * s).dot(Y_k) - mu * theta_k_hat
+        if self.kinematic_bounds is not None:
+            dtheta_k = self.kinematic_bounds.project(theta_k_hat, dtheta_k)
         dmu = self.mu_decay * mu
         return dtheta_k, dmu
 
@@ -137,8 +149,11 @@ class ABTTC(Controller):
         return Y_d.dot(theta_d_hat) - (z1 + self.beta * s_hat).dot(J_hat) - self.eta * z2
 
     def dynamic_update(self, Y_d, z2, theta_d_hat, nu):
-        """Eq. 30: theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat, nu' = -Gamma_d^-1 nu."""
+        """Eq. 30: theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat, nu' = -Gamma_d^-1 nu;
+        projected onto the dynamic bounds when set."""
         dtheta_d = self.minus_gamma_d * z2.dot(Y_d) - nu * theta_d_hat
+        if self.dynamic_bounds is not None:
+            dtheta_d = self.dynamic_bounds.project(theta_d_hat, dtheta_d)
         dnu = self.nu_decay * nu
         return dtheta_d, dnu
 

@@ -16,6 +16,10 @@ Lyapunov function and its rate (no disturbance):
 All gains may be diagonal (alpha, K_v, K_p per task axis; K per joint; L_k, L_d per parameter).
 The same optional null-space posture term as ABTTC may be added to q_r' (J_hat s is unchanged).
 
+Drift protection (optional, `kinematic_bounds` / `dynamic_bounds`): both update laws become
+theta_hat' = Proj(theta_hat, right-hand side), the box projection of controllers.projection;
+V' stays at or below the rate above while the truth is in the boxes' inner part.
+
 State layout: [theta_k_hat (nk), theta_d_hat (nd)].
 """
 
@@ -41,6 +45,8 @@ class AJAC(Controller):
         theta_d0=None,
         inverse=None,
         posture: NullSpacePosture | None = None,
+        kinematic_bounds=None,
+        dynamic_bounds=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else AJACGains()
@@ -55,6 +61,7 @@ class AJAC(Controller):
         self.inv_l_d = 1.0 / self.l_d
         self.minus_l_d = -self.l_d
         self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
+        self._set_up_bounds(kinematic_bounds, dynamic_bounds)
         # State slices: [theta_k_hat, theta_d_hat].
         nk, nd = self.n_kinematic, self.n_dynamic
         self._k = slice(0, nk)
@@ -68,7 +75,7 @@ class AJAC(Controller):
         return {"theta_k_hat": state[self._k], "theta_d_hat": state[self._d]}
 
     def describe(self) -> dict:
-        return self._describe_gains_inverse_and_posture()
+        return {**self._describe_gains_inverse_and_posture(), **self._describe_bounds()}
 
     # ------------------------------------------------------------------ equation groups
 
@@ -87,17 +94,24 @@ class AJAC(Controller):
         xr_ddot = dr - self.alpha * ddx
         return self._inverse_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot, q, dq)
 
-    def kinematic_update(self, Y_k, feedback):
-        """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx)."""
-        return self.l_k * feedback.dot(Y_k)  # e.dot(Y) is Y^T e without the transpose view
+    def kinematic_update(self, Y_k, feedback, theta_k_hat=None):
+        """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx), projected onto the kinematic bounds
+        when set (then theta_k_hat is needed)."""
+        rate = self.l_k * feedback.dot(Y_k)  # e.dot(Y) is Y^T e without the transpose view
+        if self.kinematic_bounds is not None:
+            rate = self.kinematic_bounds.project(theta_k_hat, rate)
+        return rate
 
     def control_torque(self, J_hat, feedback, s, Y_d, theta_d_hat):
         """tau = -J_hat^T (K_v dx' + K_p dx) - K s + Y_d(q, q', q_r', q_r'') theta_d_hat."""
         return Y_d.dot(theta_d_hat) - feedback.dot(J_hat) - self.k * s
 
-    def dynamic_update(self, Y_d, s):
-        """theta_d_hat' = -L_d Y_d^T s."""
-        return self.minus_l_d * s.dot(Y_d)
+    def dynamic_update(self, Y_d, s, theta_d_hat=None):
+        """theta_d_hat' = -L_d Y_d^T s, projected onto the dynamic bounds when set."""
+        rate = self.minus_l_d * s.dot(Y_d)
+        if self.dynamic_bounds is not None:
+            rate = self.dynamic_bounds.project(theta_d_hat, rate)
+        return rate
 
     # ------------------------------------------------------------------ step
 
@@ -110,14 +124,14 @@ class AJAC(Controller):
 
         dx, ddx, feedback, r, dr, aux = self.task_errors(measurement, reference)
         Y_k = model.kinematic_regressor(q, dq)
-        dtheta_k = self.kinematic_update(Y_k, feedback)
+        dtheta_k = self.kinematic_update(Y_k, feedback, theta_k_hat)
         J_hat, J_hat_rate = self.task.jacobian(
             *self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k), aux)
         qr_dot, qr_ddot = self.reference_velocity(J_hat, J_hat_rate, dx, ddx, r, dr, q, dq)
         s = dq - qr_dot
         Y_d = model.dynamic_regressor(q, dq, qr_dot, qr_ddot)
         tau = self.control_torque(J_hat, feedback, s, Y_d, theta_d_hat)
-        dtheta_d = self.dynamic_update(Y_d, s)
+        dtheta_d = self.dynamic_update(Y_d, s, theta_d_hat)
         return tau, np.concatenate((dtheta_k, dtheta_d))
 
     # ------------------------------------------------------------------ analysis

@@ -175,6 +175,31 @@ class Controller(ABC):
         else:
             self._inverse_with_rate = self._factored_inverse_with_rate
 
+    def _set_up_bounds(self, kinematic_bounds, dynamic_bounds) -> None:
+        """The optional projection boxes (controllers.projection.BoxBounds) of theta_k_hat and
+        theta_d_hat; each must have one entry per parameter and hold the initial estimate."""
+        for what, bounds, size, start in (
+                ("kinematic", kinematic_bounds, self.n_kinematic, self.theta_k0),
+                ("dynamic", dynamic_bounds, self.n_dynamic, self.theta_d0)):
+            if bounds is None:
+                continue
+            if not hasattr(bounds, "project") or getattr(bounds, "size", None) != size:
+                raise ParameterError(f"{what} bounds must be a BoxBounds of {size} parameters")
+            bounds.check(f"the initial {what} estimate", start)
+        self.kinematic_bounds = kinematic_bounds
+        self.dynamic_bounds = dynamic_bounds
+
+    def _describe_bounds(self) -> dict:
+        def summary(bounds):
+            if bounds is None:
+                return None
+            return {"parameters": bounds.size,
+                    "mean_half_width": float(np.mean(bounds.upper - bounds.lower) / 2),
+                    "layer_fraction_of_half_width": float(
+                        np.mean(2 * bounds.layer / (bounds.upper - bounds.lower)))}
+        return {"projection": {"kinematic": summary(self.kinematic_bounds),
+                               "dynamic": summary(self.dynamic_bounds)}}
+
     def _factored_inverse_with_rate(
         self, J_hat, J_hat_rate, w, dw, q, dq
     ) -> tuple[np.ndarray, np.ndarray]:
