@@ -119,10 +119,11 @@ class BoxBounds:
 
     def project(self, theta: np.ndarray, rate: np.ndarray) -> np.ndarray:
         """Proj(theta, rate) of the module docstring (a fresh array)."""
-        # c_up where the rate points up, c_lo where it points down; 1 - c scales it
-        up = np.clip((theta - self._inner_upper) * self._inverse_layer, 0.0, 1.0)
-        down = np.clip((self._inner_lower - theta) * self._inverse_layer, 0.0, 1.0)
-        return rate * (1.0 - np.where(rate > 0.0, up, down))
+        # 1 - c_up where the rate points up, 1 - c_lo where it points down, computed from the
+        # bound itself so that it is exactly 0 there (no rounding leaves an outward rate)
+        keep_up = np.clip((self.upper - theta) * self._inverse_layer, 0.0, 1.0)
+        keep_down = np.clip((theta - self.lower) * self._inverse_layer, 0.0, 1.0)
+        return rate * np.where(rate > 0.0, keep_up, keep_down)
 
     def contains(self, theta, inner: bool = False, tolerance: float = 0.0) -> bool:
         """Is theta in the box (or, inner=True, in the inner box), up to `tolerance`?"""
