@@ -12,6 +12,10 @@ The controller only receives Measurement(q, q', x, x') of the true task frame. T
 (`Truth(theta_k, theta_d)` in the controller model's parameterization, and the plant's M(q)) is
 used here only to log the controller's Lyapunov function.
 
+A measurement model (`measurement_model`, e.g. `simulation.sensors.CameraModel`) may stand
+between the plant's measurement and the controller in sampled mode: the controller then sees
+its x, x' (a camera's), while logs, metrics and the ISE keep the TRUE task position.
+
 A run that produces a non-finite value, a joint speed above `velocity_limit` or a controller
 state above `state_limit`, or whose J_hat becomes singular, stops there: `diverged=True`,
 `diverged_at` = the time reached, and the log up to then is kept.
@@ -79,6 +83,7 @@ def simulate(
     velocity_limit: float = 1e3,
     state_limit: float = 1e8,
     meta: dict | None = None,
+    measurement_model=None,
 ) -> SimulationResult:
     """Run the closed loop for `duration` s and return its log.
 
@@ -86,7 +91,9 @@ def simulate(
     anything with m and sample(t); dt: integration step (s); rate: controller rate (Hz, sampled
     mode); disturbance: callable tau_d(t) -> (n,) N m; truth: for the Lyapunov log; q0, dq0:
     initial state (default zeros); log_every: log period (s, rounded to a multiple of the step);
-    observer(t, q, x, x_d): called about `observer_rate` times per simulated second.
+    observer(t, q, x, x_d): called about `observer_rate` times per simulated second;
+    measurement_model(t, measurement) -> measurement: what the controller sees instead of the
+    true measurement (sampled mode only; its `reset()` is called first).
     """
     duration = _positive("duration", duration)
     dt = _positive("dt", dt)
@@ -119,6 +126,12 @@ def simulate(
                 f"the controller {controller.n_kinematic} / {controller.n_dynamic}"
             )
 
+    if measurement_model is not None:
+        if mode != "sampled":
+            raise ParameterError("a measurement model (camera) needs sampled mode: give the "
+                                 "controller rate (--rate HZ)")
+        if hasattr(measurement_model, "reset"):
+            measurement_model.reset()
     if mode == "sampled":
         if rate is None:
             raise ParameterError("sampled mode needs the controller rate (Hz)")
@@ -149,7 +162,7 @@ def simulate(
         else:
             online = OnlineController(controller, float(rate))
             _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, control_period,
-                         substeps, book, velocity_limit, state_limit)
+                         substeps, book, velocity_limit, state_limit, measurement_model)
     except _Diverged as error:
         book.stop(error.reason)
     except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
@@ -171,6 +184,10 @@ def simulate(
             "theta_k": truth.theta_k.tolist(), "theta_d": truth.theta_d.tolist()},
         "n": n, "m": m, "state_size": ns,
     }
+    if measurement_model is not None:
+        run_meta["measurement_model"] = (measurement_model.describe()
+                                         if hasattr(measurement_model, "describe")
+                                         else repr(measurement_model))
     run_meta.update(meta or {})
     return logger.result(
         diverged=book.diverged,
@@ -390,7 +407,7 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
 
 
 def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, substeps,
-                 book, velocity_limit, state_limit):
+                 book, velocity_limit, state_limit, measurement_model=None):
     """A digital controller (`OnlineController`) at 1/period Hz, zero-order hold, the plant
     sub-stepped by `PlantStepper`."""
     nq = plant.nq
@@ -404,8 +421,10 @@ def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, s
         qq, vv = y[:nq].copy(), y[nq:].copy()
         reference = sample(t)
         measurement = Measurement(qq, vv, *measure(qq, vv))
+        # the controller sees the measurement model's (camera's) x, x'; the book keeps the truth
+        seen = measurement if measurement_model is None else measurement_model(t, measurement)
         try:
-            tau = saturate(online.step(t, measurement, reference))
+            tau = saturate(online.step(t, seen, reference))
         except ControllerOutputError as error:
             raise _Diverged("non-finite torque or controller rate") from error
         book.account(tick, t, measurement, reference, tau, online.last_state)
