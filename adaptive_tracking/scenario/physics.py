@@ -1,0 +1,144 @@
+"""The physics a scenario runs in, as objects: which plant (Pinocchio or MuJoCo), the truth's
+friction and armature, the model's per-joint terms, the projection bounds and the camera.
+
+`Physics` gathers the settings (each a value the command line states in one flag);
+`apply_physics(scenario, physics)` returns a copy of a built `Scenario` (from `build_scenario`)
+with them wired in: the control model rebuilt with the model's joint terms, the plant made on
+the chosen engine with the truth's friction, the truth (for the Lyapunov log) and the initial
+estimates extended to the new parameters, the default gains and bounds recomputed from what the
+controller knows, and the camera placed between the plant and the controller. Nothing here
+touches the controller's knowledge with the truth: bounds and gains come from the nominal
+model and the initial estimates only.
+
+    scenario = apply_physics(build_scenario(config), Physics(plant="mujoco",
+                             friction=JointFriction(coulomb=1.0, viscous=0.5, armature=0.1)))
+    result = scenario.simulate()
+
+Units: SI (N m, N m s/rad, kg m^2, Hz, s, m).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from adaptive_tracking.default_gains import DEFAULT_BOUND_RULE, BoundRule, default_bounds
+from adaptive_tracking.dynamics import JointTerms
+from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.scenario.build import Scenario, _effort_limit_or_none
+from adaptive_tracking.scenario.knowledge import nominal_estimates
+
+
+@dataclass(frozen=True)
+class Physics:
+    """plant: "pinocchio" or "mujoco"; friction: the truth's JointFriction (None: frictionless,
+    the model's armature); model_terms: the model's JointTerms (None: the rigid-body regressor,
+    as the paper's); projection: drift protection on both update laws with `bounds` (a
+    BoundRule); camera: a simulation.sensors.CameraModel or None (ideal x, x')."""
+
+    plant: str = "pinocchio"
+    friction: Any = None
+    model_terms: JointTerms | None = None
+    projection: bool = False
+    bounds: BoundRule = DEFAULT_BOUND_RULE
+    camera: Any = None
+
+    def describe(self) -> dict:
+        return {
+            "plant": self.plant,
+            "model_terms": None if self.model_terms is None else self.model_terms.describe(),
+            "projection": dataclasses.asdict(self.bounds) if self.projection else None,
+            "camera": None if self.camera is None else self.camera.describe(),
+        }
+
+
+# The defaults the issue asks for: model terms and projection on for `run` / `bench` on arms,
+# off for `paper` (whose numbers must not move).
+ARM_DEFAULT = Physics(model_terms=JointTerms(), projection=True)
+PAPER_DEFAULT = Physics()
+
+
+@dataclass
+class PhysicalScenario(Scenario):
+    """A Scenario whose simulate() also applies the measurement model (camera)."""
+
+    measurement_model: Any = None
+    physics: Physics = field(default_factory=Physics)
+
+    def simulate(self, observer=None):
+        from adaptive_tracking.simulation import simulate
+
+        c = self.config
+        if self.measurement_model is not None and not c.rate:
+            raise ParameterError("a camera needs a sampled-data controller: give --rate HZ")
+        return simulate(
+            self.plant, self.controller, self.placement.reference, c.duration, dt=c.dt,
+            mode="sampled" if c.rate else "continuous", rate=c.rate,
+            disturbance=self.disturbance, truth=self.truth, q0=self.placement.q0,
+            dq0=self.placement.dq0, log_every=c.log_every, observer=observer, meta=self.meta,
+            measurement_model=self.measurement_model,
+        )
+
+
+def apply_physics(scenario: Scenario, physics: Physics, controller: str | None = None,
+                  control_model=None) -> PhysicalScenario:
+    """`scenario` with `physics` wired in (module docstring). controller: another registered
+    controller name than the scenario's (e.g. "ajac" for the same truth and start);
+    control_model: a PinocchioControlModel with `physics.model_terms` to reuse."""
+    from adaptive_tracking.controllers import registry
+    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.simulation import Truth
+    from adaptive_tracking.simulation.plant import make_plant
+
+    c = scenario.config
+    loaded = scenario.loaded
+    terms = physics.model_terms
+    if control_model is None:
+        current = getattr(scenario.control_model, "joint_terms", None)
+        wanted = JointTerms.none() if terms is None else terms
+        if current == wanted:
+            control_model = scenario.control_model
+        else:
+            control_model = PinocchioControlModel(loaded, unknown_tool_offset=True,
+                                                  joint_terms=terms)
+    true_plant = scenario.true_plant
+    limit = _effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
+    plant = make_plant(physics.plant, loaded, true_plant, limit, friction=physics.friction)
+    truth = Truth(
+        theta_k=np.asarray(control_model.true_kinematic_parameters(true_plant.model,
+                                                                   true_plant.frame_id)),
+        theta_d=np.asarray(control_model.true_dynamic_parameters(true_plant.model,
+                                                                 plant.friction)),
+    )
+    theta_k0, theta_d0 = nominal_estimates(control_model, loaded, c.param_error, c.seed,
+                                           c.length_error)
+    entry = registry.get(controller or c.controller)
+    step = 1.0 / c.rate if c.rate else c.dt
+    gains, posture, details = entry.default_gains(
+        control_model, scenario.placement.q_rest, theta_k0, theta_d0, step)
+    gains = registry.with_overrides(gains, dict(c.gains), "--gains")
+    bounds = {}
+    if physics.projection:
+        kinematic, dynamic = default_bounds(control_model, physics.bounds)
+        bounds = {"kinematic_bounds": kinematic, "dynamic_bounds": dynamic}
+    built = entry.build(control_model, gains, theta_k0, theta_d0, posture=posture, **bounds)
+    meta = {
+        **scenario.meta,
+        "controller_name": entry.name,
+        "physics": physics.describe(),
+        "plant": plant.describe(),
+        "gain_rule": details,
+        "dynamic_parameter_names": list(control_model.dynamic_parameter_names),
+        "theta_k0": theta_k0.tolist(),
+        "theta_d0": theta_d0.tolist(),
+    }
+    fields = {f.name: getattr(scenario, f.name) for f in dataclasses.fields(Scenario)}
+    fields.update(control_model=control_model, plant=plant, truth=truth, theta_k0=theta_k0,
+                  theta_d0=theta_d0, controller=built, gain_details=details, meta=meta)
+    return PhysicalScenario(**fields, measurement_model=physics.camera, physics=physics)
+
+
+__all__ = ["ARM_DEFAULT", "PAPER_DEFAULT", "Physics", "PhysicalScenario", "apply_physics"]
