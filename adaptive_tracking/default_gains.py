@@ -29,7 +29,9 @@ ABTTC rule (`abttc_default_gains`):
   sigma, dynamic: `prior_inertial_error` * |theta_d0_j| plus the RMS change of that base
   parameter caused by a prior payload (`prior_payload_mass` kg held `prior_tool_length` m from
   the task frame along +-x, +-y, +-z). The scalar c sets a decay RATE, so one constant serves
-  every arm: dynamic, c = `dynamic_rate` * min_i eta_i / tau_unc_i^2 (tau_unc: the torque the
+  every arm. With the model's joint terms (dynamics.JointTerms) sigma adds, through |E|, the
+  priors `prior_armature`, `prior_viscous`, `prior_coulomb` of each joint's terms. Then
+  dynamic, c = `dynamic_rate` * min_i eta_i / tau_unc_i^2 (tau_unc: the torque the
   prior uncertainty can make at q_rest, gravity plus 1 rad/s^2 of acceleration), i.e. a torque
   error is adapted away at ~`dynamic_rate` 1/s on the fastest joint; kinematic,
   c = `kinematic_rate` / ((speed/R)^2 |sigma_k|^2 (1/alpha + 2 beta)) (R the reach, speed
@@ -78,8 +80,12 @@ class GainRule:
     prior_payload_mass: float = 1.0  # kg
     null_space_gain: float = 1.0  # k0, 1/s
     # Prior uncertainty of the per-joint model terms (dynamics.JointTerms), when the model has
-    # them: typical of a geared arm (a Panda's joints have ~1 N m of dry friction).
-    prior_coulomb: float = 1.0  # N m
+    # them; they have no nominal value (URDFs rarely state friction), so sigma is the spread
+    # across geared arms (a Panda's joints have ~1 N m of dry friction, others up to ~3). Gamma
+    # scales with sigma^2: with sigma_c = 1 N m the friction estimate lagged so much that, in
+    # the start-up of a 2 N m run, the kinematic law absorbed the torque error and the tool
+    # offset estimate swung 0.3 m (error 114 -> 320 mm); with 3 N m it never rose above its start.
+    prior_coulomb: float = 3.0  # N m
     prior_viscous: float = 0.5  # N m s/rad
     prior_armature: float = 0.05  # kg m^2
     # AJAC: task stiffness/damping for the same task rate as ABTTC

@@ -10,7 +10,15 @@ states within the joint limits (a different seed from the one that chose the bas
                          reference: pin.computeFrameJacobian (LOCAL_WORLD_ALIGNED, task rows)
     jacobian_residual    max |J_hat(q, theta_k nominal) - J(q)|                     m (per rad)
 
-theta_d, theta_k are the nominal URDF's own base parameters. The states are valid configurations
+    joint_terms_residual max |Y_d theta_d - (M_A a + C v + g + F_v v + F_c tanh(v / width))|
+                         the model with per-joint armature, viscous and Coulomb columns
+                         (dynamics.JointTerms) on a synthetic truth with armature A = 0.05,
+                         F_v = 0.3, F_c = 0.7 on every joint (M_A = crba with that armature)
+    mujoco_mass_matrix_residual, mujoco_bias_residual (with --plant mujoco): MuJoCo's M and
+                         bias against crba and rnea on the same truth, relative
+
+theta_d, theta_k are the nominal URDF's own base parameters. The report gives the dynamic
+parameter counts without and with the joint terms (`dynamic_base_parameters_with_joint_terms`). The states are valid configurations
 (a continuous joint's (cos, sin) on the unit circle). Joints off the task chain are locked at
 their neutral position unless `--keep-joints` names them (or says `all`); the report lists the
 joints locked (`locked_joints`, `auto_locked_joints`) and any warning about the URDF. Exit 0 when every residual is below
@@ -57,6 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="random states used to choose the base parameters (default 300)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the base-parameter samples; the check uses seed + 1")
+    parser.add_argument("--plant", choices=("pinocchio", "mujoco"), default="pinocchio",
+                        help="mujoco: also compare MuJoCo's mass matrix and bias with Pinocchio's "
+                        "on the same truth (needs the mujoco package)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -71,6 +82,7 @@ def check_model(
     samples: int = 300,
     seed: int = 0,
     keep_joints: str | None = None,
+    plant: str = "pinocchio",
 ) -> dict:
     """Build the control model of `robot` and measure its residuals; returns the report dict."""
     import numpy as np
@@ -121,6 +133,8 @@ def check_model(
             ):
                 worst[key] = max(worst[key], float(np.abs(value - reference).max()))
                 scale[key] = max(scale[key], float(np.abs(reference).max()))
+        joint_terms_residual, joint_terms_scale, extended = _joint_terms_check(
+            loaded, samples, seed, states)
     except (RuntimeError, ValueError) as error:
         # Pinocchio reports model problems as RuntimeError/ValueError: one line, no traceback.
         text = str(error).strip().splitlines()
@@ -128,7 +142,22 @@ def check_model(
             f"{spec.urdf_path}: Pinocchio failed on this model ({text[0] if text else type(error).__name__})"
         ) from error
 
+    worst["joint_terms"], scale["joint_terms"] = joint_terms_residual, joint_terms_scale
     passed = all(worst[k] <= RESIDUAL_TOLERANCE * max(1.0, scale[k]) for k in worst)
+    mujoco = {}
+    if plant == "mujoco":
+        from adaptive_tracking.simulation.mujoco_plant import (
+            MujocoPlant,
+            mujoco_bias_residual,
+            mujoco_mass_matrix_residual,
+        )
+
+        engine = MujocoPlant.from_loaded(loaded)
+        mujoco = {"mujoco_mass_matrix_residual": mujoco_mass_matrix_residual(engine, states, seed + 1),
+                  "mujoco_bias_residual": mujoco_bias_residual(engine, states, seed + 1)}
+        passed = passed and all(v <= RESIDUAL_TOLERANCE for v in mujoco.values())
+    elif plant != "pinocchio":
+        raise ParameterError(f"unknown plant {plant!r}: use pinocchio or mujoco")
     return {
         "robot": spec.name,
         "urdf": str(spec.urdf_path),
@@ -148,20 +177,62 @@ def check_model(
         "states": int(states),
         "dynamic_full_parameters": int(control.dynamic.n_full),
         "dynamic_base_parameters": int(control.n_dynamic),
+        "dynamic_full_parameters_with_joint_terms": int(extended.dynamic.n_full),
+        "dynamic_base_parameters_with_joint_terms": int(extended.n_dynamic),
+        "joint_terms": extended.joint_terms.describe(),
         "kinematic_full_parameters": int(control.kinematic.n_full),
         "kinematic_base_parameters": int(control.n_kinematic),
         "regressor_residual": worst["regressor"],
         "kinematic_residual": worst["kinematic"],
         "jacobian_residual": worst["jacobian"],
+        "joint_terms_residual": worst["joint_terms"],
+        **mujoco,
         "residual_scales": {
             "regressor": scale["regressor"],
             "kinematic": scale["kinematic"],
             "jacobian": scale["jacobian"],
+            "joint_terms": scale["joint_terms"],
         },
         "passed": passed,
         "dynamic_parameters": dict(zip(control.dynamic_parameter_names, theta_d.tolist())),
         "kinematic_parameters": dict(zip(control.kinematic_parameter_names, theta_k.tolist())),
     }
+
+
+SYNTHETIC_FRICTION = {"armature": 0.05, "viscous": 0.3, "coulomb": 0.7}
+
+
+def _joint_terms_check(loaded, samples: int, seed: int, states: int):
+    """(max residual, reference scale, extended model) of the model with joint terms against
+    crba (with armature) + Coriolis + gravity + viscous + tanh Coulomb on a synthetic truth."""
+    import numpy as np
+    import pinocchio as pin
+
+    from adaptive_tracking.dynamics import JointTerms
+    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.simulation.friction import JointFriction
+
+    extended = PinocchioControlModel(loaded, samples=samples, seed=seed, joint_terms=JointTerms())
+    friction = JointFriction(**SYNTHETIC_FRICTION)
+    truth = pin.Model(loaded.model)
+    truth.armature = np.full(truth.nv, SYNTHETIC_FRICTION["armature"])
+    data = truth.createData()
+    theta = extended.true_dynamic_parameters(loaded.model, friction)
+    width = extended.joint_terms.coulomb_width
+    rng = np.random.default_rng(seed + 2)
+    worst = scale = 0.0
+    for q in extended.coordinates.random_configurations(states, seed=seed + 2):
+        dq, v, a = rng.standard_normal((3, truth.nv))
+        inertia = pin.crba(truth, data, q).reshape(truth.nv, truth.nv)
+        inertia = np.triu(inertia) + np.triu(inertia, 1).T
+        coriolis = pin.computeCoriolisMatrix(truth, data, q, dq).reshape(truth.nv, truth.nv)
+        reference = (inertia @ a + coriolis @ v + pin.computeGeneralizedGravity(truth, data, q)
+                     + SYNTHETIC_FRICTION["viscous"] * v
+                     + SYNTHETIC_FRICTION["coulomb"] * np.tanh(v / width))
+        predicted = extended.dynamic_regressor(q, dq, v, a) @ theta
+        worst = max(worst, float(np.abs(predicted - reference).max()))
+        scale = max(scale, float(np.abs(reference).max()))
+    return worst, scale, extended
 
 
 def format_report(report: dict) -> str:
@@ -193,6 +264,9 @@ def format_report(report: dict) -> str:
         f"  {'parameters':<34}{'full':>6}{'base':>6}",
         f"  {'dynamic (inertial)':<34}{report['dynamic_full_parameters']:>6}"
         f"{report['dynamic_base_parameters']:>6}",
+        f"  {'dynamic + armature, friction':<34}"
+        f"{report['dynamic_full_parameters_with_joint_terms']:>6}"
+        f"{report['dynamic_base_parameters_with_joint_terms']:>6}",
         f"  {'kinematic (translations)':<34}{report['kinematic_full_parameters']:>6}"
         f"{report['kinematic_base_parameters']:>6}",
         "",
@@ -202,11 +276,16 @@ def format_report(report: dict) -> str:
         ("Y_d theta_d vs M a + C v + g", "regressor_residual", "regressor", "N m"),
         ("Y_k theta_k + J_0 q' vs J q'", "kinematic_residual", "kinematic", "m/s"),
         ("J_hat(theta_k) vs frame Jacobian", "jacobian_residual", "jacobian", "m"),
+        ("Y_d theta_d, armature + friction", "joint_terms_residual", "joint_terms", "N m"),
     )
     for label, key, scale_key, unit in rows:
         lines.append(
             f"  {label:<34}{report[key]:>10.2e} {unit:<4} (scale {report['residual_scales'][scale_key]:.3g})"
         )
+    for key, label in (("mujoco_mass_matrix_residual", "MuJoCo M vs crba (relative)"),
+                       ("mujoco_bias_residual", "MuJoCo bias vs rnea (relative)")):
+        if key in report:
+            lines.append(f"  {label:<34}{report[key]:>10.2e}")
     lines.append(f"  {'result':<34}{'PASS' if report['passed'] else 'FAIL'}")
     for title, key, unit in (
         ("base dynamic parameters (nominal)", "dynamic_parameters", ""),
@@ -230,6 +309,7 @@ def run(args: argparse.Namespace) -> int:
         samples=args.samples,
         seed=args.seed,
         keep_joints=args.keep_joints,
+        plant=getattr(args, "plant", "pinocchio"),
     )
     if args.json:
         print(json.dumps(report, indent=2))
