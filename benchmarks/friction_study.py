@@ -44,7 +44,10 @@ def run_case(name: str, duration: float, base_cache: dict) -> dict:
     coulomb, protected, camera, disturbance = CASES[name]
     config = ScenarioConfig(robot="panda", payload=1.0, tool_offset=(0.0, 0.0, 0.1),
                             param_error=0.3, rate=1000.0, duration=duration,
-                            disturbance=disturbance, log_every=1e-3)
+                            disturbance=disturbance,
+                            # every tick on short runs (saturation is read from the log); a
+                            # 600 s run logs every 10 ms (memory, and V2 per logged row)
+                            log_every=1e-3 if duration <= 60 else 1e-2)
     key = (duration, disturbance)
     if key not in base_cache:
         base_cache[key] = build_scenario(config)

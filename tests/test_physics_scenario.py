@@ -55,3 +55,26 @@ def test_a_camera_needs_a_sampled_controller():
     scenario = apply_physics(continuous, Physics(camera=CameraModel(rate=100.0)))
     with pytest.raises(ParameterError, match="rate"):
         scenario.simulate()
+
+
+def test_physics_of_a_config_reads_the_optional_fields_with_arm_and_paper_defaults():
+    from types import SimpleNamespace
+
+    from adaptive_tracking.scenario.physics import physics_of
+
+    plain = physics_of(SimpleNamespace())
+    assert plain.plant == "pinocchio" and plain.model_terms == JointTerms() and plain.projection
+    assert plain.friction == JointFriction() and plain.camera is None
+    paper = physics_of(SimpleNamespace(), paper=True)
+    assert paper.model_terms is None and not paper.projection
+    stated = physics_of(SimpleNamespace(plant="mujoco", friction="1,0.5", armature="0.1",
+                                        model_friction=False, projection=False,
+                                        camera_rate=100.0, camera_latency=0.01,
+                                        camera_noise=2e-4, bounds=(("tool_reach", 0.2),)))
+    assert stated.friction == JointFriction(coulomb=1.0, viscous=0.5, armature=0.1)
+    assert stated.model_terms is None and not stated.projection
+    assert stated.camera.rate == 100.0 and stated.bounds.tool_reach == 0.2
+    with pytest.raises(ParameterError, match="unknown"):
+        physics_of(SimpleNamespace(bounds=(("nonsense", 1.0),)))
+    with pytest.raises(ParameterError, match="camera rate"):
+        physics_of(SimpleNamespace(camera_noise=1e-4))

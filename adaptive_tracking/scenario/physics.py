@@ -61,6 +61,69 @@ ARM_DEFAULT = Physics(model_terms=JointTerms(), projection=True)
 PAPER_DEFAULT = Physics()
 
 
+def physics_of(config, paper: bool = False) -> Physics:
+    """The Physics a ScenarioConfig states through its (optional) fields, each read with its
+    default when absent, so a config without them gives today's behaviour on the Pinocchio plant
+    apart from the arm defaults:
+
+        plant: str = "pinocchio"              --plant pinocchio|mujoco
+        friction: str | None = None           --friction C[,V]   (JointFriction.from_text)
+        armature: str | None = None           --armature A
+        truth_friction: str = "urdf"          "urdf": unset fields take the URDF's values
+                                              (JointFriction()); "none": frictionless truth
+        model_friction: bool | None = None    --model-friction / --no-model-friction
+                                              (None: on for arms, off when paper=True)
+        coulomb_width: float = 0.05           --coulomb-width (model's smooth sign, rad/s)
+        projection: bool | None = None        --projection / --no-projection (None: as above)
+        bounds: tuple = ()                    --bounds name=value,... (BoundRule fields)
+        camera_rate: float | None = None      --camera-rate HZ
+        camera_latency: float = 0.0           --camera-latency S
+        camera_noise: float = 0.0             --camera-noise M
+    """
+    from adaptive_tracking.default_gains import BoundRule
+    from adaptive_tracking.simulation.friction import JointFriction
+    from adaptive_tracking.simulation.sensors import camera_model
+
+    def get(name, default):
+        return getattr(config, name, default)
+
+    friction_text, armature_text = get("friction", None), get("armature", None)
+    source = get("truth_friction", "urdf")
+    if source not in ("urdf", "none"):
+        raise ParameterError(f"truth_friction={source!r}: use urdf or none")
+    if friction_text is None and armature_text is None:
+        friction = JointFriction() if source == "urdf" else None
+    else:
+        friction = JointFriction.from_text(friction_text, armature_text)
+        if source == "none":  # unset fields are zero rather than the URDF's
+            friction = JointFriction(
+                coulomb=0.0 if friction.coulomb is None else friction.coulomb,
+                viscous=0.0 if friction.viscous is None else friction.viscous,
+                armature=0.0 if friction.armature is None else friction.armature)
+    model_friction = get("model_friction", None)
+    model_friction = (not paper) if model_friction is None else bool(model_friction)
+    projection = get("projection", None)
+    projection = (not paper) if projection is None else bool(projection)
+    rule = BoundRule()
+    overrides = dict(get("bounds", ()) or ())
+    if overrides:
+        known = {f.name for f in dataclasses.fields(BoundRule)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ParameterError(f"--bounds: unknown {', '.join(unknown)}; known: "
+                                 f"{', '.join(sorted(known))}")
+        rule = dataclasses.replace(rule, **{k: float(v) for k, v in overrides.items()})
+    return Physics(
+        plant=get("plant", "pinocchio"),
+        friction=friction,
+        model_terms=JointTerms(coulomb_width=get("coulomb_width", 0.05)) if model_friction else None,
+        projection=projection,
+        bounds=rule,
+        camera=camera_model(get("camera_rate", None), get("camera_latency", 0.0),
+                            get("camera_noise", 0.0), seed=get("seed", 0)),
+    )
+
+
 @dataclass
 class PhysicalScenario(Scenario):
     """A Scenario whose simulate() also applies the measurement model (camera)."""
@@ -141,4 +204,5 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
     return PhysicalScenario(**fields, measurement_model=physics.camera, physics=physics)
 
 
-__all__ = ["ARM_DEFAULT", "PAPER_DEFAULT", "Physics", "PhysicalScenario", "apply_physics"]
+__all__ = ["ARM_DEFAULT", "PAPER_DEFAULT", "Physics", "PhysicalScenario", "apply_physics",
+           "physics_of"]
