@@ -3,7 +3,7 @@ payload scenario, states logged along a real run) with the rigid-body model, wit
 joint terms (armature, viscous, Coulomb columns), and with those plus the drift projection; and
 the camera model's per-tick cost. Prints medians in microseconds.
 
-    python benchmarks/bench_physics_cost.py [--states 400] [--repeats 7]
+    python benchmarks/bench_physics_cost.py [--states 400] [--repeats 7] [--rounds 5]
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=400)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args()
     base = build_scenario(ScenarioConfig(robot="panda", payload=1.0, tool_offset=(0, 0, 0.1),
                                          param_error=0.3, duration=2.0))
@@ -36,6 +37,7 @@ def main() -> None:
     result = base.simulate()
     picks = np.linspace(0, result.t.size - 1, args.states).astype(int)
     reference = base.placement.reference
+    calls = {}
     for controller in ("abttc", "ajac"):
         for label, physics in variants.items():
             scenario = apply_physics(base, physics, controller=controller)
@@ -47,8 +49,15 @@ def main() -> None:
                 x, dx = scenario.plant.measure(q, dq)
                 states.append((float(result.t[i]), Measurement(q, dq, x, dx),
                                reference.sample(float(result.t[i])), state0))
-            cost = median_microseconds(c.output, states, args.repeats)
-            print(f"{controller}.output  {label:<28} {cost:7.1f} us", flush=True)
+            calls[(controller, label)] = (c.output, states)
+    # On shared cores the load changes by the second: the variants are timed in interleaved
+    # rounds and each reports its best round's median.
+    best = {key: float("inf") for key in calls}
+    for _ in range(args.rounds):
+        for key, (call, states) in calls.items():
+            best[key] = min(best[key], median_microseconds(call, states, args.repeats))
+    for (controller, label), cost in best.items():
+        print(f"{controller}.output  {label:<28} {cost:7.1f} us", flush=True)
     camera = CameraModel(rate=100.0, latency=0.01, noise=2e-4)
     ticks = [(k * 1e-3, Measurement(np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3)))
              for k in range(args.states)]

@@ -120,10 +120,17 @@ class BoxBounds:
     def project(self, theta: np.ndarray, rate: np.ndarray) -> np.ndarray:
         """Proj(theta, rate) of the module docstring (a fresh array)."""
         # 1 - c_up where the rate points up, 1 - c_lo where it points down, computed from the
-        # bound itself so that it is exactly 0 there (no rounding leaves an outward rate)
-        keep_up = np.clip((self.upper - theta) * self._inverse_layer, 0.0, 1.0)
-        keep_down = np.clip((theta - self.lower) * self._inverse_layer, 0.0, 1.0)
-        return rate * np.where(rate > 0.0, keep_up, keep_down)
+        # bound itself so that it is exactly 0 there (no rounding leaves an outward rate).
+        # The distance to the bound the rate points at: upper - theta for rate > 0, theta -
+        # lower otherwise; then the factor min(max(distance / layer, 0), 1). Plain ufuncs with
+        # `out` (np.clip and np.where cost several times more per call on short vectors).
+        keep = self.upper - theta
+        np.subtract(theta, self.lower, out=keep, where=rate <= 0.0)
+        keep *= self._inverse_layer
+        np.maximum(keep, 0.0, out=keep)
+        np.minimum(keep, 1.0, out=keep)
+        keep *= rate
+        return keep
 
     def contains(self, theta, inner: bool = False, tolerance: float = 0.0) -> bool:
         """Is theta in the box (or, inner=True, in the inner box), up to `tolerance`?"""
