@@ -194,9 +194,10 @@ def dynamic_prior_sigma(control_model, theta_d0: np.ndarray, rule: GainRule) -> 
 class BoundRule:
     """Constants of the default projection bounds (`default_bounds`); SI units.
 
-    Kinematic: a placement parameter within `length_fraction` * max(|nominal|, `length_floor`)
-    of its nominal value; the task frame's offset (the unknown tool) within +- `tool_reach` of
-    nominal per axis. Dynamic: a box on the FULL per-link parameters around the nominal URDF,
+    Kinematic: a placement translation within `length_fraction` * max(|nominal|, `length_floor`)
+    of its nominal value, the task frame's offset (the unknown tool) within +- `tool_reach` of
+    nominal per axis, both on the full translations and mapped to the base parameters by
+    interval arithmetic (a base parameter may regroup a placement with the tool offset). Dynamic: a box on the FULL per-link parameters around the nominal URDF,
     mapped to base parameters by interval arithmetic (projection.interval_image): mass within
     `mass_fraction` of nominal, first moments within `moment_fraction` |m c|, rotational
     inertia entries within `inertia_fraction` max_i |I_ii| (about the joint origin), plus, on
@@ -237,14 +238,17 @@ def default_bounds(control_model, rule: BoundRule = DEFAULT_BOUND_RULE):
 
     loaded = control_model.loaded
     model = loaded.model
-    # kinematic
-    nominal_k = np.asarray(control_model.nominal_kinematic_parameters(), dtype=float)
-    radius_k = rule.length_fraction * np.maximum(np.abs(nominal_k), rule.length_floor)
-    for j, name in enumerate(control_model.kinematic_parameter_names):
+    # kinematic: a box on the full translations, mapped to the base ones (a base parameter may
+    # regroup a placement with the tool offset along a roll axis, as on the z1's joint 6)
+    kinematics = control_model.kinematic
+    full_k = np.asarray(kinematics.full_parameters(), dtype=float)
+    radius_full = rule.length_fraction * np.maximum(np.abs(full_k), rule.length_floor)
+    for j, name in enumerate(kinematics.full_parameter_names):
         if ".offset_" in name:
-            radius_k[j] = rule.tool_reach
-    kinematic = BoxBounds.around(nominal_k, radius_k, rule.layer_fraction,
-                                 names=control_model.kinematic_parameter_names)
+            radius_full[j] = rule.tool_reach
+    lower_k, upper_k = interval_image(kinematics.E, full_k - radius_full, full_k + radius_full)
+    kinematic = BoxBounds(lower_k, upper_k, rule.layer_fraction * (upper_k - lower_k) / 2,
+                          names=control_model.kinematic_parameter_names)
     # dynamic: a box on the full parameters
     dynamic = control_model.dynamic
     full = np.asarray(dynamic.full_parameters(), dtype=float)

@@ -150,3 +150,31 @@ def test_a_projection_with_the_wrong_sign_breaks_the_bounds():
     left = [not box_k.contains(th) for th in result.theta_k_hat] + [
         not box_d.contains(th) for th in result.theta_d_hat]
     assert any(left)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "xarm7", "z1", "space_robot_2link"])
+def test_default_bounds_hold_every_scenarios_truth_and_initial_estimates(name):
+    """1 kg on a 0.15 m tool, the URDF's own friction, 30 % parameter error (three seeds): the
+    truth in the inner box (where the proof holds), the initial estimates in the box."""
+    from adaptive_tracking import robots
+    from adaptive_tracking.default_gains import default_bounds
+    from adaptive_tracking.dynamics import JointTerms
+    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.scenario import build_true_plant, default_tool_direction, nominal_estimates
+    from adaptive_tracking.simulation.friction import JointFriction
+
+    loaded = robots.load(name)
+    model = PinocchioControlModel(loaded, unknown_tool_offset=True, samples=120,
+                                  joint_terms=JointTerms())
+    kinematic, dynamic = default_bounds(model)
+    truth = build_true_plant(loaded, 1.0, 0.15 * default_tool_direction(loaded))
+    for friction in (JointFriction(), JointFriction.none(),
+                     JointFriction(coulomb=2.0, viscous=0.5, armature=0.1)):
+        theta_d = model.true_dynamic_parameters(truth.model, friction)
+        dynamic.check(f"{name}'s true dynamic parameters", theta_d, inner=True)
+    kinematic.check(f"{name}'s true kinematic parameters",
+                    model.true_kinematic_parameters(truth.model, truth.frame_id), inner=True)
+    for seed in range(3):
+        theta_k0, theta_d0 = nominal_estimates(model, loaded, 0.3, seed)
+        kinematic.check("theta_k0", theta_k0)
+        dynamic.check("theta_d0", theta_d0)
