@@ -63,7 +63,7 @@ _EXPORTS = {
     "Truth": "adaptive_tracking.simulation.simulator",
     "SimulationResult": "adaptive_tracking.simulation.log",
     "load_npz": "adaptive_tracking.simulation.log",
-    "json_safe": "adaptive_tracking.simulation.log",
+    "json_safe": "adaptive_tracking.jsonsafe",
     "compute_metrics": "adaptive_tracking.metrics",
     # trajectories and disturbances
     "Circle": "adaptive_tracking.trajectories",
