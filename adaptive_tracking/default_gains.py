@@ -51,6 +51,14 @@ gains K_v, K_p chosen for the same task bandwidth as ABTTC's (K_p / K_v = alpha)
 prior-scaled adaptation gains and the same null-space posture term, so the two controllers
 differ by their laws, not by their tuning effort.
 
+Projection bounds (`BoundRule`, `default_bounds`): the default boxes of the drift protection
+(controllers.projection), from the same nominal knowledge and the same prior statements
+(payload, tool, parameter error) as the gains.
+
+This module is long because both default rules live here, gains and projection bounds: they
+are derived from the same priors about what the controller does not know, and must stay
+consistent with each other.
+
 Units: SI (1/s, N m s/rad, m, kg).
 """
 

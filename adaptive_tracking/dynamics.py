@@ -56,6 +56,10 @@ only that joint's torque (the first joint of a fixed-base arm about a fixed vert
 Any joints JointCoordinates supports (revolute, continuous with q as (cos, sin), prismatic):
 q has nq entries, every velocity, acceleration and torque n = nv.
 
+This module is long because the rigid-body regressor, its base-parameter reduction and the
+per-joint terms share one parameter layout and one per-step path, which must stay together for
+Y_d theta = Y_b E theta to hold exactly.
+
 Base parameters: the regressor stacked over seeded random states within the joint limits (valid
 configurations from `JointCoordinates.random_configurations`), QR with column pivoting, rank by the relative tolerance max(shape) * eps * |R_00|. The independent
 columns, sorted ascending (original order kept), form the base regressor Y_b; the dependent ones

@@ -154,7 +154,7 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
     from adaptive_tracking.controllers import registry
     from adaptive_tracking.pinocchio_model import PinocchioControlModel
     from adaptive_tracking.simulation import Truth
-    from adaptive_tracking.simulation.plant import make_plant
+    from adaptive_tracking.simulation.engines import make_plant
 
     c = scenario.config
     loaded = scenario.loaded
