@@ -88,7 +88,14 @@ def summarize(scenario, result, duration: float, wall: float) -> dict:
                               (controller.dynamic_bounds, result.theta_d_hat)):
         if bounds is not None:
             inside = inside and all(bounds.contains(th) for th in estimates)
+    # long runs: the RMS error per sixth of the run, to show it stays bounded
+    windows = None
+    if duration > 60:
+        edges = np.linspace(0.0, duration, 7)
+        windows = [1e3 * float(np.sqrt(np.mean(error[(t >= a) & (t < b)] ** 2)))
+                   for a, b in zip(edges[:-1], edges[1:]) if np.any((t >= a) & (t < b))]
     return {
+        "rms_by_window_mm": windows,
         "diverged": bool(result.diverged),
         "diverged_at": result.diverged_at,
         "rms_error_mm": 1e3 * float(np.sqrt(np.mean(error[tail] ** 2))) if tail.any() else None,
@@ -115,6 +122,9 @@ def print_table(rows) -> None:
                 ",".join(map(str, r["saturated_joints_after_2s"])) or "none",
                 f"{r['kinematic_error_initial_mm']:.0f} -> {r['kinematic_error_max_mm']:.0f}",
                 str(r["estimates_inside_bounds"]), f"{r['wall_s']:.1f}"]), flush=True)
+            if r.get("rms_by_window_mm"):
+                print(f"    {controller} RMS by sixths of the run (mm): "
+                      + ", ".join(f"{v:.2f}" for v in r["rms_by_window_mm"]), flush=True)
 
 
 def main() -> None:
