@@ -29,7 +29,9 @@ ABTTC rule (`abttc_default_gains`):
   sigma, dynamic: `prior_inertial_error` * |theta_d0_j| plus the RMS change of that base
   parameter caused by a prior payload (`prior_payload_mass` kg held `prior_tool_length` m from
   the task frame along +-x, +-y, +-z). The scalar c sets a decay RATE, so one constant serves
-  every arm: dynamic, c = `dynamic_rate` * min_i eta_i / tau_unc_i^2 (tau_unc: the torque the
+  every arm. With the model's joint terms (dynamics.JointTerms) sigma adds, through |E|, the
+  priors `prior_armature`, `prior_viscous`, `prior_coulomb` of each joint's terms. Then
+  dynamic, c = `dynamic_rate` * min_i eta_i / tau_unc_i^2 (tau_unc: the torque the
   prior uncertainty can make at q_rest, gravity plus 1 rad/s^2 of acceleration), i.e. a torque
   error is adapted away at ~`dynamic_rate` 1/s on the fastest joint; kinematic,
   c = `kinematic_rate` / ((speed/R)^2 |sigma_k|^2 (1/alpha + 2 beta)) (R the reach, speed
@@ -48,6 +50,14 @@ AJAC rule (`ajac_default_gains`), the same care for the baseline: its joint damp
 gains K_v, K_p chosen for the same task bandwidth as ABTTC's (K_p / K_v = alpha), and the same
 prior-scaled adaptation gains and the same null-space posture term, so the two controllers
 differ by their laws, not by their tuning effort.
+
+Projection bounds (`BoundRule`, `default_bounds`): the default boxes of the drift protection
+(controllers.projection), from the same nominal knowledge and the same prior statements
+(payload, tool, parameter error) as the gains.
+
+This module is long because both default rules live here, gains and projection bounds: they
+are derived from the same priors about what the controller does not know, and must stay
+consistent with each other.
 
 Units: SI (1/s, N m s/rad, m, kg).
 """
@@ -77,6 +87,15 @@ class GainRule:
     prior_tool_length: float = 0.1  # m
     prior_payload_mass: float = 1.0  # kg
     null_space_gain: float = 1.0  # k0, 1/s
+    # Prior uncertainty of the per-joint model terms (dynamics.JointTerms), when the model has
+    # them; they have no nominal value (URDFs rarely state friction), so sigma is the spread
+    # across geared arms (a Panda's joints have ~1 N m of dry friction, others up to ~3). Gamma
+    # scales with sigma^2: with sigma_c = 1 N m the friction estimate lagged so much that, in
+    # the start-up of a 2 N m run, the kinematic law absorbed the torque error and the tool
+    # offset estimate swung 0.3 m (error 114 -> 320 mm); with 3 N m it never rose above its start.
+    prior_coulomb: float = 3.0  # N m
+    prior_viscous: float = 0.5  # N m s/rad
+    prior_armature: float = 0.05  # kg m^2
     # AJAC: task stiffness/damping for the same task rate as ABTTC
     ajac_k_v: float = 2.0  # 1/s
     ajac_adaptation_scale: float = 1.0
@@ -152,6 +171,21 @@ def payload_parameter_change(control_model, mass: float, distance: float) -> np.
     return np.sqrt(np.mean(np.square(changes), axis=0))
 
 
+def joint_term_prior_sigma(control_model, rule: GainRule) -> np.ndarray:
+    """Prior uncertainty of each dynamic base parameter due to the per-joint armature, viscous
+    and Coulomb terms of the model (zeros without them): |E| times the full-parameter sigmas
+    (`prior_armature`, `prior_viscous`, `prior_coulomb` per joint)."""
+    dynamic = getattr(control_model, "dynamic", None)
+    extra = getattr(dynamic, "_extra_columns", None)
+    if extra is None:
+        return np.zeros(int(control_model.n_dynamic))
+    per_kind = {"armature": rule.prior_armature, "viscous": rule.prior_viscous,
+                "coulomb": rule.prior_coulomb}
+    sigma_full = np.zeros(dynamic.n_full)
+    sigma_full[dynamic.n_full - len(extra):] = [per_kind[kind] for kind, _ in extra]
+    return np.abs(np.asarray(dynamic.E)) @ sigma_full
+
+
 def dynamic_prior_sigma(control_model, theta_d0: np.ndarray, rule: GainRule) -> np.ndarray:
     """Prior uncertainty of each dynamic base parameter (its own units)."""
     sigma = rule.prior_inertial_error * np.abs(np.asarray(theta_d0, dtype=float))
@@ -159,7 +193,105 @@ def dynamic_prior_sigma(control_model, theta_d0: np.ndarray, rule: GainRule) -> 
         sigma = sigma + payload_parameter_change(
             control_model, rule.prior_payload_mass, rule.prior_tool_length
         )
+    if getattr(getattr(control_model, "joint_terms", None), "any", False):
+        sigma = sigma + joint_term_prior_sigma(control_model, rule)
     return _positive_floor(sigma)
+
+
+@dataclass(frozen=True)
+class BoundRule:
+    """Constants of the default projection bounds (`default_bounds`); SI units.
+
+    Kinematic: a placement translation within `length_fraction` * max(|nominal|, `length_floor`)
+    of its nominal value, the task frame's offset (the unknown tool) within +- `tool_reach` of
+    nominal per axis, both on the full translations and mapped to the base parameters by
+    interval arithmetic (a base parameter may regroup a placement with the tool offset). Dynamic: a box on the FULL per-link parameters around the nominal URDF,
+    mapped to base parameters by interval arithmetic (projection.interval_image): mass within
+    `mass_fraction` of nominal, first moments within `moment_fraction` |m c|, rotational
+    inertia entries within `inertia_fraction` max_i |I_ii| (about the joint origin), plus, on
+    the link that holds the task frame, a payload allowance of `payload_mass` kg anywhere within
+    `payload_distance` m of the task frame; armature in [-0.1, 1] `armature_max`, viscous and
+    Coulomb friction in [-0.1, 1] times `friction_fraction` of the joint's effort limit (per
+    1 rad/s for viscous), or `friction_fallback` N m without a finite limit. The small negative
+    lower ends put a frictionless truth (0) inside the inner box, where the projection's
+    Lyapunov argument holds. `layer_fraction`: the boundary layer, a fraction of each half-width.
+
+    These contain every scenario's truth and initial estimate with margin: 30 % inertial error
+    scales mass, lever and rotational inertia by up to 1.3 each (first moments by up to 1.69,
+    inertias about the joint by up to 2.2 of nominal), lengths are off by 10 %, tools are
+    0.1-0.15 m and payloads 1 kg; the inner boxes (90 % of each half-width) hold 0.45 (mass),
+    0.9 (moments), 1.35 (inertias), 0.27 (lengths) relative error and 0.27 m of tool."""
+
+    length_fraction: float = 0.3
+    length_floor: float = 0.05  # m
+    tool_reach: float = 0.3  # m
+    mass_fraction: float = 0.5
+    moment_fraction: float = 1.0
+    inertia_fraction: float = 1.5
+    payload_mass: float = 2.0  # kg
+    payload_distance: float = 0.3  # m
+    armature_max: float = 1.0  # kg m^2
+    friction_fraction: float = 0.25  # of the effort limit
+    friction_fallback: float = 10.0  # N m (N m s/rad)
+    layer_fraction: float = 0.1
+
+
+DEFAULT_BOUND_RULE = BoundRule()
+
+
+def default_bounds(control_model, rule: BoundRule = DEFAULT_BOUND_RULE):
+    """(kinematic BoxBounds, dynamic BoxBounds) of a PinocchioControlModel by `BoundRule`, built
+    from the nominal model only (never the truth)."""
+    from adaptive_tracking.controllers.projection import BoxBounds, interval_image
+
+    loaded = control_model.loaded
+    model = loaded.model
+    # kinematic: a box on the full translations, mapped to the base ones (a base parameter may
+    # regroup a placement with the tool offset along a roll axis, as on the z1's joint 6)
+    kinematics = control_model.kinematic
+    full_k = np.asarray(kinematics.full_parameters(), dtype=float)
+    radius_full = rule.length_fraction * np.maximum(np.abs(full_k), rule.length_floor)
+    for j, name in enumerate(kinematics.full_parameter_names):
+        if ".offset_" in name:
+            radius_full[j] = rule.tool_reach
+    lower_k, upper_k = interval_image(kinematics.E, full_k - radius_full, full_k + radius_full)
+    kinematic = BoxBounds(lower_k, upper_k, rule.layer_fraction * (upper_k - lower_k) / 2,
+                          names=control_model.kinematic_parameter_names)
+    # dynamic: a box on the full parameters
+    dynamic = control_model.dynamic
+    full = np.asarray(dynamic.full_parameters(), dtype=float)
+    radius = np.zeros(full.size)
+    lower_extra = np.zeros(full.size, dtype=bool)
+    holder = int(model.frames[loaded.frame_id].parentJoint)
+    reach = np.linalg.norm(model.frames[loaded.frame_id].placement.translation) + rule.payload_distance
+    for k in range(1, model.njoints):
+        block = slice(10 * (k - 1), 10 * k)
+        p = full[block]
+        mass, moment, inertia = p[0], p[1:4], p[4:10]
+        r = np.empty(10)
+        r[0] = rule.mass_fraction * abs(mass)
+        r[1:4] = rule.moment_fraction * np.linalg.norm(moment)
+        r[4:10] = rule.inertia_fraction * max(abs(inertia[0]), abs(inertia[2]), abs(inertia[5]))
+        if k == holder and rule.payload_mass > 0:
+            r[0] += rule.payload_mass
+            r[1:4] += rule.payload_mass * reach
+            r[4:10] += rule.payload_mass * reach**2
+        radius[block] = r
+    effort = np.asarray(model.effortLimit, dtype=float)
+    friction_top = np.where(np.isfinite(effort) & (effort > 0), rule.friction_fraction * effort,
+                            rule.friction_fallback)
+    inertia_columns = 10 * (model.njoints - 1)
+    lower_full = full - radius
+    upper_full = full + radius
+    for j in range(inertia_columns, full.size):
+        kind, dof = dynamic._extra_columns[j - inertia_columns]
+        top = rule.armature_max if kind == "armature" else friction_top[dof]
+        lower_full[j], upper_full[j] = -0.1 * top, top
+        lower_extra[j] = True
+    lower, upper = interval_image(dynamic.E, lower_full, upper_full)
+    dynamic_box = BoxBounds(lower, upper, rule.layer_fraction * (upper - lower) / 2,
+                            names=control_model.dynamic_parameter_names)
+    return kinematic, dynamic_box
 
 
 def torque_uncertainty(control_model, q: np.ndarray, sigma_d: np.ndarray) -> np.ndarray:
