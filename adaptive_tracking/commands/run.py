@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from adaptive_tracking.choices import CONTROLLER_NAMES
+from adaptive_tracking.commands import physics
 from adaptive_tracking.commands.arguments import (
     fraction,
     gain_overrides,
@@ -118,6 +119,7 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                              "alpha=5,beta=10 (':' separates the entries of a diagonal gain; "
                              "ABTTC: alpha beta eta gamma_k gamma_d mu0 nu0; AJAC: alpha k_v "
                              "k_p k l_k l_d); recorded in metrics.json")
+    physics.add_physics_arguments(parser)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -148,6 +150,8 @@ def config_from_args(args: argparse.Namespace):
         raise ParameterError(f"--dt {args.dt} s is too coarse (use <= 0.05)")
     if args.duration < args.dt:
         raise ParameterError(f"--duration {args.duration} s is shorter than one step --dt {args.dt}")
+    if args.camera_rate is not None and args.rate is None:
+        raise ParameterError("--camera-rate needs a sampled-data controller: give --rate HZ")
     if args.rate is not None and args.duration * args.rate < 1:
         raise ParameterError(f"--duration {args.duration} s is shorter than one sample at "
                              f"--rate {args.rate} Hz")
@@ -188,6 +192,7 @@ def config_from_args(args: argparse.Namespace):
         gravity=args.gravity,
         rest_posture=args.rest_posture,
         waypoints=None if args.waypoints is None else str(args.waypoints),
+        **physics.physics_fields(args),
         orientation_rate=args.rotation_rate,
         orientation_axis=tuple(args.rotation_axis),
         log_every=0.01 if args.log_stride is None else args.log_stride * (

@@ -7,7 +7,7 @@ Units: SI throughout (m, kg, kg m^2, rad, s).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -21,7 +21,8 @@ from adaptive_tracking.scenario.placement import (
     TaskKinematics,
     place_trajectory,
 )
-from adaptive_tracking.scenario.truth import TruePlant, build_true_plant
+from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
+from adaptive_tracking.scenario.truth import build_true_plant
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,20 @@ class ScenarioConfig:
     # from the tool's orientation at the rest posture (0: a constant orientation)
     orientation_rate: float = 0.0
     orientation_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    # The physics (scenario.physics.physics_of reads these). The library's defaults keep the
+    # rigid, frictionless world of the paper; `run` and `bench` turn on the URDF's friction in
+    # the truth, the model's joint terms and the projection (issue 10's defaults for arms).
+    plant: str = "pinocchio"  # "pinocchio" | "mujoco"
+    friction: str | None = None  # the truth's Coulomb N m [, viscous N m s/rad] (--friction)
+    armature: str | None = None  # the truth's armature kg m^2 (--armature)
+    truth_friction: str = "none"  # unset friction fields: "urdf" (the URDF's) or "none" (zero)
+    model_friction: bool = False  # the model's armature, viscous and Coulomb columns
+    coulomb_width: float = 0.05  # rad/s: the model's smooth sign of the reference velocity
+    projection: bool = False  # drift protection on both update laws
+    bounds: tuple[tuple[str, float], ...] = ()  # BoundRule overrides (--bounds)
+    camera_rate: float | None = None  # Hz; None: ideal x, x'
+    camera_latency: float = 0.0  # s
+    camera_noise: float = 0.0  # m, per axis
 
 
 def with_orientation(placement: Placement, plant, config) -> Placement:
@@ -88,75 +103,6 @@ def with_orientation(placement: Placement, plant, config) -> Placement:
         R_rest, axis=config.orientation_axis, rate=config.orientation_rate, start=R_start,
         blend_time=config.blend_time if config.blend_time > 0 else 1.0)
     return dataclasses.replace(placement, reference=PoseTrajectory(placement.reference, orientation))
-
-
-@dataclass
-class Scenario:
-    """A ready-to-run scenario: nominal knowledge, controller, truth, trajectory, start."""
-
-    config: ScenarioConfig
-    loaded: Any  # nominal LoadedRobot (what the controller is built from)
-    control_model: Any  # PinocchioControlModel of `loaded`
-    true_plant: TruePlant
-    plant: Any  # simulation.Plant of the truth
-    truth: Any  # simulation.Truth (for the Lyapunov function only)
-    theta_k0: np.ndarray
-    theta_d0: np.ndarray
-    controller: Any
-    gain_details: dict
-    placement: Placement
-    disturbance: Any
-    meta: dict = field(default_factory=dict)
-
-    def simulate(self, observer=None, duration: float | None = None):
-        """Run the closed loop (for the configured duration, or `duration` s: a probe); returns
-        simulation.SimulationResult (kept up to any divergence)."""
-        from adaptive_tracking.simulation import simulate
-
-        c = self.config
-        return simulate(
-            self.plant,
-            self.controller,
-            self.placement.reference,
-            c.duration if duration is None else duration,
-            dt=c.dt,
-            mode="sampled" if c.rate else "continuous",
-            rate=c.rate,
-            disturbance=self.disturbance,
-            truth=self.truth,
-            q0=self.placement.q0,
-            dq0=self.placement.dq0,
-            log_every=c.log_every,
-            observer=observer,
-            meta=self.meta,
-        )
-
-    def metrics(self, result) -> dict:
-        """compute_metrics' keys plus the effort-limit check (max |tau_i| / limit_i)."""
-        from adaptive_tracking.metrics import compute_metrics
-
-        metrics = compute_metrics(result, self.controller)
-        limit = self.true_plant.effort_limit
-        peak = np.asarray(result.max_abs_tau if result.max_abs_tau is not None else np.zeros(limit.size))
-        finite = np.isfinite(limit) & (limit > 0)
-        ratio = float(np.max(peak[finite] / limit[finite])) if finite.any() else None
-        metrics.update(
-            {
-                "max_torque_per_joint": peak.tolist(),
-                "effort_limit": [float(v) if np.isfinite(v) else None for v in limit],
-                "max_torque_ratio": ratio,
-                # applied torques are saturated at the limit: reaching it means it clipped
-                "within_effort_limits": None if ratio is None else bool(ratio < 1.0 - 1e-9),
-            }
-        )
-        return metrics
-
-
-def _effort_limit_or_none(limit: np.ndarray):
-    limit = np.asarray(limit, dtype=float)
-    if limit.size == 0 or not np.all(np.isfinite(limit) & (limit > 0)):
-        return None  # a URDF without usable limits: simulate unsaturated
-    return limit
 
 
 def rest_configuration(kinematics: TaskKinematics, angles) -> np.ndarray:
@@ -215,7 +161,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     theta_k0, theta_d0 = nominal_estimates(control_model, loaded, c.param_error, c.seed,
                                            c.length_error)
 
-    limit = _effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
+    limit = effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
     plant = PinocchioPlant(true_plant.model, true_plant.frame_id, true_plant.task_rows,
                            effort_limit=limit)
     kinematics = TaskKinematics(plant)
@@ -287,8 +233,14 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         "theta_k0": theta_k0.tolist(),
         "theta_d0": theta_d0.tolist(),
     }
-    return Scenario(
+    scenario = Scenario(
         config=c, loaded=loaded, control_model=control_model, true_plant=true_plant, plant=plant,
         truth=truth, theta_k0=theta_k0, theta_d0=theta_d0, controller=controller,
         gain_details=details, placement=placement, disturbance=disturbance, meta=meta,
     )
+    from adaptive_tracking.scenario.physics import PAPER_DEFAULT, apply_physics, physics_of
+
+    physics = physics_of(c, paper=True)
+    if physics == PAPER_DEFAULT:
+        return scenario  # the rigid, frictionless world: nothing to rebuild
+    return apply_physics(scenario, physics)

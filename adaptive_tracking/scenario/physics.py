@@ -28,7 +28,7 @@ import numpy as np
 from adaptive_tracking.default_gains import DEFAULT_BOUND_RULE, BoundRule, default_bounds
 from adaptive_tracking.dynamics import JointTerms
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.scenario.build import Scenario, _effort_limit_or_none
+from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
 from adaptive_tracking.scenario.knowledge import nominal_estimates
 
 
@@ -131,14 +131,15 @@ class PhysicalScenario(Scenario):
     measurement_model: Any = None
     physics: Physics = field(default_factory=Physics)
 
-    def simulate(self, observer=None):
+    def simulate(self, observer=None, duration: float | None = None):
         from adaptive_tracking.simulation import simulate
 
         c = self.config
         if self.measurement_model is not None and not c.rate:
             raise ParameterError("a camera needs a sampled-data controller: give --rate HZ")
         return simulate(
-            self.plant, self.controller, self.placement.reference, c.duration, dt=c.dt,
+            self.plant, self.controller, self.placement.reference,
+            c.duration if duration is None else duration, dt=c.dt,
             mode="sampled" if c.rate else "continuous", rate=c.rate,
             disturbance=self.disturbance, truth=self.truth, q0=self.placement.q0,
             dq0=self.placement.dq0, log_every=c.log_every, observer=observer, meta=self.meta,
@@ -168,7 +169,7 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
             control_model = PinocchioControlModel(loaded, unknown_tool_offset=True,
                                                   joint_terms=terms)
     true_plant = scenario.true_plant
-    limit = _effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
+    limit = effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
     plant = make_plant(physics.plant, loaded, true_plant, limit, friction=physics.friction)
     truth = Truth(
         theta_k=np.asarray(control_model.true_kinematic_parameters(true_plant.model,

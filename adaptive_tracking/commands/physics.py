@@ -1,0 +1,54 @@
+"""Command-line flags of a run's physics, shared by `run` and `bench`: the plant's engine, the
+truth's friction and armature, the model's joint terms, drift protection and the camera
+(`adaptive_tracking.scenario.physics`). Defaults for arms: the URDF's <dynamics> in the truth,
+joint terms and projection on, ideal measurements.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from adaptive_tracking.commands.arguments import gain_overrides, non_negative, positive
+
+
+def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
+    """The physics of a run (scenario.physics): the plant's engine, the truth's friction and
+    armature, the model's joint terms, drift protection and the camera. Defaults for arms: the
+    URDF's <dynamics> in the truth, joint terms and projection on, ideal measurements."""
+    parser.add_argument("--plant", choices=("pinocchio", "mujoco"), default="pinocchio",
+                        help="physics engine of the true robot (mujoco: pip install "
+                             "'adaptive_tracking[mujoco]')")
+    parser.add_argument("--friction", default=None, metavar="C[,V]",
+                        help="the truth's Coulomb friction N m and viscous damping N m s/rad, on "
+                             "every joint or per joint as a:b:c (default: the URDF's)")
+    parser.add_argument("--armature", default=None, metavar="A",
+                        help="the truth's armature, kg m^2 (default: the URDF's, usually 0)")
+    parser.add_argument("--model-friction", action=argparse.BooleanOptionalAction, default=True,
+                        help="adapt per-joint armature, viscous and Coulomb friction in Y_d "
+                             "(default on)")
+    parser.add_argument("--coulomb-width", type=positive("--coulomb-width"), default=0.05,
+                        help="rad/s: width of the model's smooth sign tanh(q_r'/width) "
+                             "(default 0.05)")
+    parser.add_argument("--projection", action=argparse.BooleanOptionalAction, default=True,
+                        help="keep every estimate inside its bounds (default on)")
+    parser.add_argument("--bounds", type=gain_overrides("--bounds"), default=None,
+                        metavar="NAME=VALUE,...",
+                        help="override the default bounds, e.g. length_fraction=0.2,tool_reach=0.5")
+    parser.add_argument("--camera-rate", type=positive("--camera-rate"), default=None,
+                        metavar="HZ", help="measure x with a camera at this rate (needs --rate); "
+                                           "x' by a Kalman filter (default: ideal x, x')")
+    parser.add_argument("--camera-latency", type=non_negative("--camera-latency"), default=0.0,
+                        metavar="S", help="camera latency, s (default 0)")
+    parser.add_argument("--camera-noise", type=non_negative("--camera-noise"), default=0.0,
+                        metavar="M", help="camera noise, m per axis (default 0)")
+
+
+def physics_fields(args: argparse.Namespace) -> dict:
+    """ScenarioConfig fields of the physics flags."""
+    return dict(
+        plant=args.plant, friction=args.friction, armature=args.armature, truth_friction="urdf",
+        model_friction=args.model_friction, coulomb_width=args.coulomb_width,
+        projection=args.projection, bounds=tuple(sorted((args.bounds or {}).items())),
+        camera_rate=args.camera_rate, camera_latency=args.camera_latency,
+        camera_noise=args.camera_noise,
+    )
