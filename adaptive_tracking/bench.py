@@ -52,8 +52,17 @@ SCENARIOS: dict[str, dict] = {
     "disturbance": {"payload": 1.0, "tool_length": 0.1, "param_error": 0.3,
                     "disturbance": "paper"},
     "sampled_1khz": {"payload": 1.0, "tool_length": 0.1, "param_error": 0.3, "rate": 1000.0},
+    # issue 10's physics: 1 N m Coulomb friction, 0.5 N m s/rad damping, 0.1 kg m^2 armature on
+    # every joint (MuJoCo's soft Coulomb model, which the Pinocchio plant solves exactly)
+    "friction": {"payload": 1.0, "tool_length": 0.1, "param_error": 0.3, "rate": 1000.0,
+                 "friction": "1,0.5", "armature": "0.1"},
 }
-CONTROLLER_NAMES = ("abttc", "ajac")
+# The physics every case runs in unless the scenario says otherwise: `run`'s defaults for arms
+# (the URDF's <dynamics> in the truth, the model's joint terms, the projection).
+DEFAULT_PHYSICS: tuple[tuple[str, object], ...] = (
+    ("truth_friction", "urdf"), ("model_friction", True), ("projection", True))
+# the registry's names (bench's parent process does not import the controllers)
+from adaptive_tracking.choices import CONTROLLER_NAMES  # noqa: E402
 COLUMNS = (
     "robot", "controller", "scenario", "seed", "ise", "settle_time_1cm", "settle_time_1mm",
     "rms_error_tail", "max_error_tail", "max_torque", "max_torque_ratio", "diverged",
@@ -70,13 +79,15 @@ class BenchCase:
     scenario: str
     seed: int
     duration: float
+    # ScenarioConfig fields of the physics (plant, friction, ...) as sorted (name, value) pairs
+    physics: tuple[tuple[str, object], ...] = DEFAULT_PHYSICS
 
 
 def scenario_config(case: BenchCase, loaded):
     """The ScenarioConfig of a bench case (tool along the task frame's outward axis)."""
     from adaptive_tracking.scenario import ScenarioConfig, default_tool_direction
 
-    settings = dict(SCENARIOS[case.scenario])
+    settings = {**dict(case.physics), **SCENARIOS[case.scenario]}  # the scenario's own win
     tool_length = settings.pop("tool_length", 0.0)
     tool = tuple(float(v) for v in tool_length * default_tool_direction(loaded))
     return ScenarioConfig(robot=case.robot, controller=case.controller, duration=case.duration,
@@ -87,14 +98,19 @@ def scenario_config(case: BenchCase, loaded):
 _MODELS: dict[str, tuple] = {}
 
 
-def _models(robot: str):
-    if robot not in _MODELS:
+def _models(robot: str, joint_terms: bool):
+    """(LoadedRobot, PinocchioControlModel) of `robot`, with the joint terms (armature,
+    viscous, Coulomb) or without, built once per worker."""
+    key = (robot, joint_terms)
+    if key not in _MODELS:
         from adaptive_tracking import robots
+        from adaptive_tracking.dynamics import JointTerms
         from adaptive_tracking.pinocchio_model import PinocchioControlModel
 
         loaded = robots.load(robot)
-        _MODELS[robot] = (loaded, PinocchioControlModel(loaded, unknown_tool_offset=True))
-    return _MODELS[robot]
+        _MODELS[key] = (loaded, PinocchioControlModel(
+            loaded, unknown_tool_offset=True, joint_terms=JointTerms() if joint_terms else None))
+    return _MODELS[key]
 
 
 def run_case(case: BenchCase) -> dict:
@@ -105,8 +121,10 @@ def run_case(case: BenchCase) -> dict:
     row = {key: None for key in COLUMNS}
     row.update(robot=case.robot, controller=case.controller, scenario=case.scenario, seed=case.seed)
     try:
-        loaded, control_model = _models(case.robot)
-        scenario = build_scenario(scenario_config(case, loaded), loaded, control_model)
+        loaded, _ = _models(case.robot, False)
+        config = scenario_config(case, loaded)
+        loaded, control_model = _models(case.robot, bool(config.model_friction))
+        scenario = build_scenario(config, loaded, control_model)
         result = scenario.simulate()
         metrics = scenario.metrics(result)
         for key in COLUMNS:
@@ -117,8 +135,10 @@ def run_case(case: BenchCase) -> dict:
     return row
 
 
-def grid(robots, controllers, scenarios, seeds: int, duration: float) -> list[BenchCase]:
-    """All cases, validated (ParameterError naming an unknown controller or scenario)."""
+def grid(robots, controllers, scenarios, seeds: int, duration: float,
+         physics: dict | None = None) -> list[BenchCase]:
+    """All cases, validated (ParameterError naming an unknown controller or scenario);
+    `physics`: ScenarioConfig physics fields for every case (default DEFAULT_PHYSICS)."""
     for name in controllers:
         if name not in CONTROLLER_NAMES:
             raise ParameterError(f"unknown controller {name!r}: use {', '.join(CONTROLLER_NAMES)}")
@@ -129,7 +149,8 @@ def grid(robots, controllers, scenarios, seeds: int, duration: float) -> list[Be
         raise ParameterError(f"--seeds must be >= 1, got {seeds}")
     if not np.isfinite(duration) or duration <= 0:
         raise ParameterError(f"--duration must be > 0 s, got {duration}")
-    return [BenchCase(r, c, s, seed, duration)
+    settings = DEFAULT_PHYSICS if physics is None else tuple(sorted(physics.items()))
+    return [BenchCase(r, c, s, seed, duration, settings)
             for r in robots for s in scenarios for c in controllers for seed in range(seeds)]
 
 
@@ -498,6 +519,7 @@ def case_definition(case: BenchCase) -> dict:
 
     return {"robot": case.robot, "controller": case.controller, "scenario": case.scenario,
             "scenario_settings": SCENARIOS[case.scenario], "seed": case.seed,
+            "physics": {name: value for name, value in case.physics},
             "duration": float(case.duration), "version": __version__}
 
 

@@ -25,7 +25,8 @@ from process_helpers import (
 
 # Ten short cases of the fast robot over two workers: about 3 s on this machine, so the random
 # moments fall on start-up of the pool, running cases, case files being written and the end.
-BENCH = ["bench", "--robots", "space_robot_2link", "--duration", "0.3", "--jobs", "2"]
+BENCH = ["bench", "--robots", "space_robot_2link", "--duration", "0.3", "--jobs", "2",
+         "--scenarios", "nominal", "payload_tool", "param_error", "disturbance", "sampled_1khz"]
 HANG = 10.0  # s: a bench still running this long after the signal hangs
 
 

@@ -20,6 +20,7 @@ import os
 import sys
 from pathlib import Path
 
+from adaptive_tracking.commands import physics
 from adaptive_tracking.commands.arguments import integer_at_least, positive
 
 
@@ -37,6 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated time per run, s (default 10)")
     parser.add_argument("--jobs", type=integer_at_least("--jobs", 1), default=None,
                         help=f"parallel processes (default: the {os.cpu_count()} cores)")
+    physics.add_physics_arguments(parser)  # for every case; a scenario's own settings win
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory: cases/ (one file per finished case), bench.md, "
                              "bench.csv, bench.json")
@@ -89,12 +91,14 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
     for robot in robots:
         resolve_robot(robot)  # unknown names fail here, listing the registered ones
     scenarios = args.scenarios or list(bench.SCENARIOS)
-    cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration)
+    cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration,
+                       physics.physics_fields(args))
     # Every refusal of --out comes before any case runs, and creates nothing.
     bench.check_bench_target(out, resume=args.resume, overwrite=args.overwrite)
     jobs = min(args.jobs or os.cpu_count() or 1, len(cases))
     settings = {"robots": robots, "controllers": args.controllers, "scenarios": scenarios,
-                "seeds": args.seeds, "duration": args.duration, "jobs": jobs}
+                "seeds": args.seeds, "duration": args.duration, "jobs": jobs,
+                "physics": dict(cases[0].physics) if cases else {}}
 
     with bench.open_store(out, resume=args.resume, overwrite=args.overwrite) as store:
         try:
