@@ -19,6 +19,7 @@ from adaptive_tracking.scenario.knowledge import nominal_estimates
 from adaptive_tracking.scenario.placement import (
     Placement,
     TaskKinematics,
+    check_path_dynamics,
     place_trajectory,
 )
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
@@ -186,6 +187,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         trajectory=None if waypoints is None else waypoints.trajectory,
     )
 
+    path_dynamics = check_path_dynamics(kinematics, placement.reference, placement.path, name)
     if plant.orientation:
         placement = with_orientation(placement, plant, c)
 
@@ -227,6 +229,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         "notes": [] if waypoints is None else list(waypoints.notes),
         "trajectory_center": placement.center.tolist(),
         "path_min_singular_value": placement.path.min_singular_value,
+        "path_dynamics": path_dynamics,  # largest joint speed and torque / their limits
         "gain_rule": details,
         "kinematic_parameter_names": list(control_model.kinematic_parameter_names),
         "dynamic_parameter_names": list(control_model.dynamic_parameter_names),

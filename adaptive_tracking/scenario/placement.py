@@ -577,7 +577,11 @@ def place_trajectory(
             )
         x0 = kinematics.position(q0)
         reference = trajectories.Blend(base, x0, blend_time) if blend_time > 0 else base
-        path = check_path(kinematics, reference, duration, q0, q_candidate,
+        # After the blend the reference repeats (circle, figure-eight) or holds (stroke,
+        # waypoints): two cycles past the blend cover every posture the arm takes, however long
+        # the run (a 1e5 s run would otherwise spend hours in IK before its memory check).
+        horizon = min(duration, blend_time + 2.0 * _check_horizon(kind, base, period, duration))
+        path = check_path(kinematics, reference, horizon, q0, q_candidate,
                           robot_name=robot_name)
         return Placement(q_rest=np.array(q_candidate, dtype=float), q0=q0,
                          dq0=np.zeros(kinematics.lower.size), x0=x0,
@@ -690,3 +694,63 @@ def _largest_size(attempt, size: float, postures, time_budget: float) -> float |
                     break
         best = np.floor(0.9 * best * 1000) / 1000
     return None
+
+
+def check_path_dynamics(kinematics: TaskKinematics, reference, path: PathCheck,
+                        robot_name: str = "the robot", effort_margin: float = 1.0) -> dict:
+    """Refuse (TrajectoryError) a path whose speed or acceleration the TRUE arm cannot follow
+    within its velocity and effort limits, at the samples of the path check: the joint velocity
+    q' = J^+ x_d' and acceleration q'' = J^+ (x_d'' - J' q') along the IK path, and the torque
+    rnea(q, q', q'') they need (gravity included). Limits that are absent, zero or infinite are
+    not checked. Returns the largest ratios found (JSON-safe), for the meta block."""
+    import pinocchio as pin
+
+    model, data, frame = kinematics.model, kinematics.model.createData(), kinematics.frame_id
+    rows = kinematics.rows
+    velocity_limit = np.array(model.velocityLimit, dtype=float)
+    effort_limit = np.array(model.effortLimit, dtype=float)
+    checked_velocity = np.isfinite(velocity_limit) & (velocity_limit > 0)
+    checked_effort = np.isfinite(effort_limit) & (effort_limit > 0)
+    worst = {"velocity_ratio": 0.0, "effort_ratio": 0.0}
+    frame_type = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for t, q in zip(path.t, path.q):
+        sample = reference.sample(float(t))
+        pin.computeJointJacobians(model, data, q)
+        pin.framesForwardKinematics(model, data, q)
+        J = pin.getFrameJacobian(model, data, frame, frame_type)[rows]
+        J_pinv = np.linalg.pinv(J)
+        dq = J_pinv @ np.asarray(sample.dx, dtype=float)[: rows.size]
+        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+        J_rate = pin.getFrameJacobianTimeVariation(model, data, frame, frame_type)[rows]
+        ddq = J_pinv @ (np.asarray(sample.ddx, dtype=float)[: rows.size] - J_rate @ dq)
+        if checked_velocity.any():
+            ratio = np.abs(dq[checked_velocity]) / velocity_limit[checked_velocity]
+            worst["velocity_ratio"] = max(worst["velocity_ratio"], float(ratio.max()))
+            if ratio.max() > 1.0:
+                joint = int(np.flatnonzero(checked_velocity)[np.argmax(ratio)])
+                raise TrajectoryError(
+                    f"the path is too fast for {robot_name} at t={t:.2f} s: joint "
+                    f"{_joint_name(model, joint)} would need {abs(dq[joint]):.3g} rad/s (or m/s), "
+                    f"above its velocity limit {velocity_limit[joint]:.3g}; slow it down "
+                    "(--period) or make it smaller (--size)")
+        if checked_effort.any():
+            tau = pin.rnea(model, data, q, dq, ddq)
+            ratio = np.abs(tau[checked_effort]) / effort_limit[checked_effort]
+            worst["effort_ratio"] = max(worst["effort_ratio"], float(ratio.max()))
+            if ratio.max() > effort_margin:
+                joint = int(np.flatnonzero(checked_effort)[np.argmax(ratio)])
+                raise TrajectoryError(
+                    f"the path needs more torque than {robot_name} has at t={t:.2f} s: joint "
+                    f"{_joint_name(model, joint)} would need {abs(tau[joint]):.3g} N m (or N), "
+                    f"above its effort limit {effort_limit[joint]:.3g}; slow it down (--period) "
+                    "or make it smaller (--size)")
+    return worst
+
+
+def _joint_name(model, velocity_index: int) -> str:
+    """The name of the joint that owns tangent coordinate `velocity_index`."""
+    for joint in range(1, model.njoints):
+        start = model.idx_vs[joint]
+        if start <= velocity_index < start + model.nvs[joint]:
+            return repr(model.names[joint])
+    return f"#{velocity_index}"
