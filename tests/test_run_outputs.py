@@ -63,7 +63,7 @@ def test_printed_numbers_are_for_people(tmp_path, capsys):
 @pytest.mark.slow
 def test_a_second_writer_is_refused_while_the_first_runs(tmp_path):
     out = tmp_path / "shared"
-    first = start_cli(["run", "panda", "--duration", "20", "--no-replay", "--out", str(out)],
+    first = start_cli(["run", "panda", "--duration", "120", "--no-replay", "--out", str(out)],
                       tmp_path, name="first")
     try:
         assert first.wait_for_line("panda: ABTTC", timeout=120), first.stderr()
