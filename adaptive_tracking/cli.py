@@ -8,6 +8,7 @@ User errors (`AdaptiveTrackingError`) print as one line on stderr with exit code
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -40,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     command = "?"
+    # Progress lines ("simulating 40 s ...") reach a log file or a pipe as they are printed.
+    with contextlib.suppress(AttributeError, ValueError):
+        sys.stdout.reconfigure(line_buffering=True)
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
