@@ -246,7 +246,12 @@ def write_true_robot_urdf(
         if not np.all(np.isfinite(factors)) or np.any(factors <= 0):
             raise ParameterError(f"length factors must be finite and > 0, got {factors}")
 
-    import yourdfpy
+    from adaptive_tracking.outputs import deferred_signals
+
+    # yourdfpy's import (through trimesh) swallows a Ctrl-C that lands in it, and the run would
+    # go on: hold SIGINT and SIGTERM for the import and deliver them right after.
+    with deferred_signals():
+        import yourdfpy
 
     source = Path(nominal_spec.urdf_path)
     try:

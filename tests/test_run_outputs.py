@@ -10,7 +10,13 @@ import signal
 import time
 
 import pytest
-from process_helpers import session_processes, start_cli, wait_exit, wait_session_empty
+from process_helpers import (
+    kill_session,
+    session_processes,
+    start_cli,
+    wait_exit,
+    wait_session_empty,
+)
 
 from adaptive_tracking import cli
 
@@ -69,9 +75,10 @@ def test_a_second_writer_is_refused_while_the_first_runs(tmp_path):
         assert first.wait_for_line("panda: ABTTC", timeout=120), first.stderr()
         second = cli.main(["run", "ur5", "--duration", "0.3", "--out", str(out)])
         assert second == 2
-    finally:
         os.killpg(first.pid, signal.SIGINT)
         wait_exit(first, 20)
+    finally:
+        kill_session(first.pid)
     assert first.process.returncode == 130, first.stderr()
     assert not out.exists()  # the interrupted run never reached --out
 
@@ -88,7 +95,10 @@ def test_interrupts_stop_run_within_a_second_and_leave_out_alone(tmp_path, signu
     time.sleep(0.5)
     sent = time.monotonic()
     os.killpg(child.pid, signum)
-    assert wait_exit(child, 20) is not None
+    try:
+        assert wait_exit(child, 20) is not None, child.stderr()
+    finally:
+        kill_session(child.pid)
     assert time.monotonic() - sent < 5.0  # a loaded CI machine: generous, but no hang
     assert child.process.returncode == code, child.stderr()
     assert wait_session_empty(child.pid, 10) == [], session_processes(child.pid)
