@@ -155,3 +155,19 @@ def test_pose_runs_draw_an_orientation_figure(panda_pose, tmp_path):
     written = write_figures(tmp_path, {"abttc": result})
     assert tmp_path / "orientation_error.png" in written
     assert (tmp_path / "orientation_error.png").stat().st_size > 10_000
+
+
+def test_pose_replays_draw_a_triad_riding_on_the_task_point(panda_pose, tmp_path):
+    from adaptive_tracking.viz.replay import ReplayRun, replay_summary, write_replay
+
+    loaded, model, _ = panda_pose
+    _, result = _pose_run(panda_pose, "abttc", model.nominal_kinematic_parameters(),
+                          model.nominal_dynamic_parameters(), 0.3, rate=0.2)
+    common = dict(label="ABTTC", robot=loaded.spec, t=result.t, q=result.q, x=result.x,
+                  x_d=result.x_d)
+    with_triad = replay_summary(write_replay(tmp_path / "pose.html", [ReplayRun(
+        **common, rotation=result.extras["rotation"])]))
+    without = replay_summary(write_replay(tmp_path / "plain.html", [ReplayRun(**common)]))
+    assert any(path.endswith("/task_frame") for path in with_triad["objects"])
+    assert not any(path.endswith("/task_frame") for path in without["objects"])
+    assert with_triad["clips"] == without["clips"] + 1

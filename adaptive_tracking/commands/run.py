@@ -247,13 +247,15 @@ def write_run_replay(writer, scenario, result, robot=None) -> Path | None:
         if path is not None:
             return path
     return writer.replay([ReplayRun(label=label, robot=nominal, t=result.t, q=result.q,
-                                    x=result.x, x_d=result.x_d)])
+                                    x=result.x, x_d=result.x_d,
+                                    rotation=result.extras.get("rotation"))])
 
 
 def _replay_of(writer, robot, label, result):
     from adaptive_tracking.viz.replay import ReplayRun, write_replay
 
-    run = ReplayRun(label=label, robot=robot, t=result.t, q=result.q, x=result.x, x_d=result.x_d)
+    run = ReplayRun(label=label, robot=robot, t=result.t, q=result.q, x=result.x, x_d=result.x_d,
+                    rotation=result.extras.get("rotation"))
     return write_replay(writer.directory / "replay.html", [run])
 
 

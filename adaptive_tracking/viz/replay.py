@@ -50,6 +50,8 @@ class ReplayRun:
     x: np.ndarray
     x_d: np.ndarray
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # pose tasks: the task frame's world rotation (T, 3, 3), drawn as a triad at the task point
+    rotation: np.ndarray | None = None
 
 
 # --------------------------------------------------------------------------- validation
@@ -235,6 +237,20 @@ def write_replay(path, runs: list[ReplayRun], fps: int = 30, title: str | None =
         marker.set_transform(start)
         animations.append({"path": marker.path.lower(),
                            "clip": _clip(fps, target, np.tile([0.0, 0.0, 0.0, 1.0], (frames, 1)))})
+
+        # Pose tasks: the task frame's orientation as a triad riding on the traced point.
+        if run.rotation is not None and x.shape[1] == 3:
+            rotation = np.asarray(run.rotation, dtype=float).reshape(-1, 3, 3)
+            nearest = np.clip(np.searchsorted(t - t[0], run_times), 0, len(rotation) - 1)
+            triad = group["task_frame"]
+            triad.set_object(mg.triad(max(0.03, 0.08 * extent)))
+            traced_grid = scene.task_points_3d(robot, run.robot, _resample(t, x, run_times),
+                                               fill_grid)
+            first = np.eye(4)
+            first[:3, :3], first[:3, 3] = rotation[nearest[0]], traced_grid[0]
+            triad.set_transform(first)
+            animations.append({"path": triad.path.lower(), "clip": _clip(
+                fps, traced_grid, scene.quaternions_xyzw(rotation[nearest]))})
 
         # Label next to the run.
         points = np.vstack([poses[:, :, :3, 3].reshape(-1, 3), traced])
