@@ -170,4 +170,7 @@ def test_pose_replays_draw_a_triad_riding_on_the_task_point(panda_pose, tmp_path
     without = replay_summary(write_replay(tmp_path / "plain.html", [ReplayRun(**common)]))
     assert any(path.endswith("/task_frame") for path in with_triad["objects"])
     assert not any(path.endswith("/task_frame") for path in without["objects"])
-    assert with_triad["clips"] == without["clips"] + 1
+    assert set(with_triad["clips"]) - set(without["clips"]) == {
+        next(path for path in with_triad["objects"] if path.endswith("/task_frame"))}
+    triad_clip = with_triad["clips"][next(iter(set(with_triad["clips"]) - set(without["clips"])))]
+    assert triad_clip["tracks"] == [".position", ".quaternion"]
