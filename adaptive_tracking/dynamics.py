@@ -76,6 +76,7 @@ import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.joint_coordinates import JointCoordinates
+from adaptive_tracking.validation import positive_number
 
 INERTIA_PARAMETER_SUFFIXES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
 DEFAULT_MODEL_COULOMB_WIDTH = 0.05  # rad/s: see JointTerms
@@ -100,13 +101,8 @@ class JointTerms:
     coulomb_width: float = DEFAULT_MODEL_COULOMB_WIDTH
 
     def __post_init__(self) -> None:
-        try:
-            width = float(self.coulomb_width)
-        except (TypeError, ValueError) as error:
-            raise ParameterError(f"coulomb_width={self.coulomb_width!r} is not a number") from error
-        if not (np.isfinite(width) and width > 0):
-            raise ParameterError(f"coulomb_width={width!r} must be > 0 rad/s")
-        object.__setattr__(self, "coulomb_width", width)
+        object.__setattr__(self, "coulomb_width",
+                           positive_number("coulomb_width", self.coulomb_width, unit="rad/s"))
 
     @classmethod
     def none(cls) -> JointTerms:
