@@ -46,7 +46,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.validation import positive_number
 
 DEFAULT_COULOMB_WIDTH = 0.01  # rad/s (m/s): velocity scale of the "tanh" model's smooth sign
 COULOMB_MODELS = ("soft", "tanh")
@@ -98,8 +97,14 @@ class JointFriction:
             # stored as tuples: hashable, and a frozen dataclass compares them by value
             stored = None if values is None else (values[0] if len(values) == 1 else values)
             object.__setattr__(self, name, stored)
-        object.__setattr__(self, "coulomb_width",
-                           positive_number("coulomb_width", self.coulomb_width, unit="rad/s"))
+        width = self.coulomb_width
+        try:
+            width = float(width)
+        except (TypeError, ValueError) as error:
+            raise ParameterError(f"coulomb_width={self.coulomb_width!r} is not a number") from error
+        if not (np.isfinite(width) and width > 0):
+            raise ParameterError(f"coulomb_width={width!r} must be > 0 rad/s")
+        object.__setattr__(self, "coulomb_width", width)
 
     @classmethod
     def none(cls) -> JointFriction:
