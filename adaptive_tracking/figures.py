@@ -108,17 +108,25 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         _mark_divergence(ax, r)
     save(fig, "tracking_error.png")
 
+    def log_scale_figure(title, values_of, ylabel, levels, filename):
+        """One semilog panel per run of a non-negative error signal, with reference levels
+        ((value, line style) pairs)."""
+        fig, axes = _columns(plt, runs, f"{title}, log scale{suffix}")
+        for ax, (name, r) in zip(axes, runs.items()):
+            values = values_of(r)
+            if values is not None:
+                ax.semilogy(r.t, np.maximum(np.asarray(values), 1e-12), lw=1)
+            for level, style in levels:
+                ax.axhline(level, color="grey", lw=0.6, ls=style)
+            ax.set_xlabel("t (s)")
+            ax.set_ylabel(ylabel)
+            ax.set_title(_label(name))
+            _mark_divergence(ax, r)
+        save(fig, filename)
+
     # Zoom on the second half (the paper amplifies Fig. 9 to read the 0.005 error)
-    fig, axes = _columns(plt, runs, f"Tracking error norm, log scale{suffix}")
-    for ax, (name, r) in zip(axes, runs.items()):
-        ax.semilogy(r.t, np.maximum(r.error, 1e-12), lw=1)
-        ax.axhline(0.01, color="grey", lw=0.6, ls="--")
-        ax.axhline(0.001, color="grey", lw=0.6, ls=":")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("$|x - x_d|$ (m)")
-        ax.set_title(_label(name))
-        _mark_divergence(ax, r)
-    save(fig, "tracking_error_norm.png")
+    log_scale_figure("Tracking error norm", lambda r: r.error, "$|x - x_d|$ (m)",
+                     ((0.01, "--"), (0.001, ":")), "tracking_error_norm.png")
 
     # Fig. 5: control torque
     fig, axes = _columns(plt, runs, f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
@@ -156,17 +164,8 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
 
     # Pose tasks: the orientation error angle (the error keys above are position)
     if any("orientation_error" in r.extras for r in runs.values()):
-        fig, axes = _columns(plt, runs, f"Orientation error angle, log scale{suffix}")
-        for ax, (name, r) in zip(axes, runs.items()):
-            angle = r.extras.get("orientation_error")
-            if angle is not None:
-                ax.semilogy(r.t, np.maximum(np.asarray(angle), 1e-12), lw=1)
-            ax.axhline(0.002, color="grey", lw=0.6, ls=":")
-            ax.set_xlabel("t (s)")
-            ax.set_ylabel("angle of $R R_d^T$ (rad)")
-            ax.set_title(_label(name))
-            _mark_divergence(ax, r)
-        save(fig, "orientation_error.png")
+        log_scale_figure("Orientation error angle", lambda r: r.extras.get("orientation_error"),
+                         "angle of $R R_d^T$ (rad)", ((0.002, ":"),), "orientation_error.png")
 
     # Lyapunov function (where the truth was known)
     if any(r.lyapunov is not None for r in runs.values()):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import time
 
@@ -58,7 +59,7 @@ def test_inputs_that_cannot_work_are_refused_and_create_nothing(tmp_path, capsys
 def test_printed_numbers_are_for_people(tmp_path, capsys):
     assert cli.main([*QUICK, "--duration", "1.0", "--out", str(tmp_path / "r")]) == 0
     printed = capsys.readouterr().out
-    assert "within 1 cm from the start" in printed or "within 1 cm " in printed
+    assert re.search(r"within 1 cm (from the start|not reached|[0-9.]+ s),", printed), printed
     assert "None s" not in printed and "0.9400000000000001" not in printed
     for line in printed.splitlines():
         for token in line.replace(",", " ").replace(";", " ").split():

@@ -236,27 +236,22 @@ def write_run_replay(writer, scenario, result, robot=None) -> Path | None:
     """DIR/replay.html of one run, drawing `robot` (a RobotSpec: the true robot from
     `write_true_robot`, whose joints are the plant's, so q is the same), else the nominal robot;
     if drawing the true robot fails the nominal one is tried."""
-    from adaptive_tracking.viz.replay import ReplayRun
+    from adaptive_tracking.viz.replay import ReplayRun, write_replay
+
+    def run_drawn_as(spec):
+        return ReplayRun(label=scenario.config.controller.upper(), robot=spec, t=result.t,
+                         q=result.q, x=result.x, x_d=result.x_d,
+                         rotation=result.extras.get("rotation"))
 
     nominal = scenario.loaded.spec
-    label = scenario.config.controller.upper()
     if robot is not None and robot != nominal:
         path = writer.secondary(
-            "replay of the true robot", lambda: _replay_of(writer, robot, label, result),
+            "replay of the true robot",
+            lambda: write_replay(writer.directory / "replay.html", [run_drawn_as(robot)]),
             consequence="drawing the nominal robot")
         if path is not None:
             return path
-    return writer.replay([ReplayRun(label=label, robot=nominal, t=result.t, q=result.q,
-                                    x=result.x, x_d=result.x_d,
-                                    rotation=result.extras.get("rotation"))])
-
-
-def _replay_of(writer, robot, label, result):
-    from adaptive_tracking.viz.replay import ReplayRun, write_replay
-
-    run = ReplayRun(label=label, robot=robot, t=result.t, q=result.q, x=result.x, x_d=result.x_d,
-                    rotation=result.extras.get("rotation"))
-    return write_replay(writer.directory / "replay.html", [run])
+    return writer.replay([run_drawn_as(nominal)])
 
 
 def announce_model(scenario, echo=print) -> None:

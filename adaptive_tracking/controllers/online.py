@@ -71,7 +71,7 @@ class OnlineController:
         self.period = 1.0 / rate
         self.max_late_periods = float(max_late_periods)
         self.n, self.m = controller.n, controller.m
-        self.nq = int(getattr(controller.model, "nq", controller.n))
+        self.nq = controller.nq
         task = controller.task
         self._shapes = ((self.nq,), (self.n,), (task.m_position,), (self.m,))
         self._orientation = task.orientation
@@ -108,11 +108,6 @@ class OnlineController:
         """A copy of the controller state at the next call's time."""
         return self._state.copy()
 
-    @property
-    def state_view(self) -> np.ndarray:
-        """The state itself, not a copy (no cost; do not modify it)."""
-        return self._state
-
     @state.setter
     def state(self, value) -> None:
         array = np.array(value, dtype=float).ravel()
@@ -120,6 +115,11 @@ class OnlineController:
             raise ParameterError(
                 f"state must be {self._state.size} finite numbers, got {array.size} entries")
         self._state = array
+
+    @property
+    def state_view(self) -> np.ndarray:
+        """The state itself, not a copy (no cost; do not modify it)."""
+        return self._state
 
     @property
     def estimates(self) -> dict[str, np.ndarray]:

@@ -24,6 +24,7 @@ log_<controller>.npz, PNG figures, and replay.html.
 from __future__ import annotations
 
 import contextlib
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -172,23 +173,14 @@ def comparison_table(metrics: dict, title: str = "") -> str:
     for people (`formatting`: `0.94 s`, `not reached`); metrics.json keeps full precision."""
     from adaptive_tracking import formatting
 
-    def settle(value):
-        return formatting.settle_time(value)
-
-    def number(value):
-        return formatting.significant(value, missing="-")
+    settle = formatting.settle_time
+    number = functools.partial(formatting.significant, missing="-")
+    millimetres = functools.partial(formatting.millimetres, missing="-")
+    torque = functools.partial(formatting.newton_metres, missing="-")
+    wall = functools.partial(formatting.seconds, missing="-")
 
     def diverged_at(value):
         return "never" if value is None else formatting.seconds(value)
-
-    def millimetres(value):
-        return formatting.millimetres(value, missing="-")
-
-    def torque(value):
-        return formatting.newton_metres(value, missing="-")
-
-    def wall(value):
-        return formatting.seconds(value, missing="-")
 
     rows = [
         ("settle time 1 cm", "settle_time_1cm", settle),

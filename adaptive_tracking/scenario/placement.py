@@ -697,7 +697,7 @@ def _largest_size(attempt, size: float, postures, time_budget: float) -> float |
 
 
 def check_path_dynamics(kinematics: TaskKinematics, reference, path: PathCheck,
-                        robot_name: str = "the robot", effort_margin: float = 1.0) -> dict:
+                        robot_name: str = "the robot") -> dict:
     """Refuse (TrajectoryError) a path whose speed or acceleration the TRUE arm cannot follow
     within its velocity and effort limits, at the samples of the path check: the joint velocity
     q' = J^+ x_d' and acceleration q'' = J^+ (x_d'' - J' q') along the IK path, and the torque
@@ -707,43 +707,39 @@ def check_path_dynamics(kinematics: TaskKinematics, reference, path: PathCheck,
 
     model, data, frame = kinematics.model, kinematics.model.createData(), kinematics.frame_id
     rows = kinematics.rows
-    velocity_limit = np.array(model.velocityLimit, dtype=float)
-    effort_limit = np.array(model.effortLimit, dtype=float)
-    checked_velocity = np.isfinite(velocity_limit) & (velocity_limit > 0)
-    checked_effort = np.isfinite(effort_limit) & (effort_limit > 0)
+    limits = {"velocity": np.array(model.velocityLimit, dtype=float),
+              "effort": np.array(model.effortLimit, dtype=float)}
+    needs = {"velocity": "rad/s (or m/s)", "effort": "N m (or N)"}
     worst = {"velocity_ratio": 0.0, "effort_ratio": 0.0}
     frame_type = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def check(kind: str, values: np.ndarray, t: float) -> None:
+        limit = limits[kind]
+        checked = np.isfinite(limit) & (limit > 0)
+        if not checked.any():
+            return
+        ratio = np.abs(values[checked]) / limit[checked]
+        worst[f"{kind}_ratio"] = max(worst[f"{kind}_ratio"], float(ratio.max()))
+        if ratio.max() > 1.0:
+            joint = int(np.flatnonzero(checked)[np.argmax(ratio)])
+            raise TrajectoryError(
+                f"the path is too demanding for {robot_name} at t={t:.2f} s: joint "
+                f"{_joint_name(model, joint)} would need {abs(values[joint]):.3g} {needs[kind]}, "
+                f"above its {kind} limit {limit[joint]:.3g}; slow it down (--period) or make it "
+                "smaller (--size)")
+
     for t, q in zip(path.t, path.q):
         sample = reference.sample(float(t))
-        pin.computeJointJacobians(model, data, q)
-        pin.framesForwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)  # joint placements and Jacobians
+        pin.updateFramePlacement(model, data, frame)
         J = pin.getFrameJacobian(model, data, frame, frame_type)[rows]
         J_pinv = np.linalg.pinv(J)
         dq = J_pinv @ np.asarray(sample.dx, dtype=float)[: rows.size]
+        check("velocity", dq, t)
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         J_rate = pin.getFrameJacobianTimeVariation(model, data, frame, frame_type)[rows]
         ddq = J_pinv @ (np.asarray(sample.ddx, dtype=float)[: rows.size] - J_rate @ dq)
-        if checked_velocity.any():
-            ratio = np.abs(dq[checked_velocity]) / velocity_limit[checked_velocity]
-            worst["velocity_ratio"] = max(worst["velocity_ratio"], float(ratio.max()))
-            if ratio.max() > 1.0:
-                joint = int(np.flatnonzero(checked_velocity)[np.argmax(ratio)])
-                raise TrajectoryError(
-                    f"the path is too fast for {robot_name} at t={t:.2f} s: joint "
-                    f"{_joint_name(model, joint)} would need {abs(dq[joint]):.3g} rad/s (or m/s), "
-                    f"above its velocity limit {velocity_limit[joint]:.3g}; slow it down "
-                    "(--period) or make it smaller (--size)")
-        if checked_effort.any():
-            tau = pin.rnea(model, data, q, dq, ddq)
-            ratio = np.abs(tau[checked_effort]) / effort_limit[checked_effort]
-            worst["effort_ratio"] = max(worst["effort_ratio"], float(ratio.max()))
-            if ratio.max() > effort_margin:
-                joint = int(np.flatnonzero(checked_effort)[np.argmax(ratio)])
-                raise TrajectoryError(
-                    f"the path needs more torque than {robot_name} has at t={t:.2f} s: joint "
-                    f"{_joint_name(model, joint)} would need {abs(tau[joint]):.3g} N m (or N), "
-                    f"above its effort limit {effort_limit[joint]:.3g}; slow it down (--period) "
-                    "or make it smaller (--size)")
+        check("effort", pin.rnea(model, data, q, dq, ddq), t)
     return worst
 
 

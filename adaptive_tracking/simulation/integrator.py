@@ -98,9 +98,10 @@ class PlantStepper:
         out[n:] = self._acceleration(y[:nq], dq, tau)
 
     def advance_state(self, t: float, y: np.ndarray, tau: np.ndarray, duration: float,
-                      substeps: int = 1) -> np.ndarray:
-        """y = [q, q'] after `duration` s under the held actuator torque tau (saturated here)."""
-        self._held = self.plant.saturate(tau)
+                      substeps: int = 1, saturated: bool = False) -> np.ndarray:
+        """y = [q, q'] after `duration` s under the held actuator torque tau, saturated here
+        unless the caller says it already is (`saturated=True`)."""
+        self._held = tau if saturated else self.plant.saturate(tau)
         step = duration / substeps
         for sub in range(substeps):
             y, _ = self._rk4.step(self._derivative, t + sub * step, y, step)

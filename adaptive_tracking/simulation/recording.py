@@ -39,14 +39,21 @@ def log_bytes(rows: int, n: int, m: int, m_position: int, state_size: int,
     return 8 * int(rows) * per_row
 
 
+def log_rows(ticks: int, stride: int) -> int:
+    """Samples the log of `ticks` controller ticks keeps, every `stride`-th (with room for the
+    final one)."""
+    return ticks // stride + 2
+
+
 def check_run_fits(plant, controller, duration: float, dt: float = 1e-3,
                    rate: float | None = None, log_every: float = 0.01) -> None:
-    """The memory check `simulate` makes, for a command to run before it writes anything."""
+    """The memory check of a run (`simulate` makes it; a command makes it before it writes
+    anything): rate None is the continuous loop at dt, else a digital controller at rate."""
     period = dt if rate is None else 1.0 / rate
     stride = max(1, int(round(log_every / period)))
-    rows = int(round(duration / period)) // stride + 2
-    check_log_fits(rows, plant.n, plant.m, plant.m_position, controller.initial_state().size,
-                   plant.orientation, stride * period, duration)
+    check_log_fits(log_rows(int(round(duration / period)), stride), plant.n, plant.m,
+                   plant.m_position, controller.initial_state().size, plant.orientation,
+                   stride * period, duration)
 
 
 def check_log_fits(rows: int, n: int, m: int, m_position: int, state_size: int,

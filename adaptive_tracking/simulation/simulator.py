@@ -38,7 +38,7 @@ from adaptive_tracking.exceptions import (
 )
 from adaptive_tracking.simulation.integrator import RK4, PlantStepper
 from adaptive_tracking.simulation.log import SimulationResult
-from adaptive_tracking.simulation.recording import Logger, TickBook, check_log_fits
+from adaptive_tracking.simulation.recording import Logger, TickBook, check_run_fits, log_rows
 from adaptive_tracking.trajectories import check_trajectory
 from adaptive_tracking.validation import positive_number
 
@@ -146,9 +146,8 @@ def simulate(
 
     state = controller.initial_state()
     ns = state.size
-    check_log_fits(ticks // log_stride + 2, n, m, plant.m_position, ns, plant.orientation,
-                   log_stride * control_period, duration)
-    logger = Logger(controller, plant, truth, ticks // log_stride + 2, disturbance is not None)
+    check_run_fits(plant, controller, duration, dt, rate if mode == "sampled" else None, log_every)
+    logger = Logger(controller, plant, truth, log_rows(ticks, log_stride), disturbance is not None)
     book = TickBook(n, control_period, disturbance, logger, log_stride, observer, observer_stride)
     clock = time.perf_counter()
     try:
@@ -290,6 +289,6 @@ def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, s
         book.account(tick, t, measurement, reference, tau, online.last_state)
         if tick == ticks:
             break
-        y = stepper.advance_state(t, y, tau, period, substeps)
+        y = stepper.advance_state(t, y, tau, period, substeps, saturated=True)
         book.t_now = t + period
         _check_state(y[:nq], y[nq:], online.state_view, velocity_limit, state_limit)
