@@ -9,3 +9,4 @@ checks the two agree).
 CONTROLLER_NAMES = ("abttc", "ajac")
 TRAJECTORY_KINDS = ("circle", "figure8", "ptp", "waypoints")
 DISTURBANCE_KINDS = ("none", "paper", "constant", "sine")
+BACKEND_NAMES = ("python", "compiled")  # simulation.simulator.BACKENDS

@@ -66,3 +66,13 @@ class PhysicallyInvalidModelError(RobotLoadError):
 class OutputError(AdaptiveTrackingError):
     """An output directory cannot be written: a file, under a file, read-only, already full
     (without --overwrite), or being written by another process."""
+
+
+class CompiledBackendUnsupported(AdaptiveTrackingError):
+    """A run asked for the compiled backend (adaptive_tracking.compiled) with a feature it does
+    not cover yet; the message names the feature. Nothing is approximated: use the Python
+    backend for that run."""
+
+    def __init__(self, feature: str) -> None:
+        self.feature = feature
+        super().__init__(f"the compiled backend does not cover {feature} yet (use --backend python)")

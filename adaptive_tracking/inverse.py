@@ -41,6 +41,16 @@ _SINGULAR = (
 )
 
 
+def require_well_posed(well_posed) -> None:
+    """The singularity test of the closed-form inverses below: `well_posed` is the comparison
+    det(A) > tolerance * trace(A)^m, raise SingularJacobianError when it fails (NaN fails too).
+    The formulas take this check as an argument so that the compiled backend
+    (adaptive_tracking.compiled) evaluates the very same formulas on symbolic entries and
+    records the comparison as an output instead of branching on it."""
+    if not well_posed:
+        raise SingularJacobianError(_SINGULAR)
+
+
 def _adjugate_symmetric(a: np.ndarray) -> np.ndarray:
     """adj(A) of a small symmetric matrix (m <= 3 closed form; det * inv beyond)."""
     m = a.shape[0]
@@ -61,17 +71,17 @@ def _adjugate_symmetric(a: np.ndarray) -> np.ndarray:
     return np.linalg.det(a) * np.linalg.inv(a)
 
 
-def spd_inverse(a: np.ndarray, tolerance: float) -> np.ndarray:
+def spd_inverse(a: np.ndarray, tolerance: float, check=require_well_posed) -> np.ndarray:
     """A^-1 of a symmetric positive definite m x m matrix, or SingularJacobianError when
     det(A) <= tolerance * trace(A)^m (for m <= 3: the adjugate over the determinant, read in
-    scalars, far cheaper than any LAPACK call on a 2x2; Cholesky beyond)."""
+    scalars, far cheaper than any LAPACK call on a 2x2; Cholesky beyond). `check` receives
+    the comparison (`require_well_posed`)."""
     m = a.shape[0]
     if m == 2:
         (a00, a01), (_, a11) = a.tolist()  # Python floats: numpy scalars are 5x slower here
         det = a00 * a11 - a01 * a01
         trace = a00 + a11
-        if not det > tolerance * trace * trace:
-            raise SingularJacobianError(_SINGULAR)
+        check(det > tolerance * trace * trace)
         return np.array(((a11 / det, -a01 / det), (-a01 / det, a00 / det)))
     if m == 3:
         (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
@@ -80,16 +90,14 @@ def spd_inverse(a: np.ndarray, tolerance: float) -> np.ndarray:
         c02 = a01 * a12 - a02 * a11
         det = a00 * c00 + a01 * c01 + a02 * c02
         trace = a00 + a11 + a22
-        if not det > tolerance * trace * trace * trace:
-            raise SingularJacobianError(_SINGULAR)
+        check(det > tolerance * trace * trace * trace)
         c11 = (a00 * a22 - a02 * a02) / det
         c12 = (a01 * a02 - a00 * a12) / det
         c22 = (a00 * a11 - a01 * a01) / det
         c00, c01, c02 = c00 / det, c01 / det, c02 / det
         return np.array(((c00, c01, c02), (c01, c11, c12), (c02, c12, c22)))
     if m == 1:
-        if not a[0, 0] > 0.0:
-            raise SingularJacobianError(_SINGULAR)
+        check(a[0, 0] > 0.0)
         return 1.0 / a
     chol, info = _potrf(a)
     if info != 0 or np.diagonal(chol).min() ** 2 <= tolerance * np.trace(a):
@@ -118,13 +126,12 @@ def _apply_with_rate(J, Jdot, a_inverse, w, wdot, damping_rate):
 # more product: 3 numpy calls instead of 12 (the controllers' hottest step).
 
 
-def _right_inverse_with_rate_2(J, Jdot, w, wdot, tolerance):
+def _right_inverse_with_rate_2(J, Jdot, w, wdot, tolerance, check=require_well_posed):
     stacked = np.concatenate((J, Jdot))
     (a00, a01), (_, a11), (b00, b01), (b10, b11) = stacked.dot(J.T).tolist()
     det = a00 * a11 - a01 * a01
     trace = a00 + a11
-    if not det > tolerance * trace * trace:  # spd_inverse's test
-        raise SingularJacobianError(_SINGULAR)
+    check(det > tolerance * trace * trace)  # spd_inverse's test
     w0, w1 = w.tolist()
     d0, d1 = wdot.tolist()
     u0 = (a11 * w0 - a01 * w1) / det
@@ -138,7 +145,7 @@ def _right_inverse_with_rate_2(J, Jdot, w, wdot, tolerance):
     return both[0], both[1]  # indexing: a third of the cost of unpacking the rows
 
 
-def _right_inverse_with_rate_3(J, Jdot, w, wdot, tolerance):
+def _right_inverse_with_rate_3(J, Jdot, w, wdot, tolerance, check=require_well_posed):
     stacked = np.concatenate((J, Jdot))
     (a00, a01, a02), (_, a11, a12), (_, _, a22), (b00, b01, b02), (b10, b11, b12), (
         b20, b21, b22) = stacked.dot(J.T).tolist()
@@ -147,8 +154,7 @@ def _right_inverse_with_rate_3(J, Jdot, w, wdot, tolerance):
     c02 = a01 * a12 - a02 * a11
     det = a00 * c00 + a01 * c01 + a02 * c02
     trace = a00 + a11 + a22
-    if not det > tolerance * trace * trace * trace:  # spd_inverse's test
-        raise SingularJacobianError(_SINGULAR)
+    check(det > tolerance * trace * trace * trace)  # spd_inverse's test
     c11 = a00 * a22 - a02 * a02
     c12 = a01 * a02 - a00 * a12
     c22 = a00 * a11 - a01 * a01
@@ -229,6 +235,9 @@ class RightInverse:
 
     def __init__(self, tolerance: float = 1e-12) -> None:
         self.tolerance = float(tolerance)
+        # the singularity test's handler (`require_well_posed`: raise); the compiled backend
+        # gives a copy one that records the symbolic comparison instead
+        self.check = require_well_posed
 
     def describe(self) -> dict:
         return {"inverse": "right", "tolerance": self.tolerance}
@@ -236,7 +245,7 @@ class RightInverse:
     def factor(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> Factorization:
         m, n = J.shape
         if m < n:
-            return Factorization(J, Jdot, spd_inverse(J.dot(J.T), self.tolerance))
+            return Factorization(J, Jdot, spd_inverse(J.dot(J.T), self.tolerance, self.check))
         if m > n:
             raise SingularJacobianError(
                 f"J_hat is {m}x{n}: the task has more axes than the robot has joints"
@@ -256,8 +265,8 @@ class RightInverse:
         if m < n:
             small = _SMALL_RIGHT_INVERSE_WITH_RATE.get(m)
             if small is not None:
-                return small(J, Jdot, w, wdot, self.tolerance)
-            a_inverse = spd_inverse(J.dot(J.T), self.tolerance)
+                return small(J, Jdot, w, wdot, self.tolerance, self.check)
+            a_inverse = spd_inverse(J.dot(J.T), self.tolerance, self.check)
             return _apply_with_rate(J, Jdot, a_inverse, w, wdot, 0.0)
         return self.factor(J, Jdot).apply_with_rate(w, wdot)
 

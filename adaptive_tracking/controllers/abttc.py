@@ -69,7 +69,21 @@ class ABTTC(Controller):
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else ABTTCGains()
-        resolved = self.gains.resolve(model)
+        self.set_resolved_gains(self.gains.resolve(model))
+        self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
+        self._set_up_bounds(kinematic_bounds, dynamic_bounds)
+        # State slices: [theta_k_hat, mu, theta_d_hat, nu].
+        nk, nd = self.n_kinematic, self.n_dynamic
+        self._k = slice(0, nk)
+        self._mu = slice(nk, 2 * nk)
+        self._d = slice(2 * nk, 2 * nk + nd)
+        self._nu = slice(2 * nk + nd, 2 * nk + 2 * nd)
+        self.state_size = 2 * nk + 2 * nd
+
+    def set_resolved_gains(self, resolved) -> None:
+        """The gains the laws read (ResolvedABTTCGains) and the constants derived from them.
+        Plain arithmetic only, so the compiled backend can hand in symbolic gains and the laws
+        below become its expressions (adaptive_tracking.compiled)."""
         self.alpha = resolved.alpha
         self.beta = resolved.beta
         self.eta = resolved.eta
@@ -83,15 +97,6 @@ class ABTTC(Controller):
         self.minus_gamma_d = -self.gamma_d
         self.mu_decay = -self.inv_gamma_k  # mu' = -Gamma_k^-1 mu
         self.nu_decay = -self.inv_gamma_d  # nu' = -Gamma_d^-1 nu
-        self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
-        self._set_up_bounds(kinematic_bounds, dynamic_bounds)
-        # State slices: [theta_k_hat, mu, theta_d_hat, nu].
-        nk, nd = self.n_kinematic, self.n_dynamic
-        self._k = slice(0, nk)
-        self._mu = slice(nk, 2 * nk)
-        self._d = slice(2 * nk, 2 * nk + nd)
-        self._nu = slice(2 * nk + nd, 2 * nk + 2 * nd)
-        self.state_size = 2 * nk + 2 * nd
 
     # ------------------------------------------------------------------ state
 
@@ -209,15 +214,21 @@ class ABTTC(Controller):
 
     def lyapunov(self, state, measurement, reference, mass_matrix, theta_k_true, theta_d_true):
         """V2 of eqs. 14 + 25 (needs the true M(q), theta_k, theta_d: monitoring only)."""
+        return float(self.lyapunov_expression(
+            state, measurement, reference, mass_matrix, np.asarray(theta_k_true, dtype=float),
+            np.asarray(theta_d_true, dtype=float)))
+
+    def lyapunov_expression(self, state, measurement, reference, mass_matrix, theta_k_true,
+                            theta_d_true):
+        """V2 as `lyapunov` computes it, from arrays, not converted to float (the compiled
+        backend evaluates it on symbolic arrays)."""
         signals = self.signals(measurement, reference, state)
         z1, z2 = signals["z1"], signals["z2"]
-        theta_k_true = np.asarray(theta_k_true, dtype=float)
-        theta_d_true = np.asarray(theta_d_true, dtype=float)
         tk = theta_k_true - state[self._k]
         td = theta_d_true - state[self._d]
         mu = state[self._mu]
         nu = state[self._nu]
-        return float(
+        return (
             0.5 * z1 @ z1
             + 0.5 * tk @ (self.inv_gamma_k * tk)
             + theta_k_true @ (mu * theta_k_true)

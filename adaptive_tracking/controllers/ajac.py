@@ -55,7 +55,18 @@ class AJAC(Controller):
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else AJACGains()
-        resolved = self.gains.resolve(model)
+        self.set_resolved_gains(self.gains.resolve(model))
+        self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
+        self._set_up_bounds(kinematic_bounds, dynamic_bounds)
+        # State slices: [theta_k_hat, theta_d_hat].
+        nk, nd = self.n_kinematic, self.n_dynamic
+        self._k = slice(0, nk)
+        self._d = slice(nk, nk + nd)
+        self.state_size = nk + nd
+
+    def set_resolved_gains(self, resolved) -> None:
+        """The gains the laws read (ResolvedAJACGains) and the constants derived from them;
+        plain arithmetic, so symbolic gains work too (as ABTTC's)."""
         self.alpha = resolved.alpha
         self.k_v = resolved.k_v
         self.k_p = resolved.k_p
@@ -65,13 +76,6 @@ class AJAC(Controller):
         self.inv_l_k = 1.0 / self.l_k
         self.inv_l_d = 1.0 / self.l_d
         self.minus_l_d = -self.l_d
-        self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
-        self._set_up_bounds(kinematic_bounds, dynamic_bounds)
-        # State slices: [theta_k_hat, theta_d_hat].
-        nk, nd = self.n_kinematic, self.n_dynamic
-        self._k = slice(0, nk)
-        self._d = slice(nk, nk + nd)
-        self.state_size = nk + nd
 
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.theta_k0, self.theta_d0])
@@ -152,11 +156,19 @@ class AJAC(Controller):
 
     def lyapunov(self, state, measurement, reference, mass_matrix, theta_k_true, theta_d_true):
         """V = 1/2 s^T M s + 1/2 th_d~ L_d^-1 th_d~ + 1/2 th_k~ L_k^-1 th_k~ + 1/2 dx (K_p + alpha K_v) dx."""
+        return float(self.lyapunov_expression(
+            state, measurement, reference, mass_matrix, np.asarray(theta_k_true, dtype=float),
+            np.asarray(theta_d_true, dtype=float)))
+
+    def lyapunov_expression(self, state, measurement, reference, mass_matrix, theta_k_true,
+                            theta_d_true):
+        """V as `lyapunov` computes it, from arrays, not converted to float (for the compiled
+        backend's symbolic arrays)."""
         signals = self.signals(measurement, reference, state)
         s, dx = signals["s"], signals["dx"]
-        tk = np.asarray(theta_k_true, dtype=float) - state[self._k]
-        td = np.asarray(theta_d_true, dtype=float) - state[self._d]
-        return float(
+        tk = theta_k_true - state[self._k]
+        td = theta_d_true - state[self._d]
+        return (
             0.5 * s @ (mass_matrix @ s)
             + 0.5 * td @ (self.inv_l_d * td)
             + 0.5 * tk @ (self.inv_l_k * tk)

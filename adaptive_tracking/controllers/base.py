@@ -163,9 +163,14 @@ class Controller(ABC):
         # difference (the short way round); elsewhere plain subtraction.
         self._difference = self.model.difference if self.nq != self.n else None
         self._jacobian_and_rate = jacobian_and_rate_of(self.model)
-        # J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
-        # no posture term needs the factorization (the per-step case). Chosen once here, so the
-        # controllers call `_inverse_with_rate` and never branch per step.
+        self._choose_inverse_path()
+
+    def _choose_inverse_path(self) -> None:
+        """J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
+        no posture term needs the factorization (the per-step case). Chosen once (here, or again
+        after the compiled backend swaps the inverse), so the controllers call
+        `_inverse_with_rate` and never branch per step."""
+        posture = self.posture
         solve = getattr(self.inverse, "solve_with_rate", None)
         self._solve_with_rate = solve if posture is None else None
         if self._solve_with_rate is not None:

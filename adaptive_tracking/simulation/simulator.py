@@ -43,6 +43,7 @@ from adaptive_tracking.trajectories import check_trajectory
 from adaptive_tracking.validation import positive_number
 
 MODES = ("continuous", "sampled")
+BACKENDS = ("python", "compiled")  # choices.BACKEND_NAMES
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,7 @@ def simulate(
     state_limit: float = 1e8,
     meta: dict | None = None,
     measurement_model=None,
+    backend: str = "python",
 ) -> SimulationResult:
     """Run the closed loop for `duration` s and return its log.
 
@@ -87,8 +89,13 @@ def simulate(
     initial state (default zeros); log_every: log period (s, rounded to a multiple of the step);
     observer(t, q, x, x_d): called about `observer_rate` times per simulated second;
     measurement_model(t, measurement) -> measurement: what the controller sees instead of the
-    true measurement (sampled mode only; its `reset()` is called first).
+    true measurement (sampled mode only; its `reset()` is called first); backend: "python" (the
+    readable reference) or "compiled" (the same loop generated as C by CasADi, see
+    adaptive_tracking.compiled; anything it does not cover is refused with
+    CompiledBackendUnsupported naming the feature).
     """
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend={backend!r}: use one of {', '.join(BACKENDS)}")
     duration = positive_number("duration", duration)
     dt = positive_number("dt", dt)
     log_every = positive_number("log_every", log_every)
@@ -149,9 +156,18 @@ def simulate(
     check_run_fits(plant, controller, duration, dt, rate if mode == "sampled" else None, log_every)
     logger = Logger(controller, plant, truth, log_rows(ticks, log_stride), disturbance is not None)
     book = TickBook(n, control_period, disturbance, logger, log_stride, observer, observer_stride)
+    compiled = None
+    if backend == "compiled":
+        from adaptive_tracking.compiled import prepare_run
+
+        # built or loaded before the clock starts: the wall time is the run's
+        compiled = prepare_run(plant, controller, mode, substeps, measurement_model)
     clock = time.perf_counter()
     try:
-        if mode == "continuous":
+        if compiled is not None:
+            compiled.run(plant, controller, trajectory, disturbance, q, dq, state, ticks,
+                         control_period, substeps, book, velocity_limit, state_limit, truth)
+        elif mode == "continuous":
             _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ticks,
                             control_period, book, velocity_limit, state_limit)
         else:
@@ -183,6 +199,8 @@ def simulate(
         run_meta["measurement_model"] = (measurement_model.describe()
                                          if hasattr(measurement_model, "describe")
                                          else repr(measurement_model))
+    if compiled is not None:
+        run_meta["backend"] = compiled.describe()
     run_meta.update(meta or {})
     return logger.result(
         diverged=book.diverged,

@@ -1,0 +1,73 @@
+"""The compiled backend: the whole closed loop (plant forward dynamics, the controller's laws,
+RK4 or the sampled-data tick) generated as C by CasADi, compiled with the system C compiler and
+cached on disk, with the readable Python path as the reference it must match.
+
+    simulate(plant, controller, trajectory, duration, backend="compiled")   # any simulate() call
+    ScenarioConfig(..., backend="compiled");   adaptive-tracking paper|run --backend compiled
+
+How it keeps one source of truth: the controllers' equation groups (ABTTC's and AJAC's methods
+and the right inverse of `adaptive_tracking.inverse`) are evaluated on numpy object arrays of
+CasADi SX scalars with symbolic gains (`laws`), on symbolic versions of the same robot models
+(`models`, built by `symbolic` from the constant `pin.Model`s), and the expressions they return
+are what is compiled. A law changed in Python is a law changed in the compiled backend.
+
+Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
+dynamics), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
+`loop` (the step, chunk and Lyapunov functions, code generation, the disk cache), `runner` (the
+simulator's loops driving them).
+
+Cache: see `loop.cache_root()` ($ADAPTIVE_TRACKING_CACHE_DIR, else
+$XDG_CACHE_HOME/adaptive_tracking/compiled); safe to delete.
+
+CasADi is an optional dependency (`pip install adaptive_tracking[compiled]`); importing this
+package without it raises CompiledBackendUnsupported saying so.
+"""
+
+from __future__ import annotations
+
+from adaptive_tracking.exceptions import CompiledBackendUnsupported
+
+
+def available() -> bool:
+    """Is CasADi importable?"""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class PreparedRun:
+    """A CompiledLoop bound to one simulate() call: `run(...)` drives it, `describe()` says how
+    it was obtained (cache hit, compile and load times)."""
+
+    def __init__(self, loop, mode: str) -> None:
+        self.loop = loop
+        self.mode = mode
+
+    def run(self, plant, controller, trajectory, disturbance, q, dq, state, ticks, period,
+            substeps, book, velocity_limit, state_limit, truth) -> None:
+        from adaptive_tracking.compiled import runner
+
+        if self.mode == "continuous":
+            runner.run_continuous(self.loop, plant, controller, trajectory, disturbance, q, dq,
+                                  state, ticks, period, book, velocity_limit, state_limit, truth)
+        else:
+            runner.run_sampled(self.loop, plant, controller, trajectory, disturbance, q, dq,
+                               ticks, period, substeps, book, velocity_limit, state_limit, truth)
+
+    def describe(self) -> dict:
+        return self.loop.describe()
+
+
+def prepare_run(plant, controller, mode: str, substeps: int, measurement_model=None) -> PreparedRun:
+    """The compiled loop for a simulate() call, or CompiledBackendUnsupported naming what is
+    not covered (before any work)."""
+    if not available():
+        raise CompiledBackendUnsupported(
+            "this installation: CasADi is missing (pip install 'adaptive_tracking[compiled]')")
+    if measurement_model is not None:
+        raise CompiledBackendUnsupported("the camera model (measurement models)")
+    from adaptive_tracking.compiled.loop import prepare
+
+    return PreparedRun(prepare(plant, controller, mode, substeps), mode)

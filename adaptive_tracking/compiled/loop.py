@@ -1,0 +1,386 @@
+"""The closed loop as CasADi functions, generated as C, compiled and cached on disk.
+
+Three functions per (plant structure, controller structure, loop mode):
+
+    step(y, gains, plant, w, h)      one controller tick: continuous mode one RK4 step of
+                                     y = [q, q', controller state] with the controller inside the
+                                     derivative (simulation.simulator's loop); sampled mode one
+                                     digital-controller tick (tau held, state advanced by Euler,
+                                     the plant sub-stepped by RK4) -> (y_next, out)
+    chunk(...)                       `step` folded CHUNK times by `mapaccum`: one call advances
+                                     CHUNK ticks and returns every tick's state and outputs
+    lyapunov(y, reference, gains, plant, truth)   the controller's Lyapunov function (NaN where
+                                     J_hat is singular, as the Python log records it)
+
+w holds the exogenous signals of a tick, sampled in Python at exactly the times the Python loop
+samples them: continuous [x_d, x_d', x_d'' at t, t + h/2, t + h; tau_d at t, t + h/2, t + h],
+sampled [x_d, x_d', x_d'' at t; tau_d at each sub-step's t, t + h/2, t + h]. out is [tau
+(saturated), x, x', |x - x_d|^2, J_hat singular at the first evaluation, at any evaluation,
+non-finite torque or rate].
+
+Gains, initial estimates (the state), the truth's inertias, friction and effort limits, the
+step and the truth for the Lyapunov function are inputs; what is compiled in is the structure
+only. The cache key hashes that structure (joint types, axes, placements, frames, gravity, base
+parameter selection, joint terms, task rows, tolerances), the loop mode, the sub-step count,
+CHUNK and BACKEND_VERSION.
+
+Cache: `cache_root()` is $ADAPTIVE_TRACKING_CACHE_DIR, else $XDG_CACHE_HOME/adaptive_tracking/
+compiled, else ~/.cache/adaptive_tracking/compiled; one directory per key holding the C file,
+the shared library and meta.json. Safe to delete at any time (the next run rebuilds). Builders
+write into a temporary directory next to it and rename it into place, so concurrent builders
+never leave a half-written entry (the loser of the race uses the winner's).
+
+Without a C compiler (no $CC, cc or gcc on PATH) the same functions run in CasADi's
+interpreter (one line says so; slower, same results).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from adaptive_tracking.compiled.laws import check_supported, gain_vector, symbolic_controller
+from adaptive_tracking.compiled.models import (
+    SymbolicControlModel,
+    SymbolicPlant,
+    check_model_supported,
+)
+from adaptive_tracking.compiled.symbolic import as_objects, as_sx
+from adaptive_tracking.controllers.base import Measurement, Reference
+from adaptive_tracking.exceptions import CompiledBackendUnsupported
+
+BACKEND_VERSION = 1
+CHUNK = 1000  # ticks per call of `chunk`
+CACHE_ENVIRONMENT = "ADAPTIVE_TRACKING_CACHE_DIR"
+COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
+_RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
+_interpreter_noted = False
+
+
+def cache_root() -> Path:
+    """Where compiled loops are kept (module docstring)."""
+    override = os.environ.get(CACHE_ENVIRONMENT)
+    if override:
+        return Path(override)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "adaptive_tracking" / "compiled"
+
+
+def find_compiler() -> str | None:
+    """The C compiler to use ($CC, cc, gcc), or None."""
+    for candidate in (os.environ.get("CC"), "cc", "gcc"):
+        if candidate and shutil.which(candidate):
+            return shutil.which(candidate)
+    return None
+
+
+# ---------------------------------------------------------------------- structure and key
+
+
+def _model_structure(model) -> list:
+    joints = []
+    for j in range(1, model.njoints):
+        placement = model.jointPlacements[j]
+        joint = model.joints[j]
+        axis = getattr(joint.extract(), "axis", None) if "Unaligned" in joint.shortname() else None
+        joints.append([joint.shortname(), int(model.parents[j]),
+                       None if axis is None else np.asarray(axis).ravel().tolist(),
+                       np.asarray(placement.rotation).tolist(),
+                       np.asarray(placement.translation).tolist()])
+    return [joints, np.asarray(model.gravity.linear).tolist()]
+
+
+def _frame_structure(model, frame_id: int) -> list:
+    frame = model.frames[frame_id]
+    return [int(frame.parentJoint), np.asarray(frame.placement.translation).tolist()]
+
+
+def structure_of(plant, controller, mode: str, substeps: int) -> dict:
+    """Everything compiled into the loop (JSON-safe; floats exact through repr)."""
+    control_model = controller.model
+    kinematic, dynamic = control_model.kinematic, control_model.dynamic
+    return {
+        "backend_version": BACKEND_VERSION,
+        "casadi": ca.__version__,
+        "chunk": CHUNK,
+        "mode": mode,
+        "substeps": int(substeps),
+        "controller": type(controller).__name__,
+        "sizes": [controller.n, controller.m, controller.n_kinematic, controller.n_dynamic],
+        "inverse_tolerance": float(controller.inverse.tolerance),
+        "estimate_model": _model_structure(kinematic._estimate_model),
+        "estimate_frame": _frame_structure(kinematic._estimate_model, kinematic._estimate_frame),
+        "real_q": np.asarray(kinematic._real_q).tolist(),
+        "virtual_q": np.asarray(kinematic._virtual_q).tolist(),
+        "task_rows": np.asarray(kinematic.task_rows).tolist(),
+        "dynamic_model": _model_structure(dynamic.model),
+        "base_inertia": np.asarray(dynamic._base_inertia).tolist(),
+        "base_extra": {kind: [np.asarray(d).tolist(), np.asarray(c).tolist()]
+                       for kind, (d, c) in sorted(dynamic._base_extra.items())},
+        "model_coulomb_width": float(dynamic.coulomb_width),
+        "plant_model": _model_structure(plant.model),
+        "plant_frame": _frame_structure(plant.model, plant.frame_id),
+        "plant_rows": np.asarray(plant.task_rows).tolist(),
+        "plant_coulomb_width": float(plant.friction.coulomb_width),
+    }
+
+
+def structure_key(structure: dict) -> str:
+    text = json.dumps(structure, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+# ---------------------------------------------------------------------- symbolic loop
+
+
+def _objects(column) -> np.ndarray:
+    return as_objects(column)
+
+
+def _reference(block, m: int) -> Reference:
+    values = _objects(block)
+    return Reference(values[:m], values[m:2 * m], values[2 * m:3 * m])
+
+
+def _evaluate(clone, recorder, splant, q, dq, c, reference, parameters):
+    """One controller evaluation on the symbolic plant: (measurement (x, dx), tau saturated,
+    state rate, singular flag)."""
+    x, dx = splant.measure(q, dq)
+    measurement = Measurement(_objects(q), _objects(dq), _objects(x), _objects(dx))
+    tau, rate = clone.output(0.0, measurement, reference, _objects(c))
+    singular = recorder.take()
+    tau = as_sx(tau)
+    return x, dx, splant.saturate(tau, parameters), as_sx(rate), singular, tau
+
+
+def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca.Function]:
+    """The step, chunk and lyapunov functions (module docstring), uncompiled."""
+    splant = SymbolicPlant(plant)
+    smodel = SymbolicControlModel(controller.model)
+    clone, gains, recorder = symbolic_controller(controller, smodel)
+    n, m = splant.n, splant.m
+    ns = controller.initial_state().size
+    ny = 2 * n + ns
+    y = ca.SX.sym("y", ny)
+    parameters = ca.SX.sym("plant", splant.size)
+    h = ca.SX.sym("h")
+    q, dq, c = y[:n], y[n:2 * n], y[2 * n:]
+    r = 3 * m
+    if mode == "continuous":
+        w = ca.SX.sym("w", 3 * r + 3 * n)
+        refs = [_reference(w[i * r:(i + 1) * r], m) for i in range(3)]
+        dists = [w[3 * r + i * n:3 * r + (i + 1) * n] for i in range(3)]
+        stage_inputs = ((refs[0], dists[0]), (refs[1], dists[1]), (refs[1], dists[1]),
+                        (refs[2], dists[2]))
+        slopes, flags = [], []
+        first = None
+        state = y
+        half = 0.5 * h
+        for index, (reference, disturbance) in enumerate(stage_inputs):
+            x, dx, tau, rate, singular, _ = _evaluate(
+                clone, recorder, splant, state[:n], state[n:2 * n], state[2 * n:], reference,
+                parameters)
+            acceleration = splant.acceleration(state[:n], state[n:2 * n], tau + disturbance,
+                                               parameters)
+            slopes.append(ca.vertcat(state[n:2 * n], acceleration, rate))
+            flags.append(singular)
+            if index == 0:
+                first = (x, dx, tau)
+            if index < 3:
+                state = y + (half if index < 2 else h) * slopes[-1]
+        combined = sum((weight * slope for weight, slope in zip(_RK4_WEIGHTS, slopes)),
+                       ca.SX.zeros(ny))
+        y_next = y + h * combined
+        x, dx, tau = first
+        error = x - ca.vertcat(*[ca.SX(v) for v in refs[0].x.tolist()])
+        any_singular = flags[0]
+        for flag in flags[1:]:
+            any_singular = ca.logic_or(any_singular, flag)
+        out = ca.vertcat(tau, x, dx, ca.dot(error, error), flags[0], any_singular, 0)
+    elif mode == "sampled":
+        w = ca.SX.sym("w", r + 3 * n * substeps)
+        reference = _reference(w[:r], m)
+        x, dx, tau, rate, singular, raw = _evaluate(clone, recorder, splant, q, dq, c, reference,
+                                                    parameters)
+        finite = ca.logic_and(ca.fabs(ca.dot(raw, raw)) < ca.inf, ca.fabs(ca.dot(rate, rate)) < ca.inf)
+        c_next = c + h * rate  # h is the controller period here
+        step = h / substeps
+        half = 0.5 * step
+        plant_state = ca.vertcat(q, dq)
+        for sub in range(substeps):
+            base = r + 3 * n * sub
+            held = [tau + w[base + i * n:base + (i + 1) * n] for i in range(3)]
+
+            def slope(s, torque):
+                return ca.vertcat(s[n:], splant.acceleration(s[:n], s[n:], torque, parameters))
+
+            k1 = slope(plant_state, held[0])
+            k2 = slope(plant_state + half * k1, held[1])
+            k3 = slope(plant_state + half * k2, held[1])
+            k4 = slope(plant_state + step * k3, held[2])
+            combined = (_RK4_WEIGHTS[0] * k1 + _RK4_WEIGHTS[1] * k2 + _RK4_WEIGHTS[2] * k3
+                        + _RK4_WEIGHTS[3] * k4)
+            plant_state = plant_state + step * combined
+        y_next = ca.vertcat(plant_state, c_next)
+        error = x - ca.vertcat(*[ca.SX(v) for v in reference.x.tolist()])
+        out = ca.vertcat(tau, x, dx, ca.dot(error, error), singular, singular,
+                         ca.logic_not(finite))
+    else:
+        raise CompiledBackendUnsupported(f"the loop mode {mode!r}")
+    step_function = ca.Function("at_step", [y, gains, parameters, w, h], [y_next, out],
+                                ["y", "gains", "plant", "w", "h"], ["y_next", "out"])
+    folded = step_function.mapaccum("at_fold", CHUNK)
+    arguments = [ca.MX.sym(name, step_function.size_in(i)[0], 1 if name != "w" else CHUNK)
+                 for i, name in enumerate(("y", "gains", "plant", "w", "h"))]
+    chunk = ca.Function("at_chunk", arguments, folded(*arguments),
+                        ["y", "gains", "plant", "w", "h"], ["states", "out"])
+
+    # The Lyapunov function of the log, with the true M(q) and parameters.
+    reference_block = ca.SX.sym("reference", r)
+    truth = ca.SX.sym("truth", controller.n_kinematic + controller.n_dynamic)
+    x, dx = splant.measure(q, dq)
+    measurement = Measurement(_objects(q), _objects(dq), _objects(x), _objects(dx))
+    mass = as_objects(splant.mass_matrix(q, parameters))
+    truth_objects = _objects(truth)
+    value = clone.lyapunov_expression(
+        _objects(c), measurement, _reference(reference_block, m), mass,
+        truth_objects[:controller.n_kinematic], truth_objects[controller.n_kinematic:])
+    singular = recorder.take()
+    value = ca.if_else(singular, np.nan, ca.SX(value))
+    lyapunov = ca.Function("at_lyapunov", [y, reference_block, gains, parameters, truth], [value],
+                           ["y", "reference", "gains", "plant", "truth"], ["V"])
+    return {"at_step": step_function, "at_chunk": chunk, "at_lyapunov": lyapunov}
+
+
+# ---------------------------------------------------------------------- compile and cache
+
+
+@dataclass
+class CompiledLoop:
+    """The loop's functions (compiled or interpreted) and how they were obtained."""
+
+    step: ca.Function
+    chunk: ca.Function
+    lyapunov: ca.Function
+    key: str
+    mechanism: str  # "compiled" | "interpreted"
+    cache_hit: bool
+    build_s: float = 0.0  # building the symbolic graph (0 on a cache hit)
+    compile_s: float = 0.0  # C generation and the compiler (0 on a cache hit)
+    load_s: float = 0.0
+    directory: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def describe(self) -> dict:
+        return {"backend": "compiled", "mechanism": self.mechanism, "cache_hit": self.cache_hit,
+                "cache_key": self.key, "cache_directory": self.directory,
+                "build_s": self.build_s, "compile_s": self.compile_s, "load_s": self.load_s,
+                "chunk_ticks": CHUNK, "backend_version": BACKEND_VERSION}
+
+
+_LOADED: dict[str, CompiledLoop] = {}  # per process: a library is loaded once
+
+
+def _load(directory: Path) -> tuple[ca.Function, ca.Function, ca.Function]:
+    library = str(directory / "loop.so")
+    return tuple(ca.external(name, library) for name in ("at_step", "at_chunk", "at_lyapunov"))
+
+
+def _compile(functions: dict[str, ca.Function], compiler: str, root: Path, key: str) -> Path:
+    """Generate C, compile it in a temporary directory under `root`, rename it to root/key."""
+    root.mkdir(parents=True, exist_ok=True)
+    target = root / key
+    staging = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=root))
+    try:
+        generator = ca.CodeGenerator("loop.c")
+        for function in functions.values():
+            generator.add(function)
+        generator.generate(str(staging) + os.sep)
+        result = subprocess.run(
+            [compiler, *COMPILER_FLAGS, "-o", str(staging / "loop.so"), str(staging / "loop.c"),
+             "-lm"], capture_output=True, text=True)
+        if result.returncode != 0:
+            raise RuntimeError(f"{compiler} failed: {result.stderr.strip()[:500]}")
+        (staging / "meta.json").write_text(json.dumps(
+            {"key": key, "backend_version": BACKEND_VERSION, "casadi": ca.__version__,
+             "compiler": compiler, "flags": list(COMPILER_FLAGS), "created": time.time()}))
+        try:
+            os.rename(staging, target)
+        except OSError:
+            if not (target / "loop.so").is_file():
+                raise
+            shutil.rmtree(staging, ignore_errors=True)  # another builder won: use theirs
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return target
+
+
+def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledLoop:
+    """The compiled loop of this structure: from this process's memory, the disk cache, or
+    built now (CompiledBackendUnsupported first, for anything not covered)."""
+    global _interpreter_noted
+    structure = structure_of(plant, controller, mode, substeps)
+    key = structure_key(structure)
+    if key in _LOADED:
+        loop = _LOADED[key]
+        return CompiledLoop(loop.step, loop.chunk, loop.lyapunov, key, loop.mechanism, True,
+                            directory=loop.directory)
+    compiler = find_compiler()
+    root = cache_root()
+    directory = root / key
+    if compiler is not None and (directory / "loop.so").is_file():
+        # still refuse what is not covered, even on a hit (the key is only the structure)
+        SymbolicPlant(plant)
+        check_model_supported(controller.model)
+        check_supported(controller)
+        clock = time.perf_counter()
+        step, chunk, lyapunov = _load(directory)
+        loop = CompiledLoop(step, chunk, lyapunov, key, "compiled", True,
+                            load_s=time.perf_counter() - clock, directory=str(directory))
+        _LOADED[key] = loop
+        return loop
+    clock = time.perf_counter()
+    functions = build_functions(plant, controller, mode, substeps)
+    build_s = time.perf_counter() - clock
+    if compiler is None:
+        if not _interpreter_noted:
+            print("note: no C compiler found ($CC, cc, gcc): the compiled backend runs in "
+                  "CasADi's interpreter (slower, same results)", file=sys.stderr)
+            _interpreter_noted = True
+        loop = CompiledLoop(functions["at_step"], functions["at_chunk"], functions["at_lyapunov"],
+                            key, "interpreted", False, build_s=build_s)
+        _LOADED[key] = loop
+        return loop
+    clock = time.perf_counter()
+    directory = _compile(functions, compiler, root, key)
+    compile_s = time.perf_counter() - clock
+    clock = time.perf_counter()
+    step, chunk, lyapunov = _load(directory)
+    loop = CompiledLoop(step, chunk, lyapunov, key, "compiled", False, build_s=build_s,
+                        compile_s=compile_s, load_s=time.perf_counter() - clock,
+                        directory=str(directory))
+    _LOADED[key] = loop
+    return loop
+
+
+def inputs_of(plant, controller, truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(gains, plant parameters, truth) vectors of a run."""
+    if truth is None:
+        truth_vector = np.zeros(controller.n_kinematic + controller.n_dynamic)
+    else:
+        truth_vector = np.concatenate((np.asarray(truth.theta_k, float),
+                                       np.asarray(truth.theta_d, float)))
+    return gain_vector(controller), SymbolicPlant.parameter_vector(plant), truth_vector
+

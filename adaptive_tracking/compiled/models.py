@@ -1,0 +1,210 @@
+"""The robot model and the plant in CasADi, from the very objects the Python path uses: a
+`PinocchioControlModel` (what the controller knows: its estimate model with virtual prismatic
+joints for theta_k, its base-parameter selection and joint terms) and a `PinocchioPlant` (the
+truth's constant pin.Model, task frame, friction, effort limits).
+
+`SymbolicControlModel` answers the ControlModel calls the controllers make (kinematic_regressor,
+jacobian, jacobian_and_rate, dynamic_regressor) on numpy object arrays of SX scalars, so the
+controllers' own laws run on it unchanged. `SymbolicPlant` gives the measurement, the saturation,
+the forward dynamics and M(q) with the truth's inertial parameters, armature, viscous and tanh
+Coulomb friction and effort limits as INPUTS (one compiled function serves every payload).
+
+Refused here (CompiledBackendUnsupported naming it): pose tasks, continuous joints, the MuJoCo
+plant, the soft (stiction) Coulomb model of the truth, control models other than the
+URDF-generic one (the paper's analytic model).
+
+Units: those of the Python path (rad, m, kg, N m, s).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from adaptive_tracking.compiled.symbolic import (
+    JointChain,
+    as_objects,
+    as_sx,
+    cholesky_solve,
+    dynamic_parameters,
+)
+from adaptive_tracking.exceptions import CompiledBackendUnsupported
+
+
+def _jacobian_rate(matrix: ca.SX, variables: ca.SX, rates: ca.SX) -> ca.SX:
+    """d/dt matrix along variables' = rates, same shape (column-major vec and back)."""
+    rows, cols = matrix.shape
+    return ca.reshape(ca.jacobian(ca.vec(matrix), variables) @ rates, rows, cols)
+
+
+def check_model_supported(control_model) -> None:
+    """CompiledBackendUnsupported unless the control model is the URDF-generic one on a
+    position task without continuous joints."""
+    if getattr(control_model, "kinematic", None) is None or getattr(
+            control_model, "dynamic", None) is None:
+        raise CompiledBackendUnsupported(
+            f"the control model {type(control_model).__name__} (only the URDF model)")
+    if getattr(control_model, "orientation", False):
+        raise CompiledBackendUnsupported("pose tasks")
+    if control_model.nq != control_model.n:
+        raise CompiledBackendUnsupported("continuous joints")
+
+
+class SymbolicControlModel:
+    """The ControlModel members a controller calls, on object arrays of SX (module docstring)."""
+
+    orientation = False
+
+    def __init__(self, control_model) -> None:
+        check_model_supported(control_model)
+        kinematic, dynamic = control_model.kinematic, control_model.dynamic
+        self.n = self.nq = int(control_model.n)
+        self.m = int(control_model.m)
+        self.n_kinematic = int(control_model.n_kinematic)
+        self.n_dynamic = int(control_model.n_dynamic)
+        n, nk = self.n, self.n_kinematic
+        q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
+        theta, dtheta = ca.SX.sym("theta_k", nk), ca.SX.sym("dtheta_k", nk)
+
+        # Kinematics: the frame position of the estimate model at [q, theta] (kinematics.py).
+        estimate = kinematic._estimate_model
+        chain = JointChain(estimate)
+        entries = [None] * estimate.nq
+        for i, index in enumerate(kinematic._real_q):
+            entries[int(index)] = q[i]
+        for i, index in enumerate(kinematic._virtual_q):
+            entries[int(index)] = theta[i]
+        configuration = ca.vertcat(*entries)
+        rows = [int(r) for r in kinematic.task_rows]
+        position = chain.frame_position(configuration, kinematic._estimate_frame)[rows]
+        J = ca.jacobian(position, q)
+        # Y_k: the rate of d position / d theta along q' (virtual prismatic columns depend on
+        # q only), as the virtual columns of Pinocchio's Jacobian time variation
+        Y_k = _jacobian_rate(ca.jacobian(position, theta), q, dq)
+        J_rate = _jacobian_rate(J, ca.vertcat(q, theta), ca.vertcat(dq, dtheta))
+        self._Y_k = ca.Function("Y_k", [q, dq], [Y_k])
+        self._J = ca.Function("J", [q, theta], [J])
+        self._J_and_rate = ca.Function("J_and_rate", [q, dq, theta, dtheta], [J, J_rate])
+
+        # Dynamics: Y(q, p, a) - Y_0(q, q' - p, 0), p = (q' + v) / 2 (dynamics.py), base columns.
+        v, a = ca.SX.sym("v", n), ca.SX.sym("a", n)
+        model = dynamic.model
+        full = ca.SX.sym("pi", 10 * (model.njoints - 1))
+        chain = JointChain(model)
+        half = (dq + v) * 0.5
+        torque = (chain.rnea(q, half, a, full, np.array(model.gravity.linear))
+                  - chain.rnea(q, dq - half, ca.SX.zeros(n), full, None))
+        inertia_columns = ca.jacobian(torque, full)[:, [int(c) for c in dynamic._base_inertia]]
+        extra_count = self.n_dynamic - int(dynamic._base_inertia.size)
+        extra = ca.SX.zeros(n, extra_count)
+        inertia_count = int(dynamic._base_inertia.size)
+        for kind, (dofs, columns) in dynamic._base_extra.items():
+            for dof, column in zip(dofs.tolist(), columns.tolist()):
+                value = {"armature": a[dof], "viscous": v[dof]}.get(kind)
+                if value is None:
+                    value = ca.tanh(v[dof] * dynamic._inverse_width)
+                extra[dof, column - inertia_count] = value
+        Y_d = ca.horzcat(inertia_columns, extra) if extra_count else inertia_columns
+        self._Y_d = ca.Function("Y_d", [q, dq, v, a], [Y_d])
+
+    # ------------------------------------------------------------------ ControlModel
+
+    def kinematic_regressor(self, q, dq):
+        return as_objects(self._Y_k(as_sx(q), as_sx(dq)))
+
+    def jacobian(self, q, theta_k):
+        return as_objects(self._J(as_sx(q), as_sx(theta_k)))
+
+    def jacobian_and_rate(self, q, dq, theta_k, dtheta_k):
+        J, J_rate = self._J_and_rate(as_sx(q), as_sx(dq), as_sx(theta_k), as_sx(dtheta_k))
+        return as_objects(J), as_objects(J_rate)
+
+    def dynamic_regressor(self, q, dq, v, a):
+        return as_objects(self._Y_d(as_sx(q), as_sx(dq), as_sx(v), as_sx(a)))
+
+
+class SymbolicPlant:
+    """The truth in SX: measure, saturate, acceleration, mass_matrix (module docstring).
+
+    Its parameters are one input vector (`parameter_vector(plant)`):
+    [dynamic parameters (10 per joint), armature (n), viscous (n), Coulomb (n), effort limit (n,
+    inf for none)]."""
+
+    def __init__(self, plant) -> None:
+        if getattr(plant, "engine", None) != "pinocchio" or not hasattr(plant, "model"):
+            raise CompiledBackendUnsupported(
+                f"the {getattr(plant, 'engine', type(plant).__name__)} plant (only Pinocchio's)")
+        if plant.orientation:
+            raise CompiledBackendUnsupported("pose tasks")
+        if plant.nq != plant.n:
+            raise CompiledBackendUnsupported("continuous joints")
+        friction = plant.friction
+        if friction.has_coulomb and friction.coulomb_model == "soft":
+            raise CompiledBackendUnsupported(
+                "the truth's soft Coulomb friction (MuJoCo's frictionloss, stiction)")
+        model = plant.model
+        self.n = n = int(plant.n)
+        self.m = int(plant.m)
+        self.nb = int(model.njoints - 1)
+        self.size = 10 * self.nb + 4 * n
+        self.chain = JointChain(model)
+        self.gravity = np.array(model.gravity.linear, dtype=float)
+        self.frame_id = int(plant.frame_id)
+        self.rows = [int(r) for r in plant.task_rows]
+        self.inverse_width = float(1.0 / friction.coulomb_width)
+        self._build()
+
+    @staticmethod
+    def parameter_vector(plant) -> np.ndarray:
+        """The numeric plant input of `plant` (layout in the class docstring)."""
+        n = plant.n
+        friction = plant.friction
+        limit = np.full(n, np.inf) if plant.effort_limit is None else plant.effort_limit
+        viscous = friction.viscous if friction.has_viscous else np.zeros(n)
+        coulomb = friction.coulomb if friction.has_coulomb else np.zeros(n)
+        return np.concatenate((dynamic_parameters(plant.model),
+                               np.asarray(plant.model.armature, dtype=float), viscous, coulomb,
+                               limit)).astype(float)
+
+    def split(self, parameters):
+        k = 10 * self.nb
+        n = self.n
+        return (parameters[:k], parameters[k:k + n], parameters[k + n:k + 2 * n],
+                parameters[k + 2 * n:k + 3 * n], parameters[k + 3 * n:k + 4 * n])
+
+    def _build(self) -> None:
+        """Functions of fresh symbols (CasADi differentiates only with respect to symbols), called
+        on expressions by the methods below."""
+        n = self.n
+        q, dq, tau = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
+        parameters = ca.SX.sym("plant", self.size)
+        position = self.chain.frame_position(q, self.frame_id)
+        velocity = ca.jacobian(position, q) @ dq
+        self._measure = ca.Function("measure", [q, dq],
+                                    [position[self.rows], velocity[self.rows]])
+        inertias, armature, viscous, coulomb, _ = self.split(parameters)
+        a = ca.SX.sym("a", n)
+        M = ca.jacobian(self.chain.rnea(q, ca.SX.zeros(n), a, inertias, None), a)
+        M = ca.substitute(M, a, ca.SX.zeros(n)) + ca.diag(armature)  # M is constant in a
+        self._mass = ca.Function("mass", [q, parameters], [M])
+        torque = tau - viscous * dq - coulomb * ca.tanh(dq * self.inverse_width)
+        bias = self.chain.rnea(q, dq, ca.SX.zeros(n), inertias, self.gravity)
+        self._acceleration = ca.Function("acceleration", [q, dq, tau, parameters],
+                                         [cholesky_solve(M, torque - bias)])
+
+    def measure(self, q, dq):
+        """(x, x') of the true task frame, SX columns."""
+        return self._measure(q, dq)
+
+    def saturate(self, tau, parameters):
+        """np.clip(tau, -limit, limit), NaN passing through as it does in numpy."""
+        limit = self.split(parameters)[4]
+        return ca.if_else(tau > limit, limit, ca.if_else(tau < -limit, -limit, tau))
+
+    def mass_matrix(self, q, parameters):
+        """True M(q) + diag(armature)."""
+        return self._mass(q, parameters)
+
+    def acceleration(self, q, dq, tau, parameters):
+        """q'' = (M + diag(A))^-1 (tau - D q' - F_c tanh(q'/w) - b(q, q'))."""
+        return self._acceleration(q, dq, tau, parameters)

@@ -1,0 +1,268 @@
+"""The compiled backend's driver: the simulator's two loops (`simulation.simulator`) with the
+per-tick work done by a `CompiledLoop`, CHUNK ticks per call.
+
+What stays in Python, exactly as on the Python path: the trajectory and the disturbance are
+sampled at the very times the Python loop samples them; the run's bookkeeping is the simulator's
+own `TickBook` and `Logger` (ISE summed tick by tick in the same order, peak |tau|, the log at the
+log stride, the observer); divergence is found where the Python loop finds it. A chunk computes
+on past a divergence (its later ticks are discarded): the first tick whose evaluation found
+J_hat singular (the Python loop raises there, before booking the tick), or whose new state fails
+the simulator's `_check_state` (booked, then stopped one step later), ends the run with the
+Python path's reason.
+
+Units: those of the simulator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# the Python path's reasons (simulate's `f"{type(error).__name__}: {error}"` and _run_sampled's)
+SINGULAR_REASON = ("SingularJacobianError: J_hat is singular (J_hat J_hat^T not numerically "
+                   "positive definite); use DampedRightInverse or keep the trajectory away from "
+                   "singularities")
+NONFINITE_REASON = "non-finite torque or controller rate"
+
+
+def _reference_rows(trajectory, times) -> np.ndarray:
+    """[x_d, x_d', x_d''] at each time, (T, 3m)."""
+    sample = trajectory.sample
+    return np.array([np.concatenate((r.x, r.dx, r.ddx)) for r in map(sample, times)])
+
+
+def _disturbance_rows(disturbance, times, n: int) -> np.ndarray:
+    if disturbance is None:
+        return np.zeros((len(times), n))
+    return np.array([disturbance(t) for t in times], dtype=float).reshape(len(times), n)
+
+
+class _Run:
+    """One run's inputs and bookkeeping around the compiled functions."""
+
+    def __init__(self, loop, plant, controller, truth, book, velocity_limit, state_limit):
+        from adaptive_tracking.compiled.loop import inputs_of
+
+        self.loop = loop
+        self.gains, self.parameters, self.truth = inputs_of(plant, controller, truth)
+        self.with_truth = truth is not None
+        self.book = book
+        self.controller = controller
+        self.n, self.m = plant.n, plant.m
+        self.velocity_limit, self.state_limit = velocity_limit, state_limit
+
+    # the chunk's outputs -------------------------------------------------------------
+
+    def rows(self) -> tuple[int, int, int, int]:
+        """Rows of `out`: |x - x_d|^2, singular at the first evaluation, at any, non-finite."""
+        base = self.n + 2 * self.m
+        return base, base + 1, base + 2, base + 3
+
+    def first_stop(self, evaluation_stops, states: np.ndarray):
+        """(index of the first tick that stops the run, reason, booked?) or None.
+
+        evaluation_stops: [(flags per tick, reason)] of the controller's evaluations (the tick
+        is not booked); states: the state after each checked tick (columns; the tick is booked,
+        then the run stops)."""
+        from adaptive_tracking.simulation.simulator import _check_state, _Diverged
+
+        n = self.n
+        candidates = []
+        for order, (flags, reason) in enumerate(evaluation_stops):
+            hits = np.flatnonzero(flags != 0.0)
+            if hits.size:
+                candidates.append((int(hits[0]), order, reason, False))
+        if states.shape[1]:
+            dq, c = states[n:2 * n], states[2 * n:]
+            with np.errstate(invalid="ignore", over="ignore"):
+                size = np.abs(c).max(axis=0) if c.shape[0] else np.zeros(states.shape[1])
+                good = (np.isfinite(states).all(axis=0)
+                        & (np.abs(dq).max(axis=0) <= self.velocity_limit)
+                        & (size <= self.state_limit))
+            bad = np.flatnonzero(~good)
+            if bad.size:
+                index = int(bad[0])
+                try:
+                    _check_state(states[:n, index], dq[:, index], c[:, index],
+                                 self.velocity_limit, self.state_limit)
+                    reason = "non-finite state"  # pragma: no cover - _check_state agrees
+                except _Diverged as error:
+                    reason = error.reason
+                candidates.append((index, len(evaluation_stops), reason, True))
+        if not candidates:
+            return None
+        index, _, reason, booked = min(candidates)
+        return index, reason, booked
+
+    def book_ticks(self, first_tick, period, starts, references, disturbances, out, count):
+        """Book `count` ticks from `first_tick`: ISE, peak |tau|, the log and the observer."""
+        if count <= 0:
+            return
+        book = self.book
+        n, m = self.n, self.m
+        tau = out[:n, :count]
+        x = out[n:n + m, :count]
+        dx = out[n + m:n + 2 * m, :count]
+        half = book.half_period
+        previous = book.previous_error2
+        ise = book.ise
+        for error2 in out[n + 2 * m, :count].tolist():
+            if previous is not None:
+                ise += half * (previous + error2)
+            previous = error2
+        book.ise, book.previous_error2 = ise, previous
+        np.maximum(book.max_abs_tau, np.abs(tau).max(axis=1), out=book.max_abs_tau)
+        ticks = np.arange(first_tick, first_tick + count)
+        logged = np.flatnonzero(ticks % book.log_stride == 0)
+        if logged.size:
+            self._log(ticks[logged] * period, starts[:, logged], references[logged],
+                      disturbances[logged], tau[:, logged], x[:, logged], dx[:, logged])
+        if book.observer_stride and book.observer is not None:
+            from adaptive_tracking.simulation.recording import _call_observer
+
+            for j in np.flatnonzero(ticks % book.observer_stride == 0):
+                if book.observer is None:
+                    break
+                book.observer = _call_observer(book.observer, float(ticks[j] * period),
+                                               starts[:n, j], x[:, j], references[j, :m])
+
+    def _log(self, times, states, references, disturbances, tau, x, dx):
+        logger = self.book.logger
+        start = logger.count
+        rows = min(times.size, logger.t.size - start)
+        if rows <= 0:
+            return
+        stop = start + rows
+        n, m = self.n, self.m
+        logger.t[start:stop] = times[:rows]
+        logger.q[start:stop] = states[:n, :rows].T
+        logger.dq[start:stop] = states[n:2 * n, :rows].T
+        logger.x[start:stop] = x[:, :rows].T
+        logger.dx[start:stop] = dx[:, :rows].T
+        logger.x_d[start:stop] = references[:rows, :m]
+        logger.dx_d[start:stop] = references[:rows, m:2 * m]
+        logger.ddx_d[start:stop] = references[:rows, 2 * m:]
+        logger.tau[start:stop] = tau[:, :rows].T
+        if logger.tau_d is not None:
+            logger.tau_d[start:stop] = disturbances[:rows]
+        controller_states = states[2 * n:, :rows]
+        for key, value in self.controller.unpack(controller_states).items():
+            logger.estimates[key][start:stop] = np.asarray(value).T
+        if logger.lyapunov is not None:
+            values = self.loop.lyapunov(states[:, :rows], references[:rows].T, self.gains,
+                                        self.parameters, self.truth)
+            logger.lyapunov[start:stop] = np.asarray(values).ravel()
+        logger.count = stop
+
+
+def run_continuous(loop, plant, controller, trajectory, disturbance, q, dq, state, ticks, h,
+                   book, velocity_limit, state_limit, truth) -> None:
+    """The continuous loop (simulator._run_continuous) on the compiled RK4 step."""
+    from adaptive_tracking.compiled.loop import CHUNK
+
+    run = _Run(loop, plant, controller, truth, book, velocity_limit, state_limit)
+    n = plant.n
+    half = 0.5 * h
+    y = np.concatenate((q, dq, state))
+    tick = 0
+    tick_rows = _reference_rows(trajectory, [0.0])
+    tick_disturbances = _disturbance_rows(disturbance, [0.0], n)
+    _, first_row, any_row, _ = run.rows()
+    while tick < ticks:
+        count = min(CHUNK, ticks - tick)
+        times = [(tick + j) * h for j in range(count + 1)]  # as the Python loop forms them
+        halves = [t + half for t in times[:-1]]
+        references = np.vstack((tick_rows[-1:], _reference_rows(trajectory, times[1:])))
+        reference_halves = _reference_rows(trajectory, halves)
+        disturbances = np.vstack((tick_disturbances[-1:],
+                                  _disturbance_rows(disturbance, times[1:], n)))
+        disturbance_halves = _disturbance_rows(disturbance, halves, n)
+        w = np.hstack((references[:-1], reference_halves, references[1:], disturbances[:-1],
+                       disturbance_halves, disturbances[1:])).T
+        if count == CHUNK:
+            states, out = loop.chunk(y, run.gains, run.parameters, w, h)
+            states, out = np.asarray(states), np.asarray(out)
+        else:
+            states, out = _step_by_step(loop, y, run, w, h)
+        starts = np.hstack((y[:, None], states[:, :-1]))
+        stop = run.first_stop([(out[any_row], SINGULAR_REASON)], states)
+        if stop is None:
+            run.book_ticks(tick, h, starts, references, disturbances, out, count)
+            y = states[:, -1].copy()
+            tick += count
+            tick_rows, tick_disturbances = references, disturbances
+            continue
+        index, reason, booked = stop
+        run.book_ticks(tick, h, starts, references, disturbances, out, index + int(booked))
+        book.t_now = (tick + index + int(booked)) * h
+        book.stop(reason)
+        return
+    # the final sample is logged, not integrated (its first evaluation only)
+    book.t_now = ticks * h
+    w = np.concatenate((tick_rows[-1], tick_rows[-1], tick_rows[-1], tick_disturbances[-1],
+                        tick_disturbances[-1], tick_disturbances[-1]))
+    _, out = loop.step(y, run.gains, run.parameters, w, h)
+    out = np.asarray(out)
+    if out[first_row, 0] != 0.0:
+        book.stop(SINGULAR_REASON)
+        return
+    run.book_ticks(ticks, h, y[:, None], tick_rows[-1:], tick_disturbances[-1:], out, 1)
+
+
+def run_sampled(loop, plant, controller, trajectory, disturbance, q, dq, ticks, period,
+                substeps, book, velocity_limit, state_limit, truth) -> None:
+    """The sampled loop (simulator._run_sampled) on the compiled controller tick."""
+    from adaptive_tracking.compiled.loop import CHUNK
+
+    run = _Run(loop, plant, controller, truth, book, velocity_limit, state_limit)
+    n = plant.n
+    step = period / substeps
+    half = 0.5 * step
+    y = np.concatenate((q, dq, controller.initial_state()))
+    _, _, any_row, nonfinite_row = run.rows()
+    tick = 0
+    while tick <= ticks:
+        count = min(CHUNK, ticks + 1 - tick)  # the final tick is booked too
+        times = [(tick + j) * period for j in range(count)]
+        references = _reference_rows(trajectory, times)
+        stage_times = []
+        for t in times:
+            for sub in range(substeps):
+                start = t + sub * step
+                stage_times += [start, start + half, start + step]
+        disturbances = _disturbance_rows(disturbance, stage_times, n)
+        w = np.hstack((references, disturbances.reshape(count, 3 * substeps * n))).T
+        if count == CHUNK:
+            states, out = loop.chunk(y, run.gains, run.parameters, w, period)
+            states, out = np.asarray(states), np.asarray(out)
+        else:
+            states, out = _step_by_step(loop, y, run, w, period)
+        starts = np.hstack((y[:, None], states[:, :-1]))
+        logged_disturbances = disturbances[::3 * substeps]
+        final = tick + count - 1 == ticks
+        # the final tick's new state is never formed on the Python path: not checked
+        stop = run.first_stop([(out[any_row], SINGULAR_REASON), (out[nonfinite_row], NONFINITE_REASON)],
+                              states[:, :-1] if final else states)
+        if stop is None:
+            run.book_ticks(tick, period, starts, references, logged_disturbances, out, count)
+            y = states[:, -1].copy()
+            tick += count
+            continue
+        index, reason, booked = stop
+        run.book_ticks(tick, period, starts, references, logged_disturbances, out,
+                       index + int(booked))
+        t = (tick + index) * period
+        book.t_now = t + period if booked else t
+        book.stop(reason)
+        return
+    book.t_now = ticks * period
+
+
+def _step_by_step(loop, y, run, w, h):
+    """The chunk's outputs for fewer than CHUNK ticks, one `step` call per tick."""
+    states, outs = [], []
+    for j in range(w.shape[1]):
+        y, out = loop.step(y, run.gains, run.parameters, w[:, j], h)
+        y = np.asarray(y).ravel()
+        states.append(y)
+        outs.append(np.asarray(out).ravel())
+    return np.array(states).T, np.array(outs).T
