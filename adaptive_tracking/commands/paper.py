@@ -2,6 +2,7 @@
 
     adaptive-tracking paper [--case {1,2}] [--controller abttc|ajac|both] [--model urdf|analytic]
                             [--duration 40] [--dt 0.001] [--rate HZ] [--out DIR] [--view]
+                            [--backend python|compiled]
 
 Without --case both cases run, into DIR/case1 and DIR/case2. Each case directory gets
 metrics.json, log_<controller>.npz, PNG figures (cf. Figs. 3-9) and replay.html. DIR is written
@@ -20,7 +21,17 @@ from adaptive_tracking.commands.arguments import (
     integer_at_least,
     positive,
 )
+from adaptive_tracking.choices import BACKEND_NAMES
 from adaptive_tracking.exceptions import ParameterError
+
+
+def add_backend_argument(parser: argparse.ArgumentParser) -> None:
+    """--backend python|compiled (paper and run share it)."""
+    parser.add_argument(
+        "--backend", choices=BACKEND_NAMES, default="python",
+        help="python: the readable reference loop (default); compiled: the same closed loop "
+             "generated as C by CasADi, compiled and cached (adaptive_tracking.compiled; needs "
+             "the 'compiled' extra, refuses what it does not cover, naming it)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,6 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--view", action="store_true",
                         help="stream the simulation to a meshcat viewer on 127.0.0.1")
     parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
+    add_backend_argument(parser)
     parser.add_argument("--abttc-gains", type=gain_overrides("--abttc-gains"), default=None,
                         metavar="NAME=VALUE,...",
                         help="override Table 2 gains, e.g. eta=400 (alpha beta eta gamma_k "
@@ -84,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
                               replay=not args.no_replay, rate=args.rate,
                               abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains,
                               shown_directory=(args.out if args.case is not None
-                                               else args.out / f"case{case}"))
+                                               else args.out / f"case{case}"),
+                              backend=args.backend)
             exit_code = max(exit_code, writer.exit_code())
             print()
     print(f"outputs in {directory.final.resolve()}")

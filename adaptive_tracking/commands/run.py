@@ -8,7 +8,7 @@ tool and parameter error, end to end.
         [--duration S] [--payload KG] [--tool-offset X,Y,Z] [--param-error FRACTION]
         [--length-error FRACTION] [--length-perturbation FRACTION]
         [--disturbance none|paper|constant|sine] [--rate HZ] [--dt S] [--seed N] [--view]
-        --out DIR
+        [--backend python|compiled] --out DIR
 
 Writes into DIR what `paper` writes: metrics.json ({"<controller>": {...}} with the same keys,
 plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html, and
@@ -139,6 +139,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-stride", type=integer_at_least("--log-stride", 1), default=None,
                         help="log every N-th controller step (default: every 10 ms); a log "
                              "that would not fit in memory is refused before the run")
+    from adaptive_tracking.commands.paper import add_backend_argument
+
+    add_backend_argument(parser)
 
 
 def config_from_args(args: argparse.Namespace):
@@ -197,6 +200,7 @@ def config_from_args(args: argparse.Namespace):
         orientation_axis=tuple(args.rotation_axis),
         log_every=0.01 if args.log_stride is None else args.log_stride * (
             args.dt if args.rate is None else 1.0 / args.rate),
+        backend=getattr(args, "backend", "python"),
     )
 
 
@@ -320,6 +324,11 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     scenario = build_scenario(config)
     check_run_fits(scenario.plant, scenario.controller, config.duration, config.dt, config.rate,
                    config.log_every)
+    if getattr(config, "backend", "python") == "compiled":  # refusals before anything is written
+        from adaptive_tracking.compiled import preflight
+
+        preflight(scenario.plant, scenario.controller, config.dt, config.rate,
+                  getattr(scenario, "measurement_model", None))
     probe_sampling_rate(lambda seconds: scenario.simulate(duration=seconds), config.rate,
                         config.duration, what=config.controller.upper())
     writer = RunWriter(out, echo)

@@ -71,3 +71,14 @@ def prepare_run(plant, controller, mode: str, substeps: int, measurement_model=N
     from adaptive_tracking.compiled.loop import prepare
 
     return PreparedRun(prepare(plant, controller, mode, substeps), mode)
+
+
+def preflight(plant, controller, dt: float = 1e-3, rate: float | None = None,
+              measurement_model=None) -> PreparedRun:
+    """`prepare_run` for the loop `simulate(..., dt=dt, rate=rate)` will run: the refusals
+    (and the build or cache load) a command makes before it writes anything."""
+    import math
+
+    substeps = 1 if rate is None else max(1, math.ceil((1.0 / rate) / dt - 1e-9))
+    return prepare_run(plant, controller, "continuous" if rate is None else "sampled", substeps,
+                       measurement_model)

@@ -10,7 +10,8 @@ Three functions per (plant structure, controller structure, loop mode):
     chunk(...)                       `step` folded CHUNK times by `mapaccum`: one call advances
                                      CHUNK ticks and returns every tick's state and outputs
     lyapunov(y, reference, gains, plant, truth)   the controller's Lyapunov function (NaN where
-                                     J_hat is singular, as the Python log records it)
+                                     J_hat is singular, as the Python log records it) at
+                                     LYAPUNOV_BLOCK log samples per call
 
 w holds the exogenous signals of a tick, sampled in Python at exactly the times the Python loop
 samples them: continuous [x_d, x_d', x_d'' at t, t + h/2, t + h; tau_d at t, t + h/2, t + h],
@@ -50,18 +51,24 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from adaptive_tracking.compiled.laws import check_supported, gain_vector, symbolic_controller
+from adaptive_tracking.compiled.laws import (
+    check_supported,
+    gain_vector,
+    symbolic_controller,
+)
 from adaptive_tracking.compiled.models import (
     SymbolicControlModel,
     SymbolicPlant,
     check_model_supported,
+    check_plant_supported,
 )
 from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 1
+BACKEND_VERSION = 3
 CHUNK = 1000  # ticks per call of `chunk`
+LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 CACHE_ENVIRONMENT = "ADAPTIVE_TRACKING_CACHE_DIR"
 COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
@@ -114,6 +121,7 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "backend_version": BACKEND_VERSION,
         "casadi": ca.__version__,
         "chunk": CHUNK,
+        "lyapunov_block": LYAPUNOV_BLOCK,
         "mode": mode,
         "substeps": int(substeps),
         "controller": type(controller).__name__,
@@ -238,6 +246,11 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
                          ca.logic_not(finite))
     else:
         raise CompiledBackendUnsupported(f"the loop mode {mode!r}")
+    # dense outputs: the evaluation buffers below write them as plain arrays; common
+    # subexpressions merged (the plant's and the model's sin/cos, rotations, ...)
+    y_next, out = ca.densify(y_next), ca.densify(out)
+    merged = ca.cse(ca.vertcat(y_next, out))
+    y_next, out = merged[:ny], merged[ny:]
     step_function = ca.Function("at_step", [y, gains, parameters, w, h], [y_next, out],
                                 ["y", "gains", "plant", "w", "h"], ["y_next", "out"])
     folded = step_function.mapaccum("at_fold", CHUNK)
@@ -257,13 +270,49 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         _objects(c), measurement, _reference(reference_block, m), mass,
         truth_objects[:controller.n_kinematic], truth_objects[controller.n_kinematic:])
     singular = recorder.take()
-    value = ca.if_else(singular, np.nan, ca.SX(value))
-    lyapunov = ca.Function("at_lyapunov", [y, reference_block, gains, parameters, truth], [value],
+    value = ca.densify(ca.if_else(singular, np.nan, ca.SX(value)))
+    lyapunov = ca.Function("lyapunov", [y, reference_block, gains, parameters, truth], [value],
                            ["y", "reference", "gains", "plant", "truth"], ["V"])
-    return {"at_step": step_function, "at_chunk": chunk, "at_lyapunov": lyapunov}
+    block = lyapunov.map(LYAPUNOV_BLOCK)
+    arguments = [ca.MX.sym(name, lyapunov.size_in(i)[0], LYAPUNOV_BLOCK if i < 2 else 1)
+                 for i, name in enumerate(("y", "reference", "gains", "plant", "truth"))]
+    lyapunov_block = ca.Function("at_lyapunov", arguments, [block(*arguments)],
+                                 ["y", "reference", "gains", "plant", "truth"], ["V"])
+    return {"at_step": step_function, "at_chunk": chunk, "at_lyapunov": lyapunov_block}
 
 
 # ---------------------------------------------------------------------- compile and cache
+
+
+class Evaluator:
+    """A CasADi function evaluated into numpy arrays through its evaluation buffer (about 0.2 us
+    per call instead of ~45 us for a DM call). Inputs: float64 arrays holding each input in
+    column-major order (a (columns, rows) C-order array); outputs: new arrays of shape
+    (columns, rows)."""
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self._buffer, self._evaluate = function.buffer()
+        self._shapes_in = [function.size_in(i) for i in range(function.n_in())]
+        self._shapes_out = [function.size_out(i) for i in range(function.n_out())]
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        keep = []
+        for i, (value, (rows, cols)) in enumerate(zip(args, self._shapes_in)):
+            array = np.ascontiguousarray(value, dtype=float)
+            if array.size != rows * cols:
+                raise ValueError(f"{self.function.name()} input {i}: {array.size} values, "
+                                 f"expected {rows * cols}")
+            keep.append(array)
+            self._buffer.set_arg(i, memoryview(array))
+        outputs = []
+        for i, (rows, cols) in enumerate(self._shapes_out):
+            out = np.empty((cols, rows))
+            self._buffer.set_res(i, memoryview(out))
+            outputs.append(out)
+        self._evaluate()
+        del keep
+        return outputs
 
 
 @dataclass
@@ -281,6 +330,13 @@ class CompiledLoop:
     load_s: float = 0.0
     directory: str | None = None
     notes: list[str] = field(default_factory=list)
+
+    def evaluators(self) -> tuple[Evaluator, Evaluator, Evaluator]:
+        """(step, chunk, lyapunov) evaluators, made once per loop (not thread-safe)."""
+        if not hasattr(self, "_evaluators"):
+            self._evaluators = (Evaluator(self.step), Evaluator(self.chunk),
+                                Evaluator(self.lyapunov))
+        return self._evaluators
 
     def describe(self) -> dict:
         return {"backend": "compiled", "mechanism": self.mechanism, "cache_hit": self.cache_hit,
@@ -309,7 +365,7 @@ def _compile(functions: dict[str, ca.Function], compiler: str, root: Path, key: 
         generator.generate(str(staging) + os.sep)
         result = subprocess.run(
             [compiler, *COMPILER_FLAGS, "-o", str(staging / "loop.so"), str(staging / "loop.c"),
-             "-lm"], capture_output=True, text=True)
+             "-lm"], capture_output=True, text=True, check=False)
         if result.returncode != 0:
             raise RuntimeError(f"{compiler} failed: {result.stderr.strip()[:500]}")
         (staging / "meta.json").write_text(json.dumps(
@@ -335,14 +391,19 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
     key = structure_key(structure)
     if key in _LOADED:
         loop = _LOADED[key]
-        return CompiledLoop(loop.step, loop.chunk, loop.lyapunov, key, loop.mechanism, True,
-                            directory=loop.directory)
+        check_plant_supported(plant)
+        check_model_supported(controller.model)
+        check_supported(controller)
+        again = CompiledLoop(loop.step, loop.chunk, loop.lyapunov, key, loop.mechanism, True,
+                             directory=loop.directory)
+        again._evaluators = loop.evaluators()
+        return again
     compiler = find_compiler()
     root = cache_root()
     directory = root / key
     if compiler is not None and (directory / "loop.so").is_file():
         # still refuse what is not covered, even on a hit (the key is only the structure)
-        SymbolicPlant(plant)
+        check_plant_supported(plant)
         check_model_supported(controller.model)
         check_supported(controller)
         clock = time.perf_counter()

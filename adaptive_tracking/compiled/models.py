@@ -32,9 +32,9 @@ from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
 
 def _jacobian_rate(matrix: ca.SX, variables: ca.SX, rates: ca.SX) -> ca.SX:
-    """d/dt matrix along variables' = rates, same shape (column-major vec and back)."""
+    """d/dt matrix along variables' = rates, same shape (one forward-mode sweep: jtimes)."""
     rows, cols = matrix.shape
-    return ca.reshape(ca.jacobian(ca.vec(matrix), variables) @ rates, rows, cols)
+    return ca.reshape(ca.jtimes(ca.vec(matrix), variables, rates), rows, cols)
 
 
 def check_model_supported(control_model) -> None:
@@ -92,8 +92,8 @@ class SymbolicControlModel:
         full = ca.SX.sym("pi", 10 * (model.njoints - 1))
         chain = JointChain(model)
         half = (dq + v) * 0.5
-        torque = (chain.rnea(q, half, a, full, np.array(model.gravity.linear))
-                  - chain.rnea(q, dq - half, ca.SX.zeros(n), full, None))
+        torque = chain.rnea_difference(q, (half, a, np.array(model.gravity.linear)),
+                                       (dq - half, ca.SX.zeros(n), None), full)
         inertia_columns = ca.jacobian(torque, full)[:, [int(c) for c in dynamic._base_inertia]]
         extra_count = self.n_dynamic - int(dynamic._base_inertia.size)
         extra = ca.SX.zeros(n, extra_count)
@@ -123,6 +123,22 @@ class SymbolicControlModel:
         return as_objects(self._Y_d(as_sx(q), as_sx(dq), as_sx(v), as_sx(a)))
 
 
+def check_plant_supported(plant) -> None:
+    """CompiledBackendUnsupported unless the plant is a PinocchioPlant the backend covers."""
+    if getattr(plant, "engine", None) != "pinocchio" or not hasattr(plant, "model"):
+        raise CompiledBackendUnsupported(
+            f"the {getattr(plant, 'engine', type(plant).__name__)} plant (only Pinocchio's)")
+    if plant.orientation:
+        raise CompiledBackendUnsupported("pose tasks")
+    if plant.nq != plant.n:
+        raise CompiledBackendUnsupported("continuous joints")
+    friction = plant.friction
+    if friction.has_coulomb and friction.coulomb_model == "soft":
+        raise CompiledBackendUnsupported(
+            "the truth's soft Coulomb friction (MuJoCo's frictionloss, stiction; use "
+            "the tanh model)")
+
+
 class SymbolicPlant:
     """The truth in SX: measure, saturate, acceleration, mass_matrix (module docstring).
 
@@ -131,17 +147,8 @@ class SymbolicPlant:
     inf for none)]."""
 
     def __init__(self, plant) -> None:
-        if getattr(plant, "engine", None) != "pinocchio" or not hasattr(plant, "model"):
-            raise CompiledBackendUnsupported(
-                f"the {getattr(plant, 'engine', type(plant).__name__)} plant (only Pinocchio's)")
-        if plant.orientation:
-            raise CompiledBackendUnsupported("pose tasks")
-        if plant.nq != plant.n:
-            raise CompiledBackendUnsupported("continuous joints")
+        check_plant_supported(plant)
         friction = plant.friction
-        if friction.has_coulomb and friction.coulomb_model == "soft":
-            raise CompiledBackendUnsupported(
-                "the truth's soft Coulomb friction (MuJoCo's frictionloss, stiction)")
         model = plant.model
         self.n = n = int(plant.n)
         self.m = int(plant.m)
@@ -179,7 +186,7 @@ class SymbolicPlant:
         q, dq, tau = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
         parameters = ca.SX.sym("plant", self.size)
         position = self.chain.frame_position(q, self.frame_id)
-        velocity = ca.jacobian(position, q) @ dq
+        velocity = ca.jtimes(position, q, dq)
         self._measure = ca.Function("measure", [q, dq],
                                     [position[self.rows], velocity[self.rows]])
         inertias, armature, viscous, coulomb, _ = self.split(parameters)

@@ -24,16 +24,39 @@ SINGULAR_REASON = ("SingularJacobianError: J_hat is singular (J_hat J_hat^T not 
 NONFINITE_REASON = "non-finite torque or controller rate"
 
 
+_SAMPLES: dict = {}  # (kind, id(source), times...) -> (source, rows): reused by the next run
+_SAMPLE_CACHE_ENTRIES = 512
+
+
+def _cached(kind, source, times, compute) -> np.ndarray:
+    """Rows sampled from `source` (a trajectory or disturbance) at `times`, kept for the next
+    run over the same times (the paper runs both controllers on one trajectory): sampling in
+    Python is the largest cost the compiled backend leaves."""
+    key = (kind, id(source), times[0], times[-1], len(times))
+    hit = _SAMPLES.get(key)
+    if hit is not None and hit[0] is source:
+        return hit[1]
+    rows = compute()
+    if len(_SAMPLES) >= _SAMPLE_CACHE_ENTRIES:
+        _SAMPLES.pop(next(iter(_SAMPLES)))
+    _SAMPLES[key] = (source, rows)
+    return rows
+
+
 def _reference_rows(trajectory, times) -> np.ndarray:
     """[x_d, x_d', x_d''] at each time, (T, 3m)."""
-    sample = trajectory.sample
-    return np.array([np.concatenate((r.x, r.dx, r.ddx)) for r in map(sample, times)])
+    def compute():
+        samples = list(map(trajectory.sample, times))
+        return np.hstack((np.array([r.x for r in samples]), np.array([r.dx for r in samples]),
+                          np.array([r.ddx for r in samples])))
+    return _cached("reference", trajectory, times, compute)
 
 
 def _disturbance_rows(disturbance, times, n: int) -> np.ndarray:
     if disturbance is None:
         return np.zeros((len(times), n))
-    return np.array([disturbance(t) for t in times], dtype=float).reshape(len(times), n)
+    return _cached("disturbance", disturbance, times, lambda: np.array(
+        [disturbance(t) for t in times], dtype=float).reshape(len(times), n))
 
 
 class _Run:
@@ -43,12 +66,46 @@ class _Run:
         from adaptive_tracking.compiled.loop import inputs_of
 
         self.loop = loop
+        self.evaluators = loop.evaluators()
         self.gains, self.parameters, self.truth = inputs_of(plant, controller, truth)
         self.with_truth = truth is not None
         self.book = book
         self.controller = controller
         self.n, self.m = plant.n, plant.m
         self.velocity_limit, self.state_limit = velocity_limit, state_limit
+
+    def advance(self, y, w, h, count):
+        """(states after each tick, outputs of each tick), both (rows, ticks), for `count`
+        ticks from state y with the exogenous rows w (ticks, entries): one chunk call when
+        count == CHUNK, else one step call per tick."""
+        from adaptive_tracking.compiled.loop import CHUNK
+
+        step, chunk, _ = self.evaluators
+        if count == CHUNK:
+            states, out = chunk(y, self.gains, self.parameters, w, h)
+            return states.T, out.T
+        states, outs = [], []
+        for j in range(count):
+            y, out = step(y, self.gains, self.parameters, w[j], h)
+            y = y.ravel()
+            states.append(y)
+            outs.append(out.ravel())
+        return np.array(states).T, np.array(outs).T
+
+    def lyapunov(self, states, references) -> np.ndarray:
+        """V at each column of `states` with the reference rows, LYAPUNOV_BLOCK per call (the
+        last block padded with its last sample)."""
+        from adaptive_tracking.compiled.loop import LYAPUNOV_BLOCK
+
+        evaluate = self.evaluators[2]
+        count = states.shape[1]
+        values = []
+        for start in range(0, count, LYAPUNOV_BLOCK):
+            block = np.arange(start, start + LYAPUNOV_BLOCK).clip(max=count - 1)
+            value = evaluate(states[:, block].T, references[block], self.gains,
+                             self.parameters, self.truth)[0]
+            values.append(value.ravel()[:min(LYAPUNOV_BLOCK, count - start)])
+        return np.concatenate(values)
 
     # the chunk's outputs -------------------------------------------------------------
 
@@ -148,9 +205,7 @@ class _Run:
         for key, value in self.controller.unpack(controller_states).items():
             logger.estimates[key][start:stop] = np.asarray(value).T
         if logger.lyapunov is not None:
-            values = self.loop.lyapunov(states[:, :rows], references[:rows].T, self.gains,
-                                        self.parameters, self.truth)
-            logger.lyapunov[start:stop] = np.asarray(values).ravel()
+            logger.lyapunov[start:stop] = self.lyapunov(states[:, :rows], references[:rows])
         logger.count = stop
 
 
@@ -177,12 +232,8 @@ def run_continuous(loop, plant, controller, trajectory, disturbance, q, dq, stat
                                   _disturbance_rows(disturbance, times[1:], n)))
         disturbance_halves = _disturbance_rows(disturbance, halves, n)
         w = np.hstack((references[:-1], reference_halves, references[1:], disturbances[:-1],
-                       disturbance_halves, disturbances[1:])).T
-        if count == CHUNK:
-            states, out = loop.chunk(y, run.gains, run.parameters, w, h)
-            states, out = np.asarray(states), np.asarray(out)
-        else:
-            states, out = _step_by_step(loop, y, run, w, h)
+                       disturbance_halves, disturbances[1:]))
+        states, out = run.advance(y, w, h, count)
         starts = np.hstack((y[:, None], states[:, :-1]))
         stop = run.first_stop([(out[any_row], SINGULAR_REASON)], states)
         if stop is None:
@@ -200,8 +251,7 @@ def run_continuous(loop, plant, controller, trajectory, disturbance, q, dq, stat
     book.t_now = ticks * h
     w = np.concatenate((tick_rows[-1], tick_rows[-1], tick_rows[-1], tick_disturbances[-1],
                         tick_disturbances[-1], tick_disturbances[-1]))
-    _, out = loop.step(y, run.gains, run.parameters, w, h)
-    out = np.asarray(out)
+    _, out = run.advance(y, w[None, :], h, 1)
     if out[first_row, 0] != 0.0:
         book.stop(SINGULAR_REASON)
         return
@@ -230,12 +280,8 @@ def run_sampled(loop, plant, controller, trajectory, disturbance, q, dq, ticks, 
                 start = t + sub * step
                 stage_times += [start, start + half, start + step]
         disturbances = _disturbance_rows(disturbance, stage_times, n)
-        w = np.hstack((references, disturbances.reshape(count, 3 * substeps * n))).T
-        if count == CHUNK:
-            states, out = loop.chunk(y, run.gains, run.parameters, w, period)
-            states, out = np.asarray(states), np.asarray(out)
-        else:
-            states, out = _step_by_step(loop, y, run, w, period)
+        w = np.hstack((references, disturbances.reshape(count, 3 * substeps * n)))
+        states, out = run.advance(y, w, period, count)
         starts = np.hstack((y[:, None], states[:, :-1]))
         logged_disturbances = disturbances[::3 * substeps]
         final = tick + count - 1 == ticks
@@ -257,12 +303,3 @@ def run_sampled(loop, plant, controller, trajectory, disturbance, q, dq, ticks, 
     book.t_now = ticks * period
 
 
-def _step_by_step(loop, y, run, w, h):
-    """The chunk's outputs for fewer than CHUNK ticks, one `step` call per tick."""
-    states, outs = [], []
-    for j in range(w.shape[1]):
-        y, out = loop.step(y, run.gains, run.parameters, w[:, j], h)
-        y = np.asarray(y).ravel()
-        states.append(y)
-        outs.append(np.asarray(out).ravel())
-    return np.array(states).T, np.array(outs).T

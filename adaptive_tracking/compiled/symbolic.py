@@ -142,15 +142,28 @@ class JointChain:
         """Joint torques (nv,) of the recursive Newton-Euler algorithm with the dynamic
         parameters `parameters` (10 per joint, SX or numbers) and the gravity vector (3,)
         (None: no gravity). Linear in `parameters`."""
+        return self.rnea_difference(q, (v, a, gravity), None, parameters)
+
+    def rnea_difference(self, q, first, second, parameters) -> ca.SX:
+        """rnea(q, *first) - rnea(q, *second) (each (v, a, gravity)) with ONE backward pass:
+        the body forces are subtracted before they are carried to the joints (the backward
+        pass is linear), which the polarized Slotine-Li regressor needs at half the cost."""
+        relative = [None] + [self.relative(j, q) for j in range(1, self.njoints)]
+        forces = self._body_forces(relative, *first, parameters)
+        if second is not None:
+            other = self._body_forces(relative, *second, parameters)
+            forces = [None] + [(fl - gl, fn - gn) for (fl, fn), (gl, gn) in
+                               zip(forces[1:], other[1:])]
+        return self._backward(relative, forces)
+
+    def _body_forces(self, relative, v, a, gravity, parameters) -> list:
         n = self.njoints
         velocity = [(ca.SX.zeros(3), ca.SX.zeros(3))] + [None] * (n - 1)
         base = ca.SX.zeros(3) if gravity is None else -ca.DM(np.asarray(gravity, float))
         acceleration = [(ca.SX(base), ca.SX.zeros(3))] + [None] * (n - 1)
-        relative = [None] * n
         forces = [None] * n
         for j in range(1, n):
-            R, p = self.relative(j, q)
-            relative[j] = (R, p)
+            R, p = relative[j]
             vl, vw = velocity[self.parents[j]]
             al, aw = acceleration[self.parents[j]]
             # parent motion seen in this joint's frame: R^T (v + w x p), R^T w
@@ -170,6 +183,11 @@ class JointChain:
             velocity[j], acceleration[j] = (vl, vw), (al, aw)
             pi = parameters[10 * (j - 1): 10 * j]
             forces[j] = _body_force(pi, (vl, vw), (al, aw))
+        return forces
+
+    def _backward(self, relative, forces) -> ca.SX:
+        n = self.njoints
+        forces = list(forces)
         tau = [None] * self.nv
         for j in range(n - 1, 0, -1):
             fl, fn = forces[j]

@@ -152,9 +152,10 @@ def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
 
 
 def run_controller(setup: PaperSetup, name: str, duration: float, dt: float = 1e-3,
-                   log_every: float = 0.01, observer=None, rate: float | None = None):
-    """Simulate one controller on the setup (continuous, or sampled at `rate` Hz); returns
-    (controller, SimulationResult)."""
+                   log_every: float = 0.01, observer=None, rate: float | None = None,
+                   backend: str = "python"):
+    """Simulate one controller on the setup (continuous, or sampled at `rate` Hz) on the
+    "python" or "compiled" backend; returns (controller, SimulationResult)."""
     from adaptive_tracking.simulation import simulate
 
     controller = setup.controller(name)
@@ -163,7 +164,7 @@ def run_controller(setup: PaperSetup, name: str, duration: float, dt: float = 1e
         setup.plant, controller, setup.trajectory, duration, dt=dt,
         mode="continuous" if rate is None else "sampled", rate=rate,
         disturbance=setup.disturbance, truth=setup.truth, q0=setup.q0, dq0=setup.dq0,
-        log_every=log_every, observer=observer, meta=meta,
+        log_every=log_every, observer=observer, meta=meta, backend=backend,
     )
     return controller, result
 
@@ -219,11 +220,14 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
              duration: float = 40.0, dt: float = 1e-3, log_every: float = 0.01,
              view: bool = False, figures: bool = True, replay: bool = True,
              rate: float | None = None, echo=print, abttc_gains: dict | None = None,
-             ajac_gains: dict | None = None, shown_directory=None) -> RunWriter:
+             ajac_gains: dict | None = None, shown_directory=None,
+             backend: str = "python") -> RunWriter:
     """Run one case for `controllers` and write the outputs into `out_dir`; returns the
     RunWriter (its `metrics` dict, `results` and `exit_code()`). `abttc_gains` / `ajac_gains`
     override some of the paper's gains ({'eta': 400.0}); `shown_directory` is the name printed
-    for `out_dir` (the final directory when the outputs are staged elsewhere)."""
+    for `out_dir` (the final directory when the outputs are staged elsewhere); `backend`
+    "compiled" runs the closed loop in generated C (adaptive_tracking.compiled), refusing what it
+    does not cover before anything is written."""
     from adaptive_tracking.experiments.preflight import probe_sampling_rate
     from adaptive_tracking.metrics import compute_metrics
     from adaptive_tracking.simulation.recording import check_run_fits
@@ -235,8 +239,13 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     setup.ajac_gains = registry.with_overrides(setup.ajac_gains, ajac_gains, "--ajac-gains")
     for name in controllers:  # before anything is written
         check_run_fits(setup.plant, setup.controller(name), duration, dt, rate, log_every)
+        if backend == "compiled":  # refusals (and the build) before anything is written
+            from adaptive_tracking.compiled import preflight
+
+            preflight(setup.plant, setup.controller(name), dt, rate)
         probe_sampling_rate(
-            lambda seconds, name=name: run_controller(setup, name, seconds, dt=dt, rate=rate)[1],
+            lambda seconds, name=name: run_controller(setup, name, seconds, dt=dt, rate=rate,
+                                                      backend=backend)[1],
             rate, duration, what=name.upper())
     writer = RunWriter(out_dir, echo)
     with contextlib.ExitStack() as stack:
@@ -245,7 +254,7 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
             echo(f"case {case}, {name.upper()} ({model_path} model): simulating {duration:g} s ...")
             controller, result = run_controller(
                 setup, name, duration, dt=dt, log_every=log_every, rate=rate,
-                observer=live.observer if live is not None else None,
+                observer=live.observer if live is not None else None, backend=backend,
             )
             entry = compute_metrics(result, controller)
             entry["meta"] = {
@@ -254,6 +263,7 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
                 "divergence_reason": result.divergence_reason,
                 "gains": controller.gains.as_dict(),
                 "plant": setup.plant.describe(),
+                **({"backend": result.meta["backend"]} if "backend" in result.meta else {}),
                 **({"initial_estimate_fit": setup.meta["initial_estimate_fit"]}
                    if "initial_estimate_fit" in setup.meta else {}),
             }

@@ -86,6 +86,9 @@ class ScenarioConfig:
     camera_rate: float | None = None  # Hz; None: ideal x, x'
     camera_latency: float = 0.0  # s
     camera_noise: float = 0.0  # m, per axis
+    # "python" (the readable reference) or "compiled" (adaptive_tracking.compiled: the same
+    # loop generated as C; what it does not cover is refused, naming the feature)
+    backend: str = "python"
 
 
 def with_orientation(placement: Placement, plant, config) -> Placement:
