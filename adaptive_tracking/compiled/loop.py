@@ -31,8 +31,8 @@ the shared library and meta.json. Safe to delete at any time (the next run rebui
 write into a temporary directory next to it and rename it into place, so concurrent builders
 never leave a half-written entry (the loser of the race uses the winner's).
 
-Without a C compiler (no $CC, cc or gcc on PATH) the same functions run in CasADi's
-interpreter (one line says so; slower, same results).
+Without a C compiler (no $CC, cc or gcc on PATH, or $ADAPTIVE_TRACKING_COMPILER=none) the same
+functions run in CasADi's interpreter (one line says so; slower, same results).
 """
 
 from __future__ import annotations
@@ -70,6 +70,7 @@ BACKEND_VERSION = 3
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 CACHE_ENVIRONMENT = "ADAPTIVE_TRACKING_CACHE_DIR"
+COMPILER_ENVIRONMENT = "ADAPTIVE_TRACKING_COMPILER"
 COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
 _interpreter_noted = False
@@ -85,7 +86,11 @@ def cache_root() -> Path:
 
 
 def find_compiler() -> str | None:
-    """The C compiler to use ($CC, cc, gcc), or None."""
+    """The C compiler to use: $ADAPTIVE_TRACKING_COMPILER ("none": CasADi's interpreter, as
+    the tests use to check many structures quickly), else $CC, cc, gcc; None if there is none."""
+    chosen = os.environ.get(COMPILER_ENVIRONMENT)
+    if chosen:
+        return None if chosen.lower() == "none" else shutil.which(chosen)
     for candidate in (os.environ.get("CC"), "cc", "gcc"):
         if candidate and shutil.which(candidate):
             return shutil.which(candidate)
@@ -387,42 +392,40 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
     """The compiled loop of this structure: from this process's memory, the disk cache, or
     built now (CompiledBackendUnsupported first, for anything not covered)."""
     global _interpreter_noted
+    # refuse what is not covered first, also on a hit (the key is only the structure)
+    check_plant_supported(plant)
+    check_model_supported(controller.model)
+    check_supported(controller)
     structure = structure_of(plant, controller, mode, substeps)
     key = structure_key(structure)
-    if key in _LOADED:
-        loop = _LOADED[key]
-        check_plant_supported(plant)
-        check_model_supported(controller.model)
-        check_supported(controller)
+    compiler = find_compiler()
+    memo = (key, compiler is not None)
+    if memo in _LOADED:
+        loop = _LOADED[memo]
         again = CompiledLoop(loop.step, loop.chunk, loop.lyapunov, key, loop.mechanism, True,
                              directory=loop.directory)
         again._evaluators = loop.evaluators()
         return again
-    compiler = find_compiler()
     root = cache_root()
     directory = root / key
     if compiler is not None and (directory / "loop.so").is_file():
-        # still refuse what is not covered, even on a hit (the key is only the structure)
-        check_plant_supported(plant)
-        check_model_supported(controller.model)
-        check_supported(controller)
         clock = time.perf_counter()
         step, chunk, lyapunov = _load(directory)
         loop = CompiledLoop(step, chunk, lyapunov, key, "compiled", True,
                             load_s=time.perf_counter() - clock, directory=str(directory))
-        _LOADED[key] = loop
+        _LOADED[memo] = loop
         return loop
     clock = time.perf_counter()
     functions = build_functions(plant, controller, mode, substeps)
     build_s = time.perf_counter() - clock
     if compiler is None:
-        if not _interpreter_noted:
+        if not _interpreter_noted and os.environ.get(COMPILER_ENVIRONMENT, "").lower() != "none":
             print("note: no C compiler found ($CC, cc, gcc): the compiled backend runs in "
                   "CasADi's interpreter (slower, same results)", file=sys.stderr)
             _interpreter_noted = True
         loop = CompiledLoop(functions["at_step"], functions["at_chunk"], functions["at_lyapunov"],
                             key, "interpreted", False, build_s=build_s)
-        _LOADED[key] = loop
+        _LOADED[memo] = loop
         return loop
     clock = time.perf_counter()
     directory = _compile(functions, compiler, root, key)
@@ -432,7 +435,7 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
     loop = CompiledLoop(step, chunk, lyapunov, key, "compiled", False, build_s=build_s,
                         compile_s=compile_s, load_s=time.perf_counter() - clock,
                         directory=str(directory))
-    _LOADED[key] = loop
+    _LOADED[memo] = loop
     return loop
 
 

@@ -1,0 +1,405 @@
+"""The compiled backend (adaptive_tracking.compiled) against the Python path and Pinocchio.
+
+- The symbolic rebuild of kinematics, the torque regressor, M(q) and forward dynamics agrees with
+  Pinocchio on every registered robot, and the symbolic control model with the URDF model.
+- Equivalence: every registered robot, both controllers, both loop modes, short runs, the same
+  torques, states, estimates, Lyapunov values and metrics to 1e-9 relative. These run on
+  CasADi's interpreter (the very functions the C code is generated from) with a short chunk, so
+  many structures are checked in seconds; the paper's two cases run through gcc and the cache.
+- Refusals name the feature; the cache hits on a second build; gains are inputs (one compiled
+  function, two gain sets, both equal to the Python path).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+casadi = pytest.importorskip("casadi")
+
+from adaptive_tracking import robots
+from adaptive_tracking.compiled import loop as compiled_loop
+from adaptive_tracking.controllers import registry
+from adaptive_tracking.exceptions import CompiledBackendUnsupported
+from adaptive_tracking.simulation import simulate
+
+ROBOTS = tuple(robots.registered_robots())
+TOLERANCE = 1e-9
+COMPARED = ("t", "q", "dq", "x", "dx", "x_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov")
+
+
+@pytest.fixture
+def interpreted(monkeypatch, tmp_path):
+    """CasADi's interpreter, a short chunk (so the chunk path, the tail and several chunks all
+    run in a fraction of a second) and a private cache."""
+    monkeypatch.setenv("ADAPTIVE_TRACKING_COMPILER", "none")
+    monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(compiled_loop, "CHUNK", 40)
+    monkeypatch.setattr(compiled_loop, "_LOADED", {})
+
+
+def _use_compiler(monkeypatch, directory):
+    monkeypatch.delenv("ADAPTIVE_TRACKING_COMPILER", raising=False)
+    if compiled_loop.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(directory))
+    monkeypatch.setattr(compiled_loop, "_LOADED", {})
+    return directory
+
+
+@pytest.fixture
+def compiled_cache(monkeypatch, tmp_path_factory):
+    """gcc (skipped without a compiler) and a cache shared by this module's tests (the paper's
+    two cases share their structures: compiled once)."""
+    return _use_compiler(monkeypatch, tmp_path_factory.getbasetemp() / "compiled-cache")
+
+
+@pytest.fixture
+def fresh_compiled_cache(monkeypatch, tmp_path):
+    """gcc and an empty cache of this test's own."""
+    return _use_compiler(monkeypatch, tmp_path / "cache")
+
+
+def relative_difference(a, b) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape
+    if a.size == 0:
+        return 0.0
+    scale = max(float(np.nanmax(np.abs(a))), 1e-300)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    return float(np.nanmax(np.abs(a - b))) / scale
+
+
+def assert_equivalent(python, compiled) -> None:
+    for key in COMPARED:
+        assert relative_difference(getattr(python, key), getattr(compiled, key)) <= TOLERANCE, key
+    assert relative_difference(python.ise, compiled.ise) <= TOLERANCE
+    assert relative_difference(python.max_abs_tau, compiled.max_abs_tau) <= TOLERANCE
+    assert python.diverged == compiled.diverged
+    assert python.divergence_reason == compiled.divergence_reason
+    assert python.diverged_at == compiled.diverged_at
+
+
+def plain_scenario(robot: str, controller: str, rate=None, disturbance="none", duration=0.3):
+    """A scenario of `robot` (payload, parameter error, effort limits) whose controller has no
+    null-space posture (the compiled backend refuses it)."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig(
+        robot=robot, controller=controller, duration=duration, rate=rate, payload=0.3,
+        param_error=0.2, disturbance=disturbance))
+    built = registry.get(controller).build(scenario.control_model, scenario.controller.gains,
+                                           scenario.theta_k0, scenario.theta_d0)
+    return dataclasses.replace(scenario, controller=built)
+
+
+def run_both(scenario, **overrides):
+    c = scenario.config
+    arguments = {"dt": c.dt, "mode": "sampled" if c.rate else "continuous", "rate": c.rate,
+                     "disturbance": scenario.disturbance, "truth": scenario.truth,
+                     "q0": scenario.placement.q0, "dq0": scenario.placement.dq0,
+                     "log_every": c.log_every}
+    arguments.update(overrides)
+    duration = arguments.pop("duration", c.duration)
+    return tuple(simulate(scenario.plant, scenario.controller, scenario.placement.reference,
+                          duration, backend=backend, **arguments)
+                 for backend in ("python", "compiled"))
+
+
+# ------------------------------------------------------------------ the symbolic rebuild
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
+    import pinocchio as pin
+
+    from adaptive_tracking.compiled.symbolic import (
+        JointChain,
+        cholesky_solve,
+        dynamic_parameters,
+    )
+
+    loaded = robots.load(robot)
+    model, data = loaded.model, loaded.model.createData()
+    chain = JointChain(model)
+    n = model.nv
+    q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
+    parameters = casadi.SX.sym("pi", 10 * (model.njoints - 1))
+    gravity = np.array(model.gravity.linear)
+    regressor = casadi.Function("Y", [q, v, a], [casadi.jacobian(
+        chain.rnea(q, v, a, parameters, gravity), parameters)])
+    numeric = dynamic_parameters(model)
+    M = casadi.jacobian(chain.rnea(q, casadi.SX.zeros(n), a, numeric, None), a)
+    tau = casadi.SX.sym("tau", n)
+    forward = casadi.Function("f", [q, v, a, tau], [
+        M, cholesky_solve(M, tau - chain.rnea(q, v, casadi.SX.zeros(n), numeric, gravity)),
+        chain.frame_position(q, loaded.frame_id)])
+    rng = np.random.default_rng(3)
+    for q0 in loaded_configurations(loaded, rng):
+        v0, a0, t0 = rng.standard_normal((3, n))
+        expected_Y = pin.computeJointTorqueRegressor(model, data, q0, v0, a0)
+        assert np.abs(np.array(regressor(q0, v0, a0)) - expected_Y).max() <= 1e-12 * max(
+            1.0, np.abs(expected_Y).max())
+        M0, qdd, position = (np.array(x) for x in forward(q0, v0, a0, t0))
+        crba = pin.crba(model, data, q0)
+        crba = np.triu(crba) + np.triu(crba, 1).T
+        assert np.abs(M0 - crba).max() <= 1e-12 * np.abs(crba).max()
+        aba = pin.aba(model, data, q0, v0, t0)
+        assert np.abs(qdd.ravel() - aba).max() <= 1e-10 * max(1.0, np.abs(aba).max())
+        pin.framesForwardKinematics(model, data, q0)
+        assert np.abs(position.ravel() - data.oMf[loaded.frame_id].translation).max() <= 1e-14
+
+
+def loaded_configurations(loaded, rng, count=3):
+    from adaptive_tracking.joint_coordinates import JointCoordinates
+
+    return JointCoordinates(loaded.model).random_configurations(count, seed=int(rng.integers(100)))
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_symbolic_control_model_matches_the_urdf_model(robot):
+    from adaptive_tracking.compiled.models import SymbolicControlModel
+    from adaptive_tracking.dynamics import JointTerms
+    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+
+    loaded = robots.load(robot)
+    model = PinocchioControlModel(loaded, unknown_tool_offset=True, joint_terms=JointTerms())
+    symbolic = SymbolicControlModel(model)
+    rng = np.random.default_rng(5)
+    theta = model.nominal_kinematic_parameters() + 0.01 * rng.standard_normal(model.n_kinematic)
+    for q in loaded_configurations(loaded, rng):
+        dq, v, a = rng.standard_normal((3, model.n))
+        dtheta = rng.standard_normal(model.n_kinematic)
+        pairs = [
+            (model.kinematic_regressor(q, dq), symbolic._Y_k(q, dq)),
+            (model.jacobian(q, theta), symbolic._J(q, theta)),
+            (model.jacobian_and_rate(q, dq, theta, dtheta)[1],
+             symbolic._J_and_rate(q, dq, theta, dtheta)[1]),
+            (model.dynamic_regressor(q, dq, v, a), symbolic._Y_d(q, dq, v, a)),
+        ]
+        for expected, got in pairs:
+            got = np.array(got).reshape(np.shape(expected))
+            assert np.abs(got - expected).max() <= 1e-11 * max(1.0, np.abs(expected).max())
+
+
+# ------------------------------------------------------------------ equivalence
+
+
+@pytest.mark.parametrize("mode_rate", [None, 1000.0], ids=["continuous", "sampled"])
+@pytest.mark.parametrize("controller", registry.names())
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_both_backends_agree(interpreted, robot, controller, mode_rate):
+    scenario = plain_scenario(robot, controller, rate=mode_rate, disturbance="paper")
+    # 0.33 s: several chunks of 40 ticks and a tail of fewer
+    python, compiled = run_both(scenario, duration=0.33)
+    assert not python.diverged
+    assert compiled.meta["backend"]["mechanism"] == "interpreted"
+    assert_equivalent(python, compiled)
+
+
+def test_sampled_mode_with_sub_steps_agrees(interpreted):
+    scenario = plain_scenario("ur5", "abttc", rate=400.0, disturbance="sine")
+    python, compiled = run_both(scenario, duration=0.3)  # 2.5 ms period, 3 sub-steps of 1 ms
+    assert compiled.meta["substeps"] == 3
+    assert_equivalent(python, compiled)
+
+
+@pytest.mark.parametrize("mode_rate", [None, 500.0], ids=["continuous", "sampled"])
+def test_divergence_is_found_where_the_python_path_finds_it(interpreted, mode_rate):
+    scenario = plain_scenario("space_robot_2link", "abttc", rate=mode_rate)
+    python, compiled = run_both(scenario, duration=0.5, velocity_limit=0.05)
+    assert python.diverged and "joint speed" in python.divergence_reason
+    assert_equivalent(python, compiled)
+    start = np.abs(scenario.controller.initial_state()).max()
+    python, _ = run_both(scenario, duration=0.5)
+    peak = max(np.abs(python.theta_k_hat).max(), np.abs(python.theta_d_hat).max())
+    assert peak > start  # an estimate grows: a limit in between stops the run on the way
+    python, compiled = run_both(scenario, duration=0.5, state_limit=0.5 * (start + peak))
+    assert python.diverged and "controller state" in python.divergence_reason
+    assert_equivalent(python, compiled)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [1, 2])
+def test_paper_cases_on_the_compiled_loop(compiled_cache, case):
+    from adaptive_tracking.experiments.paper import paper_setup, run_controller
+
+    setup = paper_setup(case)
+    for name in registry.names():
+        _, python = run_controller(setup, name, 1.5)
+        _, compiled = run_controller(setup, name, 1.5, backend="compiled")
+        assert compiled.meta["backend"]["mechanism"] == "compiled"
+        assert_equivalent(python, compiled)
+        from adaptive_tracking.metrics import compute_metrics
+
+        for key, value in compute_metrics(python, setup.controller(name)).items():
+            other = compute_metrics(compiled, setup.controller(name))[key]
+            if isinstance(value, float) and key != "wall_time_s":
+                assert relative_difference(value, other) <= TOLERANCE, key
+
+
+# ------------------------------------------------------------------ cache and gains
+
+
+@pytest.mark.slow
+def test_second_build_is_a_cache_hit_and_gains_are_inputs(fresh_compiled_cache):
+    compiled_cache = fresh_compiled_cache
+    from adaptive_tracking.experiments.paper import paper_setup
+    from adaptive_tracking.gains import AJACGains
+
+    setup = paper_setup(1)
+    first = setup.controller("ajac")
+    other_gains = AJACGains(alpha=0.5, k_v=3.0, k_p=20.0, k=12.0, l_k=0.4, l_d=1.0)
+    second = registry.get("ajac").build(setup.control_model, other_gains,
+                                        setup.theta_k0 * 1.1, setup.theta_d0 * 0.9)
+    runs = []
+    for controller in (first, second):
+        for backend in ("python", "compiled"):
+            runs.append(simulate(setup.plant, controller, setup.trajectory, 1.2,
+                                 truth=setup.truth, q0=setup.q0, dq0=setup.dq0,
+                                 backend=backend))
+    assert_equivalent(runs[0], runs[1])
+    assert_equivalent(runs[2], runs[3])
+    assert relative_difference(runs[0].tau, runs[2].tau) > 1e-3  # the gains did change the run
+    built, reused = runs[1].meta["backend"], runs[3].meta["backend"]
+    assert built["cache_key"] == reused["cache_key"]  # one compiled function, two gain sets
+    assert not built["cache_hit"] and built["compile_s"] > 0
+    assert reused["cache_hit"]
+    entry = compiled_cache / built["cache_key"]
+    assert (entry / "loop.so").is_file() and (entry / "meta.json").is_file()
+    # a fresh process finds it on disk; a deleted cache is rebuilt
+    compiled_loop._LOADED.clear()
+    again = compiled_loop.prepare(setup.plant, first, "continuous", 1)
+    assert again.cache_hit and again.compile_s == 0.0
+    leftovers = [p.name for p in compiled_cache.iterdir() if p.name.startswith(".")]
+    assert leftovers == []  # no staging directory left behind
+
+
+def test_cache_location_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(tmp_path / "here"))
+    assert compiled_loop.cache_root() == tmp_path / "here"
+    monkeypatch.delenv("ADAPTIVE_TRACKING_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert compiled_loop.cache_root() == tmp_path / "xdg" / "adaptive_tracking" / "compiled"
+
+
+def test_structure_key_ignores_gains_and_estimates_but_not_structure():
+    from adaptive_tracking.experiments.paper import paper_setup
+    from adaptive_tracking.gains import ABTTCGains
+
+    setup = paper_setup(1)
+    one = setup.controller("abttc")
+    two = registry.get("abttc").build(setup.control_model, ABTTCGains(eta=50.0),
+                                      setup.theta_k0 * 2, setup.theta_d0)
+    key = compiled_loop.structure_key
+
+    def structure(controller, mode="continuous", substeps=1):
+        return key(compiled_loop.structure_of(setup.plant, controller, mode, substeps))
+
+    assert structure(one) == structure(two)
+    assert structure(one) != structure(setup.controller("ajac"))
+    assert structure(one) != structure(one, "sampled")
+    assert structure(one, "sampled", 1) != structure(one, "sampled", 2)
+
+
+# ------------------------------------------------------------------ refusals
+
+
+def refused(scenario_or_arguments) -> str:
+    with pytest.raises(CompiledBackendUnsupported) as error:
+        scenario_or_arguments()
+    message = str(error.value)
+    assert message.startswith("the compiled backend does not cover ")
+    assert message.endswith("yet (use --backend python)")
+    return message
+
+
+def test_refusals_name_the_feature(interpreted):
+    from adaptive_tracking.controllers.base import NullSpacePosture
+    from adaptive_tracking.experiments.paper import paper_setup
+    from adaptive_tracking.inverse import DampedRightInverse
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+    from adaptive_tracking.simulation.sensors import camera_model
+
+    setup = paper_setup(1)
+
+    def run(controller, plant=setup.plant, **extra):
+        return lambda: simulate(plant, controller, setup.trajectory, 0.01, q0=setup.q0,
+                                backend="compiled", **extra)
+
+    build = registry.get("abttc").build
+    posture = NullSpacePosture(setup.q0, 1.0)
+    assert "null-space posture" in refused(run(build(
+        setup.control_model, setup.abttc_gains, setup.theta_k0, setup.theta_d0, posture=posture)))
+    assert "DampedRightInverse" in refused(run(build(
+        setup.control_model, setup.abttc_gains, setup.theta_k0, setup.theta_d0,
+        inverse=DampedRightInverse())))
+    analytic = paper_setup(1, "analytic")
+    assert "SpaceRobotAnalyticModel" in refused(
+        lambda: simulate(analytic.plant, analytic.controller("abttc"), analytic.trajectory, 0.01,
+                         q0=analytic.q0, backend="compiled"))
+    camera = camera_model(100.0, 0.0, 0.0, seed=0)
+    assert "camera" in refused(run(setup.controller("abttc"), mode="sampled", rate=500.0,
+                                   measurement_model=camera))
+    projected = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
+                                              projection=True))
+    with_bounds = build(projected.control_model, projected.controller.gains,
+                        projected.theta_k0, projected.theta_d0,
+                        kinematic_bounds=projected.controller.kinematic_bounds,
+                        dynamic_bounds=projected.controller.dynamic_bounds)
+    assert "projection" in refused(lambda: simulate(
+        projected.plant, with_bounds, projected.placement.reference, 0.01,
+        q0=projected.placement.q0, backend="compiled"))
+    pose = build_scenario(ScenarioConfig(robot="panda", task="pose", duration=0.1))
+    assert "pose tasks" in refused(lambda: simulate(
+        pose.plant, pose.controller, pose.placement.reference, 0.01, q0=pose.placement.q0,
+        backend="compiled"))
+
+
+def test_soft_coulomb_truth_and_mujoco_are_refused(interpreted):
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    soft = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
+                                         friction="0.5"))
+    assert "soft Coulomb" in refused(lambda: simulate(
+        soft.plant, soft.controller, soft.placement.reference, 0.01, q0=soft.placement.q0,
+        backend="compiled"))
+    pytest.importorskip("mujoco")
+    engine = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
+                                           plant="mujoco"))
+    assert "mujoco plant" in refused(lambda: simulate(
+        engine.plant, engine.controller, engine.placement.reference, 0.01,
+        q0=engine.placement.q0, backend="compiled"))
+
+
+def test_unknown_backend_is_refused():
+    from adaptive_tracking.exceptions import ParameterError
+    from adaptive_tracking.experiments.paper import paper_setup
+
+    setup = paper_setup(1)
+    with pytest.raises(ParameterError, match="backend='fortran'"):
+        simulate(setup.plant, setup.controller("abttc"), setup.trajectory, 0.01, q0=setup.q0,
+                 backend="fortran")
+
+
+@pytest.mark.parametrize("mode_rate", [None, 1000.0], ids=["continuous", "sampled"])
+def test_joint_terms_and_tanh_friction_agree(interpreted, mode_rate):
+    """The model's armature, viscous and Coulomb columns against a truth with armature,
+    viscous and tanh Coulomb friction."""
+    from adaptive_tracking.dynamics import JointTerms
+    from adaptive_tracking.scenario.physics import Physics, apply_physics
+    from adaptive_tracking.simulation.friction import JointFriction
+
+    base = plain_scenario("ur5", "ajac", rate=mode_rate)
+    physics = Physics(friction=JointFriction(coulomb=0.3, viscous=0.2, armature=0.05,
+                                             coulomb_model="tanh"),
+                      model_terms=JointTerms())
+    scenario = apply_physics(base, physics, controller="ajac")
+    built = registry.get("ajac").build(scenario.control_model, scenario.controller.gains,
+                                       scenario.theta_k0, scenario.theta_d0)
+    scenario = dataclasses.replace(scenario, controller=built)
+    assert scenario.control_model.n_dynamic > base.control_model.n_dynamic
+    python, compiled = run_both(scenario, duration=0.25)
+    assert_equivalent(python, compiled)
