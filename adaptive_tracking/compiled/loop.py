@@ -40,17 +40,20 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from adaptive_tracking.compiled.cache import (
+    COMPILER_ENVIRONMENT,
+    cache_root,
+    compile_into_cache,
+    find_compiler,
+    load,
+)
 from adaptive_tracking.compiled.laws import (
     check_supported,
     gain_vector,
@@ -69,32 +72,8 @@ from adaptive_tracking.exceptions import CompiledBackendUnsupported
 BACKEND_VERSION = 3
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
-CACHE_ENVIRONMENT = "ADAPTIVE_TRACKING_CACHE_DIR"
-COMPILER_ENVIRONMENT = "ADAPTIVE_TRACKING_COMPILER"
-COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
 _interpreter_noted = False
-
-
-def cache_root() -> Path:
-    """Where compiled loops are kept (module docstring)."""
-    override = os.environ.get(CACHE_ENVIRONMENT)
-    if override:
-        return Path(override)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "adaptive_tracking" / "compiled"
-
-
-def find_compiler() -> str | None:
-    """The C compiler to use: $ADAPTIVE_TRACKING_COMPILER ("none": CasADi's interpreter, as
-    the tests use to check many structures quickly), else $CC, cc, gcc; None if there is none."""
-    chosen = os.environ.get(COMPILER_ENVIRONMENT)
-    if chosen:
-        return None if chosen.lower() == "none" else shutil.which(chosen)
-    for candidate in (os.environ.get("CC"), "cc", "gcc"):
-        if candidate and shutil.which(candidate):
-            return shutil.which(candidate)
-    return None
 
 
 # ---------------------------------------------------------------------- structure and key
@@ -353,41 +332,6 @@ class CompiledLoop:
 _LOADED: dict[str, CompiledLoop] = {}  # per process: a library is loaded once
 
 
-def _load(directory: Path) -> tuple[ca.Function, ca.Function, ca.Function]:
-    library = str(directory / "loop.so")
-    return tuple(ca.external(name, library) for name in ("at_step", "at_chunk", "at_lyapunov"))
-
-
-def _compile(functions: dict[str, ca.Function], compiler: str, root: Path, key: str) -> Path:
-    """Generate C, compile it in a temporary directory under `root`, rename it to root/key."""
-    root.mkdir(parents=True, exist_ok=True)
-    target = root / key
-    staging = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=root))
-    try:
-        generator = ca.CodeGenerator("loop.c")
-        for function in functions.values():
-            generator.add(function)
-        generator.generate(str(staging) + os.sep)
-        result = subprocess.run(
-            [compiler, *COMPILER_FLAGS, "-o", str(staging / "loop.so"), str(staging / "loop.c"),
-             "-lm"], capture_output=True, text=True, check=False)
-        if result.returncode != 0:
-            raise RuntimeError(f"{compiler} failed: {result.stderr.strip()[:500]}")
-        (staging / "meta.json").write_text(json.dumps(
-            {"key": key, "backend_version": BACKEND_VERSION, "casadi": ca.__version__,
-             "compiler": compiler, "flags": list(COMPILER_FLAGS), "created": time.time()}))
-        try:
-            os.rename(staging, target)
-        except OSError:
-            if not (target / "loop.so").is_file():
-                raise
-            shutil.rmtree(staging, ignore_errors=True)  # another builder won: use theirs
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return target
-
-
 def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledLoop:
     """The compiled loop of this structure: from this process's memory, the disk cache, or
     built now (CompiledBackendUnsupported first, for anything not covered)."""
@@ -410,7 +354,7 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
     directory = root / key
     if compiler is not None and (directory / "loop.so").is_file():
         clock = time.perf_counter()
-        step, chunk, lyapunov = _load(directory)
+        step, chunk, lyapunov = load(directory)
         loop = CompiledLoop(step, chunk, lyapunov, key, "compiled", True,
                             load_s=time.perf_counter() - clock, directory=str(directory))
         _LOADED[memo] = loop
@@ -428,10 +372,10 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
         _LOADED[memo] = loop
         return loop
     clock = time.perf_counter()
-    directory = _compile(functions, compiler, root, key)
+    directory = compile_into_cache(functions, compiler, root, key, BACKEND_VERSION)
     compile_s = time.perf_counter() - clock
     clock = time.perf_counter()
-    step, chunk, lyapunov = _load(directory)
+    step, chunk, lyapunov = load(directory)
     loop = CompiledLoop(step, chunk, lyapunov, key, "compiled", False, build_s=build_s,
                         compile_s=compile_s, load_s=time.perf_counter() - clock,
                         directory=str(directory))

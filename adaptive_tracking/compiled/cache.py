@@ -1,0 +1,86 @@
+"""The disk cache of compiled loops and the C compiler that fills it.
+
+`cache_root()` is $ADAPTIVE_TRACKING_CACHE_DIR, else $XDG_CACHE_HOME/adaptive_tracking/compiled,
+else ~/.cache/adaptive_tracking/compiled. Each entry is one directory named by the structure key
+(`loop.structure_key`) holding loop.c, loop.so and meta.json. Entries are safe to delete at any
+time: the next run rebuilds them. `compile_into_cache` writes into a temporary directory next
+to the entry and renames it into place, so concurrent builders never leave a half-written entry
+(the loser of the race removes its copy and uses the winner's).
+
+The compiler: $ADAPTIVE_TRACKING_COMPILER (a program, or "none" for CasADi's interpreter), else
+$CC, cc or gcc on PATH.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+
+CACHE_ENVIRONMENT = "ADAPTIVE_TRACKING_CACHE_DIR"
+COMPILER_ENVIRONMENT = "ADAPTIVE_TRACKING_COMPILER"
+COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
+FUNCTION_NAMES = ("at_step", "at_chunk", "at_lyapunov")
+
+
+def cache_root() -> Path:
+    """Where compiled loops are kept (module docstring)."""
+    override = os.environ.get(CACHE_ENVIRONMENT)
+    if override:
+        return Path(override)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "adaptive_tracking" / "compiled"
+
+
+def find_compiler() -> str | None:
+    """The C compiler to use: $ADAPTIVE_TRACKING_COMPILER ("none": CasADi's interpreter, as
+    the tests use to check many structures quickly), else $CC, cc, gcc; None if there is none."""
+    chosen = os.environ.get(COMPILER_ENVIRONMENT)
+    if chosen:
+        return None if chosen.lower() == "none" else shutil.which(chosen)
+    for candidate in (os.environ.get("CC"), "cc", "gcc"):
+        if candidate and shutil.which(candidate):
+            return shutil.which(candidate)
+    return None
+
+
+def load(directory: Path) -> tuple[ca.Function, ca.Function, ca.Function]:
+    library = str(directory / "loop.so")
+    return tuple(ca.external(name, library) for name in FUNCTION_NAMES)
+
+
+def compile_into_cache(functions: dict[str, ca.Function], compiler: str, root: Path, key: str,
+                       backend_version: int) -> Path:
+    """Generate C, compile it in a temporary directory under `root`, rename it to root/key."""
+    root.mkdir(parents=True, exist_ok=True)
+    target = root / key
+    staging = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=root))
+    try:
+        generator = ca.CodeGenerator("loop.c")
+        for function in functions.values():
+            generator.add(function)
+        generator.generate(str(staging) + os.sep)
+        result = subprocess.run(
+            [compiler, *COMPILER_FLAGS, "-o", str(staging / "loop.so"), str(staging / "loop.c"),
+             "-lm"], capture_output=True, text=True, check=False)
+        if result.returncode != 0:
+            raise RuntimeError(f"{compiler} failed: {result.stderr.strip()[:500]}")
+        (staging / "meta.json").write_text(json.dumps(
+            {"key": key, "backend_version": backend_version, "casadi": ca.__version__,
+             "compiler": compiler, "flags": list(COMPILER_FLAGS), "created": time.time()}))
+        try:
+            os.rename(staging, target)
+        except OSError:
+            if not (target / "loop.so").is_file():
+                raise
+            shutil.rmtree(staging, ignore_errors=True)  # another builder won: use theirs
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return target
