@@ -84,7 +84,7 @@ def assert_equivalent(python, compiled) -> None:
 
 def plain_scenario(robot: str, controller: str, rate=None, disturbance="none", duration=0.3):
     """A scenario of `robot` (payload, parameter error, effort limits) whose controller has no
-    null-space posture (the compiled backend refuses it)."""
+    null-space posture (so the laws themselves are compared; the posture has its own test)."""
     from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 
     scenario = build_scenario(ScenarioConfig(
@@ -196,6 +196,19 @@ def test_both_backends_agree(interpreted, robot, controller, mode_rate):
     python, compiled = run_both(scenario, duration=0.33)
     assert not python.diverged
     assert compiled.meta["backend"]["mechanism"] == "interpreted"
+    assert_equivalent(python, compiled)
+
+
+@pytest.mark.parametrize("mode_rate", [None, 1000.0], ids=["continuous", "sampled"])
+@pytest.mark.parametrize("controller", registry.names())
+def test_null_space_posture_agrees(interpreted, controller, mode_rate):
+    """The default gains of a redundant arm: with the null-space posture term."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig(robot="panda", controller=controller,
+                                             duration=0.25, rate=mode_rate, payload=0.3))
+    assert scenario.controller.posture is not None
+    python, compiled = run_both(scenario)
     assert_equivalent(python, compiled)
 
 
@@ -317,7 +330,6 @@ def refused(scenario_or_arguments) -> str:
 
 
 def test_refusals_name_the_feature(interpreted):
-    from adaptive_tracking.controllers.base import NullSpacePosture
     from adaptive_tracking.experiments.paper import paper_setup
     from adaptive_tracking.inverse import DampedRightInverse
     from adaptive_tracking.scenario import ScenarioConfig, build_scenario
@@ -330,9 +342,6 @@ def test_refusals_name_the_feature(interpreted):
                                 backend="compiled", **extra)
 
     build = registry.get("abttc").build
-    posture = NullSpacePosture(setup.q0, 1.0)
-    assert "null-space posture" in refused(run(build(
-        setup.control_model, setup.abttc_gains, setup.theta_k0, setup.theta_d0, posture=posture)))
     assert "DampedRightInverse" in refused(run(build(
         setup.control_model, setup.abttc_gains, setup.theta_k0, setup.theta_d0,
         inverse=DampedRightInverse())))

@@ -12,8 +12,10 @@ they return are the expressions the compiled backend generates C code from.
 Gains are inputs (`gain_vector(controller)` packs a controller's resolved gains in the order of
 the symbols), so one compiled function serves every gain set of a structure.
 
-Refused (CompiledBackendUnsupported naming it): controllers other than ABTTC and AJAC, the
-null-space posture, the damped inverse, the projection, square task Jacobians (m == n: LU).
+The null-space posture runs through the same Factorization path as in Python (its q_rest and k0
+are compiled in: part of the structure key). Refused (CompiledBackendUnsupported naming it):
+controllers other than ABTTC and AJAC, the damped inverse, the projection, square task
+Jacobians (m == n: LU).
 """
 
 from __future__ import annotations
@@ -55,8 +57,6 @@ def check_supported(controller) -> None:
 
     if type(controller) not in (ABTTC, AJAC):
         raise CompiledBackendUnsupported(f"the controller {type(controller).__name__}")
-    if controller.posture is not None:
-        raise CompiledBackendUnsupported("the null-space posture")
     if controller.kinematic_bounds is not None or controller.dynamic_bounds is not None:
         raise CompiledBackendUnsupported("the projection (drift protection)")
     if type(controller.inverse) is not RightInverse:
