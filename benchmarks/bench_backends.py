@@ -35,9 +35,8 @@ def paper_rows(duration: float, repeats: int) -> list[tuple]:
         built = run_controller(setup, name, 0.01, backend="compiled")[1].meta["backend"]
         walls = {"python": [], "compiled": []}
         for _ in range(repeats):
-            for backend in walls:
-                walls[backend].append(run_controller(setup, name, duration,
-                                                     backend=backend)[1].wall_time_s)
+            for backend, times in walls.items():
+                times.append(run_controller(setup, name, duration, backend=backend)[1].wall_time_s)
         rows.append((f"paper case 1, {duration:g} s, {name.upper()}",
                      statistics.median(walls["python"]), statistics.median(walls["compiled"]),
                      duration, built))
@@ -53,7 +52,7 @@ def panda_rows(duration: float, repeats: int) -> list[tuple]:
         scenario = build_scenario(ScenarioConfig(robot="panda", duration=duration, rate=rate))
         c = scenario.config
 
-        def run(backend, seconds):
+        def run(backend, seconds, scenario=scenario, c=c, rate=rate):
             return simulate(scenario.plant, scenario.controller, scenario.placement.reference,
                             seconds, dt=c.dt, mode="sampled" if rate else "continuous",
                             rate=rate, truth=scenario.truth, q0=scenario.placement.q0,
@@ -62,8 +61,8 @@ def panda_rows(duration: float, repeats: int) -> list[tuple]:
         built = run("compiled", 0.01).meta["backend"]
         walls = {"python": [], "compiled": []}
         for _ in range(repeats):
-            for backend in walls:
-                walls[backend].append(run(backend, duration).wall_time_s)
+            for backend, times in walls.items():
+                times.append(run(backend, duration).wall_time_s)
         label = "continuous RK4 1 ms" if rate is None else "sampled 1 kHz"
         rows.append((f"panda ABTTC {label}, {duration:g} s", statistics.median(walls["python"]),
                      statistics.median(walls["compiled"]), duration, built))
