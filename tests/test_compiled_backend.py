@@ -212,6 +212,37 @@ def test_null_space_posture_agrees(interpreted, controller, mode_rate):
     assert_equivalent(python, compiled)
 
 
+def test_projection_formula_for_symbols_is_the_numeric_one():
+    from adaptive_tracking.controllers.projection import BoxBounds
+
+    rng = np.random.default_rng(2)
+    bounds = BoxBounds.around(rng.standard_normal(40), rng.uniform(0.1, 1.0, 40))
+    for _ in range(20):
+        theta = bounds.lower + (bounds.upper - bounds.lower) * rng.uniform(-0.1, 1.1, 40)
+        theta[:3] = bounds.upper[:3]  # on the bound: exactly 0 outward
+        rate = rng.standard_normal(40)
+        rate[5] = np.nan
+        expected = bounds.project(theta, rate)
+        got = bounds.project_with(theta, rate)
+        assert np.array_equal(expected, got, equal_nan=True)
+
+
+@pytest.mark.parametrize("mode_rate", [None, 1000.0], ids=["continuous", "sampled"])
+def test_run_defaults_for_arms_agree(interpreted, mode_rate):
+    """`run`'s physics for arms: the URDF's friction in the truth (panda: viscous), the model's
+    joint terms, the projection on both laws, the null-space posture."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig(
+        robot="panda", controller="abttc", duration=0.25, rate=mode_rate, payload=0.5,
+        truth_friction="urdf", model_friction=True, projection=True))
+    controller = scenario.controller
+    assert controller.kinematic_bounds is not None and controller.posture is not None
+    assert scenario.control_model.joint_terms.any
+    python, compiled = run_both(scenario)
+    assert_equivalent(python, compiled)
+
+
 def test_sampled_mode_with_sub_steps_agrees(interpreted):
     scenario = plain_scenario("ur5", "abttc", rate=400.0, disturbance="sine")
     python, compiled = run_both(scenario, duration=0.3)  # 2.5 ms period, 3 sub-steps of 1 ms
@@ -352,15 +383,6 @@ def test_refusals_name_the_feature(interpreted):
     camera = camera_model(100.0, 0.0, 0.0, seed=0)
     assert "camera" in refused(run(setup.controller("abttc"), mode="sampled", rate=500.0,
                                    measurement_model=camera))
-    projected = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
-                                              projection=True))
-    with_bounds = build(projected.control_model, projected.controller.gains,
-                        projected.theta_k0, projected.theta_d0,
-                        kinematic_bounds=projected.controller.kinematic_bounds,
-                        dynamic_bounds=projected.controller.dynamic_bounds)
-    assert "projection" in refused(lambda: simulate(
-        projected.plant, with_bounds, projected.placement.reference, 0.01,
-        q0=projected.placement.q0, backend="compiled"))
     pose = build_scenario(ScenarioConfig(robot="panda", task="pose", duration=0.1))
     assert "pose tasks" in refused(lambda: simulate(
         pose.plant, pose.controller, pose.placement.reference, 0.01, q0=pose.placement.q0,

@@ -13,9 +13,9 @@ Gains are inputs (`gain_vector(controller)` packs a controller's resolved gains 
 the symbols), so one compiled function serves every gain set of a structure.
 
 The null-space posture runs through the same Factorization path as in Python (its q_rest and k0
-are compiled in: part of the structure key). Refused (CompiledBackendUnsupported naming it):
-controllers other than ABTTC and AJAC, the damped inverse, the projection, square task
-Jacobians (m == n: LU).
+are compiled in: part of the structure key), and so does the projection (`BoxBounds.project_with`,
+the box compiled in). Refused (CompiledBackendUnsupported naming it): controllers other than
+ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU).
 """
 
 from __future__ import annotations
@@ -57,8 +57,6 @@ def check_supported(controller) -> None:
 
     if type(controller) not in (ABTTC, AJAC):
         raise CompiledBackendUnsupported(f"the controller {type(controller).__name__}")
-    if controller.kinematic_bounds is not None or controller.dynamic_bounds is not None:
-        raise CompiledBackendUnsupported("the projection (drift protection)")
     if type(controller.inverse) is not RightInverse:
         raise CompiledBackendUnsupported(f"the inverse {controller.inverse!r} (only RightInverse)")
     if controller.m >= controller.n:
@@ -97,8 +95,46 @@ def symbolic_controller(controller, model):
     inverse.check = recorder
     clone.inverse = inverse
     clone._jacobian_and_rate = jacobian_and_rate_of(model)
+    for attribute in ("kinematic_bounds", "dynamic_bounds"):
+        bounds = getattr(controller, attribute)
+        if bounds is not None:
+            setattr(clone, attribute, SymbolicBoxBounds(bounds))
     clone._choose_inverse_path()
     return clone, ca.vertcat(*symbols), recorder
+
+
+def _elementwise(function, *arrays) -> np.ndarray:
+    values = [function(*items) for items in zip(*(np.asarray(a, dtype=object).ravel()
+                                                   for a in arrays))]
+    out = np.empty(len(values), dtype=object)
+    for i, value in enumerate(values):
+        out[i] = ca.SX(value)
+    return out
+
+
+def _where_nonpositive(rate, a, b):
+    return _elementwise(lambda r, x, y: ca.if_else(r <= 0.0, x, y), rate, a, b)
+
+
+def _maximum(x, floor):
+    # NaN passes through, as in np.maximum
+    return _elementwise(lambda v: ca.if_else(v < floor, floor, v), x)
+
+
+def _minimum(x, ceiling):
+    return _elementwise(lambda v: ca.if_else(v > ceiling, ceiling, v), x)
+
+
+class SymbolicBoxBounds:
+    """A BoxBounds whose `project` is its own `project_with` on symbolic arrays (the box is
+    compiled in: part of the structure key)."""
+
+    def __init__(self, bounds) -> None:
+        self.bounds = bounds
+        self.size = bounds.size
+
+    def project(self, theta, rate):
+        return self.bounds.project_with(theta, rate, _where_nonpositive, _maximum, _minimum)
 
 
 def _one(symbol):

@@ -69,7 +69,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 4
+BACKEND_VERSION = 5
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
@@ -111,6 +111,9 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "controller": type(controller).__name__,
         "sizes": [controller.n, controller.m, controller.n_kinematic, controller.n_dynamic],
         "inverse_tolerance": float(controller.inverse.tolerance),
+        "bounds": [None if bounds is None else [bounds.lower.tolist(), bounds.upper.tolist(),
+                                                bounds.layer.tolist()]
+                   for bounds in (controller.kinematic_bounds, controller.dynamic_bounds)],
         "posture": None if controller.posture is None else [
             np.asarray(controller.posture.q_rest).tolist(),
             np.asarray(controller.posture.k0).tolist()],

@@ -132,6 +132,18 @@ class BoxBounds:
         keep *= rate
         return keep
 
+    def project_with(self, theta, rate, where_nonpositive=None, maximum=np.maximum,
+                     minimum=np.minimum):
+        """Proj(theta, rate) with the elementwise operations given; the defaults
+        (np.where(rate <= 0, a, b), np.maximum, np.minimum) give exactly `project`, bit for bit
+        (a test holds the two together). The form the compiled backend evaluates on symbolic
+        arrays, where `project`'s in-place ufuncs cannot run."""
+        if where_nonpositive is None:
+            def where_nonpositive(r, a, b):
+                return np.where(r <= 0.0, a, b)
+        distance = where_nonpositive(rate, theta - self.lower, self.upper - theta)
+        return minimum(maximum(distance * self._inverse_layer, 0.0), 1.0) * rate
+
     def contains(self, theta, inner: bool = False, tolerance: float = 0.0) -> bool:
         """Is theta in the box (or, inner=True, in the inner box), up to `tolerance`?"""
         theta = np.asarray(theta, dtype=float)
