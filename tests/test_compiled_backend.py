@@ -434,3 +434,41 @@ def test_joint_terms_and_tanh_friction_agree(interpreted, mode_rate):
     assert scenario.control_model.n_dynamic > base.control_model.n_dynamic
     python, compiled = run_both(scenario, duration=0.25)
     assert_equivalent(python, compiled)
+
+
+def test_without_casadi_a_compiled_run_says_so(monkeypatch):
+    import adaptive_tracking.compiled as compiled
+    from adaptive_tracking.experiments.paper import paper_setup
+
+    setup = paper_setup(1)
+    monkeypatch.setattr(compiled, "available", lambda: False)
+    message = refused(lambda: simulate(setup.plant, setup.controller("abttc"), setup.trajectory,
+                                       0.01, q0=setup.q0, backend="compiled"))
+    assert "CasADi is missing" in message
+
+
+def test_vectorized_sampling_matches_sample():
+    from adaptive_tracking import disturbances, trajectories
+    from adaptive_tracking.compiled.sampling import disturbance_rows, reference_rows
+    from adaptive_tracking.scenario.disturbance import ScaledPaperDisturbance
+
+    times = np.concatenate((np.linspace(0.0, 3.0, 301), [0.7 + 1e-12, 1.0, 2.5]))
+    circle3 = trajectories.Circle(center=(0.1, 0.2, 0.3), radius=0.1, omega=-1.3, phase=0.4,
+                                  basis=((1, 0, 0), (0, 0.6, 0.8)))
+    cases = [trajectories.Circle(center=(0.0, 0.0), radius=1.8, omega=1.0), circle3,
+             trajectories.FigureEight(center=(0.0, 0.1, 0.2), width=0.1, height=0.05,
+                                      omega=2.0, basis=((1, 0, 0), (0, 1, 0))),
+             trajectories.MinimumJerk((0.0, 0.0, 0.0), (0.1, -0.2, 0.05), 1.5, t0=0.5),
+             trajectories.Blend(circle3, (0.05, 0.1, 0.2), 1.0),
+             trajectories.Waypoints([0.0, 1.0, 2.0], [[0, 0], [0.1, 0.05], [0.0, 0.1]])]
+    for trajectory in cases:
+        expected = np.array([np.concatenate((r.x, r.dx, r.ddx))
+                             for r in map(trajectory.sample, times)])
+        got = reference_rows(trajectory, times.tolist())
+        assert np.abs(got - expected).max() <= 1e-14 * max(1.0, np.abs(expected).max())
+    for disturbance in (disturbances.PaperDisturbance(), ScaledPaperDisturbance(np.arange(1, 8)),
+                        disturbances.ConstantDisturbance(2.0, 4),
+                        disturbances.SinusoidalDisturbance(1.5, 10.0, 3, offset=0.5, phase=0.2)):
+        expected = np.array([disturbance(t) for t in times])
+        got = disturbance_rows(disturbance, times.tolist(), disturbance.n)
+        assert np.abs(got - expected).max() <= 1e-14 * max(1.0, np.abs(expected).max())

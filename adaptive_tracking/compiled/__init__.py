@@ -11,16 +11,26 @@ CasADi SX scalars with symbolic gains (`laws`), on symbolic versions of the same
 (`models`, built by `symbolic` from the constant `pin.Model`s), and the expressions they return
 are what is compiled. A law changed in Python is a law changed in the compiled backend.
 
+Covered: the URDF-generic control model on position tasks, ABTTC and AJAC with RightInverse,
+the null-space posture, the projection, the model's joint terms (armature, viscous, Coulomb
+columns), the Pinocchio plant with its armature, viscous and tanh Coulomb friction and effort
+limits, any disturbance and trajectory (sampled in Python at the Python loop's times),
+continuous RK4 and sampled mode, divergence, the log and the Lyapunov monitor. Refused with
+CompiledBackendUnsupported naming the feature: pose tasks, continuous joints, the MuJoCo plant,
+the truth's soft (stiction) Coulomb model, the camera model, the damped inverse, square task
+Jacobians, the paper's analytic model, other controllers.
+
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
-`loop` (the step, chunk and Lyapunov functions, code generation, the disk cache), `runner` (the
-simulator's loops driving them).
+`loop` (the step, chunk and Lyapunov functions, the structure key), `cache` (code generation,
+the compiler, the disk cache), `runner` (the simulator's loops driving them).
 
-Cache: see `loop.cache_root()` ($ADAPTIVE_TRACKING_CACHE_DIR, else
+Cache: see `cache.cache_root()` ($ADAPTIVE_TRACKING_CACHE_DIR, else
 $XDG_CACHE_HOME/adaptive_tracking/compiled); safe to delete.
 
-CasADi is an optional dependency (`pip install adaptive_tracking[compiled]`); importing this
-package without it raises CompiledBackendUnsupported saying so.
+CasADi is an optional dependency (`pip install adaptive_tracking[compiled]`); this package
+imports without it (numpy-free too), and a compiled run then raises CompiledBackendUnsupported
+saying that CasADi is missing.
 """
 
 from __future__ import annotations

@@ -45,18 +45,18 @@ def _cached(kind, source, times, compute) -> np.ndarray:
 
 def _reference_rows(trajectory, times) -> np.ndarray:
     """[x_d, x_d', x_d''] at each time, (T, 3m)."""
-    def compute():
-        samples = list(map(trajectory.sample, times))
-        return np.hstack((np.array([r.x for r in samples]), np.array([r.dx for r in samples]),
-                          np.array([r.ddx for r in samples])))
-    return _cached("reference", trajectory, times, compute)
+    from adaptive_tracking.compiled.sampling import reference_rows
+
+    return _cached("reference", trajectory, times, lambda: reference_rows(trajectory, times))
 
 
 def _disturbance_rows(disturbance, times, n: int) -> np.ndarray:
+    from adaptive_tracking.compiled.sampling import disturbance_rows
+
     if disturbance is None:
         return np.zeros((len(times), n))
-    return _cached("disturbance", disturbance, times, lambda: np.array(
-        [disturbance(t) for t in times], dtype=float).reshape(len(times), n))
+    return _cached("disturbance", disturbance, times,
+                   lambda: disturbance_rows(disturbance, times, n))
 
 
 class _Run:
