@@ -437,7 +437,7 @@ def test_joint_terms_and_tanh_friction_agree(interpreted, mode_rate):
 
 
 def test_without_casadi_a_compiled_run_says_so(monkeypatch):
-    import adaptive_tracking.compiled as compiled
+    from adaptive_tracking import compiled
     from adaptive_tracking.experiments.paper import paper_setup
 
     setup = paper_setup(1)
