@@ -69,7 +69,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 5
+BACKEND_VERSION = 6
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6

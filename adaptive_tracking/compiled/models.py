@@ -89,12 +89,11 @@ class SymbolicControlModel:
         # Dynamics: Y(q, p, a) - Y_0(q, q' - p, 0), p = (q' + v) / 2 (dynamics.py), base columns.
         v, a = ca.SX.sym("v", n), ca.SX.sym("a", n)
         model = dynamic.model
-        full = ca.SX.sym("pi", 10 * (model.njoints - 1))
         chain = JointChain(model)
         half = (dq + v) * 0.5
-        torque = chain.rnea_difference(q, (half, a, np.array(model.gravity.linear)),
-                                       (dq - half, ca.SX.zeros(n), None), full)
-        inertia_columns = ca.jacobian(torque, full)[:, [int(c) for c in dynamic._base_inertia]]
+        regressor = chain.regressor_difference(q, (half, a, np.array(model.gravity.linear)),
+                                               (dq - half, ca.SX.zeros(n), None))
+        inertia_columns = regressor[:, [int(c) for c in dynamic._base_inertia]]
         extra_count = self.n_dynamic - int(dynamic._base_inertia.size)
         extra = ca.SX.zeros(n, extra_count)
         inertia_count = int(dynamic._base_inertia.size)

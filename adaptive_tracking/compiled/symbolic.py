@@ -156,12 +156,48 @@ class JointChain:
                                zip(forces[1:], other[1:])]
         return self._backward(relative, forces)
 
-    def _body_forces(self, relative, v, a, gravity, parameters) -> list:
+    def regressor_difference(self, q, first, second) -> ca.SX:
+        """The joint-torque regressor of `rnea_difference` (nv x 10 (njoints - 1)), built
+        directly: body j's force is K_j pi_j (K_j = d f_j / d pi_j, a 6 x 10 matrix of its own
+        velocities and accelerations), and torque i sees it through the motion subspace of
+        joint i carried down to body j, s_ij = X_(j<-i) S_i, so Y[i, block j] = s_ij^T K_j
+        (force-motion duality). Cheaper than differentiating the RNEA: each block is formed
+        once, from quantities the two forward passes already have."""
+        relative = [None] + [self.relative(j, q) for j in range(1, self.njoints)]
+        local = ca.SX.sym("pi_j", 10)
+        motions = self._motions(relative, *first)
+        others = None if second is None else self._motions(relative, *second)
+        blocks = [None] * self.njoints
+        for j in range(1, self.njoints):
+            fl, fn = _body_force(local, *motions[j])
+            if others is not None:
+                gl, gn = _body_force(local, *others[j])
+                fl, fn = fl - gl, fn - gn
+            blocks[j] = ca.jacobian(ca.vertcat(fl, fn), local)  # 6 x 10, linear in pi_j
+        children = [[] for _ in range(self.njoints)]
+        for j in range(1, self.njoints):
+            if self.parents[j] > 0:
+                children[self.parents[j]].append(j)
+        rows = [[ca.SX.zeros(1, 10) for _ in range(self.njoints - 1)] for _ in range(self.nv)]
+        for i in range(1, self.njoints):
+            axis = ca.DM(self.axes[i])
+            zero = ca.DM.zeros(3)
+            start = (zero, axis) if self.kinds[i] == "revolute" else (axis, zero)
+            stack = [(i, start)]
+            while stack:
+                j, (sl, sw) = stack.pop()
+                rows[self.idx_v[i]][j - 1] = ca.vertcat(sl, sw).T @ blocks[j]
+                for child in children[j]:
+                    R, p = relative[child]
+                    stack.append((child, (R.T @ (sl + ca.cross(sw, p)), R.T @ sw)))
+        return ca.vertcat(*[ca.horzcat(*row) for row in rows])
+
+    def _motions(self, relative, v, a, gravity) -> list:
+        """(velocity, acceleration) of every body in its own frame, the RNEA's forward pass."""
         n = self.njoints
         velocity = [(ca.SX.zeros(3), ca.SX.zeros(3))] + [None] * (n - 1)
         base = ca.SX.zeros(3) if gravity is None else -ca.DM(np.asarray(gravity, float))
         acceleration = [(ca.SX(base), ca.SX.zeros(3))] + [None] * (n - 1)
-        forces = [None] * n
         for j in range(1, n):
             R, p = relative[j]
             vl, vw = velocity[self.parents[j]]
@@ -181,9 +217,12 @@ class JointChain:
             al = al + sl * qdd + ca.cross(vw, jl) + ca.cross(vl, jw)
             aw = aw + sw * qdd + ca.cross(vw, jw)
             velocity[j], acceleration[j] = (vl, vw), (al, aw)
-            pi = parameters[10 * (j - 1): 10 * j]
-            forces[j] = _body_force(pi, (vl, vw), (al, aw))
-        return forces
+        return [None] + list(zip(velocity[1:], acceleration[1:]))
+
+    def _body_forces(self, relative, v, a, gravity, parameters) -> list:
+        motions = self._motions(relative, v, a, gravity)
+        return [None] + [_body_force(parameters[10 * (j - 1): 10 * j], *motions[j])
+                         for j in range(1, self.njoints)]
 
     def _backward(self, relative, forces) -> ca.SX:
         n = self.njoints
