@@ -24,30 +24,11 @@ SINGULAR_REASON = ("SingularJacobianError: J_hat is singular (J_hat J_hat^T not 
 NONFINITE_REASON = "non-finite torque or controller rate"
 
 
-_SAMPLES: dict = {}  # (kind, id(source), times...) -> (source, rows): reused by the next run
-_SAMPLE_CACHE_ENTRIES = 512
-
-
-def _cached(kind, source, times, compute) -> np.ndarray:
-    """Rows sampled from `source` (a trajectory or disturbance) at `times`, kept for the next
-    run over the same times (the paper runs both controllers on one trajectory): sampling in
-    Python is the largest cost the compiled backend leaves."""
-    key = (kind, id(source), times[0], times[-1], len(times))
-    hit = _SAMPLES.get(key)
-    if hit is not None and hit[0] is source:
-        return hit[1]
-    rows = compute()
-    if len(_SAMPLES) >= _SAMPLE_CACHE_ENTRIES:
-        _SAMPLES.pop(next(iter(_SAMPLES)))
-    _SAMPLES[key] = (source, rows)
-    return rows
-
-
 def _reference_rows(trajectory, times) -> np.ndarray:
     """[x_d, x_d', x_d''] at each time, (T, 3m)."""
     from adaptive_tracking.compiled.sampling import reference_rows
 
-    return _cached("reference", trajectory, times, lambda: reference_rows(trajectory, times))
+    return reference_rows(trajectory, times)
 
 
 def _disturbance_rows(disturbance, times, n: int) -> np.ndarray:
@@ -55,8 +36,7 @@ def _disturbance_rows(disturbance, times, n: int) -> np.ndarray:
 
     if disturbance is None:
         return np.zeros((len(times), n))
-    return _cached("disturbance", disturbance, times,
-                   lambda: disturbance_rows(disturbance, times, n))
+    return disturbance_rows(disturbance, times, n)
 
 
 class _Run:
