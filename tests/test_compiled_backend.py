@@ -472,3 +472,38 @@ def test_vectorized_sampling_matches_sample():
         expected = np.array([disturbance(t) for t in times])
         got = disturbance_rows(disturbance, times.tolist(), disturbance.n)
         assert np.abs(got - expected).max() <= 1e-14 * max(1.0, np.abs(expected).max())
+
+
+@pytest.mark.parametrize("argv, feature", [
+    (["paper", "--case", "1", "--model", "analytic", "--duration", "0.5"],
+     "SpaceRobotAnalyticModel"),
+    (["run", "panda", "--task", "pose", "--duration", "0.5"], "pose tasks"),
+    (["run", "space_robot_2link", "--duration", "0.5", "--rate", "500", "--camera-rate", "100"],
+     "camera"),
+])
+def test_commands_refuse_before_writing_anything(interpreted, tmp_path, capsys, argv, feature):
+    from adaptive_tracking.cli import main
+
+    out = tmp_path / "out"
+    assert main([*argv, "--backend", "compiled", "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and feature in error[0] and "--backend python" in error[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_run_command_on_the_compiled_backend(interpreted, tmp_path):
+    """`run` end to end (interpreted): the outputs and the backend block in metrics.json."""
+    import json
+
+    from adaptive_tracking.cli import main
+
+    out = tmp_path / "out"
+    assert main(["run", "space_robot_2link", "--duration", "0.3", "--no-replay", "--no-figures",
+                 "--backend", "compiled", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    run = next(iter(metrics.values()))
+    assert run["ise"] > 0
+    from adaptive_tracking.simulation.log import load_npz
+
+    log = load_npz(next(out.glob("log_*.npz")))
+    assert log.meta["backend"]["mechanism"] == "interpreted"
