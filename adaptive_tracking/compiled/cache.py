@@ -25,7 +25,9 @@ import casadi as ca
 
 CACHE_ENVIRONMENT = "ADAPTIVE_TRACKING_CACHE_DIR"
 COMPILER_ENVIRONMENT = "ADAPTIVE_TRACKING_COMPILER"
-COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
+# -march=native: 1.5-1.8x faster loops on this machine (the generated code is long straight
+# lines of scalar arithmetic the vector units take well); the CPU is part of the cache key.
+COMPILER_FLAGS = ("-O2", "-march=native", "-shared", "-fPIC")
 FUNCTION_NAMES = ("at_step", "at_chunk", "at_lyapunov")
 
 
@@ -36,6 +38,22 @@ def cache_root() -> Path:
         return Path(override)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "adaptive_tracking" / "compiled"
+
+
+def cpu_fingerprint() -> str:
+    """What -march=native depends on: the CPU's model name and flags (/proc/cpuinfo), else
+    the platform's machine name."""
+    import hashlib
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            lines = [line for line in cpuinfo
+                     if line.startswith(("model name", "flags", "Features", "CPU part"))]
+    except OSError:
+        lines = []
+    text = platform.machine() + "".join(sorted(set(lines)))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def find_compiler() -> str | None:

@@ -49,8 +49,10 @@ import numpy as np
 
 from adaptive_tracking.compiled.cache import (
     COMPILER_ENVIRONMENT,
+    COMPILER_FLAGS,
     cache_root,
     compile_into_cache,
+    cpu_fingerprint,
     find_compiler,
     load,
 )
@@ -69,7 +71,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 6
+BACKEND_VERSION = 7
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
@@ -106,6 +108,8 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "casadi": ca.__version__,
         "chunk": CHUNK,
         "lyapunov_block": LYAPUNOV_BLOCK,
+        "compiler_flags": list(COMPILER_FLAGS),
+        "cpu": cpu_fingerprint(),
         "mode": mode,
         "substeps": int(substeps),
         "controller": type(controller).__name__,
