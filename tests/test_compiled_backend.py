@@ -319,6 +319,11 @@ def test_second_build_is_a_cache_hit_and_gains_are_inputs(fresh_compiled_cache):
     assert again.cache_hit and again.compile_s == 0.0
     leftovers = [p.name for p in compiled_cache.iterdir() if p.name.startswith(".")]
     assert leftovers == []  # no staging directory left behind
+    # a damaged entry (library deleted) is rebuilt in place
+    (entry / "loop.so").unlink()
+    compiled_loop._LOADED.clear()
+    rebuilt = compiled_loop.prepare(setup.plant, first, "continuous", 1)
+    assert not rebuilt.cache_hit and (entry / "loop.so").is_file()
 
 
 def test_cache_location_follows_the_environment(monkeypatch, tmp_path):

@@ -96,8 +96,11 @@ def compile_into_cache(functions: dict[str, ca.Function], compiler: str, root: P
             os.rename(staging, target)
         except OSError:
             if not (target / "loop.so").is_file():
-                raise
-            shutil.rmtree(staging, ignore_errors=True)  # another builder won: use theirs
+                # a damaged entry (its library deleted by hand): replace it
+                shutil.rmtree(target, ignore_errors=True)
+                os.rename(staging, target)
+            else:
+                shutil.rmtree(staging, ignore_errors=True)  # another builder won: use theirs
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
