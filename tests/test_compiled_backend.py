@@ -512,3 +512,21 @@ def test_run_command_on_the_compiled_backend(interpreted, tmp_path):
 
     log = load_npz(next(out.glob("log_*.npz")))
     assert log.meta["backend"]["mechanism"] == "interpreted"
+
+
+def test_observer_sees_the_same_ticks(interpreted):
+    """The live view's observer: called at the same ticks with the same values (after each
+    chunk on the compiled backend)."""
+    scenario = plain_scenario("space_robot_2link", "ajac")
+    seen = {"python": [], "compiled": []}
+    for backend, calls in seen.items():
+        c = scenario.config
+        simulate(scenario.plant, scenario.controller, scenario.placement.reference, 0.2,
+                 dt=c.dt, truth=scenario.truth, q0=scenario.placement.q0, backend=backend,
+                 observer=lambda t, q, x, x_d, calls=calls: calls.append((t, q, x, x_d)),
+                 observer_rate=60.0)
+    assert len(seen["python"]) == len(seen["compiled"]) > 5
+    for (t0, *a), (t1, *b) in zip(seen["python"], seen["compiled"]):
+        assert t0 == t1
+        for u, v in zip(a, b):
+            assert np.abs(u - v).max() <= 1e-12 * max(1.0, np.abs(u).max())
