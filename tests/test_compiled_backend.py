@@ -530,3 +530,25 @@ def test_observer_sees_the_same_ticks(interpreted):
         assert t0 == t1
         for u, v in zip(a, b):
             assert np.abs(u - v).max() <= 1e-12 * max(1.0, np.abs(u).max())
+
+
+def test_tool_payload_and_rest_posture_are_inputs_not_structure(interpreted):
+    """A sweep over payloads, tools and rest postures is one compiled loop; the second scenario
+    run on the first's loop still equals its Python run."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    one = build_scenario(ScenarioConfig(robot="ur5", duration=0.2, payload=0.2))
+    two = build_scenario(ScenarioConfig(robot="ur5", duration=0.2, payload=1.0,
+                                        tool_offset=(0.02, 0.0, 0.05),
+                                        rest_posture=(0.1, -1.4, 1.5, -1.6, -1.5, 0.3)))
+    assert not np.allclose(one.controller.posture.q_rest, two.controller.posture.q_rest)
+
+    def key(scenario):
+        return compiled_loop.structure_key(compiled_loop.structure_of(
+            scenario.plant, scenario.controller, "continuous", 1))
+
+    assert key(one) == key(two)
+    run_both(one)
+    python, compiled = run_both(two)
+    assert compiled.meta["backend"]["cache_hit"]
+    assert_equivalent(python, compiled)

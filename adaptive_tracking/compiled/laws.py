@@ -13,7 +13,7 @@ Gains are inputs (`gain_vector(controller)` packs a controller's resolved gains 
 the symbols), so one compiled function serves every gain set of a structure.
 
 The null-space posture runs through the same Factorization path as in Python (its q_rest and k0
-are compiled in: part of the structure key), and so does the projection (`BoxBounds.project_with`,
+are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
 the box compiled in). Refused (CompiledBackendUnsupported naming it): controllers other than
 ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU).
 """
@@ -70,10 +70,15 @@ def _resolved(controller):
 
 
 def gain_vector(controller) -> np.ndarray:
-    """The controller's resolved gains, concatenated in field order (the compiled input)."""
+    """The controller's resolved gains, concatenated in field order, then the null-space
+    posture's q_rest and k0 when it has one (the compiled input)."""
     resolved = _resolved(controller)
-    return np.concatenate([np.asarray(getattr(resolved, f.name), dtype=float).ravel()
-                           for f in dataclasses.fields(resolved)])
+    values = [np.asarray(getattr(resolved, f.name), dtype=float).ravel()
+              for f in dataclasses.fields(resolved)]
+    if controller.posture is not None:
+        values += [np.asarray(controller.posture.q_rest, dtype=float).ravel(),
+                   np.asarray(controller.posture.k0, dtype=float).ravel()]
+    return np.concatenate(values)
 
 
 def symbolic_controller(controller, model):
@@ -90,6 +95,18 @@ def symbolic_controller(controller, model):
     clone = copy.copy(controller)
     clone.model = model
     clone.set_resolved_gains(type(resolved)(**values))
+    if controller.posture is not None:
+        # the rest pose and its gain are inputs too: a copy holding their symbols (the frozen
+        # dataclass validates numbers only, so its fields are set past __post_init__)
+        posture = copy.copy(controller.posture)
+        q_rest = ca.SX.sym("q_rest", np.size(posture.q_rest))
+        k0 = ca.SX.sym("k0", max(1, np.size(posture.k0)))
+        symbols += [q_rest, k0]
+        object.__setattr__(posture, "q_rest", as_objects(q_rest) if q_rest.numel() > 1
+                           else _one(q_rest))
+        # a scalar k0 as a one-entry array: it broadcasts as the scalar does
+        object.__setattr__(posture, "k0", as_objects(k0) if k0.numel() > 1 else _one(k0))
+        clone.posture = posture
     recorder = SingularityRecorder()
     inverse = copy.copy(controller.inverse)
     inverse.check = recorder

@@ -71,7 +71,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 7
+BACKEND_VERSION = 8
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
@@ -94,9 +94,10 @@ def _model_structure(model) -> list:
     return [joints, np.asarray(model.gravity.linear).tolist()]
 
 
-def _frame_structure(model, frame_id: int) -> list:
+def _frame_structure(model, frame_id: int, with_offset: bool = True) -> list:
     frame = model.frames[frame_id]
-    return [int(frame.parentJoint), np.asarray(frame.placement.translation).tolist()]
+    offset = np.asarray(frame.placement.translation).tolist() if with_offset else None
+    return [int(frame.parentJoint), offset]
 
 
 def structure_of(plant, controller, mode: str, substeps: int) -> dict:
@@ -118,9 +119,8 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "bounds": [None if bounds is None else [bounds.lower.tolist(), bounds.upper.tolist(),
                                                 bounds.layer.tolist()]
                    for bounds in (controller.kinematic_bounds, controller.dynamic_bounds)],
-        "posture": None if controller.posture is None else [
-            np.asarray(controller.posture.q_rest).tolist(),
-            np.asarray(controller.posture.k0).tolist()],
+        "posture": None if controller.posture is None else list(
+            np.shape(controller.posture.k0)),
         "estimate_model": _model_structure(kinematic._estimate_model),
         "estimate_frame": _frame_structure(kinematic._estimate_model, kinematic._estimate_frame),
         "real_q": np.asarray(kinematic._real_q).tolist(),
@@ -132,7 +132,7 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
                        for kind, (d, c) in sorted(dynamic._base_extra.items())},
         "model_coulomb_width": float(dynamic.coulomb_width),
         "plant_model": _model_structure(plant.model),
-        "plant_frame": _frame_structure(plant.model, plant.frame_id),
+        "plant_frame": _frame_structure(plant.model, plant.frame_id, with_offset=False),
         "plant_rows": np.asarray(plant.task_rows).tolist(),
         "plant_coulomb_width": float(plant.friction.coulomb_width),
     }
@@ -158,7 +158,7 @@ def _reference(block, m: int) -> Reference:
 def _evaluate(clone, recorder, splant, q, dq, c, reference, parameters):
     """One controller evaluation on the symbolic plant: (measurement (x, dx), tau saturated,
     state rate, singular flag)."""
-    x, dx = splant.measure(q, dq)
+    x, dx = splant.measure(q, dq, parameters)
     measurement = Measurement(_objects(q), _objects(dq), _objects(x), _objects(dx))
     tau, rate = clone.output(0.0, measurement, reference, _objects(c))
     singular = recorder.take()
@@ -256,7 +256,7 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
     # The Lyapunov function of the log, with the true M(q) and parameters.
     reference_block = ca.SX.sym("reference", r)
     truth = ca.SX.sym("truth", controller.n_kinematic + controller.n_dynamic)
-    x, dx = splant.measure(q, dq)
+    x, dx = splant.measure(q, dq, parameters)
     measurement = Measurement(_objects(q), _objects(dq), _objects(x), _objects(dx))
     mass = as_objects(splant.mass_matrix(q, parameters))
     truth_objects = _objects(truth)

@@ -143,7 +143,7 @@ class SymbolicPlant:
 
     Its parameters are one input vector (`parameter_vector(plant)`):
     [dynamic parameters (10 per joint), armature (n), viscous (n), Coulomb (n), effort limit (n,
-    inf for none)]."""
+    inf for none), the task frame's offset in its joint's frame (3: the tool)]."""
 
     def __init__(self, plant) -> None:
         check_plant_supported(plant)
@@ -152,7 +152,7 @@ class SymbolicPlant:
         self.n = n = int(plant.n)
         self.m = int(plant.m)
         self.nb = int(model.njoints - 1)
-        self.size = 10 * self.nb + 4 * n
+        self.size = 10 * self.nb + 4 * n + 3
         self.chain = JointChain(model)
         self.gravity = np.array(model.gravity.linear, dtype=float)
         self.frame_id = int(plant.frame_id)
@@ -168,15 +168,17 @@ class SymbolicPlant:
         limit = np.full(n, np.inf) if plant.effort_limit is None else plant.effort_limit
         viscous = friction.viscous if friction.has_viscous else np.zeros(n)
         coulomb = friction.coulomb if friction.has_coulomb else np.zeros(n)
+        offset = np.array(plant.model.frames[plant.frame_id].placement.translation).ravel()
         return np.concatenate((dynamic_parameters(plant.model),
                                np.asarray(plant.model.armature, dtype=float), viscous, coulomb,
-                               limit)).astype(float)
+                               limit, offset)).astype(float)
 
     def split(self, parameters):
         k = 10 * self.nb
         n = self.n
         return (parameters[:k], parameters[k:k + n], parameters[k + n:k + 2 * n],
-                parameters[k + 2 * n:k + 3 * n], parameters[k + 3 * n:k + 4 * n])
+                parameters[k + 2 * n:k + 3 * n], parameters[k + 3 * n:k + 4 * n],
+                parameters[k + 4 * n:k + 4 * n + 3])
 
     def _build(self) -> None:
         """Functions of fresh symbols (CasADi differentiates only with respect to symbols), called
@@ -184,11 +186,12 @@ class SymbolicPlant:
         n = self.n
         q, dq, tau = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
         parameters = ca.SX.sym("plant", self.size)
-        position = self.chain.frame_position(q, self.frame_id)
+        offset = self.split(parameters)[5]
+        position = self.chain.frame_position(q, self.frame_id, offset)
         velocity = ca.jtimes(position, q, dq)
-        self._measure = ca.Function("measure", [q, dq],
+        self._measure = ca.Function("measure", [q, dq, parameters],
                                     [position[self.rows], velocity[self.rows]])
-        inertias, armature, viscous, coulomb, _ = self.split(parameters)
+        inertias, armature, viscous, coulomb = self.split(parameters)[:4]
         a = ca.SX.sym("a", n)
         M = ca.jacobian(self.chain.rnea(q, ca.SX.zeros(n), a, inertias, None), a)
         M = ca.substitute(M, a, ca.SX.zeros(n)) + ca.diag(armature)  # M is constant in a
@@ -198,9 +201,9 @@ class SymbolicPlant:
         self._acceleration = ca.Function("acceleration", [q, dq, tau, parameters],
                                          [cholesky_solve(M, torque - bias)])
 
-    def measure(self, q, dq):
+    def measure(self, q, dq, parameters):
         """(x, x') of the true task frame, SX columns."""
-        return self._measure(q, dq)
+        return self._measure(q, dq, parameters)
 
     def saturate(self, tau, parameters):
         """np.clip(tau, -limit, limit), NaN passing through as it does in numpy."""

@@ -132,11 +132,14 @@ class JointChain:
             placements.append((R_parent @ R, p_parent + R_parent @ p))
         return placements
 
-    def frame_position(self, q, frame_id: int) -> ca.SX:
-        """World position (3,) of frame `frame_id` at configuration q."""
+    def frame_position(self, q, frame_id: int, offset=None) -> ca.SX:
+        """World position (3,) of frame `frame_id` at configuration q; `offset` (3,) replaces
+        the frame's translation in its joint's frame (a symbol: the tool as an input)."""
         frame = self.model.frames[frame_id]
         R, p = self.world_placements(q)[int(frame.parentJoint)]
-        return p + R @ ca.DM(np.array(frame.placement.translation).ravel())
+        if offset is None:
+            offset = ca.DM(np.array(frame.placement.translation).ravel())
+        return p + R @ offset
 
     def rnea(self, q, v, a, parameters, gravity) -> ca.SX:
         """Joint torques (nv,) of the recursive Newton-Euler algorithm with the dynamic
