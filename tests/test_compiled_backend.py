@@ -552,3 +552,23 @@ def test_tool_payload_and_rest_posture_are_inputs_not_structure(interpreted):
     python, compiled = run_both(two)
     assert compiled.meta["backend"]["cache_hit"]
     assert_equivalent(python, compiled)
+
+
+def test_threads_running_compiled_simulations_at_once_agree(interpreted):
+    from concurrent.futures import ThreadPoolExecutor
+
+    scenario = plain_scenario("space_robot_2link", "abttc")
+    python, _ = run_both(scenario, duration=0.2)
+    c = scenario.config
+
+    def compiled_run(_):
+        # the plant's measure is not called per tick on this backend (only the Python path's
+        # Pinocchio Data would be shared between threads)
+        return simulate(scenario.plant, scenario.controller, scenario.placement.reference, 0.2,
+                        dt=c.dt, truth=scenario.truth, q0=scenario.placement.q0,
+                        dq0=scenario.placement.dq0, backend="compiled")
+
+    with ThreadPoolExecutor(3) as pool:
+        runs = list(pool.map(compiled_run, range(6)))
+    for compiled in runs:
+        assert_equivalent(python, compiled)

@@ -41,6 +41,7 @@ import hashlib
 import json
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -326,11 +327,13 @@ class CompiledLoop:
     notes: list[str] = field(default_factory=list)
 
     def evaluators(self) -> tuple[Evaluator, Evaluator, Evaluator]:
-        """(step, chunk, lyapunov) evaluators, made once per loop (not thread-safe)."""
-        if not hasattr(self, "_evaluators"):
-            self._evaluators = (Evaluator(self.step), Evaluator(self.chunk),
+        """(step, chunk, lyapunov) evaluators of this thread (a buffer holds one call's
+        arguments, so threads running simulations at once each get their own)."""
+        local = self.__dict__.setdefault("_threads", threading.local())
+        if not hasattr(local, "evaluators"):
+            local.evaluators = (Evaluator(self.step), Evaluator(self.chunk),
                                 Evaluator(self.lyapunov))
-        return self._evaluators
+        return local.evaluators
 
     def describe(self) -> dict:
         return {"backend": "compiled", "mechanism": self.mechanism, "cache_hit": self.cache_hit,
@@ -358,7 +361,7 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
         loop = _LOADED[memo]
         again = CompiledLoop(loop.step, loop.chunk, loop.lyapunov, key, loop.mechanism, True,
                              directory=loop.directory)
-        again._evaluators = loop.evaluators()
+        again._threads = loop.__dict__.setdefault("_threads", threading.local())
         return again
     root = cache_root()
     directory = root / key
