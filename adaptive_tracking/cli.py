@@ -20,6 +20,7 @@ SUBCOMMANDS = {
     "paper": ("paper", "reproduce the paper's section 4 (space robot, ABTTC vs AJAC)"),
     "run": ("run", "run ABTTC or AJAC on any registered robot or URDF"),
     "bench": ("bench", "robot x controller x scenario comparison table"),
+    "study": ("study", "Monte-Carlo study from a TOML spec, serial or on Dask, to results.parquet"),
     "check-model": ("check_model", "verify regressors and Jacobians of a robot against Pinocchio"),
     "serve": ("serve", "browse runs (index, replays, figures) over HTTP on loopback"),
 }

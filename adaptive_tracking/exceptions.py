@@ -66,3 +66,13 @@ class PhysicallyInvalidModelError(RobotLoadError):
 class OutputError(AdaptiveTrackingError):
     """An output directory cannot be written: a file, under a file, read-only, already full
     (without --overwrite), or being written by another process."""
+
+
+class StudySpecError(ParameterError):
+    """A study spec (TOML) is malformed or names something that does not exist: the message
+    names the spec file, the key and the bad value."""
+
+
+class StudyError(AdaptiveTrackingError):
+    """A study cannot run as asked: its scheduler is unreachable, or its workers cannot run
+    its cases (the finished cases are kept)."""

@@ -1,0 +1,111 @@
+"""Running one case of a study: `run_case(case) -> row`, the function every executor (serial,
+Dask worker) calls. It uses `run`'s machinery (`build_scenario(ScenarioConfig)`,
+`Scenario.simulate()`, `Scenario.metrics()`), with each robot's LoadedRobot and control model
+built once per process.
+
+A row holds the case's identity (case_id, study, robot, frame, controller, draw, sample, seed),
+its factor values (`factor.<name>`, 3-vectors as `.x .y .z`), its outcome (status "ok" |
+"diverged" | "error", error: the refusal's one line or None), timing (wall_time_s: the
+simulation's own, from the metrics, or the time to the refusal; case_wall_time_s: the whole
+case with building), worker (the Dask worker's address, None in-process) and every key of the
+metrics dict under its own name, nested dicts flattened with "." and lists as JSON strings.
+A refusal (AdaptiveTrackingError: unreachable path, bad gains) is a result: the row says so.
+Anything else is a bug or a lost worker and propagates to the executor (the case is then not
+stored, and --resume runs it again).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+from adaptive_tracking.exceptions import AdaptiveTrackingError
+
+IDENTITY_COLUMNS = ("case_id", "study", "robot", "frame", "controller", "draw", "sample", "seed",
+                    "status", "error", "wall_time_s", "case_wall_time_s", "worker")
+
+# Per-process cache: (robot, frame, task, gravity, keep_joints, model terms) -> models
+_MODELS: dict[tuple, tuple] = {}
+
+
+def _models(config):
+    """(LoadedRobot, PinocchioControlModel) for `config`, built once per process. The control
+    model carries the joint terms `apply_physics` wants, so it is reused, not rebuilt."""
+    from adaptive_tracking.scenario.physics import physics_of
+
+    terms = physics_of(config).model_terms
+    key = (config.robot, config.frame, config.task, config.gravity, config.keep_joints, terms)
+    if key not in _MODELS:
+        from adaptive_tracking import robots
+        from adaptive_tracking.pinocchio_model import PinocchioControlModel
+
+        loaded = robots.load(config.robot, frame=config.frame, task=config.task,
+                             gravity=config.gravity, keep_joints=config.keep_joints)
+        _MODELS[key] = (loaded, PinocchioControlModel(loaded, unknown_tool_offset=True,
+                                                      joint_terms=terms))
+    return _MODELS[key]
+
+
+def flatten(metrics: dict, prefix: str = "") -> dict:
+    """Nested dicts flattened with "."; lists, tuples and other non-scalars as JSON strings."""
+    from adaptive_tracking.jsonsafe import json_safe
+
+    flat: dict = {}
+    for key, value in metrics.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, f"{name}."))
+            continue
+        value = json_safe(value)
+        if value is None or isinstance(value, (bool, int, float, str)):
+            flat[name] = value
+        else:
+            flat[name] = json.dumps(value)
+    return flat
+
+
+def _worker_address() -> str | None:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
+
+
+def run_case(case) -> dict:
+    """Run one StudyCase; returns its row (module docstring)."""
+    from adaptive_tracking.scenario import build_scenario
+
+    start = time.perf_counter()
+    row: dict = {"case_id": case.case_id, "study": case.study, "robot": case.robot,
+                 "frame": case.frame, "controller": case.controller, "draw": case.draw,
+                 "sample": case.sample, "seed": case.seed, "status": "ok", "error": None,
+                 "wall_time_s": None, "case_wall_time_s": None, "worker": _worker_address()}
+    row.update(case.factor_columns())
+    try:
+        loaded, control_model = _models(case.config)
+        scenario = build_scenario(case.config, loaded, control_model)
+        result = scenario.simulate()
+        metrics = flatten(scenario.metrics(result))
+    except AdaptiveTrackingError as error:
+        row.update(status="error", error=f"{type(error).__name__}: {error}",
+                   wall_time_s=time.perf_counter() - start)
+    else:
+        clash = sorted(set(metrics) & (set(row) - {"wall_time_s"}))
+        if clash:  # a metric named like an identity column would silently replace it
+            raise RuntimeError(f"metric keys {clash} clash with the study's row columns")
+        row.update(metrics)
+        if metrics.get("diverged"):
+            row["status"] = "diverged"
+    row["case_wall_time_s"] = time.perf_counter() - start
+    return row
+
+
+def run_serial(cases, on_result, on_start=None) -> None:
+    """Run `cases` in this process, one after another: `on_start(case)` before and
+    `on_result(case, row)` after each."""
+    for case in cases:
+        if on_start is not None:
+            on_start(case)
+        on_result(case, run_case(case))

@@ -1,0 +1,236 @@
+"""A study's directory, an incremental store that a killed driver or worker cannot corrupt:
+
+    DIR/cases/<case_id>.json   one per finished case ({"case_id", "definition", "row"}),
+                               written atomically by the driver the moment the case finishes
+    DIR/results.parquet        one row per finished case of the current spec, rebuilt
+                               atomically from the case rows as results come in and at the end
+    DIR/spec.toml              the spec as read (the marker of a study directory)
+    DIR/study.json             meta: spec hash, library version, counts, timings
+
+so every file in DIR is whole at every moment and `--resume` runs only the cases whose file is
+missing (case files of other specs stay, out of results.parquet). A non-empty DIR is refused
+unless --resume or --overwrite (replace it whole when the study starts); a lock beside DIR
+refuses a second study writing it at once (`adaptive_tracking.outputs`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+
+from adaptive_tracking.exceptions import OutputError, ParameterError
+from adaptive_tracking.study.execution import IDENTITY_COLUMNS
+
+CASES_DIRNAME = "cases"
+RESULTS_NAME = "results.parquet"
+SPEC_NAME = "spec.toml"
+META_NAME = "study.json"
+
+
+def normalized(row: dict) -> dict:
+    """`row` as its case file holds it (a JSON round trip: NaN and inf become None), so a row
+    read back from disk and one just computed give the same table."""
+    from adaptive_tracking.jsonsafe import json_safe
+
+    return json.loads(json.dumps(json_safe(row)))
+
+
+class StudyStore:
+    """The files of one study directory (module docstring)."""
+
+    def __init__(self, root: Path, fresh: bool = False) -> None:
+        self.root = Path(root)
+        self.cases_dir = self.root / CASES_DIRNAME
+        self.fresh = fresh  # created by this study (removed again if it keeps nothing)
+
+    @staticmethod
+    def is_store(path) -> bool:
+        path = Path(path)
+        return (path / CASES_DIRNAME).is_dir() and (path / SPEC_NAME).is_file()
+
+    def case_path(self, case_id: str) -> Path:
+        return self.cases_dir / f"{case_id}.json"
+
+    def save(self, case, row: dict) -> dict:
+        """Write the case file of a finished case; returns the row as stored."""
+        from adaptive_tracking.outputs import atomic_write_text
+        from adaptive_tracking.study.cases import case_definition
+
+        row = normalized(row)
+        record = {"case_id": case.case_id, "definition": case_definition(case.config),
+                  "row": row}
+        atomic_write_text(self.case_path(case.case_id), json.dumps(record, indent=1) + "\n")
+        return row
+
+    def load(self) -> tuple[dict[str, dict], list[Path]]:
+        """({case_id: row} of every readable case file, [unreadable files]). Hidden files (the
+        temporary names of atomic writes) are not cases."""
+        rows, unreadable = {}, []
+        if not self.cases_dir.is_dir():
+            return rows, unreadable
+        for path in sorted(self.cases_dir.glob("*.json")):
+            if path.name.startswith("."):
+                continue
+            try:
+                record = json.loads(path.read_text())
+                row = record["row"]
+                if (record["case_id"] != path.stem or not isinstance(row, dict)
+                        or set(IDENTITY_COLUMNS) - set(row) or row["case_id"] != path.stem):
+                    raise ValueError("not a study case")
+            except (OSError, ValueError, KeyError, TypeError):
+                unreadable.append(path)
+                continue
+            rows[path.stem] = row
+        return rows, unreadable
+
+    def write_results(self, cases, rows: dict[str, dict]) -> Path:
+        """results.parquet of the finished `cases` (in case order), written atomically."""
+        import pyarrow.parquet as pq
+
+        from adaptive_tracking.outputs import atomic_path
+
+        finished = [rows[case.case_id] for case in cases if case.case_id in rows]
+        factor_order = list(cases[0].factor_columns()) if cases else []
+        table = results_table(finished, factor_order)
+        path = self.root / RESULTS_NAME
+        with atomic_path(path) as temporary:
+            pq.write_table(table, temporary)
+        return path
+
+    def write_spec(self, text: str) -> Path:
+        from adaptive_tracking.outputs import atomic_write_text
+
+        return atomic_write_text(self.root / SPEC_NAME, text)
+
+    def write_meta(self, meta: dict) -> Path:
+        from adaptive_tracking.jsonsafe import json_safe
+        from adaptive_tracking.outputs import atomic_write_text
+
+        return atomic_write_text(self.root / META_NAME,
+                                 json.dumps(json_safe(meta), indent=2) + "\n")
+
+    def remove_leftovers(self) -> None:
+        """Temporary files of atomic writes cut short by SIGKILL or a power loss."""
+        for directory in (self.root, self.cases_dir):
+            for path in directory.glob(".*.tmp-*"):
+                with contextlib.suppress(OSError):
+                    path.unlink()
+
+
+def results_table(rows: list[dict], factor_order: list[str] | None = None):
+    """A pyarrow Table of study rows: the identity columns, the factor columns (in
+    `factor_order`, then any others), then the metric columns sorted by name. A column whose
+    values pyarrow cannot type as one kind is written as strings (JSON for non-strings)."""
+    import pyarrow as pa
+
+    names: dict[str, None] = dict.fromkeys(IDENTITY_COLUMNS)
+    present = {key for row in rows for key in row}
+    names.update(dict.fromkeys(n for n in (factor_order or []) if n in present))
+    names.update(dict.fromkeys(sorted(k for k in present if k.startswith("factor."))))
+    names.update(dict.fromkeys(sorted(present - set(names))))
+    columns = {}
+    for name in names:
+        values = [row.get(name) for row in rows]
+        try:
+            columns[name] = pa.array(values)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):
+            columns[name] = pa.array([v if v is None or isinstance(v, str) else json.dumps(v)
+                                      for v in values], type=pa.string())
+    if not rows:  # an empty table still has its identity columns, typed
+        columns = {name: pa.array([], type=pa.string()) for name in IDENTITY_COLUMNS}
+    return pa.table(columns)
+
+
+def read_results(out):
+    """DIR/results.parquet as a pyarrow Table (OutputError when DIR holds none)."""
+    import pyarrow.parquet as pq
+
+    path = Path(out) / RESULTS_NAME
+    if not path.is_file():
+        raise OutputError(f"{out} holds no {RESULTS_NAME}: run `adaptive-tracking study SPEC.toml "
+                          f"--out {out}` first")
+    return pq.read_table(path)
+
+
+# --------------------------------------------------------------------------- the directory
+
+
+def check_study_target(out, resume: bool = False, overwrite: bool = False,
+                       lock_held: bool = False) -> None:
+    """Refuse an --out a study cannot use, before any case runs and creating nothing (one line,
+    OutputError): `outputs.check_target`'s refusals, a non-empty DIR that is not a study under
+    --resume, and a study without --resume or --overwrite."""
+    from adaptive_tracking.outputs import check_target
+
+    if resume and overwrite:
+        raise ParameterError("--resume continues a study and --overwrite replaces it: choose one")
+    check_target(out, overwrite=overwrite, what="--out", existing_ok=True, lock_held=lock_held)
+    target = Path(out)
+    if overwrite or not target.is_dir() or not any(target.iterdir()):
+        return
+    if StudyStore.is_store(target):
+        if not resume:
+            count = len(StudyStore(target).load()[0])
+            raise OutputError(f"--out {out} already holds a study ({count} finished case(s)): "
+                              f"use --resume to run only the missing cases, or --overwrite to "
+                              f"replace it")
+        return
+    if resume:
+        raise OutputError(f"--out {out} holds files but no study (no {SPEC_NAME} and "
+                          f"{CASES_DIRNAME}/) to resume: choose another --out, or --overwrite "
+                          f"to replace it")
+    check_target(out, what="--out", lock_held=True)  # the generic "already holds" refusal
+
+
+@contextlib.contextmanager
+def open_store(out, resume: bool = False, overwrite: bool = False):
+    """Validate `out`, take its lock, prepare DIR and DIR/cases (with `overwrite`: the old
+    directory is replaced whole, by rename aside + remove) and yield the StudyStore. On the way
+    out the lock is released, and a store this call created that kept no case is removed again
+    with the parents it created."""
+    from adaptive_tracking.outputs import (
+        OutputLock,
+        deferred_signals,
+        make_parents,
+        output_error_from,
+        recover_leftovers,
+        remove_empty,
+        remove_tree,
+    )
+
+    check_study_target(out, resume, overwrite)
+    target = Path(os.path.realpath(os.path.abspath(out)))
+    created = make_parents(target.parent, "--out", Path(out))
+    lock = OutputLock(out)
+    store = None
+    try:
+        lock.acquire()
+        recover_leftovers(target)
+        check_study_target(out, resume, overwrite, lock_held=True)  # again, under the lock
+        fresh = not target.exists()
+        try:
+            with deferred_signals():
+                aside = None
+                if overwrite and target.exists() and any(target.iterdir()):
+                    aside = target.with_name(f".{target.name}.old-{os.getpid()}")
+                    os.rename(target, aside)
+                    fresh = True
+                target.mkdir(exist_ok=True)
+                (target / CASES_DIRNAME).mkdir(exist_ok=True)
+            if aside is not None:
+                remove_tree(aside)
+        except OSError as error:
+            raise output_error_from("--out", Path(out), "prepare it", error) from None
+        store = StudyStore(target, fresh=fresh)
+        store.remove_leftovers()
+        yield store
+    finally:
+        with deferred_signals():  # never leave the lock or an empty store half cleaned up
+            if store is not None and store.fresh and not store.load()[0]:
+                remove_tree(target)
+                remove_empty(created)
+            elif store is None:
+                remove_empty(created)
+            lock.release()
