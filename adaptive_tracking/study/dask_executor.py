@@ -67,7 +67,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None,
         else:
             cluster = distributed.LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                dashboard_address=dashboard_address)
+                dashboard_address=dashboard_address,
+                preload=["adaptive_tracking.study.worker_setup"])
             client = distributed.Client(cluster)
         yield client
     finally:
