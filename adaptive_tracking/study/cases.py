@@ -23,6 +23,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -85,8 +86,14 @@ def canonical_json(value) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
-@lru_cache(maxsize=64)
 def file_digest(path: str) -> str:
+    """sha256 of a file's bytes (cached by path, size and modification time)."""
+    status = os.stat(path)
+    return _digest(path, status.st_size, status.st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _digest(path: str, size: int, mtime_ns: int) -> str:
     with open(path, "rb") as handle:
         return hashlib.sha256(handle.read()).hexdigest()
 
@@ -114,7 +121,8 @@ def _base_fields(spec: StudySpec, entry: RobotEntry) -> dict:
 
 
 def expand(spec: StudySpec) -> list[StudyCase]:
-    """Every case of `spec`, ordered robot, draw, controller (so a partial study is paired)."""
+    """Every case of `spec`, ordered robot, sample, grid point, controller (so a partial study
+    is paired)."""
     from adaptive_tracking.controllers import registry
     from adaptive_tracking.scenario import ScenarioConfig
 

@@ -205,7 +205,8 @@ class _Parser:
     # ------------------------------------------------------------------ the study table
 
     def study(self, document: dict, text: str) -> StudySpec:
-        self.table(document, "top level", ("study",))
+        for key in sorted(set(document) - {"study"}):
+            self.fail(key, "unknown top-level key (a study spec has one [study] table)")
         if "study" not in document:
             self.fail("study", "missing: the spec needs a [study] table")
         study = self.table(document["study"], "study", STUDY_KEYS)
