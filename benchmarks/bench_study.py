@@ -128,7 +128,7 @@ def step_kill(spec: Path, out: Path, kill_at: int, interrupt_at: int, total: int
     shutil.rmtree(out, ignore_errors=True)  # counting case files must not see an old run's
     with open(log, "w") as sink:
         # its own session, so the Ctrl-C below reaches its whole process group as a
-        # terminal's would (driver and workers)
+        # terminal's would (driver and workers); main() made SIGINT not ignored
         driver = subprocess.Popen(study_command(spec, out, "--workers", "2", "--overwrite"),
                                   env=environment(), stdout=sink, stderr=subprocess.STDOUT,
                                   start_new_session=True)
@@ -269,6 +269,9 @@ def main() -> int:
     parser.add_argument("--rate-samples", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args()
+    # A shell starts background jobs with SIGINT ignored and children inherit that, so the
+    # driver's Ctrl-C below would be ignored too: a handled signal is reset to the default on exec.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     sys.path.insert(0, str(ROOT))
     from adaptive_tracking.study import expand, load_spec
 

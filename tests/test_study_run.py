@@ -11,7 +11,7 @@ import pytest
 
 pa = pytest.importorskip("pyarrow")
 
-from adaptive_tracking.exceptions import OutputError
+from adaptive_tracking.exceptions import OutputError, StudyError
 from adaptive_tracking.study import (
     execution,
     expand,
@@ -186,3 +186,27 @@ def test_the_command_runs_refuses_and_dry_runs(tmp_path, capsys):
     error = capsys.readouterr().err.strip().splitlines()
     assert error == [(f"adaptive-tracking study: error: {spec_path}: study.factors.payload.uniform:"
                      f" low must be <= high, got [1.0, 0.0]")]
+
+
+def test_a_case_that_crashes_is_reported_not_stored(tmp_path, monkeypatch):
+    spec = parse_spec(SPEC.replace("samples = 2", "samples = 1"))
+    real = execution.run_case
+    first = expand(spec)[0].case_id
+
+    def crash_first(case):
+        if case.case_id == first:
+            raise ZeroDivisionError("a bug")
+        return real(case)
+
+    monkeypatch.setattr(execution, "run_case", crash_first)
+    out = tmp_path / "study"
+    with pytest.raises(StudyError, match=r"1 case\(s\) failed .*ZeroDivisionError: a bug.*"
+                                         r"the 1 finished are kept"):
+        run_quiet(spec, out)
+    info = meta(out)
+    assert info["failed"] == 1 and info["complete"] is False
+    assert "ZeroDivisionError" in info["failures"][0]["traceback"]
+    assert read_results(out).column("case_id").to_pylist() == [expand(spec)[1].case_id]
+    monkeypatch.setattr(execution, "run_case", real)
+    run_quiet(spec, out, resume=True)
+    assert meta(out)["ran_now"] == 1 and meta(out)["complete"] is True

@@ -5,7 +5,8 @@ built once per process.
 
 A row holds the case's identity (case_id, study, robot, frame, controller, draw, sample, seed),
 its factor values (`factor.<name>`, 3-vectors as `.x .y .z`), its outcome (status "ok" |
-"diverged" | "error", error: the refusal's one line or None), timing (wall_time_s: the
+"diverged" | "error", error: the refusal's one line or None; a SimulationDiverged raised
+instead of a kept log is "diverged" with its message), timing (wall_time_s: the
 simulation's own, from the metrics, or the time to the refusal; case_wall_time_s: the whole
 case with building), worker (the Dask worker's address, None in-process) and every key of the
 metrics dict under its own name, nested dicts flattened with "." and lists as JSON strings.
@@ -19,7 +20,7 @@ from __future__ import annotations
 import json
 import time
 
-from adaptive_tracking.exceptions import AdaptiveTrackingError
+from adaptive_tracking.exceptions import AdaptiveTrackingError, SimulationDiverged
 
 IDENTITY_COLUMNS = ("case_id", "study", "robot", "frame", "controller", "draw", "sample", "seed",
                     "status", "error", "wall_time_s", "case_wall_time_s", "worker")
@@ -89,7 +90,10 @@ def run_case(case) -> dict:
         result = scenario.simulate()
         metrics = flatten(scenario.metrics(result))
     except AdaptiveTrackingError as error:
-        row.update(status="error", error=f"{type(error).__name__}: {error}",
+        # a divergence raised before any log was kept (a singular J_hat at the start) is a
+        # divergence still; anything else is a refusal
+        status = "diverged" if isinstance(error, SimulationDiverged) else "error"
+        row.update(status=status, error=f"{type(error).__name__}: {error}",
                    wall_time_s=time.perf_counter() - start)
     else:
         clash = sorted(set(metrics) & (set(row) - {"wall_time_s"}))
@@ -102,10 +106,16 @@ def run_case(case) -> dict:
     return row
 
 
-def run_serial(cases, on_result, on_start=None) -> None:
+def run_serial(cases, on_result, on_failure, on_start=None) -> None:
     """Run `cases` in this process, one after another: `on_start(case)` before and
-    `on_result(case, row)` after each."""
+    `on_result(case, row)` after each, or `on_failure(case, exception)` when run_case raised
+    (a bug: the study goes on, the case is not stored)."""
     for case in cases:
         if on_start is not None:
             on_start(case)
-        on_result(case, run_case(case))
+        try:
+            row = run_case(case)
+        except Exception as error:  # noqa: BLE001 - reported by the runner, with its traceback
+            on_failure(case, error)
+            continue
+        on_result(case, row)

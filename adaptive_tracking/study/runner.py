@@ -16,6 +16,7 @@ import importlib.util
 import os
 import sys
 import time
+import traceback
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -114,7 +115,8 @@ def run_study(spec, out, workers: int | None = None, scheduler: str | None = Non
                 counts={s: statuses.count(s) for s in ("ok", "diverged", "error")},
                 elapsed_s=elapsed,
                 cases_per_minute=60 * ran[0] / elapsed if ran[0] and elapsed > 0 else None,
-                failures=[{"case_id": c.case_id, "case": c.label, "error": repr(e)[:500]}
+                failures=[{"case_id": c.case_id, "case": c.label, "error": repr(e)[:500],
+                           "traceback": "".join(traceback.format_exception(e))[-4000:]}
                           for c, e in failures])
             store.write_meta(meta)
             return path
@@ -123,7 +125,7 @@ def run_study(spec, out, workers: int | None = None, scheduler: str | None = Non
             if todo and in_process:
                 from adaptive_tracking.study.execution import run_serial
 
-                run_serial(todo, on_result, on_start=lambda case: bar.update(
+                run_serial(todo, on_result, on_failure, on_start=lambda case: bar.update(
                     running=1, label=case.label, force=True))
             elif todo:
                 from adaptive_tracking.study.dask_executor import (
@@ -161,8 +163,9 @@ def run_study(spec, out, workers: int | None = None, scheduler: str | None = Non
         if failures:
             case, error = failures[0]
             raise StudyError(f"{len(failures)} case(s) failed (first: {case.label}: "
-                             f"{type(error).__name__}: {error}); the {len(rows)} finished are "
-                             f"kept in {out}: --resume runs the failed ones again")
+                             f"{type(error).__name__}: {error}; tracebacks in "
+                             f"{out / 'study.json'}); the {len(rows)} finished are kept in "
+                             f"{out}: --resume runs the failed ones again")
     _run_report_hook(out)
     return out
 
