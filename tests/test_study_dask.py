@@ -65,6 +65,9 @@ def test_a_killed_worker_loses_no_finished_case(tmp_path):
 
     with dask_client(2, dashboard_address="127.0.0.1:0") as client:
         assert set(client.run(sigint_ignored).values()) == {True}  # the driver decides
+        threads = client.run(lambda: {name: os.environ.get(name) for name in (
+            "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")})
+        assert all(set(env.values()) == {"1"} for env in threads.values())  # one BLAS thread
 
         def kill_a_busy_worker():
             # once a case is stored, kill a worker that is running one (nanny restarts it)
