@@ -24,11 +24,14 @@ from __future__ import annotations
 
 import contextlib
 import re
+import sys
+import time
 
 from adaptive_tracking.exceptions import StudyError
 
 DEFAULT_DASHBOARD = "127.0.0.1:8787"
 DEFAULT_RETRIES = 2
+NO_WORKER_WARNING = 30.0  # s without a worker before saying so
 
 
 def _import_distributed():
@@ -107,6 +110,7 @@ def run_on_client(client, cases, on_result, on_failure, on_progress, retries: in
         future = client.submit(run_case, case, key=task_key(case), retries=retries, pure=False)
         case_of[future] = case
     pending = set(case_of)
+    idle_since, warned = time.monotonic(), False
     try:
         while pending:
             try:
@@ -124,6 +128,13 @@ def run_on_client(client, cases, on_result, on_failure, on_progress, retries: in
                 future.release()
             threads = sum(client.nthreads().values())
             on_progress(running=min(threads, len(pending)))
+            if threads:
+                idle_since = time.monotonic()
+            elif not warned and time.monotonic() - idle_since > NO_WORKER_WARNING:
+                warned = True  # the cases wait until a worker connects
+                print(f"\nwarning: the scheduler has no workers (for {NO_WORKER_WARNING:g} s); "
+                      f"start some with `dask worker {client.scheduler.address} --nthreads 1`",
+                      file=sys.stderr, flush=True)
     finally:
         if pending:
             with contextlib.suppress(Exception):
