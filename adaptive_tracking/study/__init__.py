@@ -16,6 +16,7 @@ One module per concern, each importing only those before it:
     store          DIR: case files, results.parquet, spec.toml, study.json, refusals and lock
     progress       the progress bar (done, running, failed)
     dask_executor  LocalCluster or an existing scheduler, futures with retries
+    worker_setup   the LocalCluster workers' preload (they leave Ctrl-C to the driver)
     runner         run_study: all of it, interrupts and --resume included
 """
 
