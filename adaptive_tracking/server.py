@@ -1,9 +1,12 @@
 """The run browser: a small HTTP server over a directory of runs (`adaptive-tracking serve`).
 
 A *run* is any folder under the served directory that holds a `metrics.json` (found
-recursively: `DIR/case1`, `DIR/bench/panda-abttc`, ...). `/` lists the runs with their key
-metrics per controller and links to each replay, figure, log and metrics file; `/<run>/` shows
-one run with its figures inline; any other path serves a file under the directory.
+recursively: `DIR/case1`, `DIR/bench/panda-abttc`, ...). A *study* is a folder holding a
+`results.parquet` or `study.json` (`adaptive-tracking study`; see `viz.study_page`). `/` lists
+the studies (name, case counts, files) and the runs with their key metrics per controller and
+links to each replay, figure, log and metrics file; `/<run>/` shows one run with its figures
+inline; `/<study>/` shows the study's report (study.md as HTML) with its plots; any other path
+serves a file under the directory.
 
 Safety: only regular files under the served directory are served. The URL path is decoded
 once and must be relative, without `.`/`..` or hidden segments, backslashes or NUL; the file
@@ -45,6 +48,7 @@ from pathlib import Path
 
 from adaptive_tracking import formatting
 from adaptive_tracking.exceptions import ServeError
+from adaptive_tracking.viz import study_page
 
 METRIC_COLUMNS = (
     ("rms_error_tail", "RMS error tail", "m"),
@@ -144,18 +148,22 @@ def find_runs(root: Path) -> list[RunInfo]:
     return sorted(runs, key=lambda r: r.path)
 
 
+_WATCHED_FILES = frozenset({"metrics.json", study_page.REPORT, study_page.ANALYSIS})
+
+
 def tree_signature(folder: Path) -> tuple:
     """What `find_runs(folder)` depends on, cheaply: the modification time of every folder it
     walks (adding, removing, renaming or re-linking an entry changes its folder's) and the
-    stat of every metrics.json (rewritten in place). Equal signatures, equal runs."""
+    stat of every metrics.json and study report file (rewritten in place). Equal signatures,
+    equal runs and studies."""
     parts = []
     for here, dirs, files in os.walk(folder, followlinks=False):
         dirs[:] = sorted(d for d in dirs if not d.startswith("."))
         try:
             parts.append((here, os.stat(here).st_mtime_ns))
-            if "metrics.json" in files:
-                stat = os.stat(os.path.join(here, "metrics.json"))
-                parts.append((stat.st_mtime_ns, stat.st_size, stat.st_ino))
+            for name in _WATCHED_FILES.intersection(files):
+                stat = os.stat(os.path.join(here, name))
+                parts.append((name, stat.st_mtime_ns, stat.st_size, stat.st_ino))
         except OSError:
             parts.append((here, None))
     return tuple(parts)
@@ -232,7 +240,7 @@ img { max-width: 48%; margin: 4px; border: 1px solid #ddd; }
 """
 
 
-def index_page(root: Path, runs: list[RunInfo]) -> str:
+def index_page(root: Path, runs: list[RunInfo], studies=()) -> str:
     header = "".join(f"<th>{html.escape(label)}</th>" for _, label, _ in METRIC_COLUMNS)
     rows = []
     for run in runs:
@@ -253,9 +261,12 @@ def index_page(root: Path, runs: list[RunInfo]) -> str:
             rows.append(f"<tr>{first}<td>{html.escape(controller)}</td>{''.join(cells)}{last}</tr>")
     body = ("<table><tr><th>run</th><th>controller</th>" + header + "<th>files</th></tr>"
             + "".join(rows) + "</table>") if runs else "<p>No runs yet (a run is a folder with a metrics.json).</p>"
+    studies_html = study_page.studies_section(list(studies))
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>runs in {html.escape(root.name)}"
             f"</title><style>{_STYLE}</style></head><body><h1>Runs in {html.escape(str(root))}</h1>"
-            f"<p class='dim'>{len(runs)} run(s); errors in mm over the second half of each run.</p>"
+            f"{studies_html}"
+            + ("<h2>Runs</h2>" if studies_html else "")
+            + f"<p class='dim'>{len(runs)} run(s); errors in mm over the second half of each run.</p>"
             f"{body}</body></html>")
 
 
@@ -473,11 +484,13 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             return self._error(403, "path outside the served directory", head)
         pages = self.server.pages  # type: ignore[attr-defined]
         if not segments:
-            page = pages.get(("index",), root, lambda: index_page(root, find_runs(root)).encode())
+            page = pages.get(("index",), root, lambda: index_page(
+                root, find_runs(root), study_page.find_studies(root)).encode())
             return self._send(200, page, "text/html; charset=utf-8", head)
         if target.is_dir():
-            if not (target / "metrics.json").is_file():
-                return self._error(404, "no run here", head)
+            study = study_page.is_study(target)
+            if not study and not (target / "metrics.json").is_file():
+                return self._error(404, "no run or study here", head)
             if not raw.endswith("/"):
                 self.send_response(301)
                 self.send_header("Location", urllib.parse.quote(decoded + "/"))
@@ -486,6 +499,10 @@ class RunRequestHandler(BaseHTTPRequestHandler):
                 self.end_headers()
                 return
             folder = target.resolve()
+            if study:
+                page = pages.get(("study", folder), folder, lambda: study_page.study_page(
+                    study_page.read_study(root, folder), _STYLE).encode())
+                return self._send(200, page, "text/html; charset=utf-8", head)
             page = pages.get(("run", folder), folder, lambda: _run_page_bytes(root, folder))
             if page is None:
                 return self._error(404, "no run here", head)

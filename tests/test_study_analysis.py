@@ -5,6 +5,8 @@ approximation on a large sample."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -180,3 +182,99 @@ def test_bad_tables_are_refused_with_the_column_named():
         analysis.paired_differences(table)
     with pytest.raises(ParameterError, match="grid factor column 'factor.nope'"):
         analysis.summarize_cells(synthetic_table(), levels=("factor.nope",))
+
+
+# --------------------------------------------------------------------------- the report
+
+
+SPEC = """\
+[study]
+name = "tiny"
+seed = 4
+duration = 2.0
+samples = 4
+
+[[study.robots]]
+robot = "r1"
+
+[study.controllers]
+names = ["abttc", "ajac"]
+
+[study.factors]
+payload = { uniform = [0.0, 2.0] }
+"""
+
+
+def write_study(folder, table, spec=SPEC):
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    folder.mkdir(parents=True)
+    pq.write_table(pa.table(table), folder / "results.parquet")
+    (folder / "spec.toml").write_text(spec)
+    return folder
+
+
+def test_report_writes_the_tables_the_definitions_and_the_plots(tmp_path):
+    from adaptive_tracking.study import report
+
+    folder = write_study(tmp_path / "tiny", synthetic_table())
+    path = report.report(folder)
+    text = path.read_text()
+    assert path == folder / "study.md" and text.startswith("# Study: tiny\n")
+    assert "seed 4, 2 s runs, 4 draws per robot x controller" in text
+    assert "Cases: 9 in results.parquet (7 ok, 1 diverged, 1 error)" in text
+    assert "stayed within 1 mm" in text
+    # the hand-computed cells, in mm and percent
+    assert "| r1 | ABTTC | 4 | 50 % (2/4) | 0.8 | 2.78 | 0.4 | 10 % | 0 % | 1/3 | 1 | 0 |" in text
+    assert "| r1 | AJAC | 4 | 66.7 % (2/3) | 1 | 1.9 | 0.5 | 40 % | 30 % | 0/3 | 0 | 1 |" in text
+    assert "| r1 | tail error | median | 3 | -0.3 mm |" in text
+    assert "| r1 | success | mean | 3 | +0 pts |" in text
+    document = json.loads((folder / "analysis.json").read_text())
+    assert document["cells"] == json.loads(json.dumps(analysis.summarize_cells(synthetic_table())))
+    assert document["plots"] == ["tail_error_box.png", "tail_error_cdf.png"]
+    for name in document["plots"]:
+        assert (folder / name).read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+        assert f"![{name}]({name})" in text
+
+
+def test_report_splits_cells_by_a_grid_factor(tmp_path):
+    from adaptive_tracking.study import report
+
+    table = synthetic_table()
+    table["factor.friction"] = [0.0, 0.5, 0.0, 0.5, 0.0, 0.5, 0.0, 0.5, 0.0]
+    spec = SPEC + "friction = { grid = [0.0, 0.5] }\n"
+    folder = write_study(tmp_path / "grid", table, spec)
+    text = report.report(folder, plots=False).read_text()
+    assert "| robot | controller | friction | cases |" in text
+    assert "| r1 | ABTTC | 0.5 | 2 |" in text and "| r1 | ABTTC | 0 | 2 |" in text
+    assert not (folder / "tail_error_box.png").exists()
+
+
+def test_report_of_a_folder_without_results_says_so(tmp_path):
+    from adaptive_tracking.exceptions import OutputError
+    from adaptive_tracking.study import report
+
+    with pytest.raises(OutputError, match="holds no study results"):
+        report.report(tmp_path)
+    (tmp_path / "results.parquet").write_text("not parquet")
+    with pytest.raises(OutputError, match="not a readable parquet file"):
+        report.report(tmp_path)
+
+
+def test_the_study_report_command_rewrites_the_report_with_another_tolerance(tmp_path, capsys):
+    import argparse
+
+    from adaptive_tracking.commands import study_report
+
+    folder = write_study(tmp_path / "tiny", synthetic_table())
+    parser = argparse.ArgumentParser()
+    study_report.add_arguments(parser)
+    assert study_report.run(parser.parse_args([str(folder), "--tolerance", "0.6",
+                                               "--no-plots"])) == 0
+    text = (folder / "study.md").read_text()
+    assert "stayed within 0.6 mm" in text and "| r1 | ABTTC | 4 | 25 % (1/4) |" in text
+    assert text in capsys.readouterr().out
+    assert not (folder / "tail_error_box.png").exists()
+    with pytest.raises(SystemExit):
+        parser.parse_args([str(folder), "--tolerance", "-1"])

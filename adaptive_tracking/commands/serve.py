@@ -1,5 +1,6 @@
-"""`adaptive-tracking serve DIR [--host 127.0.0.1] [--port 8000]`: browse the runs under DIR
-(index of runs with key metrics, replays, figures, metrics files) over HTTP on loopback.
+"""`adaptive-tracking serve DIR [--host 127.0.0.1] [--port 8000]`: browse the runs and studies
+under DIR (index of studies and of runs with key metrics; a study's report and plots; replays,
+figures, metrics files) over HTTP on loopback.
 
 SIGINT (Ctrl-C) and SIGTERM stop it within a second: the handler only asks the server loop to
 return, then every connection and worker is closed; it says so in one line and exits 130 or
@@ -14,7 +15,8 @@ import sys
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("directory", metavar="DIR",
-                        help="folder holding runs (any sub-folder with a metrics.json)")
+                        help="folder holding runs (any sub-folder with a metrics.json) and studies "
+                             "(a sub-folder with a results.parquet or study.json)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="address to listen on (default 127.0.0.1: this machine only)")
     parser.add_argument("--port", type=int, default=8000,
@@ -28,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from adaptive_tracking.server import find_runs, make_server
+    from adaptive_tracking.viz.study_page import find_studies
 
     server = make_server(args.directory, host=args.host, port=args.port, quiet=args.quiet,
                          allowed_hosts=args.allow_host)
@@ -48,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
         previous[signum] = signal.signal(signum, on_signal)
     try:
         count = len(find_runs(server.root))
-        print(f"serving {count} run(s) under {server.root} at {server.url} (Ctrl-C to stop)",
-              flush=True)
+        studies = len(find_studies(server.root))
+        print(f"serving {count} run(s)" + (f" and {studies} study(ies)" if studies else "")
+              + f" under {server.root} at {server.url} (Ctrl-C to stop)", flush=True)
         if args.host not in ("127.0.0.1", "localhost", "::1"):
             print(f"warning: listening on {args.host}: other machines can read these files",
                   file=sys.stderr, flush=True)

@@ -76,7 +76,7 @@ def columns(table, names=None) -> dict[str, list]:
     return data
 
 
-def _number(value) -> float | None:
+def finite_or_none(value) -> float | None:
     """A finite float, or None (missing, NaN, a bool, text)."""
     if value is None or isinstance(value, bool):
         return None
@@ -89,7 +89,7 @@ def _number(value) -> float | None:
 
 def is_success(status, error_value, tolerance: float = SUCCESS_TOLERANCE_M) -> bool:
     """The module docstring's success: status "ok" and a tail error within `tolerance`."""
-    number = _number(error_value)
+    number = finite_or_none(error_value)
     return status == "ok" and number is not None and number <= tolerance
 
 
@@ -99,13 +99,13 @@ def _cell_keys(levels) -> tuple[str, ...]:
 
 def _order(value) -> tuple:
     """A sort key for a cell's labels: numbers by value, before text; None last."""
-    number = _number(value)
+    number = finite_or_none(value)
     if number is not None:
         return (0, number, "")
     return (1, 0.0, str(value)) if value is not None else (2, 0.0, "")
 
 
-def _groups(data: dict[str, list], keys: tuple[str, ...]) -> dict[tuple, list[int]]:
+def group_rows(data: dict[str, list], keys: tuple[str, ...]) -> dict[tuple, list[int]]:
     """Row indices per distinct value of `keys`, sorted by those values (the table's row order
     is the order cases finished in, which says nothing)."""
     groups: dict[tuple, list[int]] = {}
@@ -141,18 +141,18 @@ def summarize_cells(table, levels=(), tolerance: float = SUCCESS_TOLERANCE_M,
     for name in ("rms_error_tail", "max_torque_ratio", "wall_time_s"):
         data.setdefault(name, [None] * count)
     summary = []
-    for key, rows in _groups(data, _cell_keys(levels)).items():
+    for key, rows in group_rows(data, _cell_keys(levels)).items():
         status = [data["status"][i] for i in rows]
         ok_rows = [i for i in rows if data["status"][i] == "ok"]
         ran = sum(s in ("ok", "diverged") for s in status)
         successes = sum(is_success(data["status"][i], data[error_metric][i], tolerance)
                         for i in rows)
-        errors_ok = [v for v in (_number(data[error_metric][i]) for i in ok_rows) if v is not None]
-        rms_ok = [v for v in (_number(data["rms_error_tail"][i]) for i in ok_rows)
+        errors_ok = [v for v in (finite_or_none(data[error_metric][i]) for i in ok_rows) if v is not None]
+        rms_ok = [v for v in (finite_or_none(data["rms_error_tail"][i]) for i in ok_rows)
                   if v is not None]
-        margins = [1.0 - v for v in (_number(data["max_torque_ratio"][i]) for i in ok_rows)
+        margins = [1.0 - v for v in (finite_or_none(data["max_torque_ratio"][i]) for i in ok_rows)
                    if v is not None]
-        walls = [v for v in (_number(data["wall_time_s"][i]) for i in rows) if v is not None]
+        walls = [v for v in (finite_or_none(data["wall_time_s"][i]) for i in rows) if v is not None]
         entry = dict(zip(_cell_keys(levels), key))
         entry.update(
             cases=len(rows), ran=ran, ok=len(ok_rows), diverged=status.count("diverged"),
@@ -244,8 +244,8 @@ def paired_differences(table, first: str = "abttc", second: str = "ajac", levels
     for group, pairs in by_group.items():
         labels = dict(zip(("robot", *levels), group))
         both_ok = [(a, b) for a, b in pairs if status[a] == "ok" and status[b] == "ok"
-                   and _number(error[a]) is not None and _number(error[b]) is not None]
-        error_differences = [_number(error[a]) - _number(error[b]) for a, b in both_ok]
+                   and finite_or_none(error[a]) is not None and finite_or_none(error[b]) is not None]
+        error_differences = [finite_or_none(error[a]) - finite_or_none(error[b]) for a, b in both_ok]
         better = sum(d < 0 for d in error_differences), sum(d > 0 for d in error_differences)
         for name, statistic in (("median", np.median), ("mean", np.mean)):
             results.append({**labels, "quantity": "tail error", "unit": "m", "pairs": len(both_ok),
