@@ -72,7 +72,8 @@ COLUMNS = (
 
 @dataclass(frozen=True)
 class BenchCase:
-    """One run of the grid."""
+    """One run of the grid. `robot` is a registered name or a URDF path; a URDF path comes
+    with its task `frame`."""
 
     robot: str
     controller: str
@@ -81,6 +82,12 @@ class BenchCase:
     duration: float
     # ScenarioConfig fields of the physics (plant, friction, ...) as sorted (name, value) pairs
     physics: tuple[tuple[str, object], ...] = DEFAULT_PHYSICS
+    frame: str | None = None
+
+    @property
+    def label(self) -> str:
+        """The robot as the table names it: the name, or 'path:frame' for a URDF."""
+        return self.robot if self.frame is None else f"{self.robot}:{self.frame}"
 
 
 def scenario_config(case: BenchCase, loaded):
@@ -90,24 +97,24 @@ def scenario_config(case: BenchCase, loaded):
     settings = {**dict(case.physics), **SCENARIOS[case.scenario]}  # the scenario's own win
     tool_length = settings.pop("tool_length", 0.0)
     tool = tuple(float(v) for v in tool_length * default_tool_direction(loaded))
-    return ScenarioConfig(robot=case.robot, controller=case.controller, duration=case.duration,
-                          seed=case.seed, tool_offset=tool, **settings)
+    return ScenarioConfig(robot=case.robot, frame=case.frame, controller=case.controller,
+                          duration=case.duration, seed=case.seed, tool_offset=tool, **settings)
 
 
 # Per-process cache: every worker builds each robot's models once.
 _MODELS: dict[str, tuple] = {}
 
 
-def _models(robot: str, joint_terms: bool):
-    """(LoadedRobot, PinocchioControlModel) of `robot`, with the joint terms (armature,
-    viscous, Coulomb) or without, built once per worker."""
-    key = (robot, joint_terms)
+def _models(robot: str, frame: str | None, joint_terms: bool):
+    """(LoadedRobot, PinocchioControlModel) of `robot` (a URDF path with its task `frame`),
+    with the joint terms (armature, viscous, Coulomb) or without, built once per worker."""
+    key = (robot, frame, joint_terms)
     if key not in _MODELS:
         from adaptive_tracking import robots
         from adaptive_tracking.dynamics import JointTerms
         from adaptive_tracking.pinocchio_model import PinocchioControlModel
 
-        loaded = robots.load(robot)
+        loaded = robots.load(robot, frame=frame)
         _MODELS[key] = (loaded, PinocchioControlModel(
             loaded, unknown_tool_offset=True, joint_terms=JointTerms() if joint_terms else None))
     return _MODELS[key]
@@ -119,11 +126,12 @@ def run_case(case: BenchCase) -> dict:
     from adaptive_tracking.scenario import build_scenario
 
     row = {key: None for key in COLUMNS}
-    row.update(robot=case.robot, controller=case.controller, scenario=case.scenario, seed=case.seed)
+    row.update(robot=case.label, controller=case.controller, scenario=case.scenario,
+               seed=case.seed)
     try:
-        loaded, _ = _models(case.robot, False)
+        loaded, _ = _models(case.robot, case.frame, False)
         config = scenario_config(case, loaded)
-        loaded, control_model = _models(case.robot, bool(config.model_friction))
+        loaded, control_model = _models(case.robot, case.frame, bool(config.model_friction))
         scenario = build_scenario(config, loaded, control_model)
         result = scenario.simulate()
         metrics = scenario.metrics(result)
@@ -138,7 +146,8 @@ def run_case(case: BenchCase) -> dict:
 def grid(robots, controllers, scenarios, seeds: int, duration: float,
          physics: dict | None = None) -> list[BenchCase]:
     """All cases, validated (ParameterError naming an unknown controller or scenario);
-    `physics`: ScenarioConfig physics fields for every case (default DEFAULT_PHYSICS)."""
+    `robots`: registered names or (URDF path, frame) pairs; `physics`: ScenarioConfig physics
+    fields for every case (default DEFAULT_PHYSICS)."""
     for name in controllers:
         if name not in CONTROLLER_NAMES:
             raise ParameterError(f"unknown controller {name!r}: use {', '.join(CONTROLLER_NAMES)}")
@@ -150,8 +159,10 @@ def grid(robots, controllers, scenarios, seeds: int, duration: float,
     if not np.isfinite(duration) or duration <= 0:
         raise ParameterError(f"--duration must be > 0 s, got {duration}")
     settings = DEFAULT_PHYSICS if physics is None else tuple(sorted(physics.items()))
-    return [BenchCase(r, c, s, seed, duration, settings)
-            for r in robots for s in scenarios for c in controllers for seed in range(seeds)]
+    pairs = [(r, None) if isinstance(r, str) else (str(r[0]), r[1]) for r in robots]
+    return [BenchCase(r, c, s, seed, duration, settings, frame)
+            for r, frame in pairs for s in scenarios for c in controllers
+            for seed in range(seeds)]
 
 
 class ProgressBar:
@@ -218,7 +229,7 @@ def run_bench(cases: list[BenchCase], jobs: int | None = None, stream=None,
 
 
 def _label(case: BenchCase) -> str:
-    return f"{case.robot} {case.controller} {case.scenario}"
+    return f"{case.label} {case.controller} {case.scenario}"
 
 
 # --------------------------------------------------------------------------- worker pool
@@ -513,22 +524,34 @@ def write_outputs(out: Path, rows: list[dict], duration: float, settings: dict,
 CASES_DIRNAME = "cases"
 
 
+def _file_digest(path: str) -> str | None:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
 def case_definition(case: BenchCase) -> dict:
-    """Everything that determines a case's result, as JSON-able values."""
+    """Everything that determines a case's result, as JSON-able values: for a URDF path also
+    its frame and a digest of the file's content (an edited URDF is another robot)."""
     from adaptive_tracking import __version__
 
-    return {"robot": case.robot, "controller": case.controller, "scenario": case.scenario,
-            "scenario_settings": SCENARIOS[case.scenario], "seed": case.seed,
-            "physics": {name: value for name, value in case.physics},
-            "duration": float(case.duration), "version": __version__}
+    definition = {"robot": case.robot, "controller": case.controller, "scenario": case.scenario,
+                  "scenario_settings": SCENARIOS[case.scenario], "seed": case.seed,
+                  "physics": {name: value for name, value in case.physics},
+                  "duration": float(case.duration), "version": __version__}
+    if case.frame is not None:  # registered robots keep the keys they always had
+        definition.update(frame=case.frame, urdf_sha256=_file_digest(case.robot))
+    return definition
 
 
 def case_key(case: BenchCase) -> str:
     """A stable file name for a case: readable prefix + digest of `case_definition`."""
     definition = json.dumps(case_definition(case), sort_keys=True)
     digest = hashlib.sha256(definition.encode()).hexdigest()[:12]
+    robot = case.robot if case.frame is None else f"{Path(case.robot).stem}-{case.frame}"
     readable = re.sub(r"[^A-Za-z0-9_.-]+", "_",
-                      f"{case.robot}-{case.controller}-{case.scenario}-seed{case.seed}")
+                      f"{robot}-{case.controller}-{case.scenario}-seed{case.seed}")
     return f"{readable[:80]}-{digest}"
 
 

@@ -287,3 +287,53 @@ def test_worker_pool_stops_busy_workers_at_once():
         signal.signal(signal.SIGINT, previous)
     assert time.monotonic() - start < 5  # not the 60 s the cases would take
     assert multiprocessing.active_children() == []
+
+
+# --------------------------------------------------------------------------- URDF arms
+
+
+URDF = os.path.join(os.path.dirname(__file__), "fixtures", "arm5_continuous_prismatic.urdf")
+
+
+def test_bench_runs_a_urdf_path_with_its_frame(tmp_path, capsys):
+    out = tmp_path / "bench"
+    code, stdout, stderr = _run(["bench", "--robots", "space_robot_2link", "--robot", URDF,
+                                 "--frame", "tool", "--controllers", "abttc", "--scenarios",
+                                 "nominal", "--duration", "0.2", "--jobs", "1",
+                                 "--out", str(out)], capsys)
+    assert code == 0, stderr
+    label = f"{URDF}:tool"
+    table = (out / "bench.md").read_text()
+    assert f"| {label} | ABTTC | nominal |" in table and "| space_robot_2link | ABTTC |" in table
+    data = json.loads((out / "bench.json").read_text())
+    assert data["settings"]["robots"] == ["space_robot_2link", label]
+    row = next(r for r in data["rows"] if r["robot"] == label)
+    assert row["error"] is None and row["diverged"] is False and row["max_error_tail"] > 0
+    names = sorted(p.name for p in (out / "cases").glob("*.json"))
+    assert any(n.startswith("arm5_continuous_prismatic-tool-abttc-nominal-seed0-") for n in names)
+
+
+def test_a_urdf_case_key_follows_the_frame_and_the_file(tmp_path):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(open(URDF).read())
+    case = bench.BenchCase(str(urdf), "abttc", "nominal", 0, 1.0, frame="tool")
+    key = bench.case_key(case)
+    assert bench.case_key(bench.BenchCase(str(urdf), "abttc", "nominal", 0, 1.0,
+                                          frame="wrist")) != key
+    urdf.write_text(urdf.read_text() + "\n<!-- edited -->\n")
+    assert bench.case_key(case) != key  # an edited URDF is another robot
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--robot", URDF], "needs --frame"),
+    (["--robot", URDF, "--frame", "tool,tool"], "2 --frame value(s) for 1 URDF path(s)"),
+    (["--robot", URDF, "--frame", "nope"], "nope"),
+    (["--robots", "space_robot_2link", "--frame", "tool"], "--frame is for URDF paths"),
+    (["--robot", "/no/such/arm.urdf", "--frame", "tool"], "URDF file not found"),
+])
+def test_bad_urdf_robots_are_refused_before_any_case_runs(tmp_path, capsys, argv, message):
+    out = tmp_path / "bench"
+    code, stdout, stderr = _run(["bench", *argv, "--scenarios", "nominal", "--duration", "0.2",
+                                 "--out", str(out)], capsys)
+    assert code == 2 and message in stderr and "bench:" not in stdout
+    assert not out.exists()

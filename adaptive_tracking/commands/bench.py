@@ -1,8 +1,13 @@
 """`adaptive-tracking bench`: robot x controller x scenario comparison table.
 
-    adaptive-tracking bench [--robots R ...] [--controllers abttc ajac] [--scenarios S ...]
+    adaptive-tracking bench [--robots R ...] [--robot PATH.urdf --frame F ...]
+                            [--controllers abttc ajac] [--scenarios S ...]
                             [--seeds N] [--duration S] [--jobs N] [--resume | --overwrite]
                             --out DIR
+
+Robots are registered names or URDF paths (as for `run`); a URDF path needs its task frame:
+the i-th --frame goes with the i-th URDF path (one --frame serves them all); both flags repeat
+or take comma lists (`--robot a.urdf,b.urdf --frame tool0,ee`).
 
 DIR is an incremental store: each finished case is written at once as DIR/cases/<case>.json,
 then DIR/bench.md (Markdown table), DIR/bench.csv and DIR/bench.json are written from the case
@@ -25,8 +30,12 @@ from adaptive_tracking.commands.arguments import integer_at_least, positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--robots", nargs="+", default=None, metavar="ROBOT",
-                        help="registered robots (default: all registered)")
+    parser.add_argument("--robots", "--robot", nargs="+", action="extend", default=None,
+                        metavar="ROBOT", help="registered robots or URDF paths (repeatable, "
+                                              "comma lists too; default: all registered)")
+    parser.add_argument("--frame", action="append", default=None, metavar="FRAME",
+                        help="task frame of each URDF path, in order (repeatable, comma "
+                             "lists too; one frame serves every URDF path)")
     parser.add_argument("--controllers", nargs="+", default=["abttc", "ajac"],
                         metavar="CONTROLLER", help="abttc and/or ajac (default both)")
     parser.add_argument("--scenarios", nargs="+", default=None, metavar="SCENARIO",
@@ -84,19 +93,16 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
         interrupt_exit_code,
         interrupt_name,
     )
-    from adaptive_tracking.robots import resolve_robot
-
     out: Path = args.out
-    robots = args.robots or bench.default_robots()
-    for robot in robots:
-        resolve_robot(robot)  # unknown names fail here, listing the registered ones
+    robots = robots_and_frames(args.robots, args.frame)
     scenarios = args.scenarios or list(bench.SCENARIOS)
     cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration,
                        physics.physics_fields(args))
     # Every refusal of --out comes before any case runs, and creates nothing.
     bench.check_bench_target(out, resume=args.resume, overwrite=args.overwrite)
     jobs = min(args.jobs or os.cpu_count() or 1, len(cases))
-    settings = {"robots": robots, "controllers": args.controllers, "scenarios": scenarios,
+    settings = {"robots": [r if isinstance(r, str) else f"{r[0]}:{r[1]}" for r in robots],
+                "controllers": args.controllers, "scenarios": scenarios,
                 "seeds": args.seeds, "duration": args.duration, "jobs": jobs,
                 "physics": dict(cases[0].physics) if cases else {}}
 
@@ -136,6 +142,46 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
     print(f"outputs: {', '.join(str(out / p.name) for p in paths.values())} "
           f"and {len(rows)} case file(s) in {out / bench.CASES_DIRNAME}")
     return 0
+
+
+def _split(values) -> list[str]:
+    return [part.strip() for value in values or () for part in str(value).split(",")
+            if part.strip()]
+
+
+def robots_and_frames(robots, frames) -> list:
+    """The bench's robots: registered names, and (URDF path, frame) pairs with the i-th frame
+    for the i-th path (or one frame for all). Unknown names, missing files, frames that do
+    not match the paths in number, or that a URDF does not have, fail here, before any case
+    runs (the URDF is loaded once to check its frame)."""
+    from adaptive_tracking import bench
+    from adaptive_tracking import robots as registry
+    from adaptive_tracking.exceptions import FrameNotFoundError, ParameterError
+
+    names = _split(robots) or bench.default_robots()
+    frames = _split(frames)
+    registered = set(registry.registered_robots())
+    paths = [name for name in names if name not in registered]
+    if frames and not paths:
+        raise ParameterError("--frame is for URDF paths given with --robot/--robots; "
+                             "the registered robots have their frames")
+    if len(frames) > 1 and len(frames) != len(paths):
+        raise ParameterError(f"{len(frames)} --frame value(s) for {len(paths)} URDF path(s): "
+                             f"give one frame per URDF path, in order, or one for all")
+    if paths and not frames:
+        registry.resolve_robot(paths[0])  # an unknown name, a missing file: the usual message
+        raise FrameNotFoundError(f"{paths[0]}: a URDF given by path needs --frame (the task "
+                                 f"frame)")
+    frame_of = dict(zip(paths, frames if len(frames) > 1 else frames * len(paths)))
+    chosen = []
+    for name in names:
+        if name in registered:
+            chosen.append(name)
+            continue
+        registry.resolve_robot(name, frame=frame_of[name])  # the file exists
+        registry.load(name, frame=frame_of[name])  # and has that frame
+        chosen.append((name, frame_of[name]))
+    return chosen
 
 
 def _report_partial(bench, store, out: Path, cases, settings: dict) -> str:
