@@ -16,6 +16,7 @@ import re
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from process_helpers import cli_env, read_only_prefix, start_cli, wait_exit
@@ -292,15 +293,15 @@ def test_worker_pool_stops_busy_workers_at_once():
 # --------------------------------------------------------------------------- URDF arms
 
 
-URDF = os.path.join(os.path.dirname(__file__), "fixtures", "arm5_continuous_prismatic.urdf")
+URDF = str(Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf")
 
 
 def test_bench_runs_a_urdf_path_with_its_frame(tmp_path, capsys):
     out = tmp_path / "bench"
-    code, stdout, stderr = _run(["bench", "--robots", "space_robot_2link", "--robot", URDF,
-                                 "--frame", "tool", "--controllers", "abttc", "--scenarios",
-                                 "nominal", "--duration", "0.2", "--jobs", "1",
-                                 "--out", str(out)], capsys)
+    code, _, stderr = _run(["bench", "--robots", "space_robot_2link", "--robot", URDF,
+                            "--frame", "tool", "--controllers", "abttc", "--scenarios",
+                            "nominal", "--duration", "0.2", "--jobs", "1",
+                            "--out", str(out)], capsys)
     assert code == 0, stderr
     label = f"{URDF}:tool"
     table = (out / "bench.md").read_text()
@@ -315,7 +316,7 @@ def test_bench_runs_a_urdf_path_with_its_frame(tmp_path, capsys):
 
 def test_a_urdf_case_key_follows_the_frame_and_the_file(tmp_path):
     urdf = tmp_path / "arm.urdf"
-    urdf.write_text(open(URDF).read())
+    urdf.write_bytes(Path(URDF).read_bytes())
     case = bench.BenchCase(str(urdf), "abttc", "nominal", 0, 1.0, frame="tool")
     key = bench.case_key(case)
     assert bench.case_key(bench.BenchCase(str(urdf), "abttc", "nominal", 0, 1.0,
