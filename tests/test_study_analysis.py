@@ -278,3 +278,20 @@ def test_the_study_report_command_rewrites_the_report_with_another_tolerance(tmp
     assert not (folder / "tail_error_box.png").exists()
     with pytest.raises(SystemExit):
         parser.parse_args([str(folder), "--tolerance", "-1"])
+
+
+def test_a_study_whose_every_case_was_refused_has_no_metric_columns(tmp_path):
+    from adaptive_tracking.study import report
+
+    table = {"robot": ["r1", "r1"], "controller": ["abttc", "ajac"], "draw": [0, 0],
+             "status": ["error", "error"], "error": ["TrajectoryError: unreachable"] * 2}
+    [first, second] = analysis.summarize_cells(table)
+    assert (first["cases"], first["ran"], first["errors"], first["success_rate"]) == (1, 0, 1,
+                                                                                       None)
+    success = [r for r in analysis.paired_differences(table) if r["quantity"] == "success"]
+    assert success[0]["pairs"] == 0 and analysis.verdict(success[0]) == "no pairs"
+    text = report.report(write_study(tmp_path / "refused", table)).read_text()
+    assert "| r1 | ABTTC | 1 | - |" in text and "(0 ok, 0 diverged, 2 error)" in text
+    table["status"][0] = "ok"  # a case ran, so a missing metric column is a wrong name
+    with pytest.raises(ParameterError, match="no column 'max_error_tail'"):
+        analysis.summarize_cells(table)

@@ -93,6 +93,18 @@ def is_success(status, error_value, tolerance: float = SUCCESS_TOLERANCE_M) -> b
     return status == "ok" and number is not None and number <= tolerance
 
 
+def _check_metric(data: dict[str, list], error_metric: str) -> None:
+    """A table without the metric column is refused when some case ran ok (the name is
+    wrong); when none did (every case refused: a table without metric columns) the metric is
+    missing everywhere, which is what it is."""
+    if error_metric in data:
+        return
+    if "ok" in data["status"]:
+        raise ParameterError(f"the results table has no column {error_metric!r} "
+                             f"(the tail error of each case)")
+    data[error_metric] = [None] * len(data["status"])
+
+
 def _cell_keys(levels) -> tuple[str, ...]:
     return ("robot", "controller", *levels)
 
@@ -134,9 +146,7 @@ def summarize_cells(table, levels=(), tolerance: float = SUCCESS_TOLERANCE_M,
     for level in levels:
         if level not in data:
             raise ParameterError(f"the results table has no grid factor column {level!r}")
-    if error_metric not in data:
-        raise ParameterError(f"the results table has no column {error_metric!r} "
-                             f"(the tail error of each case)")
+    _check_metric(data, error_metric)
     count = len(data["robot"])
     for name in ("rms_error_tail", "max_torque_ratio", "wall_time_s"):
         data.setdefault(name, [None] * count)
@@ -233,8 +243,7 @@ def paired_differences(table, first: str = "abttc", second: str = "ajac", levels
     `second` did not), second_better. Nothing for a robot missing either controller."""
     levels = tuple(levels)
     data = columns(table, (*REQUIRED_COLUMNS, *levels, error_metric))
-    if error_metric not in data:
-        raise ParameterError(f"the results table has no column {error_metric!r}")
+    _check_metric(data, error_metric)
     by_group: dict[tuple, list[tuple[int, int]]] = {}
     for key, a, b in _pairs(data, levels, first, second):
         by_group.setdefault(key[:-1], []).append((a, b))

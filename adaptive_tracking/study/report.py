@@ -81,18 +81,23 @@ def read_meta(out: Path) -> dict:
     return meta if isinstance(meta, dict) else {}
 
 
-def grid_levels(spec: dict, column_names) -> tuple[str, ...]:
-    """The results' columns of the factors the spec crosses as a grid (`name = { grid = [...] }`:
-    `factor.name`, or `factor.name.x/.y/.z` for a vector)."""
+def grid_levels(spec: dict, column_names, meta: dict | None = None) -> tuple[str, ...]:
+    """The results' columns of the factors the spec crosses as a grid (`name = { grid = [...] }`
+    in spec.toml, or kind "grid" in study.json's factors): `factor.name`, or
+    `factor.name.x/.y/.z` for a vector."""
+    grids = []
     factors = spec.get("factors")
-    if not isinstance(factors, dict):
-        return ()
+    if isinstance(factors, dict):
+        grids += [n for n, v in factors.items() if isinstance(v, dict) and "grid" in v]
+    described = (meta or {}).get("factors")
+    if isinstance(described, dict):
+        grids += [n for n, v in described.items()
+                  if isinstance(v, dict) and v.get("kind") == "grid" and n not in grids]
     names = list(column_names)
     levels = []
-    for name, value in factors.items():
-        if isinstance(value, dict) and "grid" in value:
-            column = f"factor.{name}"
-            levels += [c for c in names if c == column or c.startswith(column + ".")]
+    for name in grids:
+        column = f"factor.{name}"
+        levels += [c for c in names if c == column or c.startswith(column + ".")]
     return tuple(levels)
 
 
@@ -178,6 +183,14 @@ def markdown(name: str, spec: dict, meta: dict, data: dict, cells: list[dict], p
     if isinstance(factors, dict) and factors:
         lines.append("Factors: " + "; ".join(f"{k} = {json.dumps(v)}"
                                              for k, v in factors.items()) + ".")
+    rate = meta.get("cases_per_minute")
+    if isinstance(rate, (int, float)) and isinstance(meta.get("ran_now"), int):
+        where = (f"Dask, {meta['workers']} worker(s)" if meta.get("workers") else
+                 f"Dask scheduler {meta['scheduler']}" if meta.get("scheduler") else
+                 str(meta.get("executor", "")))
+        lines.append(f"Last run: {meta['ran_now']} case(s) in "
+                     f"{formatting.significant(meta.get('elapsed_s'))} s, "
+                     f"{formatting.significant(rate)} cases/min ({where}).")
     lines += [
         "",
         (f"Success: the case ran without diverging and its tail error (the largest position "
@@ -307,14 +320,13 @@ def report(out, tolerance: float = analysis.SUCCESS_TOLERANCE_M, plots: bool = T
     out = Path(out)
     table = read_table(out)
     spec, meta = read_spec(out), read_meta(out)
-    levels = grid_levels(spec, table.column_names)
+    levels = grid_levels(spec, table.column_names, meta)
     data = analysis.columns(table, (*analysis.REQUIRED_COLUMNS, *levels, analysis.ERROR_METRIC,
                                     "study"))
-    if analysis.ERROR_METRIC not in data:
-        raise OutputError(f"{out / RESULTS} has no {analysis.ERROR_METRIC} column")
+    data.setdefault(analysis.ERROR_METRIC, [None] * len(data["status"]))
     cells = analysis.summarize_cells(table, levels, tolerance)
     pairs = analysis.paired_differences(table, levels=levels, tolerance=tolerance)
-    name = str(spec.get("name") or meta.get("name") or
+    name = str(spec.get("name") or meta.get("study") or meta.get("name") or
                next(iter(data.get("study") or []), None) or out.name)
     written = []
     if plots and data["status"]:
