@@ -90,56 +90,63 @@ class BenchCase:
         return self.robot if self.frame is None else f"{self.robot}:{self.frame}"
 
 
-def scenario_config(case: BenchCase, loaded):
-    """The ScenarioConfig of a bench case (tool along the task frame's outward axis)."""
+def scenario_config(case: BenchCase, loaded=None):
+    """The ScenarioConfig of a bench case: the tool along the task frame's outward axis of
+    `loaded` (the LoadedRobot; None: no tool yet)."""
     from adaptive_tracking.scenario import ScenarioConfig, default_tool_direction
 
     settings = {**dict(case.physics), **SCENARIOS[case.scenario]}  # the scenario's own win
     tool_length = settings.pop("tool_length", 0.0)
-    tool = tuple(float(v) for v in tool_length * default_tool_direction(loaded))
+    tool = (0.0, 0.0, 0.0) if loaded is None else tuple(
+        float(v) for v in tool_length * default_tool_direction(loaded))
     return ScenarioConfig(robot=case.robot, frame=case.frame, controller=case.controller,
                           duration=case.duration, seed=case.seed, tool_offset=tool, **settings)
 
 
-# Per-process cache: every worker builds each robot's models once.
-_MODELS: dict[str, tuple] = {}
+# The bench as a study: each case is a StudyCase of this study, its scenario the one factor
+# (a grid: every scenario at every seed), draw = seed, so ABTTC and AJAC pair on (robot,
+# scenario, seed) as in any study.
+STUDY_NAME = "bench"
 
 
-def _models(robot: str, frame: str | None, joint_terms: bool):
-    """(LoadedRobot, PinocchioControlModel) of `robot` (a URDF path with its task `frame`),
-    with the joint terms (armature, viscous, Coulomb) or without, built once per worker."""
-    key = (robot, frame, joint_terms)
-    if key not in _MODELS:
-        from adaptive_tracking import robots
-        from adaptive_tracking.dynamics import JointTerms
-        from adaptive_tracking.pinocchio_model import PinocchioControlModel
+def study_case(case: BenchCase):
+    """The study engine's StudyCase of a bench case (its full ScenarioConfig and content hash).
+    The robot's models come from the engine's per-process cache, which `run_case` reuses."""
+    from adaptive_tracking.study.cases import StudyCase, case_id
+    from adaptive_tracking.study.execution import _models
 
-        loaded = robots.load(robot, frame=frame)
-        _MODELS[key] = (loaded, PinocchioControlModel(
-            loaded, unknown_tool_offset=True, joint_terms=JointTerms() if joint_terms else None))
-    return _MODELS[key]
+    loaded, _ = _models(scenario_config(case))  # the cache key does not involve the tool
+    config = scenario_config(case, loaded)
+    return StudyCase(case_id(config), STUDY_NAME, case.robot, case.frame, case.controller,
+                     draw=case.seed, sample=case.seed, seed=case.seed,
+                     factors=(("scenario", case.scenario),), config=config)
 
 
 def run_case(case: BenchCase) -> dict:
-    """Run one case; returns a row (COLUMNS). A user error (unreachable path, bad gains) is
-    recorded in the row's 'error' instead of stopping the bench."""
-    from adaptive_tracking.scenario import build_scenario
+    """Run one case through the study engine (`adaptive_tracking.study.execution.run_case`);
+    returns its study row (every metric; `bench_row` makes the table's row of it). A user error
+    (unreachable path, bad gains) is a row with status "error" instead of stopping the bench."""
+    from adaptive_tracking.study.execution import IDENTITY_COLUMNS
+    from adaptive_tracking.study.execution import run_case as run_study_case
 
-    row = {key: None for key in COLUMNS}
-    row.update(robot=case.label, controller=case.controller, scenario=case.scenario,
-               seed=case.seed)
     try:
-        loaded, _ = _models(case.robot, case.frame, False)
-        config = scenario_config(case, loaded)
-        loaded, control_model = _models(case.robot, case.frame, bool(config.model_friction))
-        scenario = build_scenario(config, loaded, control_model)
-        result = scenario.simulate()
-        metrics = scenario.metrics(result)
-        for key in COLUMNS:
-            if key in metrics:
-                row[key] = metrics[key]
-    except AdaptiveTrackingError as error:
-        row["error"] = f"{type(error).__name__}: {error}"
+        return run_study_case(study_case(case))
+    except AdaptiveTrackingError as error:  # the robot itself could not be loaded
+        row = dict.fromkeys(IDENTITY_COLUMNS)
+        row.update(study=STUDY_NAME, robot=case.robot, frame=case.frame,
+                   controller=case.controller, draw=case.seed, sample=case.seed,
+                   seed=case.seed, status="error", error=f"{type(error).__name__}: {error}",
+                   **{"factor.scenario": case.scenario})
+        return row
+
+
+def bench_row(case: BenchCase, study_row: dict) -> dict:
+    """The table's row (COLUMNS) of a case's study row."""
+    row = {key: study_row.get(key) for key in COLUMNS}
+    row.update(robot=case.label, controller=case.controller, scenario=case.scenario,
+               seed=case.seed, error=study_row.get("error"))
+    if study_row.get("status") == "error":
+        row["wall_time_s"] = None  # no simulation ran: the table shows none
     return row
 
 
@@ -200,28 +207,30 @@ class ProgressBar:
 
 def run_bench(cases: list[BenchCase], jobs: int | None = None, stream=None,
               on_result=None) -> list[dict]:
-    """Run `cases` over `jobs` processes (default: the machine's cores); rows in grid order.
+    """Run `cases` over `jobs` processes (default: the machine's cores); the table's rows in
+    grid order.
 
-    `on_result(case, row)` is called in this process as each case finishes (the bench store
-    writes the case's file there), so an interrupt loses only the cases still running. On any
-    exit (an interrupt included) the workers are stopped before this returns or raises."""
+    `on_result(case, study_row)` is called in this process as each case finishes (the bench
+    store writes the case's file there), so an interrupt loses only the cases still running.
+    On any exit (an interrupt included) the workers are stopped before this returns or
+    raises."""
     jobs = jobs or os.cpu_count() or 1
     rows: list[dict | None] = [None] * len(cases)
     bar = ProgressBar(len(cases), stream)
     try:
         if jobs == 1 or len(cases) <= 1:
             results = ((i, run_case(case)) for i, case in enumerate(cases))
-            for i, row in results:
-                rows[i] = row
+            for i, study_row in results:
+                rows[i] = bench_row(cases[i], study_row)
                 if on_result is not None:
-                    on_result(cases[i], row)
+                    on_result(cases[i], study_row)
                 bar.advance(_label(cases[i]))
             return rows  # type: ignore[return-value]
         with WorkerPool(min(jobs, len(cases)), run_case) as pool:
-            for i, row in pool.map_unordered(cases):
-                rows[i] = row
+            for i, study_row in pool.map_unordered(cases):
+                rows[i] = bench_row(cases[i], study_row)
                 if on_result is not None:
-                    on_result(cases[i], row)
+                    on_result(cases[i], study_row)
                 bar.advance(_label(cases[i]))
     finally:
         bar.close()
@@ -505,6 +514,33 @@ def write_outputs(out: Path, rows: list[dict], duration: float, settings: dict,
     return paths
 
 
+def write_study_outputs(out: Path, cases: list[BenchCase], study_rows: list[dict],
+                        settings: dict) -> list[Path]:
+    """The bench's outputs as a study's (`bench --study-report`): DIR/results.parquet (one row
+    per finished case, every metric, the scenario as factor.scenario), DIR/study.json, and
+    the study report (study.md, analysis.json, plots; `adaptive_tracking.study.report`), in
+    which the scenario is a grid factor."""
+    import pyarrow.parquet as pq
+
+    from adaptive_tracking import __version__
+    from adaptive_tracking.outputs import atomic_path, atomic_write_text
+    from adaptive_tracking.study.report import report
+    from adaptive_tracking.study.store import META_NAME, RESULTS_NAME, results_table
+
+    table = results_table(study_rows, ["factor.scenario"])
+    with atomic_path(out / RESULTS_NAME) as temporary:
+        pq.write_table(table, temporary)
+    statuses = [row.get("status") for row in study_rows]
+    meta = {"study": STUDY_NAME, "library_version": __version__, "executor": "bench",
+            "duration": settings["duration"], "samples": settings["seeds"],
+            "robots": settings["robots"], "controllers": settings["controllers"],
+            "factors": {"scenario": {"kind": "grid", "values": settings["scenarios"]}},
+            "cases": len(cases), "finished_cases": len(study_rows),
+            "counts": {s: statuses.count(s) for s in ("ok", "diverged", "error")}}
+    atomic_write_text(out / META_NAME, json.dumps(json_safe(meta), indent=2) + "\n")
+    return [out / RESULTS_NAME, out / META_NAME, report(out)]
+
+
 # --------------------------------------------------------------------------- the store
 #
 # A bench's --out is an incremental store, not a one-shot output:
@@ -570,10 +606,12 @@ class BenchStore:
     def case_path(self, case: BenchCase) -> Path:
         return self.cases_dir / f"{case_key(case)}.json"
 
-    def save(self, case: BenchCase, row: dict) -> Path:
+    def save(self, case: BenchCase, study_row: dict) -> Path:
+        """The case file of a finished case: the table's row and the study row it came from."""
         from adaptive_tracking.outputs import atomic_write_text
 
-        record = {"key": case_key(case), "case": case_definition(case), "row": row}
+        record = {"key": case_key(case), "case": case_definition(case),
+                  "row": bench_row(case, study_row), "study_row": study_row}
         return atomic_write_text(self.case_path(case), json.dumps(json_safe(record), indent=2) + "\n")
 
     def load(self) -> tuple[dict[str, dict], list[Path]]:
@@ -599,6 +637,22 @@ class BenchStore:
     def finished(self, cases: list[BenchCase]) -> list[dict]:
         """The rows of `cases` that have a case file, in grid order."""
         rows, _ = self.load()
+        return [rows[case_key(case)] for case in cases if case_key(case) in rows]
+
+    def study_rows(self, cases: list[BenchCase]) -> list[dict]:
+        """The study rows of `cases` that have a case file holding one, in grid order (a case
+        file of an older bench holds the table's row only)."""
+        wanted = {case_key(case) for case in cases}
+        rows = {}
+        for path in sorted(self.cases_dir.glob("*.json")) if self.cases_dir.is_dir() else ():
+            if path.stem not in wanted:
+                continue
+            try:
+                row = json.loads(path.read_text()).get("study_row")
+            except (OSError, ValueError, AttributeError):
+                continue
+            if isinstance(row, dict):
+                rows[path.stem] = row
         return [rows[case_key(case)] for case in cases if case_key(case) in rows]
 
     def missing(self, cases: list[BenchCase]) -> list[BenchCase]:

@@ -338,3 +338,45 @@ def test_bad_urdf_robots_are_refused_before_any_case_runs(tmp_path, capsys, argv
                                  "--out", str(out)], capsys)
     assert code == 2 and message in stderr and "bench:" not in stdout
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------- as a study
+
+
+def test_bench_cases_are_study_cases_and_study_report_writes_a_study(tmp_path, capsys):
+    pa = pytest.importorskip("pyarrow")  # noqa: F841 - results.parquet needs it
+    from adaptive_tracking.study import read_results
+    from adaptive_tracking.study.cases import case_id
+
+    case = bench.grid(["space_robot_2link"], ["abttc"], ["payload_tool"], 1, 0.3)[0]
+    study_case = bench.study_case(case)
+    assert study_case.case_id == case_id(study_case.config) and study_case.draw == 0
+    assert study_case.factor_columns() == {"factor.scenario": "payload_tool"}
+    assert study_case.config.payload == 1.0 and study_case.config.param_error == 0.0
+    assert sum(v * v for v in study_case.config.tool_offset) == pytest.approx(0.1 ** 2)
+
+    out = tmp_path / "bench"
+    code, stdout, stderr = _run(["bench", "--robots", "space_robot_2link", "--controllers",
+                                 "abttc", "ajac", "--scenarios", "nominal", "payload_tool",
+                                 "--duration", "0.3", "--jobs", "2", "--study-report",
+                                 "--out", str(out)], capsys)
+    assert code == 0, stderr
+    assert f"as a study: {out / 'results.parquet'}, {out / 'study.json'}, " \
+           f"{out / 'study.md'}" in stdout
+    table = read_results(out).to_pylist()
+    data = json.loads((out / "bench.json").read_text())
+    assert len(table) == 4 and {r["factor.scenario"] for r in table} == {"nominal",
+                                                                          "payload_tool"}
+    # the table's rows are the study rows' metrics
+    for row in data["rows"]:
+        (twin,) = [r for r in table if (r["controller"], r["factor.scenario"]) ==
+                   (row["controller"], row["scenario"])]
+        assert twin["status"] == "ok" and twin["draw"] == row["seed"] == 0
+        for key in ("ise", "max_error_tail", "rms_error_tail", "max_torque_ratio"):
+            assert twin[key] == row[key]
+    text = (out / "study.md").read_text()
+    assert text.startswith("# Study: bench\n")
+    assert "| space_robot_2link | ABTTC | payload_tool | 1 |" in text
+    assert "| space_robot_2link | payload_tool | tail error | median | 1 |" in text
+    # bench.md is the bench's table, as without --study-report
+    assert (out / "bench.md").read_text().startswith("| robot | controller | scenario | ISE")

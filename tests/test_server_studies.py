@@ -81,7 +81,7 @@ def test_a_study_page_shows_its_report_and_plots(served):
         # the summary table as HTML, the hand-computed ABTTC cell of test_study_analysis
         assert ("<tr><td>r1</td><td>ABTTC</td><td>4</td><td>50 % (2/4)</td><td>0.8</td>"
                 "<td>2.78</td>") in page
-        assert "<td>CI includes 0: no significant difference</td>" in page
+        assert "<td>3 pair(s): too few for an interval</td>" in page
         for plot in ("tail_error_box.png", "tail_error_cdf.png"):
             assert f'<img src="{plot}"' in page
             status, headers, png = get(server, f"/studies/tiny/{plot}")

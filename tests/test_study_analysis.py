@@ -84,7 +84,7 @@ def test_the_tolerance_is_a_parameter():
 
 
 def test_paired_differences_by_hand():
-    rows = analysis.paired_differences(synthetic_table(), resamples=500)
+    rows = analysis.paired_differences(synthetic_table(), resamples=500, min_pairs=3)
     # r2 has no AJAC row: no pairs, no entry
     assert {r["robot"] for r in rows} == {"r1"}
     by = {(r["quantity"], r["statistic"]): r for r in rows}
@@ -123,7 +123,7 @@ def test_grid_levels_split_cells_and_pairs():
                     ("r1", "ajac", 0.5), ("r2", "abttc", 0.0)]
     # ABTTC at friction 0: draws 0 (0.2 mm) and 2 (3.0 mm)
     assert cells[0]["cases"] == 2 and cells[0]["error_median"] == pytest.approx(1.6 * MM)
-    pairs = analysis.paired_differences(table, levels=("factor.friction",))
+    pairs = analysis.paired_differences(table, levels=("factor.friction",), min_pairs=1)
     medians = {r["factor.friction"]: r for r in pairs
                if r["quantity"] == "tail error" and r["statistic"] == "median"}
     # friction 0: draws 0 and 2 -> -0.3 and +2.0 mm; friction 0.5: draw 1 only -> -1.2 mm
@@ -131,6 +131,15 @@ def test_grid_levels_split_cells_and_pairs():
     assert medians[0.5]["pairs"] == 1 and medians[0.5]["estimate"] == pytest.approx(-1.2 * MM)
     # one pair: every resample is that pair
     assert medians[0.5]["ci_low"] == medians[0.5]["ci_high"] == pytest.approx(-1.2 * MM)
+
+
+def test_too_few_pairs_get_an_estimate_but_no_interval():
+    rows = analysis.paired_differences(synthetic_table())  # 3 pairs, MIN_PAIRS = 5
+    median = next(r for r in rows if r["statistic"] == "median")
+    assert median["estimate"] == pytest.approx(-0.3 * MM, rel=1e-12)
+    assert median["ci_low"] is None and median["ci_high"] is None
+    assert not median["excludes_zero"]
+    assert analysis.verdict(median) == "3 pair(s): too few for an interval"
 
 
 def test_bootstrap_of_two_values_spans_them():
@@ -156,15 +165,15 @@ def test_bootstrap_is_reproducible_and_seeded():
 
 
 def test_an_interval_that_excludes_zero_names_the_better_controller():
-    table = {"robot": ["r"] * 8, "draw": [0, 1, 2, 3] * 2,
-             "controller": ["abttc"] * 4 + ["ajac"] * 4, "status": ["ok"] * 8,
-             "max_error_tail": [0.1 * MM, 0.2 * MM, 0.3 * MM, 0.4 * MM,
-                                2 * MM, 3 * MM, 4 * MM, 5 * MM]}
+    table = {"robot": ["r"] * 10, "draw": [0, 1, 2, 3, 4] * 2,
+             "controller": ["abttc"] * 5 + ["ajac"] * 5, "status": ["ok"] * 10,
+             "max_error_tail": [0.1 * MM, 0.2 * MM, 0.3 * MM, 0.4 * MM, 0.5 * MM,
+                                2 * MM, 3 * MM, 4 * MM, 5 * MM, 6 * MM]}
     rows = {(r["quantity"], r["statistic"]): r for r in analysis.paired_differences(table)}
     for key in (("tail error", "median"), ("tail error", "mean"), ("success", "mean")):
         assert rows[key]["excludes_zero"], key
         assert analysis.verdict(rows[key]) == "CI excludes 0: ABTTC better"
-    assert rows[("success", "mean")]["estimate"] == 1.0  # 4/4 succeed against 0/4
+    assert rows[("success", "mean")]["estimate"] == 1.0  # 5/5 succeed against 0/5
 
 
 def test_bad_tables_are_refused_with_the_column_named():

@@ -21,6 +21,7 @@ finished cases, writes the reports from them and says so. Scenarios, metrics and
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import sys
 from pathlib import Path
@@ -51,6 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory: cases/ (one file per finished case), bench.md, "
                              "bench.csv, bench.json")
+    parser.add_argument("--study-report", action="store_true",
+                        help="also write the outputs of a study: results.parquet (every metric "
+                             "of every case), study.json, study.md with success rates and "
+                             "paired ABTTC - AJAC differences, and its plots")
     again = parser.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",
                        help="continue the bench in --out: run only the cases it lacks")
@@ -94,6 +99,11 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
         interrupt_name,
     )
     out: Path = args.out
+    if args.study_report and importlib.util.find_spec("pyarrow") is None:
+        from adaptive_tracking.exceptions import ParameterError
+
+        raise ParameterError("--study-report writes results.parquet with pyarrow: pip install "
+                             "'adaptive_tracking[dask]'")
     robots = robots_and_frames(args.robots, args.frame)
     scenarios = args.scenarios or list(bench.SCENARIOS)
     cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration,
@@ -124,6 +134,9 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
             rows = store.finished(cases)
             paths = bench.write_outputs(store.root, rows, args.duration, settings,
                                         missing=len(cases) - len(rows))
+            if args.study_report:
+                study_paths = bench.write_study_outputs(store.root, cases,
+                                                        store.study_rows(cases), settings)
             state["kept"] = (f"the bench had finished: its {len(rows)} case(s) and reports are "
                              f"in {out}")
         except KeyboardInterrupt as interrupt:
@@ -141,6 +154,8 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
     print(paths["md"].read_text())
     print(f"outputs: {', '.join(str(out / p.name) for p in paths.values())} "
           f"and {len(rows)} case file(s) in {out / bench.CASES_DIRNAME}")
+    if args.study_report:
+        print(f"as a study: {', '.join(str(out / p.name) for p in study_paths)}")
     return 0
 
 

@@ -27,7 +27,8 @@ same factor values and seed, so ABTTC - AJAC per draw removes the draw-to-draw s
 tail error, pairs where both cases are "ok"; for success, pairs where both ran. The estimate
 (median and mean of the differences for the error, mean = difference of success rates for
 success) comes with a 95 % percentile-bootstrap confidence interval: `resamples` resamples of
-the pairs with replacement, numpy's default_rng(`seed`), so a report is reproducible.
+the pairs with replacement, numpy's default_rng(`seed`), so a report is reproducible; with
+fewer than MIN_PAIRS pairs no interval is given.
 """
 
 from __future__ import annotations
@@ -44,6 +45,9 @@ ERROR_METRIC = "max_error_tail"
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 CONFIDENCE = 0.95
+# Fewer pairs than this get an estimate but no interval: a bootstrap of 1-4 values says more
+# about the resampling than about the controllers (one pair gives a zero-width "interval").
+MIN_PAIRS = 5
 REQUIRED_COLUMNS = ("robot", "controller", "draw", "status")
 STATUSES = ("ok", "diverged", "error")
 
@@ -221,10 +225,12 @@ def _pairs(data: dict[str, list], levels: tuple[str, ...], first: str, second: s
             if first in slot and second in slot]
 
 
-def _estimate(name: str, statistic, differences: list[float], resamples: int, seed: int) -> dict:
+def _estimate(name: str, statistic, differences: list[float], resamples: int, seed: int,
+              min_pairs: int) -> dict:
     values = np.asarray(differences, dtype=float)
     estimate = float(statistic(values)) if values.size else None
-    interval = bootstrap_interval(values, statistic, resamples, seed)
+    interval = bootstrap_interval(values, statistic, resamples, seed) \
+        if values.size >= max(min_pairs, 1) else None
     excludes_zero = interval is not None and (interval[0] > 0.0 or interval[1] < 0.0)
     return {"statistic": name, "estimate": estimate,
             "ci_low": None if interval is None else interval[0],
@@ -234,13 +240,14 @@ def _estimate(name: str, statistic, differences: list[float], resamples: int, se
 
 def paired_differences(table, first: str = "abttc", second: str = "ajac", levels=(),
                        tolerance: float = SUCCESS_TOLERANCE_M, error_metric: str = ERROR_METRIC,
-                       resamples: int = BOOTSTRAP_RESAMPLES,
-                       seed: int = BOOTSTRAP_SEED) -> list[dict]:
+                       resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED,
+                       min_pairs: int = MIN_PAIRS) -> list[dict]:
     """`first` minus `second` on the same draws, per robot (x grid levels): one dict per
     (group, quantity, statistic) with robot (and levels), quantity ("tail error" in m, or
     "success"), statistic ("median", "mean"), pairs (how many), estimate, ci_low, ci_high,
     excludes_zero, first_better (pairs where `first` had the smaller error / succeeded while
-    `second` did not), second_better. Nothing for a robot missing either controller."""
+    `second` did not), second_better. Nothing for a robot missing either controller; no
+    interval (ci_low = ci_high = None) for fewer than `min_pairs` pairs."""
     levels = tuple(levels)
     data = columns(table, (*REQUIRED_COLUMNS, *levels, error_metric))
     _check_metric(data, error_metric)
@@ -258,7 +265,8 @@ def paired_differences(table, first: str = "abttc", second: str = "ajac", levels
         better = sum(d < 0 for d in error_differences), sum(d > 0 for d in error_differences)
         for name, statistic in (("median", np.median), ("mean", np.mean)):
             results.append({**labels, "quantity": "tail error", "unit": "m", "pairs": len(both_ok),
-                            **_estimate(name, statistic, error_differences, resamples, seed),
+                            **_estimate(name, statistic, error_differences, resamples, seed,
+                                          min_pairs),
                             "first_better": better[0], "second_better": better[1]})
         both_ran = [(a, b) for a, b in pairs
                     if status[a] != "error" and status[b] != "error"]
@@ -266,7 +274,8 @@ def paired_differences(table, first: str = "abttc", second: str = "ajac", levels
                     int(is_success(status[b], error[b], tolerance))) for a, b in both_ran]
         success_differences = [float(x - y) for x, y in success]
         results.append({**labels, "quantity": "success", "unit": "", "pairs": len(both_ran),
-                        **_estimate("mean", np.mean, success_differences, resamples, seed),
+                        **_estimate("mean", np.mean, success_differences, resamples, seed,
+                                  min_pairs),
                         "first_better": sum(x > y for x, y in success),
                         "second_better": sum(x < y for x, y in success)})
     return results
@@ -277,6 +286,8 @@ def verdict(entry: dict, first: str = "ABTTC", second: str = "AJAC") -> str:
     includes 0."""
     if entry["estimate"] is None:
         return "no pairs"
+    if entry["ci_low"] is None:
+        return f"{entry['pairs']} pair(s): too few for an interval"
     if not entry["excludes_zero"]:
         return "CI includes 0: no significant difference"
     lower_is_better = entry["quantity"] != "success"

@@ -168,13 +168,18 @@ def markdown(name: str, spec: dict, meta: dict, data: dict, cells: list[dict], p
     counts = _status_counts(data)
     total = len(data["status"])
     expected = meta.get("cases") if isinstance(meta.get("cases"), int) else None
+    # spec.toml's settings, else study.json's (a bench run as a study has no spec.toml)
+    spec = {**{k: meta[k] for k in ("seed", "duration", "samples") if meta.get(k) is not None},
+            **spec}
     settings = [f"seed {spec['seed']}" if "seed" in spec else None,
                 f"{formatting.significant(spec['duration'])} s runs" if "duration" in spec
                 else None,
-                f"{spec['samples']} draws per robot x controller" if "samples" in spec else None]
+                f"{spec['samples']} draws per robot x controller"
+                + (" x " + " x ".join(n.removeprefix("factor.") for n in levels) + " level"
+                   if levels else "") if "samples" in spec else None]
     lines = [f"# Study: {name}", "",
              ("Spec: " + ", ".join(s for s in settings if s) + ".") if any(settings) else
-             "Spec: not found (no spec.toml beside the results).",
+             "Spec: not found (no spec.toml or study.json beside the results).",
              f"Cases: {total} in results.parquet ({counts['ok']} ok, {counts['diverged']} "
              f"diverged, {counts['error']} error)"
              + (f" of the spec's {expected}" if expected is not None and expected != total
