@@ -13,12 +13,23 @@ default gains of `adaptive_tracking.default_gains`, torques saturated at the URD
     sampled_1khz   payload_tool + param_error with the controller run as a 1 kHz sampled-data
                    loop (zero-order hold) instead of inside the RK4 step
 
+The bench is a small built-in study (`adaptive_tracking.study`): robots (registered names or
+URDF paths with their frames) x controllers x scenarios x seeds, each case a StudyCase (its
+full ScenarioConfig and content hash; the scenario is its one factor, a grid; draw = seed) run
+by the study engine's `run_case`, so a bench row and a study row are one computation and
+`--study-report` writes the study's results.parquet, study.json and report beside the table.
+The table itself (bench.md, .csv, .json) is as it always was, medians over seeds per cell.
+
 Each run gives ISE, settle times (1 cm, 1 mm), RMS and max error over the second half (after
 the transient), max torque and its ratio to the effort limit, divergence and wall time. Runs go
-in parallel over a process pool (each worker builds and caches its own models); a text progress
-bar goes to stderr. Outputs: DIR/cases/<case>.json as each case finishes, then bench.md
-(Markdown table), bench.csv, bench.json; see "the store" below for --resume, --overwrite and
-interrupts.
+in parallel over bench's own forked process pool, not the Dask executor: its guarantees (Ctrl-C
+or SIGTERM stop every worker within a second, workers die with the parent, no shared queue to
+deadlock on, workers forked in milliseconds with numpy already imported) are what the
+interrupt and resume tests hold it to, and a few dozen short cases on one machine gain
+nothing from a cluster. Each worker builds and caches its models (the engine's cache); a text
+progress bar goes to stderr. Outputs: DIR/cases/<case>.json as each case finishes, then
+bench.md (Markdown table), bench.csv, bench.json; see "the store" below for --resume,
+--overwrite and interrupts.
 
 This module is long because a bench that survives interrupts holds four parts that
 change together: the grid and its case keys, the store of finished cases, its own forked
@@ -42,6 +53,8 @@ from pathlib import Path
 
 import numpy as np
 
+# the registry's names (bench's parent process does not import the controllers)
+from adaptive_tracking.choices import CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError, ParameterError
 from adaptive_tracking.jsonsafe import json_safe
 
@@ -61,8 +74,6 @@ SCENARIOS: dict[str, dict] = {
 # (the URDF's <dynamics> in the truth, the model's joint terms, the projection).
 DEFAULT_PHYSICS: tuple[tuple[str, object], ...] = (
     ("truth_friction", "urdf"), ("model_friction", True), ("projection", True))
-# the registry's names (bench's parent process does not import the controllers)
-from adaptive_tracking.choices import CONTROLLER_NAMES  # noqa: E402
 COLUMNS = (
     "robot", "controller", "scenario", "seed", "ise", "settle_time_1cm", "settle_time_1mm",
     "rms_error_tail", "max_error_tail", "max_torque", "max_torque_ratio", "diverged",
@@ -331,7 +342,7 @@ class WorkerPool:
         self._workers: list[tuple] = []  # (process, connection)
         self._finished = False
 
-    def __enter__(self) -> WorkerPool:
+    def __enter__(self) -> WorkerPool:  # noqa: PYI034 - typing.Self needs Python 3.11
         try:
             for _ in range(self._count):
                 self._start_worker()
@@ -545,7 +556,8 @@ def write_study_outputs(out: Path, cases: list[BenchCase], study_rows: list[dict
 #
 # A bench's --out is an incremental store, not a one-shot output:
 #
-#     DIR/cases/<key>.json   one per finished case ({"key", "case", "row"}), written atomically
+#     DIR/cases/<key>.json   one per finished case ({"key", "case", "row", "study_row": the
+#                            engine's row with every metric}), written atomically
 #                            by the parent process the moment the case finishes
 #     DIR/bench.md, .csv, .json   derived from the case files of the requested grid, rewritten
 #                            atomically at the end, and on an interrupt from what was kept

@@ -533,12 +533,11 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             if small:
                 return self._end_headers_with(body)
             self.end_headers()
-            if not head:
-                # sendfile: the kernel copies the file, without the GIL or Python chunks.
-                # At most `size` bytes, as announced; if the file shrank meanwhile, the
-                # stream is out of step, so the connection is not reused.
-                if self.connection.sendfile(handle, 0, size) < size:
-                    self.close_connection = True
+            # sendfile: the kernel copies the file, without the GIL or Python chunks. At most
+            # `size` bytes, as announced; if the file shrank meanwhile, the stream is out of
+            # step, so the connection is not reused.
+            if not head and self.connection.sendfile(handle, 0, size) < size:
+                self.close_connection = True
 
 
 def _run_page_bytes(root: Path, folder: Path) -> bytes | None:
@@ -847,8 +846,8 @@ class RunServer(socketserver.TCPServer):
         except OSError as error:
             if not self.stopping:
                 self._log(f"{connection.address[0]} - connection error: {error}")
-        except Exception:
-            self.handle_error(sock, connection.address)  # a bug of ours: keep the traceback
+        except Exception:  # noqa: BLE001 - a bug of ours: log its traceback, keep serving
+            self.handle_error(sock, connection.address)
         self._close(connection)
 
     def _close(self, connection: _Connection) -> None:

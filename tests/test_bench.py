@@ -116,7 +116,7 @@ def test_read_only_out_is_refused_before_any_case_runs(tmp_path):
     completed = subprocess.run(
         prefix + [sys.executable, "-m", "adaptive_tracking", *FAST,
                   "--out", str(read_only / "bench")],
-        capture_output=True, text=True, timeout=120, env=cli_env())
+        check=False, capture_output=True, text=True, timeout=120, env=cli_env())
     assert completed.returncode == 2, completed.stderr
     assert completed.stderr.startswith("adaptive-tracking bench: error: --out ")
     assert "not writable (read-only?)" in completed.stderr
@@ -161,7 +161,7 @@ def test_resume_reruns_a_damaged_case_file_and_ignores_other_grids(tmp_path, cap
     out = tmp_path / "bench"
     assert _run(FAST + ["--scenarios", "nominal", "payload_tool", "--out", str(out)],
                 capsys)[0] == 0
-    damaged = sorted((out / "cases").glob("*payload_tool*.json"))[0]
+    damaged = min((out / "cases").glob("*payload_tool*.json"))
     damaged.write_text('{"key": "')  # e.g. edited by hand
     # Another duration is another case: the 0.2 s files are left alone and left out.
     code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "payload_tool",
@@ -262,9 +262,9 @@ def test_worker_pool_results_and_a_crash_in_a_worker():
     assert multiprocessing.active_children() == []
     for item, message in (("crash", "raised an unexpected error running crash"),
                           ("die", "died (exit code 3) running die")):
-        with pytest.raises(bench.BenchWorkerError, match=re.escape(message)):
-            with bench.WorkerPool(2, _square_or_fail) as pool:
-                list(pool.map_unordered([1, item, 2]))
+        with pytest.raises(bench.BenchWorkerError, match=re.escape(message)), \
+                bench.WorkerPool(2, _square_or_fail) as pool:
+            list(pool.map_unordered([1, item, 2]))
         assert multiprocessing.active_children() == []
 
 
@@ -279,10 +279,9 @@ def test_worker_pool_stops_busy_workers_at_once():
     # Under a non-interactive shell (CI) SIGINT may be inherited ignored: make it Ctrl-C.
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        with pytest.raises(KeyboardInterrupt):
-            with bench.WorkerPool(2, _square_or_fail) as pool:
-                timer.start()
-                list(pool.map_unordered(["slow", "slow", 3]))
+        with pytest.raises(KeyboardInterrupt), bench.WorkerPool(2, _square_or_fail) as pool:
+            timer.start()
+            list(pool.map_unordered(["slow", "slow", 3]))
     finally:
         timer.cancel()
         signal.signal(signal.SIGINT, previous)

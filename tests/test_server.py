@@ -30,12 +30,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from viz_fixtures import synthetic_run, write_run_folder
 
 from adaptive_tracking import robots
 from adaptive_tracking.cli import main as cli_main
 from adaptive_tracking.exceptions import ServeError
 from adaptive_tracking.server import find_runs, make_server, start_server
-from viz_fixtures import synthetic_run, write_run_folder
 
 
 @pytest.fixture(scope="module")
@@ -174,7 +174,7 @@ def test_concurrent_requests(server, runs_dir):
         try:
             with urllib.request.urlopen(server.url.rstrip("/") + path, timeout=20) as response:
                 results.append((path, response.status, response.read()))
-        except Exception as error:  # collected and asserted below
+        except Exception as error:  # noqa: BLE001 - collected and asserted below
             errors.append(error)
 
     paths = ["/case1/replay.html", "/", "/case1/path.png", "/case1/metrics.json"] * 5
@@ -404,21 +404,21 @@ def test_idle_connections_are_closed_by_the_server_and_hold_no_thread(runs_dir):
 
 
 def test_http11_keeps_the_connection_and_answers_pipelined_requests(runs_dir):
-    with _serving(runs_dir, idle_timeout=30.0) as server:
-        with socket.create_connection(server.server_address[:2], timeout=10) as sock, \
-                sock.makefile("rb") as stream:
-            request = "GET /case1/metrics.json HTTP/1.1\r\nHost: localhost\r\n\r\n"
-            sock.sendall((request + request.replace("metrics.json", "path.png")).encode())
-            first, second = _read_response(stream), _read_response(stream)
-            assert first[0] == second[0] == 200
-            assert json.loads(first[2])["abttc"]["settle_time_1cm"] == 4.2
-            assert second[1]["content-type"] == "image/png"
-            assert first[1]["connection"] == "keep-alive"
-            assert first[1]["keep-alive"] == "timeout=30"
-            sock.sendall(b"HEAD / HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
-            status, headers, _ = _read_response(stream)
-            assert status == 200 and headers["connection"] == "close"
-            assert stream.read() == b""  # closed after the response
+    with _serving(runs_dir, idle_timeout=30.0) as server, \
+            socket.create_connection(server.server_address[:2], timeout=10) as sock, \
+            sock.makefile("rb") as stream:
+        request = "GET /case1/metrics.json HTTP/1.1\r\nHost: localhost\r\n\r\n"
+        sock.sendall((request + request.replace("metrics.json", "path.png")).encode())
+        first, second = _read_response(stream), _read_response(stream)
+        assert first[0] == second[0] == 200
+        assert json.loads(first[2])["abttc"]["settle_time_1cm"] == 4.2
+        assert second[1]["content-type"] == "image/png"
+        assert first[1]["connection"] == "keep-alive"
+        assert first[1]["keep-alive"] == "timeout=30"
+        sock.sendall(b"HEAD / HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
+        status, headers, _ = _read_response(stream)
+        assert status == 200 and headers["connection"] == "close"
+        assert stream.read() == b""  # closed after the response
 
 
 def test_http10_closes_after_the_response_unless_asked_to_keep_it(runs_dir):
@@ -449,7 +449,7 @@ def _start_serve(directory, *extra, stderr=subprocess.PIPE):
     process = subprocess.Popen(
         [sys.executable, "-m", "adaptive_tracking", "serve", str(directory), "--port", "0",
          *extra], stdout=subprocess.PIPE, stderr=stderr, text=True,
-        preexec_fn=_reset_sigint, start_new_session=True)
+        preexec_fn=_reset_sigint, start_new_session=True)  # noqa: PLW1509 - only sets SIGINT
     guard = threading.Timer(60, process.kill)  # a serve that never prints cannot hang the test
     guard.start()
     try:
@@ -684,10 +684,9 @@ def test_live_view_stops_its_server_on_an_exception():
     from adaptive_tracking.viz.live import LiveView
 
     spec = robots.resolve_robot("space_robot_2link")
-    with pytest.raises(RuntimeError, match="boom"):
-        with LiveView(spec, quiet=True) as view:
-            pid = view.server_pid
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), LiveView(spec, quiet=True) as view:
+        pid = view.server_pid
+        raise RuntimeError("boom")
     assert not _alive(pid)
 
 

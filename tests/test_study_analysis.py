@@ -294,7 +294,7 @@ def test_a_study_whose_every_case_was_refused_has_no_metric_columns(tmp_path):
 
     table = {"robot": ["r1", "r1"], "controller": ["abttc", "ajac"], "draw": [0, 0],
              "status": ["error", "error"], "error": ["TrajectoryError: unreachable"] * 2}
-    [first, second] = analysis.summarize_cells(table)
+    [first, _] = analysis.summarize_cells(table)
     assert (first["cases"], first["ran"], first["errors"], first["success_rate"]) == (1, 0, 1,
                                                                                        None)
     success = [r for r in analysis.paired_differences(table) if r["quantity"] == "success"]

@@ -11,7 +11,10 @@ or take comma lists (`--robot a.urdf,b.urdf --frame tool0,ee`).
 
 DIR is an incremental store: each finished case is written at once as DIR/cases/<case>.json,
 then DIR/bench.md (Markdown table), DIR/bench.csv and DIR/bench.json are written from the case
-files; a progress bar goes to stderr and the table to stdout. A non-empty DIR is refused unless
+files; a progress bar goes to stderr and the table to stdout. With --study-report the bench
+is also written as the study it is: DIR/results.parquet (every metric of every case),
+DIR/study.json and the study report (study.md with success rates and paired ABTTC - AJAC
+differences per robot and scenario, plots). A non-empty DIR is refused unless
 --resume (run only the cases whose file is missing) or --overwrite (replace DIR whole). Ctrl-C
 or SIGTERM stops the bench within a second (exit 130 / 143), workers included, keeps the
 finished cases, writes the reports from them and says so. Scenarios, metrics and the store:
@@ -40,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controllers", nargs="+", default=["abttc", "ajac"],
                         metavar="CONTROLLER", help="abttc and/or ajac (default both)")
     parser.add_argument("--scenarios", nargs="+", default=None, metavar="SCENARIO",
-                        help="nominal payload_tool param_error disturbance sampled_1khz "
+                        help="nominal payload_tool param_error disturbance sampled_1khz friction "
                              "(default all)")
     parser.add_argument("--seeds", type=integer_at_least("--seeds", 1), default=1,
                         help="seeds per case (parameter errors, lengths; default 1)")
