@@ -230,6 +230,16 @@ def _pyplot():
     return plt
 
 
+def _log_ticks(axis) -> None:
+    """Ticks at 1, 2 and 5 of each decade, labelled as plain numbers (0.2, 0.5, 1, 2): a
+    study's errors often span less than a decade, where only powers of ten would be labelled."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _ok_errors(data: dict, rows: list[int]) -> list[float]:
     values = []
     for i in rows:
@@ -259,6 +269,7 @@ def box_plot(path: Path, data: dict, cells: list[dict], levels: tuple[str, ...],
         ax.boxplot([s if s else [float("nan")] for s in samples], whis=(5, 95), showfliers=True)
         ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
         ax.set_yscale("log")
+        _log_ticks(ax.yaxis)
         ax.axhline(tolerance * 1e3, color="tab:red", lw=0.8, ls="--",
                    label=f"success tolerance {formatting.significant(tolerance * 1e3)} mm")
         ax.set_ylabel("tail error: max |x - x_d|, 2nd half (mm)")
@@ -274,7 +285,6 @@ def box_plot(path: Path, data: dict, cells: list[dict], levels: tuple[str, ...],
 
 def cdf_plot(path: Path, data: dict, tolerance: float) -> Path:
     import numpy as np
-    from matplotlib.ticker import NullFormatter
 
     from adaptive_tracking.outputs import atomic_path
 
@@ -296,7 +306,7 @@ def cdf_plot(path: Path, data: dict, tolerance: float) -> Path:
                         np.concatenate([[0.0], fraction]), where="post",
                         label=f"{_label(controller)} ({errors.size}/{ran} ok)")
             ax.set_xscale("log")
-            ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels overlap on short spans
+            _log_ticks(ax.xaxis)
             ax.set_ylim(0.0, 1.02)
             ax.axvline(tolerance * 1e3, color="tab:red", lw=0.8, ls="--")
             ax.set_xlabel("tail error (mm)")
