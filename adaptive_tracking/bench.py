@@ -156,8 +156,8 @@ def bench_row(case: BenchCase, study_row: dict) -> dict:
     row = {key: study_row.get(key) for key in COLUMNS}
     row.update(robot=case.label, controller=case.controller, scenario=case.scenario,
                seed=case.seed, error=study_row.get("error"))
-    if study_row.get("status") == "error":
-        row["wall_time_s"] = None  # no simulation ran: the table shows none
+    if study_row.get("error") is not None:
+        row["wall_time_s"] = None  # refused, or diverged before any log: no run to time
     return row
 
 
