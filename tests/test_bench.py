@@ -379,3 +379,14 @@ def test_bench_cases_are_study_cases_and_study_report_writes_a_study(tmp_path, c
     assert "| space_robot_2link | payload_tool | tail error | median | 1 |" in text
     # bench.md is the bench's table, as without --study-report
     assert (out / "bench.md").read_text().startswith("| robot | controller | scenario | ISE")
+
+
+def test_robots_and_frames_pair_in_order_and_accept_comma_lists(tmp_path):
+    from adaptive_tracking.commands.bench import robots_and_frames
+
+    other = tmp_path / "copy.urdf"
+    other.write_bytes(Path(URDF).read_bytes())
+    assert robots_and_frames(["panda,ur5", URDF, str(other)], ["tool,wrist"]) == [
+        "panda", "ur5", (URDF, "tool"), (str(other), "wrist")]
+    assert robots_and_frames([URDF, str(other)], ["tool"]) == [(URDF, "tool"),
+                                                               (str(other), "tool")]
