@@ -117,17 +117,26 @@ class JointTerms:
                 "coulomb_width_rad_s": self.coulomb_width}
 
 
+_THREADPOOLS: dict = {}
+
+
 def single_blas_thread():
     """Context in which BLAS/LAPACK use one thread (threadpoolctl, when installed; else nothing).
 
     The set-up's dense algebra is small (a 2100 x 70 pivoted QR): on shared cores, OpenBLAS's
     threads cost far more in contention than they gain (FACTS.md: 4.4 ms on one thread against
-    110-470 ms with the default pool under load)."""
+    110-470 ms with the default pool under load). The limit is restored on exit, so it does not
+    leak into the caller's process. The ThreadpoolController (which scans the loaded libraries,
+    ~0.4 ms) is made once, after scipy.linalg's import so that its OpenBLAS is among them."""
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    if "blas" not in _THREADPOOLS:
+        import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS before the scan)
+
+        _THREADPOOLS["blas"] = ThreadpoolController()
+    return _THREADPOOLS["blas"].limit(limits=1, user_api="blas")
 
 
 def pivoted_qr_base_columns(
@@ -248,12 +257,9 @@ class DynamicRegressor:
 
         rng = np.random.default_rng(seed)
         configurations = self.coordinates.random_configurations(samples, seed=seed)
-        rows = []
-        for q in configurations:
-            dq = rng.standard_normal(self.n)
-            ddq = rng.standard_normal(self.n)
-            rows.append(self._full_rnea_regressor(q, dq, ddq))
-        stacked = np.vstack(rows)
+        # one draw, the same stream as a velocity then an acceleration draw per sample
+        velocities, accelerations = rng.standard_normal((samples, 2, self.n)).transpose(1, 0, 2)
+        stacked = self._full_rnea_regressors(configurations, velocities, accelerations)
         with single_blas_thread():
             self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
         self.n_base = int(self.base_indices.size)
@@ -312,24 +318,38 @@ class DynamicRegressor:
 
     # ------------------------------------------------------------------ full regressors
 
-    def _full_rnea_regressor(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """Regressor of rnea(q, v, a) (not Slotine-Li) over the full parameters, (n, n_full)."""
-        torque = self._pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
-        torque = torque.reshape(self.n, -1)  # 1-D when n == 1 (eigenpy)
-        if not self._extra_columns:
-            return torque
-        return np.hstack([torque, self._extra_block(v, a)])
+    def _full_rnea_regressors(self, configurations: np.ndarray, velocities: np.ndarray,
+                              accelerations: np.ndarray) -> np.ndarray:
+        """Regressors of rnea(q, v, a) (not Slotine-Li) over the full parameters at each state,
+        stacked: (states * n, n_full), one Pinocchio call per state written into one array."""
+        n, states = self.n, len(configurations)
+        inertia_columns = 10 * (self.model.njoints - 1)
+        stacked = np.empty((states * n, self.n_full))
+        pin, model, data = self._pin, self.model, self.data
+        inertia_rows = stacked.reshape(states, n, self.n_full)[:, :, :inertia_columns]  # a view
+        for k in range(states):
+            inertia_rows[k] = pin.computeJointTorqueRegressor(
+                model, data, configurations[k], velocities[k], accelerations[k]
+            ).reshape(n, -1)  # 1-D when n == 1 (eigenpy)
+        if self._extra_columns:
+            stacked[:, inertia_columns:] = self._extra_block(velocities, accelerations).reshape(
+                states * n, -1)
+        return stacked
 
     def _extra_block(self, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """The per-DoF columns (n, n_full - inertia columns) for velocity argument v and
-        acceleration argument a: a_i e_i, v_i e_i, tanh(v_i / width) e_i."""
-        block = np.zeros((self.n, len(self._extra_columns)))
+        """The per-DoF columns (..., n, n_full - inertia columns) for velocity arguments v and
+        acceleration arguments a (..., n): a_i e_i, v_i e_i, tanh(v_i / width) e_i."""
+        v, a = np.asarray(v, dtype=float), np.asarray(a, dtype=float)
+        block = np.zeros(v.shape + (len(self._extra_columns),))
         column = 0
         for kind, dofs in self._extra:
-            values = {"armature": a, "viscous": v}.get(kind)
-            if values is None:
-                values = np.tanh(np.asarray(v) / self.coulomb_width)
-            block[dofs, column + np.arange(dofs.size)] = values[dofs]
+            if kind == "armature":
+                values = a
+            elif kind == "viscous":
+                values = v
+            else:
+                values = np.tanh(v / self.coulomb_width)
+            block[..., dofs, column + np.arange(dofs.size)] = values[..., dofs]
             column += dofs.size
         return block
 

@@ -154,9 +154,9 @@ class KinematicRegressor:
         if self.n_full:
             rng = np.random.default_rng(seed)
             configurations = self.coordinates.random_configurations(samples, seed=seed)
-            stacked = np.vstack(
-                [self._full_regressor(q, rng.standard_normal(self.n)) for q in configurations]
-            )
+            # one (samples, n) draw is the same stream as one (n,) draw per sample
+            velocities = rng.standard_normal((samples, self.n))
+            stacked = self._full_regressors(configurations, velocities).reshape(-1, self.n_full)
             with single_blas_thread():
                 self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
         else:
@@ -252,29 +252,40 @@ class KinematicRegressor:
         copy.frames[self.frame_id].placement.translation = np.zeros(3)
         return copy
 
-    def _full_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Y_k over the full unknown set, (m, n_full); used at set-up and in tests."""
+    def _full_regressors(self, configurations: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+        """Y_k over the full unknown set at each state, (states, m, n_full); used at set-up (300
+        states) and in tests. Straight from the definition (world omega, cross products); the
+        per-step regressor uses an equivalent faster form, and the tests compare the two.
+        Block of slot s: skew(w_p) R_p, column c = w_p x (R_p e_c). Pinocchio runs once per state;
+        the algebra runs once for all states and slots (per-state numpy calls cost ~17 ms of
+        panda's set-up, one cross per slot ~40 ms)."""
         pin, model, data = self._pin, self.model, self.data
-        pin.forwardKinematics(model, data, q, dq)
-        # Straight from the definition (world omega, cross products); the per-step regressor
-        # uses an equivalent faster form, and the tests compare the two. Block of slot s:
-        # skew(w_p) R_p, column c = w_p x (R_p e_c), for all slots in one vectorised cross (the
-        # set-up calls this once per sample; a cross per slot cost ~10,000 calls for panda).
-        blocks = np.zeros((len(self.slot_names), 3, 3))
-        moving = self._moving_slots
-        if moving.size:
-            rotations = np.array([data.oMi[p].rotation for p in self._moving_parents])  # (S, 3, 3)
-            omegas = np.einsum("sij,sj->si", rotations,
-                               np.array([data.v[p].angular for p in self._moving_parents]))
+        parents = self._moving_parents
+        states = len(configurations)
+        rotations = np.empty((states, len(parents), 3, 3))
+        local_omegas = np.empty((states, len(parents), 3))
+        blocks = np.zeros((states, len(self.slot_names), 3, 3))
+        if parents:  # else only the world's (fixed) frame is on the support: Y_k = 0
+            for k in range(states):
+                pin.forwardKinematics(model, data, configurations[k], velocities[k])
+                placements, motions = data.oMi, data.v
+                rotations[k] = [placements[p].rotation for p in parents]
+                local_omegas[k] = [motions[p].angular for p in parents]
+            omegas = np.einsum("ksij,ksj->ksi", rotations, local_omegas)
             # rows of R^T are the columns R e_c: cross each with w, then back to columns
-            blocks[moving] = np.cross(omegas[:, None, :], rotations.transpose(0, 2, 1)).transpose(0, 2, 1)
-        full = blocks[self.full_slots, :, self.full_components]  # (n_full, 3)
+            blocks[:, self._moving_slots] = np.cross(
+                omegas[:, :, None, :], rotations.transpose(0, 1, 3, 2)).transpose(0, 1, 3, 2)
+        # advanced indices around a slice: (n_full, states, 3) -> (states, 3, n_full)
+        full = blocks[:, self.full_slots, :, self.full_components].transpose(1, 2, 0)
         # Lengths move the task point, never the frame's orientation: angular rows are zero.
-        return np.vstack((full.T, np.zeros((3, full.shape[0]))))[self.task_rows]
+        six_rows = np.concatenate((full, np.zeros((states, 3, self.n_full))), axis=1)
+        return six_rows[:, self.task_rows]
 
     def full_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Y_k(q, q') over the full unknown set, shape (m, n_full)."""
-        return self._full_regressor(np.asarray(q, float), np.asarray(dq, float))
+        q = np.asarray(q, float)
+        dq = np.asarray(dq, float)
+        return self._full_regressors(q[None, :], dq[None, :])[0]
 
     # ------------------------------------------------------------------ per-step path
 

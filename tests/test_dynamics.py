@@ -282,3 +282,42 @@ def test_base_count_does_not_depend_on_the_samples(name):
         for q, dq, v, a in random_states(loaded.model, 3, seed=30 + seed):
             assert_close(other.regressor(q, dq, v, a) @ (other.E @ theta),
                          reference.regressor(q, dq, v, a) @ (reference.E @ theta))
+
+
+def test_batched_set_up_regressor_equals_per_state_rnea_regressors():
+    """The set-up fills one array from one Pinocchio call per state (and the per-DoF columns in
+    one batch): each state's rows must be exactly that state's torque regressor and columns."""
+    from adaptive_tracking.dynamics import JointTerms
+
+    loaded = robots.load("panda")
+    regressor = DynamicRegressor(loaded.model, samples=5, joint_terms=JointTerms())
+    states = list(random_states(loaded.model, 4, seed=8))
+    stacked = regressor._full_rnea_regressors(
+        np.array([s[0] for s in states]), np.array([s[1] for s in states]),
+        np.array([s[3] for s in states]))
+    n, width = regressor.n, regressor.coulomb_width
+    for k, (q, v, _, a) in enumerate(states):
+        rows = stacked[k * n:(k + 1) * n]
+        np.testing.assert_array_equal(
+            rows[:, :70], pin.computeJointTorqueRegressor(loaded.model, loaded.model.createData(),
+                                                          q, v, a))
+        np.testing.assert_array_equal(
+            rows[:, 70:], np.hstack([np.diag(a), np.diag(v), np.diag(np.tanh(v / width))]))
+
+
+PANDA_BASE = [11, 15, 16, 17, 18, 19, 21, 22, 23, 24, 25, 26, 27, 28, 31, 35, 36, 37, 38, 39, 41,
+              42, 43, 45, 46, 47, 48, 49, 51, 54, 55, 56, 57, 58, 61, 62, 63, 64, 65, 66, 67, 68, 69]
+
+
+def test_panda_base_selection_is_pinned():
+    """Panda's base columns (as `run` builds them, with and without the joint terms): a change in
+    the set-up's sampling or algebra must not move them. With the terms, joint1's armature
+    (column 70) regroups with the rotational inertia about joint1's fixed axis, which moves one
+    base column; the other 20 per-DoF columns are independent."""
+    from adaptive_tracking.dynamics import JointTerms
+
+    _, plain = registered("panda")
+    np.testing.assert_array_equal(plain.base_indices, PANDA_BASE)
+    extended = DynamicRegressor(robots.load("panda").model, joint_terms=JointTerms())
+    expected = [i for i in PANDA_BASE if i != 19] + list(range(71, 91))
+    np.testing.assert_array_equal(extended.base_indices, expected)

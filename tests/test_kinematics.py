@@ -261,3 +261,31 @@ def test_vectorised_set_up_regressor_matches_the_scalar_form(case):
         reference = _scalar_full_regressor(regressor, q, dq)
         np.testing.assert_allclose(regressor.full_regressor(q, dq), reference, rtol=0,
                                    atol=1e-15 * max(1.0, float(np.abs(reference).max())))
+
+
+@pytest.mark.parametrize("case", [("robot", "panda", "full"), ("robot", "space_robot_2link", "structured"),
+                                  ("chain", 6, "full"), ("mixed", 13, "full")])
+def test_batched_set_up_regressor_equals_the_per_state_one(case):
+    """The set-up samples all states in one batch; each state's block must be exactly the
+    regressor of that state alone (same floats: the base selection depends on them)."""
+    model, _, _, regressor = regressor_for(*case)
+    states = list(random_states(model, 6, seed=31))
+    configurations = np.array([q for q, _ in states])
+    velocities = np.array([dq for _, dq in states])
+    batch = regressor._full_regressors(configurations, velocities)
+    assert batch.shape == (6, regressor.m, regressor.n_full)
+    for k, (q, dq) in enumerate(states):
+        np.testing.assert_array_equal(batch[k], regressor.full_regressor(q, dq))
+
+
+def test_panda_base_selection_is_pinned():
+    """The base kinematic parameters of panda with an unknown tool (what `run` builds): a change
+    in the set-up's sampling or algebra must not move them."""
+    loaded = loaded_robot("panda")
+    regressor = KinematicRegressor(loaded.model, loaded.frame_id, loaded.task_rows,
+                                   unknown_tool_offset=True)
+    assert regressor.parameter_names == [
+        "panda_joint3.placement_y", "panda_joint4.placement_x", "panda_joint5.placement_x",
+        "panda_joint5.placement_y", "panda_joint7.placement_x", "panda_hand_tcp.offset_x",
+        "panda_hand_tcp.offset_y", "panda_hand_tcp.offset_z"]
+    np.testing.assert_array_equal(regressor.base_indices, np.arange(1, 9))
