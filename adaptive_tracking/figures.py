@@ -9,26 +9,75 @@ the files and returns their paths; `runs` maps a label ("abttc", "ajac") to a Si
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
 
 LABELS = {"abttc": "ABTTC", "ajac": "AJAC"}
+DPI = 110
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+# Fixed margins (inches) around the panels: they hold 7-character tick labels ("-0.0025") with
+# an axis label, and the suptitle over the panel titles (what tight_layout chose for the paper's
+# figures was at most 0.79 in on the left). A figure whose labels do not fit is laid out again
+# with tight_layout (`_Figure.save`).
+_LEFT, _RIGHT, _GAP, _BOTTOM, _TOP = 0.85, 0.15, 0.85, 0.6, 0.7
 
 
-def _columns(plt, runs: dict, title: str, height: float = 3.6):
-    fig, axes = plt.subplots(1, len(runs), figsize=(5.2 * len(runs), height), squeeze=False)
-    fig.suptitle(title)
-    return fig, axes[0]
+class _Figure:
+    """One PNG: a row of panels (one per run) on an Agg canvas, no pyplot (nothing to close, no
+    global figure state, ~0.1 s less to import).
+
+    Why not simply tight_layout + savefig: tight_layout lays out every tick label once to
+    measure it and savefig lays them out again to draw them; with auto-placed titles (which
+    measure the y axis again) that was ~60 % of the figures' time. Here the figure is drawn once
+    with fixed margins, the drawn text is checked to lie inside the figure (cheap: the labels are
+    laid out by then), and only a figure that does not fit is laid out by tight_layout and drawn
+    again. The drawn buffer is written directly (savefig would draw a second time)."""
+
+    def __init__(self, count: int, title: str, height: float = 3.6) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        width = 5.2 * count
+        self.figure = Figure(figsize=(width, height), dpi=DPI)
+        self.canvas = FigureCanvasAgg(self.figure)
+        self.axes = self.figure.subplots(1, count, squeeze=False)[0]
+        self.figure.suptitle(title)
+        panel = (width - _LEFT - _RIGHT - _GAP * (count - 1)) / count
+        self.figure.subplots_adjust(left=_LEFT / width, right=1 - _RIGHT / width,
+                                    bottom=_BOTTOM / height, top=1 - _TOP / height,
+                                    wspace=_GAP / panel)
+
+    def _fits(self) -> bool:
+        """Every drawn panel's labels, ticks and title inside the canvas, below the suptitle and
+        clear of the next panel."""
+        renderer = self.canvas.get_renderer()
+        width = self.canvas.get_width_height()[0]
+        top = self.figure._suptitle.get_window_extent(renderer).y0
+        boxes = [ax.get_tightbbox(renderer) for ax in self.axes]
+        if any(box.x0 < 0 or box.y0 < 0 or box.x1 > width or box.y1 > top for box in boxes):
+            return False
+        return all(left.x1 <= right.x0 for left, right in itertools.pairwise(boxes))
+
+    def save(self, path: Path) -> None:
+        from matplotlib.image import imsave
+
+        self.canvas.draw()
+        if not self._fits():
+            self.figure.tight_layout()
+            self.canvas.draw()
+        # zlib level 1: ~10 % larger files than the default 6, a third of its encoding time
+        imsave(path, self.canvas.buffer_rgba(), format="png", dpi=DPI,
+               pil_kwargs={"compress_level": 1})
+
+
+def _set_title(ax, text: str) -> None:
+    """A panel title at its usual place (y = 1). Given explicitly, matplotlib skips moving it
+    clear of top-edge tick labels, which these panels do not have, and which costs a layout of
+    every y tick label per panel."""
+    ax.set_title(text, y=1.0)
 
 
 def _label(name: str) -> str:
@@ -60,7 +109,6 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     (true theta_k, theta_d drawn dashed) or None; case: 1 or 2 for the paper (titles cite its
     figure numbers: 3-7 for case 1, 8-9 for case 2), None otherwise; task_axes: names of the
     task axes ("xy", "xyz", ...; default the first m of "xyz"); title: suffix for every title."""
-    plt = _pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -74,15 +122,14 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     axis_names = list(names) if names else [str(i + 1) for i in range(m)]
     first_axis, second_axis = _path_axes(runs)
 
-    def save(fig, name):
+    def save(figure, name):
         path = out / name
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        figure.save(path)
         written.append(path)
 
     # Fig. 3 / 8: path of the end effector
-    fig, axes = _columns(plt, runs, f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}", 4.6)
+    figure = _Figure(len(runs), f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}", 4.6)
+    axes = figure.axes
     for ax, (name, r) in zip(axes, runs.items()):
         i, j = first_axis, second_axis
         ax.plot(r.x_d[:, i], r.x_d[:, j], "k--", lw=1, label="desired $x_d$")
@@ -91,27 +138,29 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel(f"{axis_names[i]} (m)")
         ax.set_ylabel(f"{axis_names[j]} (m)")
-        ax.set_title(_label(name) + (" (diverged)" if r.diverged else ""))
+        _set_title(ax, _label(name) + (" (diverged)" if r.diverged else ""))
         ax.legend(fontsize=8, loc="upper right")
-    save(fig, "path.png")
+    save(figure, "path.png")
 
     # Fig. 4 / 9: tracking error
-    fig, axes = _columns(plt, runs, f"End-effector tracking error (cf. Fig. {fig_no['error']}){suffix}")
+    figure = _Figure(len(runs), f"End-effector tracking error (cf. Fig. {fig_no['error']}){suffix}")
+    axes = figure.axes
     for ax, (name, r) in zip(axes, runs.items()):
         z1 = r.x - r.x_d
         for i, axis in enumerate(axis_names):
             ax.plot(r.t, z1[:, i], lw=1, label=f"$e_{axis}$")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("$x - x_d$ (m)")
-        ax.set_title(_label(name))
+        _set_title(ax, _label(name))
         ax.legend(fontsize=8)
         _mark_divergence(ax, r)
-    save(fig, "tracking_error.png")
+    save(figure, "tracking_error.png")
 
-    def log_scale_figure(title, values_of, ylabel, levels, filename):
+    def log_scale_figure(heading, values_of, ylabel, levels, filename):
         """One semilog panel per run of a non-negative error signal, with reference levels
         ((value, line style) pairs)."""
-        fig, axes = _columns(plt, runs, f"{title}, log scale{suffix}")
+        figure = _Figure(len(runs), f"{heading}, log scale{suffix}")
+        axes = figure.axes
         for ax, (name, r) in zip(axes, runs.items()):
             values = values_of(r)
             if values is not None:
@@ -120,32 +169,34 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
                 ax.axhline(level, color="grey", lw=0.6, ls=style)
             ax.set_xlabel("t (s)")
             ax.set_ylabel(ylabel)
-            ax.set_title(_label(name))
+            _set_title(ax, _label(name))
             _mark_divergence(ax, r)
-        save(fig, filename)
+        save(figure, filename)
 
     # Zoom on the second half (the paper amplifies Fig. 9 to read the 0.005 error)
     log_scale_figure("Tracking error norm", lambda r: r.error, "$|x - x_d|$ (m)",
                      ((0.01, "--"), (0.001, ":")), "tracking_error_norm.png")
 
     # Fig. 5: control torque
-    fig, axes = _columns(plt, runs, f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
+    figure = _Figure(len(runs), f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
+    axes = figure.axes
     for ax, (name, r) in zip(axes, runs.items()):
         for j in range(r.tau.shape[1]):
             ax.plot(r.t, r.tau[:, j], lw=0.8, label=f"$\\tau_{{{j}}}$")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("torque (N m)")
-        ax.set_title(_label(name))
+        _set_title(ax, _label(name))
         ax.legend(fontsize=8)
         _mark_divergence(ax, r)
-    save(fig, "torque.png")
+    save(figure, "torque.png")
 
     # Figs. 6-7: parameter estimates, true values dashed
-    for key, true_key, title, fname, fig_key in (
+    for key, true_key, heading, fname, fig_key in (
         ("theta_k_hat", "theta_k", "Kinematic parameter estimates", "kinematic_estimates.png", "kin"),
         ("theta_d_hat", "theta_d", "Dynamic parameter estimates", "dynamic_estimates.png", "dyn"),
     ):
-        fig, axes = _columns(plt, runs, f"{title} (cf. Fig. {fig_no[fig_key]}; true dashed){suffix}")
+        figure = _Figure(len(runs), f"{heading} (cf. Fig. {fig_no[fig_key]}; true dashed){suffix}")
+        axes = figure.axes
         for ax, (name, r) in zip(axes, runs.items()):
             values = getattr(r, key)
             labels = (parameter_names or {}).get(true_key)
@@ -156,11 +207,11 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
                     true_values = np.asarray(getattr(truth, true_key))
                     ax.axhline(true_values[i], color=line.get_color(), lw=0.8, ls="--")
             ax.set_xlabel("t (s)")
-            ax.set_title(_label(name))
+            _set_title(ax, _label(name))
             if values.shape[1] <= 12:
                 ax.legend(fontsize=7, ncol=2)
             _mark_divergence(ax, r)
-        save(fig, fname)
+        save(figure, fname)
 
     # Pose tasks: the orientation error angle (the error keys above are position)
     if any("orientation_error" in r.extras for r in runs.values()):
@@ -169,12 +220,13 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
 
     # Lyapunov function (where the truth was known)
     if any(r.lyapunov is not None for r in runs.values()):
-        fig, axes = _columns(plt, runs, f"Lyapunov function (ABTTC: V2, AJAC: V){suffix}")
+        figure = _Figure(len(runs), f"Lyapunov function (ABTTC: V2, AJAC: V){suffix}")
+        axes = figure.axes
         for ax, (name, r) in zip(axes, runs.items()):
             if r.lyapunov is not None:
                 ax.plot(r.t, r.lyapunov, lw=1)
             ax.set_xlabel("t (s)")
-            ax.set_title(_label(name))
+            _set_title(ax, _label(name))
             _mark_divergence(ax, r)
-        save(fig, "lyapunov.png")
+        save(figure, "lyapunov.png")
     return written

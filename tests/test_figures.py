@@ -1,0 +1,64 @@
+"""The PNG figures (adaptive_tracking.figures): which files a set of runs gets, their pixel size
+(figure inches x DPI), and the layout: fixed margins when every panel's labels fit, tight_layout
+when they do not (long tick labels), so that no label leaves the canvas or crosses the next panel."""
+
+from __future__ import annotations
+
+import numpy as np
+from PIL import Image
+
+from adaptive_tracking.figures import DPI, _Figure, write_figures
+from adaptive_tracking.simulation import SimulationResult
+
+
+def _run(samples: int = 301, scale: float = 1.0, lyapunov: bool = True) -> SimulationResult:
+    t = np.linspace(0.0, 3.0, samples)
+    x_d = np.column_stack([np.cos(t), np.sin(t)])
+    return SimulationResult(
+        t=t, q=np.zeros((samples, 3)), dq=np.zeros((samples, 3)), x=x_d + 1e-3 * np.exp(-t)[:, None],
+        dx=np.zeros((samples, 2)), x_d=x_d, dx_d=np.zeros((samples, 2)),
+        tau=scale * np.column_stack([np.sin(t), np.cos(t), t]),
+        theta_k_hat=np.ones((samples, 3)), theta_d_hat=scale * np.ones((samples, 7)),
+        lyapunov=np.exp(-t) if lyapunov else None, duration=3.0)
+
+
+def test_two_runs_get_every_figure_at_the_set_size(tmp_path):
+    written = write_figures(tmp_path, {"abttc": _run(), "ajac": _run()}, case=1)
+    assert [p.name for p in written] == [
+        "path.png", "tracking_error.png", "tracking_error_norm.png", "torque.png",
+        "kinematic_estimates.png", "dynamic_estimates.png", "lyapunov.png"]
+    for path in written:
+        with Image.open(path) as image:
+            height = 4.6 if path.name == "path.png" else 3.6
+            assert image.size == (round(2 * 5.2 * DPI), round(height * DPI))
+            # not blank: the curves, labels and titles are drawn
+            pixels = np.asarray(image.convert("L"))
+            assert (pixels < 128).mean() > 0.005
+
+
+def test_the_fixed_margins_hold_ordinary_labels():
+    figure = _Figure(2, "ordinary")
+    for ax in figure.axes:
+        ax.plot([0, 40], [0, 15])
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("torque (N m)")
+        ax.set_title("ABTTC", y=1.0)
+    figure.canvas.draw()
+    assert figure._fits()
+
+
+def test_labels_that_do_not_fit_get_tight_layout(tmp_path):
+    """8-character tick labels and a long axis label overflow the fixed gap between the panels:
+    save() lays the figure out again, after which every panel fits."""
+    figure = _Figure(2, "long labels")
+    for ax in figure.axes:
+        ax.plot([0, 1], [-0.00012, -0.00018])
+        ax.set_ylabel("a long axis label\nover two lines (N m)")
+    left_before = figure.figure.subplotpars.left
+    figure.canvas.draw()
+    assert not figure._fits()
+    figure.save(tmp_path / "long.png")
+    assert figure._fits()
+    assert figure.figure.subplotpars.left != left_before
+    with Image.open(tmp_path / "long.png") as image:
+        assert image.size == (round(10.4 * DPI), round(3.6 * DPI))
