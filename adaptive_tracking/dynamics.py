@@ -278,22 +278,23 @@ class DynamicRegressor:
                             for kind, (d, c) in self._base_extra.items()}
         self._has_base_extra = bool(self._base_extra)
         self._inverse_width = 1.0 / self.coulomb_width
-        # Per step the extra base columns are one block after the inertia columns (base indices
-        # are ascending and the extra columns come last in the full vector): its non-zero
-        # entries, in the order [a of armature DoFs, v of viscous DoFs, tanh of Coulomb DoFs],
-        # go in by one flat `put` into a zero block (one call, not three fancy assignments).
+        # Per step with per-DoF columns in the base, Y_d is one `take` from one flat source
+        # [torque regressor (n x inertia columns, C order), a, v, tanh(v / width), 0]: entry
+        # (i, c) of Y_d reads the regressor's base inertia column, or a_i, v_i, tanh(v_i / w)
+        # in the extra column of DoF i, or the trailing 0 (one index map, built here).
         inertia_count = int(self._base_inertia.size)
-        flat, sources = [], []
-        for kind in JOINT_TERM_KINDS:
-            if kind in self._base_extra:
-                dofs, columns = self._base_extra[kind]
-                flat.append(dofs * (self.n_base - inertia_count) + (columns - inertia_count))
-                sources.append((kind, dofs))
-        self._extra_flat = np.concatenate(flat) if flat else np.zeros(0, dtype=int)
-        self._extra_shape = (self.n, self.n_base - inertia_count)
-        self._extra_armature = next((d for k, d in sources if k == "armature"), None)
-        self._extra_viscous = next((d for k, d in sources if k == "viscous"), None)
-        self._extra_coulomb = next((d for k, d in sources if k == "coulomb"), None)
+        regressor_size = self.n * inertia_columns
+        offsets = {"armature": regressor_size, "viscous": regressor_size + self.n,
+                   "coulomb": regressor_size + 2 * self.n}
+        zero_index = regressor_size + 3 * self.n
+        index_map = np.full((self.n, self.n_base), zero_index, dtype=np.intp)
+        index_map[:, :inertia_count] = (np.arange(self.n)[:, None] * inertia_columns
+                                        + self._base_inertia[None, :])
+        for kind, (dofs, columns) in self._base_extra.items():
+            index_map[dofs, columns] = offsets[kind] + dofs
+        self._source_map = index_map
+        self._source = np.zeros(zero_index + 1)  # reused: Y_d is a fresh take() from it
+        self._coulomb_in_base = "coulomb" in self._base_extra
         # Per-step constants: the model copy without gravity (and its Data) for the polarization's
         # second call, its factor 1/2 as an array (an array-array product costs less than an
         # array-Python float one), and the flat indices of the base inertia columns in the
@@ -303,6 +304,7 @@ class DynamicRegressor:
         self._model_without_gravity.gravity = pin.Motion.Zero()
         self._data_without_gravity = self._model_without_gravity.createData()
         self._half = np.full(self.n, 0.5)
+        self._torque_regressor = pin.computeJointTorqueRegressor
         self._take_base = (
             np.arange(self.n)[:, None] * inertia_columns + self._base_inertia[None, :]
         )
@@ -375,29 +377,26 @@ class DynamicRegressor:
     def regressor(self, q: np.ndarray, dq: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Slotine-Li Y_d(q, q', v, a) over the base parameters, shape (n, n_base):
         Y_d theta_base = M(q) a + C(q, q') v + g(q)."""
-        pin = self._pin
         # Two calls instead of three: with Q(u) = C(q, u) u, Y(q, u, b) = M b + Q(u) + g and
         # Y_0 the same without gravity, for p = (q' + v)/2 and q' - p = (q' - v)/2,
         #   Y(q, p, a) - Y_0(q, q' - p, 0) = M a + (Q(q'+v) - Q(q'-v))/4 + g = M a + C(q, q') v + g,
         # the same polarization as full_regressor's three-call form (tests compare them).
         # The first call returns a fresh array, updated in place.
-        p = (dq + v) * self._half
-        total = pin.computeJointTorqueRegressor(self.model, self.data, q, p, a)
-        total -= pin.computeJointTorqueRegressor(
+        p = dq + v
+        p *= self._half
+        total = self._torque_regressor(self.model, self.data, q, p, a)
+        total -= self._torque_regressor(
             self._model_without_gravity, self._data_without_gravity, q, dq - p, self._zero)
-        inertia_part = total.take(self._take_base)
         if not self._has_base_extra:
-            return inertia_part
-        values = []
-        if self._extra_armature is not None:
-            values.append(a[self._extra_armature])
-        if self._extra_viscous is not None:
-            values.append(v[self._extra_viscous])
-        if self._extra_coulomb is not None:
-            values.append(np.tanh(v[self._extra_coulomb] * self._inverse_width))
-        extra = np.zeros(self._extra_shape)
-        extra.put(self._extra_flat, np.concatenate(values))
-        return np.concatenate((inertia_part, extra), axis=1)
+            return total.take(self._take_base)
+        source, n = self._source, self.n
+        end = total.size
+        source[:end] = total.ravel()
+        source[end:end + n] = a
+        source[end + n:end + 2 * n] = v
+        if self._coulomb_in_base:
+            np.tanh(v * self._inverse_width, out=source[end + 2 * n:end + 3 * n])
+        return source.take(self._source_map)
 
     # ------------------------------------------------------------------ parameters
 

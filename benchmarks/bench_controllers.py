@@ -4,6 +4,7 @@ and the per-evaluation cost of each controller beside the bare Pinocchio calls t
 makes, timed in the same run on the same states. Prints medians and ratios.
 
     python benchmarks/bench_controllers.py [--duration 40] [--models urdf,analytic] [--calls 2000]
+                                           [--robots panda] [--skip-runs]
 
 Per evaluation the URDF path (adaptive_tracking/dynamics.py, kinematics.py) calls:
   Y_d           2 computeJointTorqueRegressor (polarization in two calls, the second on a
@@ -17,6 +18,12 @@ The plant adds forwardKinematics + updateFramePlacement + getFrameVelocity (the 
 aba. The "pin:" rows time exactly these calls on the same constant models (for the analytic
 model, which calls no Pinocchio, those of the URDF model of the same robot, as a reference).
 Everything else is the controller's own small-matrix algebra (numpy) and the loop.
+
+`--robots panda` (default) adds the same table for a registered robot as `run` builds it
+(scenario.build_scenario: unknown tool offset, null-space posture on a redundant arm), with
+ABTTC's output split into its equation groups (each group timed alone on the intermediate
+values of the same states) and, for a posture term, the one-solve form of the virtual control
+(phi = p + J^+ (w - J p), the same vector) beside the current one.
 """
 
 from __future__ import annotations
@@ -36,7 +43,7 @@ def full_runs(models, duration: float) -> list[tuple]:
         setup = paper_setup(1, model_path)
         for name in ("abttc", "ajac"):
             cpu = time.process_time()
-            controller, result = run_controller(setup, name, duration)
+            _, result = run_controller(setup, name, duration)
             cpu = time.process_time() - cpu
             evaluations = 4 * round(duration / 1e-3)
             rows.append((model_path, name, result.wall_time_s, cpu,
@@ -136,6 +143,186 @@ def per_step(model_path: str, calls: int, repeats: int) -> list[tuple[str, float
     return timings
 
 
+def bare_pinocchio_calls(control_model):
+    """A function of (q, dq, v, a, configuration, velocity) making exactly the Pinocchio calls
+    of one controller evaluation on `control_model`'s constant models (module docstring)."""
+    import pinocchio as pin
+
+    dynamic, kinematic = control_model.dynamic, control_model.kinematic
+    model, data = dynamic.model, dynamic.data
+    gravity_free, gravity_free_data = dynamic._model_without_gravity, dynamic._data_without_gravity
+    estimate, frame = kinematic._estimate_model, kinematic._estimate_frame
+    estimate_data = estimate.createData()
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    zero = np.zeros(control_model.n)
+    regressor, time_variation = pin.computeJointTorqueRegressor, pin.computeJointJacobiansTimeVariation
+    frame_jacobian, frame_rate = pin.getFrameJacobian, pin.getFrameJacobianTimeVariation
+
+    def calls(q, half_sum, half_difference, a, configuration, velocity):
+        regressor(model, data, q, half_sum, a)
+        regressor(gravity_free, gravity_free_data, q, half_difference, zero)
+        time_variation(estimate, estimate_data, configuration, velocity)  # Y_k
+        frame_rate(estimate, estimate_data, frame, lwa)
+        time_variation(estimate, estimate_data, configuration, velocity)  # J_hat, J_hat'
+        frame_jacobian(estimate, estimate_data, frame, lwa)
+        frame_rate(estimate, estimate_data, frame, lwa)
+
+    return calls
+
+
+def one_solve_virtual_control(controller):
+    """ABTTC's virtual control with a posture term in one solve: phi = p + J^+ (w - J p),
+    phi' = p' + d/dt J^+ (w - J p) with (w - J p)' = w' - J' p - J p' (J^+ is linear, so this is
+    the same vector as J^+ w + (I - J^+ J) p; the bench checks the difference)."""
+    posture, solve = controller.posture, controller.inverse.solve_with_rate
+    alpha, difference = controller.alpha, controller._difference
+
+    def virtual_control(J_hat, J_hat_rate, z1, dz1, r, dr, q, dq):
+        w = r - alpha * z1
+        dw = dr - alpha * dz1
+        p = posture.k0 * posture.displacement(q, difference)
+        dp = -posture.k0 * dq
+        correction, correction_rate = solve(
+            J_hat, J_hat_rate, w - J_hat.dot(p), dw - J_hat_rate.dot(p) - J_hat.dot(dp))
+        return p + correction, dp + correction_rate, w
+
+    return virtual_control
+
+
+def scenario_per_step(robot: str, calls: int, repeats: int) -> tuple[list[tuple[str, float]], float]:
+    """Per-evaluation costs on `robot` as `run` builds it (module docstring); also returns the
+    largest relative difference of the one-solve virtual control from the current one."""
+    from adaptive_tracking.controllers import Measurement, registry
+    from adaptive_tracking.scenario import build_scenario
+    from adaptive_tracking.scenario.build import ScenarioConfig
+
+    scenario = build_scenario(ScenarioConfig(robot=robot))
+    abttc, model, plant = scenario.controller, scenario.control_model, scenario.plant
+    entry = registry.get("ajac")
+    step = scenario.config.dt
+    gains, posture, _ = entry.default_gains(model, scenario.placement.q_rest, scenario.theta_k0,
+                                            scenario.theta_d0, step)
+    ajac = entry.build(model, gains, scenario.theta_k0, scenario.theta_d0, posture=posture)
+    kinematic = model.kinematic
+    rng = np.random.default_rng(0)
+    states, groups = [], []
+    for _ in range(calls):
+        q = model.coordinates.clip(scenario.placement.q0 + 0.1 * rng.standard_normal(model.nq))
+        dq = 0.3 * rng.standard_normal(model.n)
+        x, dx, *rotation = plant.measure(q, dq)
+        measurement = Measurement(q, dq, x, dx, *rotation)
+        reference = scenario.placement.reference.sample(float(rng.uniform(0.0, 10.0)))
+        abttc_state = abttc.initial_state() * (1 + 0.01 * rng.standard_normal(abttc.state_size))
+        ajac_state = ajac.initial_state() * (1 + 0.01 * rng.standard_normal(ajac.state_size))
+        # ABTTC's intermediate values, in output()'s order, for timing each group alone
+        theta_k, mu = abttc_state[abttc._k], abttc_state[abttc._mu]
+        theta_d, nu = abttc_state[abttc._d], abttc_state[abttc._nu]
+        z1, dz1, s, r, dr, aux = abttc.tracking_errors(measurement, reference)
+        Y_k = model.kinematic_regressor(q, dq)
+        dtheta_k, dmu = abttc.kinematic_update(Y_k, z1, s, theta_k, mu)
+        J_hat, J_rate = abttc.task.jacobian(*abttc._jacobian_and_rate(q, dq, theta_k, dtheta_k), aux)
+        phi, dphi, w = abttc.virtual_control(J_hat, J_rate, z1, dz1, r, dr, q, dq)
+        z2 = dq - phi
+        s_hat = abttc.estimated_sliding(J_hat, dq, w)
+        Y_d = model.dynamic_regressor(q, dq, phi, dphi)
+        _, dnu = abttc.dynamic_update(Y_d, z2, theta_d, nu)
+        configuration = np.zeros(kinematic._estimate_model.nq)
+        velocity = np.zeros(kinematic._estimate_model.nv)
+        configuration[kinematic._real_q], velocity[kinematic._real_v] = q, dq
+        configuration[kinematic._virtual_q], velocity[kinematic._virtual_v] = theta_k, dtheta_k
+        half_sum = 0.5 * (dq + phi)
+        states.append((measurement, reference, abttc_state, ajac_state,
+                       (q, half_sum, dq - half_sum, dphi, configuration, velocity)))
+        groups.append((q, dq, z1, dz1, s, r, dr, aux, theta_k, dtheta_k, mu, J_hat, J_rate, w,
+                       phi, dphi, z2, s_hat, Y_k, Y_d, theta_d, nu, dmu, dnu, measurement,
+                       reference))
+    bare = bare_pinocchio_calls(model)
+    one_solve = one_solve_virtual_control(abttc) if abttc.posture is not None else None
+    largest = 0.0
+    if one_solve is not None:
+        for g in groups:
+            phi, dphi, _ = one_solve(g[11], g[12], g[2], g[3], g[5], g[6], g[0], g[1])
+            largest = max(largest, float(np.abs(phi - g[14]).max() / np.abs(g[14]).max()),
+                          float(np.abs(dphi - g[15]).max() / np.abs(g[15]).max()))
+
+    def each(function, items):
+        return function, [(item,) for item in items]
+
+    timings = [
+        ("pin: the 7 calls of one evaluation", each(lambda st: bare(*st[4]), states)),
+        (f"{robot}: Y_d(q, q', phi, phi')", each(
+            lambda g: model.dynamic_regressor(g[0], g[1], g[14], g[15]), groups)),
+        (f"{robot}: Y_k(q, q')", each(lambda g: model.kinematic_regressor(g[0], g[1]), groups)),
+        (f"{robot}: J_hat and its rate", each(
+            lambda g: abttc._jacobian_and_rate(g[0], g[1], g[8], g[9]), groups)),
+        ("ABTTC.output", each(lambda st: abttc.output(0.0, st[0], st[1], st[2]), states)),
+        ("AJAC.output", each(lambda st: ajac.output(0.0, st[0], st[1], st[3]), states)),
+        ("group: tracking errors (eqs. 7, 10)", each(
+            lambda g: abttc.tracking_errors(g[24], g[25]), groups)),
+        ("group: kinematic update (eq. 17)", each(
+            lambda g: abttc.kinematic_update(g[18], g[2], g[4], g[8], g[10]), groups)),
+        ("group: virtual control + rate (eq. 16)", each(
+            lambda g: abttc.virtual_control(g[11], g[12], g[2], g[3], g[5], g[6], g[0], g[1]),
+            groups)),
+        ("group: s_hat, z2 (eqs. 8, 11)", each(
+            lambda g: (g[1] - g[14], abttc.estimated_sliding(g[11], g[1], g[13])), groups)),
+        ("group: control torque (eq. 27)", each(
+            lambda g: abttc.control_torque(g[11], g[2], g[17], g[16], g[19], g[20]), groups)),
+        ("group: dynamic update (eq. 30)", each(
+            lambda g: abttc.dynamic_update(g[19], g[16], g[20], g[21]), groups)),
+        ("group: state rate concatenation", each(
+            lambda g: np.concatenate((g[9], g[22], g[20], g[23])), groups)),
+    ]
+    if one_solve is not None:
+        timings.append(("alternative: one-solve virtual control", each(
+            lambda g: one_solve(g[11], g[12], g[2], g[3], g[5], g[6], g[0], g[1]), groups)))
+    medians = interleaved_medians([timed for _, timed in timings], repeats)
+    return [(label, value) for (label, _), value in zip(timings, medians)], largest
+
+
+def interleaved_medians(timed: list[tuple], repeats: int) -> list[float]:
+    """Median us per call of each (function, argument tuples), the passes taken in turns (one
+    pass of every function, then the next round), so a change in the machine's load between
+    rounds reaches every function alike and their ratios stay comparable."""
+    for function, arguments in timed:  # warm-up
+        for args in arguments[:50]:
+            function(*args)
+    rounds = []
+    for _ in range(repeats):
+        row = []
+        for function, arguments in timed:
+            start = time.perf_counter()
+            for args in arguments:
+                function(*args)
+            row.append((time.perf_counter() - start) / len(arguments) * 1e6)
+        rounds.append(row)
+    return [float(np.median(column)) for column in zip(*rounds)]
+
+
+def print_scenario_table(robot: str, calls: int, repeats: int) -> dict[str, float]:
+    timings, largest = scenario_per_step(robot, calls, repeats)
+    values = dict(timings)
+    print(f"\nper-evaluation cost, {robot} as `run` builds it (median us per call, {calls} states x "
+          f"{repeats} passes)")
+    for label, value in timings:
+        print(f"  {label:44s} {value:8.2f}")
+    bare = values["pin: the 7 calls of one evaluation"]
+    layer = sum(v for k, v in values.items() if k.startswith(f"{robot}:"))
+    groups = sum(v for k, v in values.items() if k.startswith("group:"))
+    print(f"  model-layer calls {layer:.1f} us = {layer / bare:.2f} x bare Pinocchio ({bare:.1f} us)")
+    for name in ("ABTTC.output", "AJAC.output"):
+        print(f"  {name:13s} / bare Pinocchio = {values[name] / bare:.2f}")
+    print(f"  ABTTC: model layer {layer:.1f} + groups {groups:.1f} = {layer + groups:.1f} us "
+          f"(output {values['ABTTC.output']:.1f}: the rest is output()'s own unpacking and calls)")
+    if "alternative: one-solve virtual control" in values:
+        saved = (values["group: virtual control + rate (eq. 16)"]
+                 - values["alternative: one-solve virtual control"])
+        print(f"  one-solve virtual control saves {saved:.1f} us per evaluation -> ABTTC / bare "
+              f"~ {(values['ABTTC.output'] - saved) / bare:.2f}; largest relative difference "
+              f"of phi, phi' from the current form {largest:.1e}")
+    return values
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=40.0, help="simulated seconds (case 1)")
@@ -143,8 +330,13 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=2000, help="states per timing pass")
     parser.add_argument("--repeats", type=int, default=7, help="timing passes (median taken)")
     parser.add_argument("--skip-runs", action="store_true", help="only the per-step table")
+    parser.add_argument("--robots", default="panda",
+                        help="comma-separated registered robots for the `run`-built table ('' for none)")
     args = parser.parse_args()
     models = [m.strip() for m in args.models.split(",") if m.strip()]
+
+    for robot in [r.strip() for r in args.robots.split(",") if r.strip()]:
+        print_scenario_table(robot, args.calls, args.repeats)
 
     for model_path in models:
         timings = dict(per_step(model_path, args.calls, args.repeats))
