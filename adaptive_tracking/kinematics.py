@@ -339,8 +339,14 @@ class KinematicRegressor:
         """(J(q, theta), d/dt J along q' and theta'), both (m, n); one pass for both."""
         pin, model, data = self._pin, self._estimate_model, self._estimate_data
         configuration, velocity = self._q_estimate, self._v_estimate
-        configuration[self._virtual_q] = self._check_theta(theta_base, "theta_k")
-        velocity[self._virtual_v] = self._check_theta(dtheta_base, "theta_k rate")
+        shape = self._theta_shape
+        # _check_theta's fast case inline (the controllers' hottest model call)
+        if type(theta_base) is not np.ndarray or theta_base.shape != shape:
+            theta_base = self._check_theta(theta_base, "theta_k")
+        if type(dtheta_base) is not np.ndarray or dtheta_base.shape != shape:
+            dtheta_base = self._check_theta(dtheta_base, "theta_k rate")
+        configuration[self._virtual_q] = theta_base
+        velocity[self._virtual_v] = dtheta_base
         configuration[self._real_q] = q
         velocity[self._real_v] = dq
         pin.computeJointJacobiansTimeVariation(model, data, configuration, velocity)

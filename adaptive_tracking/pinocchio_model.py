@@ -64,6 +64,11 @@ class PinocchioControlModel:
         self.n_dynamic = self.dynamic.n_base
         self.dynamic_parameter_names: list[str] = list(self.dynamic.parameter_names)
         self.kinematic_parameter_names: list[str] = list(self.kinematic.parameter_names)
+        # The per-step calls go straight to the regressors' methods (the methods below document
+        # them): one Python call less each, three per controller evaluation.
+        self.kinematic_regressor = self.kinematic.regressor
+        self.jacobian_and_rate = self.kinematic.jacobian_and_rate
+        self.dynamic_regressor = self.dynamic.regressor
 
     # ------------------------------------------------------------------ ControlModel
 
