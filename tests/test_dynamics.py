@@ -5,7 +5,7 @@ the "mixed" chains add continuous joints, q as (cos, sin))."""
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -27,13 +27,13 @@ MIXED_CHAIN_SEEDS = [11, 12, 13, 18]
 MIXED = {"continuous_probability": 0.4}
 
 
-@lru_cache(maxsize=None)
+@cache
 def registered(name: str):
     loaded = robots.load(name)
     return loaded, DynamicRegressor(loaded.model, samples=300, seed=0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def chain(seed: int, gravity: bool = True, mixed: bool = False):
     model, frame_id = random_chain_model(
         seed, joints=6, gravity=(0.0, 0.0, -9.81) if gravity else (0.0, 0.0, 0.0),

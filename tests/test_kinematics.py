@@ -6,7 +6,7 @@ continuous joints, q as (cos, sin), so finite differences move q with pin.integr
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -26,17 +26,17 @@ MODES = ["structured", "full"]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-@lru_cache(maxsize=None)
+@cache
 def loaded_robot(name: str):
     return robots.load(name)
 
 
-@lru_cache(maxsize=None)
+@cache
 def chain(seed: int, mixed: bool = False):
     return random_chain_model(seed, joints=6, continuous_probability=0.4 if mixed else 0.0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def regressor_for(kind: str, key, mode: str, tool: bool = False):
     if kind == "robot":
         loaded = loaded_robot(key)
@@ -125,10 +125,10 @@ def test_jacobian_rate_matches_finite_differences(case):
 
 
 def test_known_jacobian_is_zero_for_revolute_arms_and_not_with_prismatic_joints():
-    model, frame_id, rows, regressor = regressor_for("robot", "panda", "structured")
+    model, _, _, regressor = regressor_for("robot", "panda", "structured")
     q = robots.sample_configurations(model, 1, seed=3)[0]
     assert not regressor.known_jacobian(q).any()
-    model, frame_id, rows, regressor = regressor_for("chain", 1, "structured")  # has a PY joint
+    model, _, _, regressor = regressor_for("chain", 1, "structured")  # has a PY joint
     kinds = [model.joints[j].shortname() for j in range(1, model.njoints)]
     assert "JointModelPY" in kinds
     q = robots.sample_configurations(model, 1, seed=3)[0]
@@ -168,7 +168,7 @@ def test_space_robot_structured_parameters_are_the_papers():
 
 
 def test_structured_mode_unknowns_are_the_nonzero_components():
-    model, frame_id, rows, regressor = regressor_for("robot", "panda", "structured")
+    _, _, _, regressor = regressor_for("robot", "panda", "structured")
     nominal = regressor.full_parameters()
     assert np.all(np.abs(nominal) > 1e-12)
     # panda: joint1 z (not identifiable from velocities: its parent is the world), joint3 y,
