@@ -18,10 +18,10 @@ LABELS = {"abttc": "ABTTC", "ajac": "AJAC"}
 DPI = 110
 
 
-# Fixed margins (inches) around the panels: they hold 7-character tick labels ("-0.0025") with
-# an axis label, and the suptitle over the panel titles (what tight_layout chose for the paper's
-# figures was at most 0.79 in on the left). A figure whose labels do not fit is laid out again
-# with tight_layout (`_Figure.save`).
+# Fixed margins (inches) around the panels: they hold 6-character tick labels ("-0.025") beside
+# an axis label, and the suptitle over the panel titles (tight_layout chose at most 0.79 in on
+# the left for the paper's figures). A figure whose labels do not fit (longer tick labels, a
+# multi-line axis label) is laid out again with tight_layout (`_Figure.save`).
 _LEFT, _RIGHT, _GAP, _BOTTOM, _TOP = 0.85, 0.15, 0.85, 0.6, 0.7
 
 
@@ -31,10 +31,11 @@ class _Figure:
 
     Why not simply tight_layout + savefig: tight_layout lays out every tick label once to
     measure it and savefig lays them out again to draw them; with auto-placed titles (which
-    measure the y axis again) that was ~60 % of the figures' time. Here the figure is drawn once
-    with fixed margins, the drawn text is checked to lie inside the figure (cheap: the labels are
-    laid out by then), and only a figure that does not fit is laid out by tight_layout and drawn
-    again. The drawn buffer is written directly (savefig would draw a second time)."""
+    measure the y axis again) that was ~40 % of the figures' time. Here the figure is drawn once
+    with fixed margins, the drawn text is checked to lie inside the figure (about a fifth of a
+    draw: the ticks exist by then), and only a figure that does not fit is laid out by
+    tight_layout and drawn again. The drawn buffer is written directly (savefig would draw a
+    second time)."""
 
     def __init__(self, count: int, title: str, height: float = 3.6) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
