@@ -189,6 +189,51 @@ def one_solve_virtual_control(controller):
     return virtual_control
 
 
+def flat_abttc_output(controller):
+    """ABTTC's output (position task, no projection) written as one function: the same
+    equations in the same order, the posture term by the one-solve form, no per-group method
+    calls. Not a controller: what the equation-group structure and the two-factorization
+    posture path cost, measured beside ABTTC.output (the bench checks it returns the same)."""
+    c = controller
+    model, solve = c.model, c.inverse.solve_with_rate
+    alpha, beta, eta, two_beta = c.alpha, c.beta, c.eta, c.two_beta
+    gamma_k, minus_gamma_d, mu_decay, nu_decay = c.gamma_k, c.minus_gamma_d, c.mu_decay, c.nu_decay
+    k, mu_slice, d, nu_slice = c._k, c._mu, c._d, c._nu
+    kinematic_regressor, jacobian_and_rate = model.kinematic_regressor, c._jacobian_and_rate
+    dynamic_regressor = model.dynamic_regressor
+    posture, difference = c.posture, c._difference
+    if c.task.orientation or c.kinematic_bounds is not None or c.dynamic_bounds is not None:
+        raise ValueError("flat_abttc_output covers position tasks without projection only")
+
+    def output(t, measurement, reference, state):
+        q, dq = measurement.q, measurement.dq
+        theta_k, mu = state[k], state[mu_slice]
+        theta_d, nu = state[d], state[nu_slice]
+        z1 = measurement.x - reference.x
+        dz1 = measurement.dx - reference.dx
+        s = dz1 + alpha * z1
+        Y_k = kinematic_regressor(q, dq)
+        dtheta_k = gamma_k * (z1 + two_beta * s).dot(Y_k) - mu * theta_k
+        J, J_rate = jacobian_and_rate(q, dq, theta_k, dtheta_k)
+        w = reference.dx - alpha * z1
+        dw = reference.ddx - alpha * dz1
+        if posture is None:
+            phi, dphi = solve(J, J_rate, w, dw)
+        else:
+            p = posture.k0 * posture.displacement(q, difference)
+            dp = -posture.k0 * dq
+            phi, dphi = solve(J, J_rate, w - J.dot(p), dw - J_rate.dot(p) - J.dot(dp))
+            phi += p
+            dphi += dp
+        z2 = dq - phi
+        Y_d = dynamic_regressor(q, dq, phi, dphi)
+        tau = Y_d.dot(theta_d) - (z1 + beta * (J.dot(dq) - w)).dot(J) - eta * z2
+        dtheta_d = minus_gamma_d * z2.dot(Y_d) - nu * theta_d
+        return tau, np.concatenate((dtheta_k, mu_decay * mu, dtheta_d, nu_decay * nu))
+
+    return output
+
+
 def scenario_per_step(robot: str, calls: int, repeats: int) -> tuple[list[tuple[str, float]], float]:
     """Per-evaluation costs on `robot` as `run` builds it (module docstring); also returns the
     largest relative difference of the one-solve virtual control from the current one."""
@@ -238,7 +283,12 @@ def scenario_per_step(robot: str, calls: int, repeats: int) -> tuple[list[tuple[
                        reference))
     bare = bare_pinocchio_calls(model)
     one_solve = one_solve_virtual_control(abttc) if abttc.posture is not None else None
+    flat = flat_abttc_output(abttc)
     largest = 0.0
+    for st in states:
+        (tau, rate), (flat_tau, flat_rate) = abttc.output(0.0, *st[:3]), flat(0.0, *st[:3])
+        largest = max(largest, float(np.abs(flat_tau - tau).max() / np.abs(tau).max()),
+                      float(np.abs(flat_rate - rate).max() / np.abs(rate).max()))
     if one_solve is not None:
         for g in groups:
             phi, dphi, _ = one_solve(g[11], g[12], g[2], g[3], g[5], g[6], g[0], g[1])
@@ -257,6 +307,8 @@ def scenario_per_step(robot: str, calls: int, repeats: int) -> tuple[list[tuple[
             lambda g: abttc._jacobian_and_rate(g[0], g[1], g[8], g[9]), groups)),
         ("ABTTC.output", each(lambda st: abttc.output(0.0, st[0], st[1], st[2]), states)),
         ("AJAC.output", each(lambda st: ajac.output(0.0, st[0], st[1], st[3]), states)),
+        ("alternative: ABTTC as one function", each(
+            lambda st: flat(0.0, st[0], st[1], st[2]), states)),
         ("group: tracking errors (eqs. 7, 10)", each(
             lambda g: abttc.tracking_errors(g[24], g[25]), groups)),
         ("group: kinematic update (eq. 17)", each(
@@ -318,8 +370,11 @@ def print_scenario_table(robot: str, calls: int, repeats: int) -> dict[str, floa
         saved = (values["group: virtual control + rate (eq. 16)"]
                  - values["alternative: one-solve virtual control"])
         print(f"  one-solve virtual control saves {saved:.1f} us per evaluation -> ABTTC / bare "
-              f"~ {(values['ABTTC.output'] - saved) / bare:.2f}; largest relative difference "
-              f"of phi, phi' from the current form {largest:.1e}")
+              f"~ {(values['ABTTC.output'] - saved) / bare:.2f}")
+    flat = values["alternative: ABTTC as one function"]
+    print(f"  ABTTC as one function (one-solve posture): {flat:.1f} us = {flat / bare:.2f} x bare; "
+          f"largest relative difference of tau, state rate, phi, phi' from the current form "
+          f"{largest:.1e}")
     return values
 
 
