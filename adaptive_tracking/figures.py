@@ -26,8 +26,11 @@ _LEFT, _RIGHT, _GAP, _BOTTOM, _TOP = 0.85, 0.15, 0.85, 0.6, 0.7
 
 
 class _Figure:
-    """One PNG: a row of panels (one per run) on an Agg canvas, no pyplot (nothing to close, no
-    global figure state, ~0.1 s less to import).
+    """A row of panels (one per run) on an Agg canvas, no pyplot (nothing to close, no global
+    figure state, ~0.1 s less to import), reused for every PNG of one `write_figures` call:
+    `start` empties the panels but keeps the axes and their tick objects (creating ticks is a
+    quarter of a small figure's cost); the tests check that it draws pixel for pixel what a new
+    figure per PNG draws.
 
     Why not simply tight_layout + savefig: tight_layout lays out every tick label once to
     measure it and savefig lays them out again to draw them; with auto-placed titles (which
@@ -37,19 +40,49 @@ class _Figure:
     tight_layout and drawn again. The drawn buffer is written directly (savefig would draw a
     second time)."""
 
-    def __init__(self, count: int, title: str, height: float = 3.6) -> None:
+    def __init__(self, count: int) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        width = 5.2 * count
-        self.figure = Figure(figsize=(width, height), dpi=DPI)
+        self.width = 5.2 * count
+        self.figure = Figure(figsize=(self.width, 3.6), dpi=DPI)
         self.canvas = FigureCanvasAgg(self.figure)
         self.axes = self.figure.subplots(1, count, squeeze=False)[0]
-        self.figure.suptitle(title)
-        panel = (width - _LEFT - _RIGHT - _GAP * (count - 1)) / count
-        self.figure.subplots_adjust(left=_LEFT / width, right=1 - _RIGHT / width,
-                                    bottom=_BOTTOM / height, top=1 - _TOP / height,
-                                    wspace=_GAP / panel)
+        self._panel = (self.width - _LEFT - _RIGHT - _GAP * (count - 1)) / count
+        self._used = False
+
+    def start(self, title: str, height: float = 3.6):
+        """Empty panels under a new suptitle, `height` inches tall, at the fixed margins;
+        returns the axes. The axes are kept (not cleared: clearing drops their tick objects,
+        which are most of a figure's cost), their contents removed and their settings reset."""
+        figure = self.figure
+        figure.set_size_inches(self.width, height)
+        figure.suptitle(title)
+        figure.subplots_adjust(left=_LEFT / self.width, right=1 - _RIGHT / self.width,
+                               bottom=_BOTTOM / height, top=1 - _TOP / height,
+                               wspace=_GAP / self._panel)
+        if self._used:
+            from matplotlib.transforms import Bbox
+
+            for ax in self.axes:
+                for artist in (*ax.lines, *ax.texts):
+                    artist.remove()
+                if ax.get_legend() is not None:
+                    ax.get_legend().remove()
+                ax.set_xscale("linear")
+                ax.set_yscale("linear")
+                ax.set_aspect("auto", adjustable="box")
+                ax.set_prop_cycle(None)  # colours restart at C0
+                ax.set_title("")
+                ax.set_xlabel("")
+                ax.set_ylabel("")
+                # limits as on a new axes: no data yet, view (0, 1) until something is drawn
+                ax.dataLim.set_points(Bbox.null().get_points())  # its own array: updated in place
+                ax.ignore_existing_data_limits = True
+                ax.set_xlim(0.0, 1.0, auto=True)
+                ax.set_ylim(0.0, 1.0, auto=True)
+        self._used = True
+        return self.axes
 
     def _fits(self) -> bool:
         """Every drawn panel's labels, ticks and title inside the canvas, below the suptitle and
@@ -57,7 +90,9 @@ class _Figure:
         renderer = self.canvas.get_renderer()
         width = self.canvas.get_width_height()[0]
         top = self.figure._suptitle.get_window_extent(renderer).y0
-        boxes = [ax.get_tightbbox(renderer) for ax in self.axes]
+        # axes, labels, titles and texts (a "diverged" mark can pass the right edge); lines and
+        # legends stay inside the panels, and measuring them costs more than the rest
+        boxes = [ax.get_tightbbox(renderer, bbox_extra_artists=ax.texts) for ax in self.axes]
         if any(box.x0 < 0 or box.y0 < 0 or box.x1 > width or box.y1 > top for box in boxes):
             return False
         return all(left.x1 <= right.x0 for left, right in itertools.pairwise(boxes))
@@ -123,14 +158,15 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     axis_names = list(names) if names else [str(i + 1) for i in range(m)]
     first_axis, second_axis = _path_axes(runs)
 
+    figure = _Figure(len(runs))
+
     def save(figure, name):
         path = out / name
         figure.save(path)
         written.append(path)
 
     # Fig. 3 / 8: path of the end effector
-    figure = _Figure(len(runs), f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}", 4.6)
-    axes = figure.axes
+    axes = figure.start(f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}", 4.6)
     for ax, (name, r) in zip(axes, runs.items()):
         i, j = first_axis, second_axis
         ax.plot(r.x_d[:, i], r.x_d[:, j], "k--", lw=1, label="desired $x_d$")
@@ -144,8 +180,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     save(figure, "path.png")
 
     # Fig. 4 / 9: tracking error
-    figure = _Figure(len(runs), f"End-effector tracking error (cf. Fig. {fig_no['error']}){suffix}")
-    axes = figure.axes
+    axes = figure.start(f"End-effector tracking error (cf. Fig. {fig_no['error']}){suffix}")
     for ax, (name, r) in zip(axes, runs.items()):
         z1 = r.x - r.x_d
         for i, axis in enumerate(axis_names):
@@ -160,8 +195,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     def log_scale_figure(heading, values_of, ylabel, levels, filename):
         """One semilog panel per run of a non-negative error signal, with reference levels
         ((value, line style) pairs)."""
-        figure = _Figure(len(runs), f"{heading}, log scale{suffix}")
-        axes = figure.axes
+        axes = figure.start(f"{heading}, log scale{suffix}")
         for ax, (name, r) in zip(axes, runs.items()):
             values = values_of(r)
             if values is not None:
@@ -179,8 +213,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
                      ((0.01, "--"), (0.001, ":")), "tracking_error_norm.png")
 
     # Fig. 5: control torque
-    figure = _Figure(len(runs), f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
-    axes = figure.axes
+    axes = figure.start(f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
     for ax, (name, r) in zip(axes, runs.items()):
         for j in range(r.tau.shape[1]):
             ax.plot(r.t, r.tau[:, j], lw=0.8, label=f"$\\tau_{{{j}}}$")
@@ -196,8 +229,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         ("theta_k_hat", "theta_k", "Kinematic parameter estimates", "kinematic_estimates.png", "kin"),
         ("theta_d_hat", "theta_d", "Dynamic parameter estimates", "dynamic_estimates.png", "dyn"),
     ):
-        figure = _Figure(len(runs), f"{heading} (cf. Fig. {fig_no[fig_key]}; true dashed){suffix}")
-        axes = figure.axes
+        axes = figure.start(f"{heading} (cf. Fig. {fig_no[fig_key]}; true dashed){suffix}")
         for ax, (name, r) in zip(axes, runs.items()):
             values = getattr(r, key)
             labels = (parameter_names or {}).get(true_key)
@@ -221,8 +253,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
 
     # Lyapunov function (where the truth was known)
     if any(r.lyapunov is not None for r in runs.values()):
-        figure = _Figure(len(runs), f"Lyapunov function (ABTTC: V2, AJAC: V){suffix}")
-        axes = figure.axes
+        axes = figure.start(f"Lyapunov function (ABTTC: V2, AJAC: V){suffix}")
         for ax, (name, r) in zip(axes, runs.items()):
             if r.lyapunov is not None:
                 ax.plot(r.t, r.lyapunov, lw=1)

@@ -1,12 +1,17 @@
 """The PNG figures (adaptive_tracking.figures): which files a set of runs gets, their pixel size
-(figure inches x DPI), and the layout: fixed margins when every panel's labels fit, tight_layout
-when they do not (long tick labels), so that no label leaves the canvas or crosses the next panel."""
+(figure inches x DPI), the layout (fixed margins when every panel's labels fit, tight_layout
+when they do not, so that no label leaves the canvas or crosses the next panel), and that the
+panels reused from one PNG to the next draw pixel for pixel what a fresh figure per PNG draws."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 from PIL import Image
 
+from adaptive_tracking import figures
 from adaptive_tracking.figures import DPI, _Figure, write_figures
 from adaptive_tracking.simulation import SimulationResult
 
@@ -37,8 +42,8 @@ def test_two_runs_get_every_figure_at_the_set_size(tmp_path):
 
 
 def test_the_fixed_margins_hold_ordinary_labels():
-    figure = _Figure(2, "ordinary")
-    for ax in figure.axes:
+    figure = _Figure(2)
+    for ax in figure.start("ordinary"):
         ax.plot([0, 40], [0, 15])
         ax.set_xlabel("t (s)")
         ax.set_ylabel("torque (N m)")
@@ -50,8 +55,8 @@ def test_the_fixed_margins_hold_ordinary_labels():
 def test_labels_that_do_not_fit_get_tight_layout(tmp_path):
     """8-character tick labels and a long axis label overflow the fixed gap between the panels:
     save() lays the figure out again, after which every panel fits."""
-    figure = _Figure(2, "long labels")
-    for ax in figure.axes:
+    figure = _Figure(2)
+    for ax in figure.start("long labels"):
         ax.plot([0, 1], [-0.00012, -0.00018])
         ax.set_ylabel("a long axis label\nover two lines (N m)")
     left_before = figure.figure.subplotpars.left
@@ -62,3 +67,46 @@ def test_labels_that_do_not_fit_get_tight_layout(tmp_path):
     assert figure.figure.subplotpars.left != left_before
     with Image.open(tmp_path / "long.png") as image:
         assert image.size == (round(10.4 * DPI), round(3.6 * DPI))
+
+
+class _FreshEachTime(figures._Figure):
+    """A new Agg figure for every PNG: the reference the reused panels must reproduce."""
+
+    def start(self, title: str, height: float = 3.6):
+        self.__init__(len(self.axes))
+        return super().start(title, height)
+
+
+def _diverged(run: SimulationResult) -> SimulationResult:
+    return replace(run, diverged=True, diverged_at=1.5, divergence_reason="test")
+
+
+@pytest.mark.parametrize("runs", [
+    {"abttc": _run(), "ajac": _diverged(_run(lyapunov=False))},
+    # tiny torques: 8-character tick labels, so the torque figure alone falls back to
+    # tight_layout and the next figure must get the fixed margins back
+    {"abttc": _run(scale=-1.2e-4), "ajac": _run(scale=-1.5e-4)},
+    {"abttc": _run()},
+])
+def test_reused_panels_draw_what_fresh_figures_draw(tmp_path, monkeypatch, runs):
+    reused = write_figures(tmp_path / "reused", runs, case=1)
+    monkeypatch.setattr(figures, "_Figure", _FreshEachTime)
+    fresh = write_figures(tmp_path / "fresh", runs, case=1)
+    assert [p.name for p in reused] == [p.name for p in fresh]
+    for a, b in zip(reused, fresh):
+        with Image.open(a) as first, Image.open(b) as second:
+            assert np.array_equal(np.asarray(first), np.asarray(second)), a.name
+
+
+def test_a_divergence_mark_at_the_right_edge_is_kept_inside(tmp_path):
+    """The " diverged" label starts at the divergence time; at the end of the axis it passes the
+    figure's right edge unless the figure is laid out again."""
+    figure = _Figure(2)
+    axes = figure.start("divergence at the end")
+    for ax in axes:
+        ax.plot([0.0, 13.1], [0.0, 1.0])
+    figures._mark_divergence(axes[1], replace(_run(), diverged=True, diverged_at=13.1))
+    figure.canvas.draw()
+    assert not figure._fits()
+    figure.save(tmp_path / "diverged.png")
+    assert figure._fits()
