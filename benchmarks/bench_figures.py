@@ -2,7 +2,9 @@
 first call in a fresh process (what `paper` pays: matplotlib's import, font and mathtext caches)
 and the median of later calls, beside the way they were drawn before (tight_layout, then
 savefig, which lays the text out a second time, titles auto-placed, zlib level 6), timed in
-the same processes.
+the same processes, in CPU seconds (on a shared machine wall time measures the load). "Before" is rebuilt here from today's code (a new figure per PNG,
+tight_layout, savefig, auto-placed titles, pyplot imported), so both use the same plotting
+calls.
 
     python benchmarks/bench_figures.py [--logs DIR] [--repeats 5] [--cold-repeats 3]
 
@@ -23,7 +25,7 @@ from pathlib import Path
 
 CHILD = r"""
 import json, sys, tempfile, time
-start = time.perf_counter()
+start = time.process_time()
 from adaptive_tracking.simulation.log import load_npz
 import adaptive_tracking.figures as figures
 sys.path.insert(0, sys.argv[3])
@@ -31,13 +33,17 @@ from bench_figures import figure_inputs, use_reference_drawing
 runs, kwargs = figure_inputs(sys.argv[1])
 if sys.argv[2] == "reference":
     use_reference_drawing()
-import_start = time.perf_counter()
+import_start = time.process_time()
 import matplotlib.backends.backend_agg, matplotlib.figure  # what the first figure imports
-import_s = time.perf_counter() - import_start
+if sys.argv[2] == "reference":
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot
+import_s = time.process_time() - import_start
 with tempfile.TemporaryDirectory() as out:
-    start = time.perf_counter()
+    start = time.process_time()
     figures.write_figures(out, runs, **kwargs)
-    first_s = time.perf_counter() - start
+    first_s = time.process_time() - start
 print(json.dumps({"import_s": import_s, "first_s": first_s}))
 """
 
@@ -55,15 +61,21 @@ def figure_inputs(logs: str):
 
 
 def use_reference_drawing() -> None:
-    """Draw as before: titles auto-placed, tight_layout, then savefig (a second layout) at the
-    default PNG compression."""
+    """Draw as before: a new figure per PNG, titles auto-placed, tight_layout, then savefig (a
+    second layout) at the default PNG compression. (Before, pyplot made the figures: the fresh
+    process's import row imports it too.)"""
     from adaptive_tracking import figures
 
-    def save(self, path):
-        self.figure.tight_layout()
-        self.figure.savefig(path, dpi=figures.DPI)
+    class Reference(figures._Figure):
+        def start(self, title, height=3.6):
+            self.__init__(len(self.axes))
+            return super().start(title, height)
 
-    figures._Figure.save = save
+        def save(self, path):
+            self.figure.tight_layout()
+            self.figure.savefig(path, dpi=figures.DPI)
+
+    figures._Figure = Reference
     figures._set_title = lambda ax, text: ax.set_title(text)
 
 
@@ -77,7 +89,7 @@ def simulate_logs(directory: Path) -> None:
 
 
 def cold(logs: str, mode: str) -> dict:
-    """Import and first-call seconds of write_figures in a fresh interpreter."""
+    """Import and first-call CPU seconds of write_figures in a fresh interpreter."""
     output = subprocess.run(
         [sys.executable, "-c", CHILD, logs, mode, str(Path(__file__).parent)],
         check=True, capture_output=True, text=True).stdout
@@ -85,11 +97,12 @@ def cold(logs: str, mode: str) -> dict:
 
 
 def warm(logs: str, repeats: int) -> dict[str, float]:
-    """Median seconds of later write_figures calls, current and reference drawing alternated."""
+    """Median CPU seconds of later write_figures calls, current and reference drawing
+    alternated."""
     from adaptive_tracking import figures
 
     runs, kwargs = figure_inputs(logs)
-    current_save, current_title = figures._Figure.save, figures._set_title
+    current_figure, current_title = figures._Figure, figures._set_title
     times: dict[str, list[float]] = {"current": [], "reference": []}
     with tempfile.TemporaryDirectory() as out:
         figures.write_figures(out, runs, **kwargs)  # warm-up: imports, fonts, mathtext
@@ -97,10 +110,10 @@ def warm(logs: str, repeats: int) -> dict[str, float]:
             for mode in ("current", "reference"):
                 if mode == "reference":
                     use_reference_drawing()
-                start = time.perf_counter()
+                start = time.process_time()
                 figures.write_figures(out, runs, **kwargs)
-                times[mode].append(time.perf_counter() - start)
-                figures._Figure.save, figures._set_title = current_save, current_title
+                times[mode].append(time.process_time() - start)
+                figures._Figure, figures._set_title = current_figure, current_title
     return {mode: statistics.median(values) for mode, values in times.items()}
 
 
@@ -131,7 +144,8 @@ def main() -> None:
                         help="fresh processes per drawing (median)")
     args = parser.parse_args()
     result = figure_seconds(args.logs, args.repeats, args.cold_repeats)
-    print("case-1 figures (7 PNGs, 2 panels each), wall seconds:")
+    print("case-1 figures (7 PNGs, 2 panels each), CPU seconds of the drawing process (the machine"
+          " is shared: its wall time follows the load):")
     print(f"  {'':28s} {'current':>9s} {'before':>9s} {'ratio':>7s}")
     for mode in result.values():
         mode["cold_s"] = mode["import_s"] + mode["first_s"]
