@@ -24,6 +24,9 @@ Everything else is the controller's own small-matrix algebra (numpy) and the loo
 ABTTC's output split into its equation groups (each group timed alone on the intermediate
 values of the same states) and, for a posture term, the one-solve form of the virtual control
 (phi = p + J^+ (w - J p), the same vector) beside the current one.
+
+This module is long because the paper's table, the `run`-built table and its what-if forms
+(one-solve posture, ABTTC as one function) time the same states side by side and share them.
 """
 
 from __future__ import annotations
