@@ -117,17 +117,26 @@ class JointTerms:
                 "coulomb_width_rad_s": self.coulomb_width}
 
 
+_THREADPOOLS: dict = {}
+
+
 def single_blas_thread():
     """Context in which BLAS/LAPACK use one thread (threadpoolctl, when installed; else nothing).
 
     The set-up's dense algebra is small (a 2100 x 70 pivoted QR): on shared cores, OpenBLAS's
     threads cost far more in contention than they gain (FACTS.md: 4.4 ms on one thread against
-    110-470 ms with the default pool under load)."""
+    110-470 ms with the default pool under load). The limit is restored on exit, so it does not
+    leak into the caller's process. The ThreadpoolController (which scans the loaded libraries,
+    ~0.4 ms) is made once, after scipy.linalg's import so that its OpenBLAS is among them."""
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    if "blas" not in _THREADPOOLS:
+        import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS before the scan)
+
+        _THREADPOOLS["blas"] = ThreadpoolController()
+    return _THREADPOOLS["blas"].limit(limits=1, user_api="blas")
 
 
 def pivoted_qr_base_columns(
@@ -248,12 +257,9 @@ class DynamicRegressor:
 
         rng = np.random.default_rng(seed)
         configurations = self.coordinates.random_configurations(samples, seed=seed)
-        rows = []
-        for q in configurations:
-            dq = rng.standard_normal(self.n)
-            ddq = rng.standard_normal(self.n)
-            rows.append(self._full_rnea_regressor(q, dq, ddq))
-        stacked = np.vstack(rows)
+        # one draw, the same stream as a velocity then an acceleration draw per sample
+        velocities, accelerations = rng.standard_normal((samples, 2, self.n)).transpose(1, 0, 2)
+        stacked = self._full_rnea_regressors(configurations, velocities, accelerations)
         with single_blas_thread():
             self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
         self.n_base = int(self.base_indices.size)
@@ -272,22 +278,23 @@ class DynamicRegressor:
                             for kind, (d, c) in self._base_extra.items()}
         self._has_base_extra = bool(self._base_extra)
         self._inverse_width = 1.0 / self.coulomb_width
-        # Per step the extra base columns are one block after the inertia columns (base indices
-        # are ascending and the extra columns come last in the full vector): its non-zero
-        # entries, in the order [a of armature DoFs, v of viscous DoFs, tanh of Coulomb DoFs],
-        # go in by one flat `put` into a zero block (one call, not three fancy assignments).
+        # Per step with per-DoF columns in the base, Y_d is one `take` from one flat source
+        # [torque regressor (n x inertia columns, C order), a, v, tanh(v / width), 0]: entry
+        # (i, c) of Y_d reads the regressor's base inertia column, or a_i, v_i, tanh(v_i / w)
+        # in the extra column of DoF i, or the trailing 0 (one index map, built here).
         inertia_count = int(self._base_inertia.size)
-        flat, sources = [], []
-        for kind in JOINT_TERM_KINDS:
-            if kind in self._base_extra:
-                dofs, columns = self._base_extra[kind]
-                flat.append(dofs * (self.n_base - inertia_count) + (columns - inertia_count))
-                sources.append((kind, dofs))
-        self._extra_flat = np.concatenate(flat) if flat else np.zeros(0, dtype=int)
-        self._extra_shape = (self.n, self.n_base - inertia_count)
-        self._extra_armature = next((d for k, d in sources if k == "armature"), None)
-        self._extra_viscous = next((d for k, d in sources if k == "viscous"), None)
-        self._extra_coulomb = next((d for k, d in sources if k == "coulomb"), None)
+        regressor_size = self.n * inertia_columns
+        offsets = {"armature": regressor_size, "viscous": regressor_size + self.n,
+                   "coulomb": regressor_size + 2 * self.n}
+        zero_index = regressor_size + 3 * self.n
+        index_map = np.full((self.n, self.n_base), zero_index, dtype=np.intp)
+        index_map[:, :inertia_count] = (np.arange(self.n)[:, None] * inertia_columns
+                                        + self._base_inertia[None, :])
+        for kind, (dofs, columns) in self._base_extra.items():
+            index_map[dofs, columns] = offsets[kind] + dofs
+        self._source_map = index_map
+        self._source = np.zeros(zero_index + 1)  # reused: Y_d is a fresh take() from it
+        self._coulomb_in_base = "coulomb" in self._base_extra
         # Per-step constants: the model copy without gravity (and its Data) for the polarization's
         # second call, its factor 1/2 as an array (an array-array product costs less than an
         # array-Python float one), and the flat indices of the base inertia columns in the
@@ -297,6 +304,7 @@ class DynamicRegressor:
         self._model_without_gravity.gravity = pin.Motion.Zero()
         self._data_without_gravity = self._model_without_gravity.createData()
         self._half = np.full(self.n, 0.5)
+        self._torque_regressor = pin.computeJointTorqueRegressor
         self._take_base = (
             np.arange(self.n)[:, None] * inertia_columns + self._base_inertia[None, :]
         )
@@ -312,24 +320,38 @@ class DynamicRegressor:
 
     # ------------------------------------------------------------------ full regressors
 
-    def _full_rnea_regressor(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """Regressor of rnea(q, v, a) (not Slotine-Li) over the full parameters, (n, n_full)."""
-        torque = self._pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
-        torque = torque.reshape(self.n, -1)  # 1-D when n == 1 (eigenpy)
-        if not self._extra_columns:
-            return torque
-        return np.hstack([torque, self._extra_block(v, a)])
+    def _full_rnea_regressors(self, configurations: np.ndarray, velocities: np.ndarray,
+                              accelerations: np.ndarray) -> np.ndarray:
+        """Regressors of rnea(q, v, a) (not Slotine-Li) over the full parameters at each state,
+        stacked: (states * n, n_full), one Pinocchio call per state written into one array."""
+        n, states = self.n, len(configurations)
+        inertia_columns = 10 * (self.model.njoints - 1)
+        stacked = np.empty((states * n, self.n_full))
+        pin, model, data = self._pin, self.model, self.data
+        inertia_rows = stacked.reshape(states, n, self.n_full)[:, :, :inertia_columns]  # a view
+        for k in range(states):
+            inertia_rows[k] = pin.computeJointTorqueRegressor(
+                model, data, configurations[k], velocities[k], accelerations[k]
+            ).reshape(n, -1)  # 1-D when n == 1 (eigenpy)
+        if self._extra_columns:
+            stacked[:, inertia_columns:] = self._extra_block(velocities, accelerations).reshape(
+                states * n, -1)
+        return stacked
 
     def _extra_block(self, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """The per-DoF columns (n, n_full - inertia columns) for velocity argument v and
-        acceleration argument a: a_i e_i, v_i e_i, tanh(v_i / width) e_i."""
-        block = np.zeros((self.n, len(self._extra_columns)))
+        """The per-DoF columns (..., n, n_full - inertia columns) for velocity arguments v and
+        acceleration arguments a (..., n): a_i e_i, v_i e_i, tanh(v_i / width) e_i."""
+        v, a = np.asarray(v, dtype=float), np.asarray(a, dtype=float)
+        block = np.zeros(v.shape + (len(self._extra_columns),))
         column = 0
         for kind, dofs in self._extra:
-            values = {"armature": a, "viscous": v}.get(kind)
-            if values is None:
-                values = np.tanh(np.asarray(v) / self.coulomb_width)
-            block[dofs, column + np.arange(dofs.size)] = values[dofs]
+            if kind == "armature":
+                values = a
+            elif kind == "viscous":
+                values = v
+            else:
+                values = np.tanh(v / self.coulomb_width)
+            block[..., dofs, column + np.arange(dofs.size)] = values[..., dofs]
             column += dofs.size
         return block
 
@@ -355,29 +377,26 @@ class DynamicRegressor:
     def regressor(self, q: np.ndarray, dq: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Slotine-Li Y_d(q, q', v, a) over the base parameters, shape (n, n_base):
         Y_d theta_base = M(q) a + C(q, q') v + g(q)."""
-        pin = self._pin
         # Two calls instead of three: with Q(u) = C(q, u) u, Y(q, u, b) = M b + Q(u) + g and
         # Y_0 the same without gravity, for p = (q' + v)/2 and q' - p = (q' - v)/2,
         #   Y(q, p, a) - Y_0(q, q' - p, 0) = M a + (Q(q'+v) - Q(q'-v))/4 + g = M a + C(q, q') v + g,
         # the same polarization as full_regressor's three-call form (tests compare them).
         # The first call returns a fresh array, updated in place.
-        p = (dq + v) * self._half
-        total = pin.computeJointTorqueRegressor(self.model, self.data, q, p, a)
-        total -= pin.computeJointTorqueRegressor(
+        p = dq + v
+        p *= self._half
+        total = self._torque_regressor(self.model, self.data, q, p, a)
+        total -= self._torque_regressor(
             self._model_without_gravity, self._data_without_gravity, q, dq - p, self._zero)
-        inertia_part = total.take(self._take_base)
         if not self._has_base_extra:
-            return inertia_part
-        values = []
-        if self._extra_armature is not None:
-            values.append(a[self._extra_armature])
-        if self._extra_viscous is not None:
-            values.append(v[self._extra_viscous])
-        if self._extra_coulomb is not None:
-            values.append(np.tanh(v[self._extra_coulomb] * self._inverse_width))
-        extra = np.zeros(self._extra_shape)
-        extra.put(self._extra_flat, np.concatenate(values))
-        return np.concatenate((inertia_part, extra), axis=1)
+            return total.take(self._take_base)
+        source, n = self._source, self.n
+        end = total.size
+        source[:end] = total.ravel()
+        source[end:end + n] = a
+        source[end + n:end + 2 * n] = v
+        if self._coulomb_in_base:
+            np.tanh(v * self._inverse_width, out=source[end + 2 * n:end + 3 * n])
+        return source.take(self._source_map)
 
     # ------------------------------------------------------------------ parameters
 

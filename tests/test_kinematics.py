@@ -6,7 +6,7 @@ continuous joints, q as (cos, sin), so finite differences move q with pin.integr
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -26,17 +26,17 @@ MODES = ["structured", "full"]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-@lru_cache(maxsize=None)
+@cache
 def loaded_robot(name: str):
     return robots.load(name)
 
 
-@lru_cache(maxsize=None)
+@cache
 def chain(seed: int, mixed: bool = False):
     return random_chain_model(seed, joints=6, continuous_probability=0.4 if mixed else 0.0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def regressor_for(kind: str, key, mode: str, tool: bool = False):
     if kind == "robot":
         loaded = loaded_robot(key)
@@ -125,10 +125,10 @@ def test_jacobian_rate_matches_finite_differences(case):
 
 
 def test_known_jacobian_is_zero_for_revolute_arms_and_not_with_prismatic_joints():
-    model, frame_id, rows, regressor = regressor_for("robot", "panda", "structured")
+    model, _, _, regressor = regressor_for("robot", "panda", "structured")
     q = robots.sample_configurations(model, 1, seed=3)[0]
     assert not regressor.known_jacobian(q).any()
-    model, frame_id, rows, regressor = regressor_for("chain", 1, "structured")  # has a PY joint
+    model, _, _, regressor = regressor_for("chain", 1, "structured")  # has a PY joint
     kinds = [model.joints[j].shortname() for j in range(1, model.njoints)]
     assert "JointModelPY" in kinds
     q = robots.sample_configurations(model, 1, seed=3)[0]
@@ -168,7 +168,7 @@ def test_space_robot_structured_parameters_are_the_papers():
 
 
 def test_structured_mode_unknowns_are_the_nonzero_components():
-    model, frame_id, rows, regressor = regressor_for("robot", "panda", "structured")
+    _, _, _, regressor = regressor_for("robot", "panda", "structured")
     nominal = regressor.full_parameters()
     assert np.all(np.abs(nominal) > 1e-12)
     # panda: joint1 z (not identifiable from velocities: its parent is the world), joint3 y,
@@ -261,3 +261,31 @@ def test_vectorised_set_up_regressor_matches_the_scalar_form(case):
         reference = _scalar_full_regressor(regressor, q, dq)
         np.testing.assert_allclose(regressor.full_regressor(q, dq), reference, rtol=0,
                                    atol=1e-15 * max(1.0, float(np.abs(reference).max())))
+
+
+@pytest.mark.parametrize("case", [("robot", "panda", "full"), ("robot", "space_robot_2link", "structured"),
+                                  ("chain", 6, "full"), ("mixed", 13, "full")])
+def test_batched_set_up_regressor_equals_the_per_state_one(case):
+    """The set-up samples all states in one batch; each state's block must be exactly the
+    regressor of that state alone (same floats: the base selection depends on them)."""
+    model, _, _, regressor = regressor_for(*case)
+    states = list(random_states(model, 6, seed=31))
+    configurations = np.array([q for q, _ in states])
+    velocities = np.array([dq for _, dq in states])
+    batch = regressor._full_regressors(configurations, velocities)
+    assert batch.shape == (6, regressor.m, regressor.n_full)
+    for k, (q, dq) in enumerate(states):
+        np.testing.assert_array_equal(batch[k], regressor.full_regressor(q, dq))
+
+
+def test_panda_base_selection_is_pinned():
+    """The base kinematic parameters of panda with an unknown tool (what `run` builds): a change
+    in the set-up's sampling or algebra must not move them."""
+    loaded = loaded_robot("panda")
+    regressor = KinematicRegressor(loaded.model, loaded.frame_id, loaded.task_rows,
+                                   unknown_tool_offset=True)
+    assert regressor.parameter_names == [
+        "panda_joint3.placement_y", "panda_joint4.placement_x", "panda_joint5.placement_x",
+        "panda_joint5.placement_y", "panda_joint7.placement_x", "panda_hand_tcp.offset_x",
+        "panda_hand_tcp.offset_y", "panda_hand_tcp.offset_z"]
+    np.testing.assert_array_equal(regressor.base_indices, np.arange(1, 9))
