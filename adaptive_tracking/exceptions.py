@@ -68,6 +68,16 @@ class OutputError(AdaptiveTrackingError):
     (without --overwrite), or being written by another process."""
 
 
+class StudySpecError(ParameterError):
+    """A study spec (TOML) is malformed or names something that does not exist: the message
+    names the spec file, the key and the bad value."""
+
+
+class StudyError(AdaptiveTrackingError):
+    """A study cannot run as asked: its scheduler is unreachable, or its workers cannot run
+    its cases (the finished cases are kept)."""
+
+
 class CompiledBackendUnsupported(AdaptiveTrackingError):
     """A run asked for the compiled backend (adaptive_tracking.compiled) with a feature it does
     not cover yet; the message names the feature. Nothing is approximated: use the Python

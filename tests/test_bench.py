@@ -16,6 +16,7 @@ import re
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from process_helpers import cli_env, read_only_prefix, start_cli, wait_exit
@@ -115,7 +116,7 @@ def test_read_only_out_is_refused_before_any_case_runs(tmp_path):
     completed = subprocess.run(
         prefix + [sys.executable, "-m", "adaptive_tracking", *FAST,
                   "--out", str(read_only / "bench")],
-        capture_output=True, text=True, timeout=120, env=cli_env())
+        check=False, capture_output=True, text=True, timeout=120, env=cli_env())
     assert completed.returncode == 2, completed.stderr
     assert completed.stderr.startswith("adaptive-tracking bench: error: --out ")
     assert "not writable (read-only?)" in completed.stderr
@@ -160,7 +161,7 @@ def test_resume_reruns_a_damaged_case_file_and_ignores_other_grids(tmp_path, cap
     out = tmp_path / "bench"
     assert _run(FAST + ["--scenarios", "nominal", "payload_tool", "--out", str(out)],
                 capsys)[0] == 0
-    damaged = sorted((out / "cases").glob("*payload_tool*.json"))[0]
+    damaged = min((out / "cases").glob("*payload_tool*.json"))
     damaged.write_text('{"key": "')  # e.g. edited by hand
     # Another duration is another case: the 0.2 s files are left alone and left out.
     code, stdout, stderr = _run(FAST + ["--scenarios", "nominal", "payload_tool",
@@ -261,9 +262,9 @@ def test_worker_pool_results_and_a_crash_in_a_worker():
     assert multiprocessing.active_children() == []
     for item, message in (("crash", "raised an unexpected error running crash"),
                           ("die", "died (exit code 3) running die")):
-        with pytest.raises(bench.BenchWorkerError, match=re.escape(message)):
-            with bench.WorkerPool(2, _square_or_fail) as pool:
-                list(pool.map_unordered([1, item, 2]))
+        with pytest.raises(bench.BenchWorkerError, match=re.escape(message)), \
+                bench.WorkerPool(2, _square_or_fail) as pool:
+            list(pool.map_unordered([1, item, 2]))
         assert multiprocessing.active_children() == []
 
 
@@ -278,12 +279,114 @@ def test_worker_pool_stops_busy_workers_at_once():
     # Under a non-interactive shell (CI) SIGINT may be inherited ignored: make it Ctrl-C.
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        with pytest.raises(KeyboardInterrupt):
-            with bench.WorkerPool(2, _square_or_fail) as pool:
-                timer.start()
-                list(pool.map_unordered(["slow", "slow", 3]))
+        with pytest.raises(KeyboardInterrupt), bench.WorkerPool(2, _square_or_fail) as pool:
+            timer.start()
+            list(pool.map_unordered(["slow", "slow", 3]))
     finally:
         timer.cancel()
         signal.signal(signal.SIGINT, previous)
     assert time.monotonic() - start < 5  # not the 60 s the cases would take
     assert multiprocessing.active_children() == []
+
+
+# --------------------------------------------------------------------------- URDF arms
+
+
+URDF = str(Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf")
+
+
+def test_bench_runs_a_urdf_path_with_its_frame(tmp_path, capsys):
+    out = tmp_path / "bench"
+    code, _, stderr = _run(["bench", "--robots", "space_robot_2link", "--robot", URDF,
+                            "--frame", "tool", "--controllers", "abttc", "--scenarios",
+                            "nominal", "--duration", "0.2", "--jobs", "1",
+                            "--out", str(out)], capsys)
+    assert code == 0, stderr
+    label = f"{URDF}:tool"
+    table = (out / "bench.md").read_text()
+    assert f"| {label} | ABTTC | nominal |" in table and "| space_robot_2link | ABTTC |" in table
+    data = json.loads((out / "bench.json").read_text())
+    assert data["settings"]["robots"] == ["space_robot_2link", label]
+    row = next(r for r in data["rows"] if r["robot"] == label)
+    assert row["error"] is None and row["diverged"] is False and row["max_error_tail"] > 0
+    names = sorted(p.name for p in (out / "cases").glob("*.json"))
+    assert any(n.startswith("arm5_continuous_prismatic-tool-abttc-nominal-seed0-") for n in names)
+
+
+def test_a_urdf_case_key_follows_the_frame_and_the_file(tmp_path):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_bytes(Path(URDF).read_bytes())
+    case = bench.BenchCase(str(urdf), "abttc", "nominal", 0, 1.0, frame="tool")
+    key = bench.case_key(case)
+    assert bench.case_key(bench.BenchCase(str(urdf), "abttc", "nominal", 0, 1.0,
+                                          frame="wrist")) != key
+    urdf.write_text(urdf.read_text() + "\n<!-- edited -->\n")
+    assert bench.case_key(case) != key  # an edited URDF is another robot
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--robot", URDF], "needs --frame"),
+    (["--robot", URDF, "--frame", "tool,tool"], "2 --frame value(s) for 1 URDF path(s)"),
+    (["--robot", URDF, "--frame", "nope"], "nope"),
+    (["--robots", "space_robot_2link", "--frame", "tool"], "--frame is for URDF paths"),
+    (["--robot", "/no/such/arm.urdf", "--frame", "tool"], "URDF file not found"),
+])
+def test_bad_urdf_robots_are_refused_before_any_case_runs(tmp_path, capsys, argv, message):
+    out = tmp_path / "bench"
+    code, stdout, stderr = _run(["bench", *argv, "--scenarios", "nominal", "--duration", "0.2",
+                                 "--out", str(out)], capsys)
+    assert code == 2 and message in stderr and "bench:" not in stdout
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------- as a study
+
+
+def test_bench_cases_are_study_cases_and_study_report_writes_a_study(tmp_path, capsys):
+    pa = pytest.importorskip("pyarrow")  # noqa: F841 - results.parquet needs it
+    from adaptive_tracking.study import read_results
+    from adaptive_tracking.study.cases import case_id
+
+    case = bench.grid(["space_robot_2link"], ["abttc"], ["payload_tool"], 1, 0.3)[0]
+    study_case = bench.study_case(case)
+    assert study_case.case_id == case_id(study_case.config) and study_case.draw == 0
+    assert study_case.factor_columns() == {"factor.scenario": "payload_tool"}
+    assert study_case.config.payload == 1.0 and study_case.config.param_error == 0.0
+    assert sum(v * v for v in study_case.config.tool_offset) == pytest.approx(0.1 ** 2)
+
+    out = tmp_path / "bench"
+    code, stdout, stderr = _run(["bench", "--robots", "space_robot_2link", "--controllers",
+                                 "abttc", "ajac", "--scenarios", "nominal", "payload_tool",
+                                 "--duration", "0.3", "--jobs", "2", "--study-report",
+                                 "--out", str(out)], capsys)
+    assert code == 0, stderr
+    assert f"as a study: {out / 'results.parquet'}, {out / 'study.json'}, " \
+           f"{out / 'study.md'}" in stdout
+    table = read_results(out).to_pylist()
+    data = json.loads((out / "bench.json").read_text())
+    assert len(table) == 4 and {r["factor.scenario"] for r in table} == {"nominal",
+                                                                          "payload_tool"}
+    # the table's rows are the study rows' metrics
+    for row in data["rows"]:
+        (twin,) = [r for r in table if (r["controller"], r["factor.scenario"]) ==
+                   (row["controller"], row["scenario"])]
+        assert twin["status"] == "ok" and twin["draw"] == row["seed"] == 0
+        for key in ("ise", "max_error_tail", "rms_error_tail", "max_torque_ratio"):
+            assert twin[key] == row[key]
+    text = (out / "study.md").read_text()
+    assert text.startswith("# Study: bench\n")
+    assert "| space_robot_2link | ABTTC | payload_tool | 1 |" in text
+    assert "| space_robot_2link | payload_tool | tail error | median | 1 |" in text
+    # bench.md is the bench's table, as without --study-report
+    assert (out / "bench.md").read_text().startswith("| robot | controller | scenario | ISE")
+
+
+def test_robots_and_frames_pair_in_order_and_accept_comma_lists(tmp_path):
+    from adaptive_tracking.commands.bench import robots_and_frames
+
+    other = tmp_path / "copy.urdf"
+    other.write_bytes(Path(URDF).read_bytes())
+    assert robots_and_frames(["panda,ur5", URDF, str(other)], ["tool,wrist"]) == [
+        "panda", "ur5", (URDF, "tool"), (str(other), "wrist")]
+    assert robots_and_frames([URDF, str(other)], ["tool"]) == [(URDF, "tool"),
+                                                               (str(other), "tool")]
