@@ -31,6 +31,7 @@ from pathlib import Path
 
 from adaptive_tracking.commands import physics
 from adaptive_tracking.commands.arguments import integer_at_least, positive
+from adaptive_tracking.commands.paper import add_backend_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=integer_at_least("--jobs", 1), default=None,
                         help=f"parallel processes (default: the {os.cpu_count()} cores)")
     physics.add_physics_arguments(parser)  # for every case; a scenario's own settings win
+    add_backend_argument(parser)
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory: cases/ (one file per finished case), bench.md, "
                              "bench.csv, bench.json")
@@ -109,8 +111,12 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
                              "'adaptive_tracking[dask]'")
     robots = robots_and_frames(args.robots, args.frame)
     scenarios = args.scenarios or list(bench.SCENARIOS)
-    cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration,
-                       physics.physics_fields(args))
+    # the backend rides with the physics fields into every case's ScenarioConfig (and its key:
+    # a compiled bench does not resume a Python one's store)
+    fields = physics.physics_fields(args)
+    if args.backend != "python":
+        fields["backend"] = args.backend
+    cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration, fields)
     # Every refusal of --out comes before any case runs, and creates nothing.
     bench.check_bench_target(out, resume=args.resume, overwrite=args.overwrite)
     jobs = min(args.jobs or os.cpu_count() or 1, len(cases))

@@ -18,6 +18,7 @@ stored, and --resume runs it again).
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 from adaptive_tracking.exceptions import AdaptiveTrackingError, SimulationDiverged
@@ -66,6 +67,11 @@ def flatten(metrics: dict, prefix: str = "") -> dict:
 
 
 def _worker_address() -> str | None:
+    """The Dask worker's address when this runs on one, else None. Only a process that already
+    imported `distributed` can be a Dask worker; importing it just to ask costs bench's forked
+    workers 0.35-1 s each."""
+    if "distributed" not in sys.modules:
+        return None
     try:
         from distributed import get_worker
 

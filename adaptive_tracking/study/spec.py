@@ -68,6 +68,7 @@ SCENARIO_SETTINGS: dict[str, str] = {
     "armature": "float_or_str", "truth_friction": "str", "model_friction": "bool",
     "coulomb_width": "float", "projection": "bool", "bounds": "table",
     "camera_rate": "float", "camera_latency": "float", "camera_noise": "float",
+    "backend": "str",
 }
 STUDY_KEYS = ("name", "seed", "duration", "samples", "description", "robots", "controllers",
               "factors", "scenario")
