@@ -481,7 +481,9 @@ def markdown_table(summary: list[dict], duration: float) -> str:
                 settle[threshold] = f"not settled ({e[f'unsettled_{threshold}']}/{e['runs']})"
         diverged = f"{e['diverged']}/{e['runs']}"
         if e["errors"]:
-            diverged += " (refused: " + "; ".join(e["errors"])[:80] + ")"
+            # the message without its exception's name: the table cell is narrow
+            reasons = "; ".join(error.split(": ", 1)[-1] for error in e["errors"])
+            diverged += " (refused: " + reasons[:110] + ")"
         lines.append(
             f"| {e['robot']} | {e['controller'].upper()} | {e['scenario']} "
             f"| {_fmt(e['ise'], '.4g', 1e6)} | {settle['1cm']} | {settle['1mm']} "

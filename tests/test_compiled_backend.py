@@ -399,7 +399,7 @@ def test_soft_coulomb_truth_and_mujoco_are_refused(interpreted):
 
     soft = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
                                          friction="0.5"))
-    assert "soft Coulomb" in refused(lambda: simulate(
+    assert "soft frictionloss" in refused(lambda: simulate(
         soft.plant, soft.controller, soft.placement.reference, 0.01, q0=soft.placement.q0,
         backend="compiled"))
     pytest.importorskip("mujoco")

@@ -134,8 +134,8 @@ def check_plant_supported(plant) -> None:
     friction = plant.friction
     if friction.has_coulomb and friction.coulomb_model == "soft":
         raise CompiledBackendUnsupported(
-            "the truth's soft Coulomb friction (MuJoCo's frictionloss, stiction; use "
-            "the tanh model)")
+            "Coulomb friction in the truth (MuJoCo's soft frictionloss with stiction, from "
+            "the URDF's <dynamics friction> or --friction)")
 
 
 class SymbolicPlant:
