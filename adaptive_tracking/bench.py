@@ -675,10 +675,9 @@ class BenchStore:
 
     def remove_leftovers(self) -> None:
         """Temporary files of atomic writes cut short by SIGKILL or a power loss."""
-        for directory in (self.root, self.cases_dir):
-            for path in directory.glob(".*.tmp-*"):
-                with contextlib.suppress(OSError):
-                    path.unlink()
+        from adaptive_tracking.outputs import remove_atomic_leftovers
+
+        remove_atomic_leftovers(self.root, self.cases_dir)
 
 
 def check_bench_target(out, resume: bool = False, overwrite: bool = False,
@@ -709,56 +708,13 @@ def check_bench_target(out, resume: bool = False, overwrite: bool = False,
     check_target(out, what="--out", lock_held=True)  # the generic "already holds" refusal
 
 
-@contextlib.contextmanager
 def open_store(out, resume: bool = False, overwrite: bool = False):
-    """Validate `out`, take its lock, prepare DIR and DIR/cases (with `overwrite`: the old
-    directory is replaced whole here, by rename aside + remove) and yield the BenchStore.
-    On the way out the lock is released, and a store this call created that kept no case is
-    removed again with the parents it created."""
-    from adaptive_tracking.outputs import (
-        OutputLock,
-        deferred_signals,
-        make_parents,
-        output_error_from,
-        recover_leftovers,
-        remove_empty,
-        remove_tree,
-    )
+    """The bench store of `out`, a context manager yielding the BenchStore (`outputs.open_case_store`: refusals first, the lock, DIR and DIR/cases prepared,
+    an --overwrite replacing the old directory whole; a store this call created that kept no
+    case is removed again)."""
+    from adaptive_tracking.outputs import open_case_store
 
-    check_bench_target(out, resume, overwrite)
-    target = Path(os.path.realpath(os.path.abspath(out)))
-    created = make_parents(target.parent, "--out", Path(out))
-    lock = OutputLock(out)
-    store = None
-    try:
-        lock.acquire()
-        recover_leftovers(target)
-        check_bench_target(out, resume, overwrite, lock_held=True)  # again, under the lock
-        fresh = not target.exists()
-        try:
-            with deferred_signals():
-                aside = None
-                if overwrite and target.exists() and any(target.iterdir()):
-                    aside = target.with_name(f".{target.name}.old-{os.getpid()}")
-                    os.rename(target, aside)
-                    fresh = True
-                target.mkdir(exist_ok=True)
-                (target / CASES_DIRNAME).mkdir(exist_ok=True)
-            if aside is not None:
-                remove_tree(aside)
-        except OSError as error:
-            raise output_error_from("--out", Path(out), "prepare it", error) from None
-        store = BenchStore(target, fresh=fresh)
-        store.remove_leftovers()
-        yield store
-    finally:
-        with deferred_signals():  # never leave the lock or an empty store half cleaned up
-            if store is not None and store.fresh and not store.load()[0]:
-                remove_tree(target)
-                remove_empty(created)
-            elif store is None:
-                remove_empty(created)
-            lock.release()
+    return open_case_store(out, check_bench_target, BenchStore, resume, overwrite, CASES_DIRNAME)
 
 
 def default_robots() -> list[str]:

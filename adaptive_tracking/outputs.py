@@ -1,5 +1,5 @@
 """Outputs that are whole or absent: atomic files, output-directory transactions, and signals
-turned into exceptions, shared by `run`, `paper` and `bench`.
+turned into exceptions, shared by `run`, `paper`, `bench` and `study`.
 
 Files.
     atomic_write_text(path, text) / atomic_write_bytes(path, data) write a temporary sibling,
@@ -422,6 +422,60 @@ def remove_tree(path: Path) -> None:
     else:
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
+
+
+def remove_atomic_leftovers(*directories: Path) -> None:
+    """Drop the temporary files of atomic writes cut short by SIGKILL or a power loss."""
+    for directory in directories:
+        for path in Path(directory).glob(".*.tmp-*"):
+            with contextlib.suppress(OSError):
+                path.unlink()
+
+
+@contextlib.contextmanager
+def open_case_store(out, check: Callable, make_store: Callable, resume: bool = False,
+                    overwrite: bool = False, cases_dirname: str = "cases"):
+    """The incremental store of `bench` and `study`: a directory whose `cases_dirname`/ gets
+    one file per finished case. `check(out, resume, overwrite, lock_held=...)` refuses (one
+    line) an --out the caller cannot use, before anything is created and again under the lock;
+    then DIR and DIR/cases are prepared (with `overwrite`: the old directory is replaced whole,
+    by rename aside + remove) and `make_store(target, fresh=...)` is yielded. On the way out the
+    lock is released, and a store this call created that kept no case is removed again with the
+    parents it created (the store's `load()` says what it kept)."""
+    check(out, resume, overwrite)
+    target = Path(os.path.realpath(os.path.abspath(out)))
+    created = make_parents(target.parent, "--out", Path(out))
+    lock = OutputLock(out)
+    store = None
+    try:
+        lock.acquire()
+        recover_leftovers(target)
+        check(out, resume, overwrite, lock_held=True)  # again, under the lock
+        fresh = not target.exists()
+        try:
+            with deferred_signals():
+                aside = None
+                if overwrite and target.exists() and any(target.iterdir()):
+                    aside = target.with_name(f".{target.name}.old-{os.getpid()}")
+                    os.rename(target, aside)
+                    fresh = True
+                target.mkdir(exist_ok=True)
+                (target / cases_dirname).mkdir(exist_ok=True)
+            if aside is not None:
+                remove_tree(aside)
+        except OSError as error:
+            raise output_error_from("--out", Path(out), "prepare it", error) from None
+        store = make_store(target, fresh=fresh)
+        store.remove_leftovers()
+        yield store
+    finally:
+        with deferred_signals():  # never leave the lock or an empty store half cleaned up
+            if store is not None and store.fresh and not store.load()[0]:
+                remove_tree(target)
+                remove_empty(created)
+            elif store is None:
+                remove_empty(created)
+            lock.release()
 
 
 class OutputDirectory:
