@@ -22,11 +22,11 @@ Everything else is the controller's own small-matrix algebra (numpy) and the loo
 `--robots panda` (default) adds the same table for a registered robot as `run` builds it
 (scenario.build_scenario: unknown tool offset, null-space posture on a redundant arm), with
 ABTTC's output split into its equation groups (each group timed alone on the intermediate
-values of the same states) and, for a posture term, the one-solve form of the virtual control
-(phi = p + J^+ (w - J p), the same vector) beside the current one.
+values of the same states), and ABTTC written as one function beside it (what the
+one-method-per-equation-group structure costs).
 
 This module is long because the paper's table, the `run`-built table and its what-if forms
-(one-solve posture, ABTTC as one function) time the same states side by side and share them.
+(ABTTC as one function) time the same states side by side and share them.
 """
 
 from __future__ import annotations
@@ -173,30 +173,11 @@ def bare_pinocchio_calls(control_model):
     return calls
 
 
-def one_solve_virtual_control(controller):
-    """ABTTC's virtual control with a posture term in one solve: phi = p + J^+ (w - J p),
-    phi' = p' + d/dt J^+ (w - J p) with (w - J p)' = w' - J' p - J p' (J^+ is linear, so this is
-    the same vector as J^+ w + (I - J^+ J) p; the bench checks the difference)."""
-    posture, solve = controller.posture, controller.inverse.solve_with_rate
-    alpha, difference = controller.alpha, controller._difference
-
-    def virtual_control(J_hat, J_hat_rate, z1, dz1, r, dr, q, dq):
-        w = r - alpha * z1
-        dw = dr - alpha * dz1
-        p = posture.k0 * posture.displacement(q, difference)
-        dp = -posture.k0 * dq
-        correction, correction_rate = solve(
-            J_hat, J_hat_rate, w - J_hat.dot(p), dw - J_hat_rate.dot(p) - J_hat.dot(dp))
-        return p + correction, dp + correction_rate, w
-
-    return virtual_control
-
-
 def flat_abttc_output(controller):
     """ABTTC's output (position task, no projection) written as one function: the same
-    equations in the same order, the posture term by the one-solve form, no per-group method
-    calls. Not a controller: what the equation-group structure and the two-factorization
-    posture path cost, measured beside ABTTC.output (the bench checks it returns the same)."""
+    equations in the same order, the posture term in one solve as ABTTC does it, no per-group
+    method calls. Not a controller: what the equation-group structure costs, measured beside
+    ABTTC.output (the bench checks it returns the same)."""
     c = controller
     model, solve = c.model, c.inverse.solve_with_rate
     alpha, beta, eta, two_beta = c.alpha, c.beta, c.eta, c.two_beta
@@ -239,7 +220,7 @@ def flat_abttc_output(controller):
 
 def scenario_per_step(robot: str, calls: int, repeats: int) -> tuple[list[tuple[str, float]], float]:
     """Per-evaluation costs on `robot` as `run` builds it (module docstring); also returns the
-    largest relative difference of the one-solve virtual control from the current one."""
+    largest relative difference of ABTTC as one function from ABTTC.output."""
     from adaptive_tracking.controllers import Measurement, registry
     from adaptive_tracking.scenario import build_scenario
     from adaptive_tracking.scenario.build import ScenarioConfig
@@ -285,18 +266,12 @@ def scenario_per_step(robot: str, calls: int, repeats: int) -> tuple[list[tuple[
                        phi, dphi, z2, s_hat, Y_k, Y_d, theta_d, nu, dmu, dnu, measurement,
                        reference))
     bare = bare_pinocchio_calls(model)
-    one_solve = one_solve_virtual_control(abttc) if abttc.posture is not None else None
     flat = flat_abttc_output(abttc)
     largest = 0.0
     for st in states:
         (tau, rate), (flat_tau, flat_rate) = abttc.output(0.0, *st[:3]), flat(0.0, *st[:3])
         largest = max(largest, float(np.abs(flat_tau - tau).max() / np.abs(tau).max()),
                       float(np.abs(flat_rate - rate).max() / np.abs(rate).max()))
-    if one_solve is not None:
-        for g in groups:
-            phi, dphi, _ = one_solve(g[11], g[12], g[2], g[3], g[5], g[6], g[0], g[1])
-            largest = max(largest, float(np.abs(phi - g[14]).max() / np.abs(g[14]).max()),
-                          float(np.abs(dphi - g[15]).max() / np.abs(g[15]).max()))
 
     def each(function, items):
         return function, [(item,) for item in items]
@@ -328,9 +303,6 @@ def scenario_per_step(robot: str, calls: int, repeats: int) -> tuple[list[tuple[
         ("group: state rate concatenation", each(
             lambda g: np.concatenate((g[9], g[22], g[20], g[23])), groups)),
     ]
-    if one_solve is not None:
-        timings.append(("alternative: one-solve virtual control", each(
-            lambda g: one_solve(g[11], g[12], g[2], g[3], g[5], g[6], g[0], g[1]), groups)))
     medians = interleaved_medians([timed for _, timed in timings], repeats)
     return [(label, value) for (label, _), value in zip(timings, medians)], largest
 
@@ -369,14 +341,9 @@ def print_scenario_table(robot: str, calls: int, repeats: int) -> dict[str, floa
         print(f"  {name:13s} / bare Pinocchio = {values[name] / bare:.2f}")
     print(f"  ABTTC: model layer {layer:.1f} + groups {groups:.1f} = {layer + groups:.1f} us "
           f"(output {values['ABTTC.output']:.1f}: the rest is output()'s own unpacking and calls)")
-    if "alternative: one-solve virtual control" in values:
-        saved = (values["group: virtual control + rate (eq. 16)"]
-                 - values["alternative: one-solve virtual control"])
-        print(f"  one-solve virtual control saves {saved:.1f} us per evaluation -> ABTTC / bare "
-              f"~ {(values['ABTTC.output'] - saved) / bare:.2f}")
     flat = values["alternative: ABTTC as one function"]
-    print(f"  ABTTC as one function (one-solve posture): {flat:.1f} us = {flat / bare:.2f} x bare; "
-          f"largest relative difference of tau, state rate, phi, phi' from the current form "
+    print(f"  ABTTC as one function: {flat:.1f} us = {flat / bare:.2f} x bare; "
+          f"largest relative difference of tau and the state rate from ABTTC.output "
           f"{largest:.1e}")
     return values
 

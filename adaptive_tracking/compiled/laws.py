@@ -12,7 +12,7 @@ they return are the expressions the compiled backend generates C code from.
 Gains are inputs (`gain_vector(controller)` packs a controller's resolved gains in the order of
 the symbols), so one compiled function serves every gain set of a structure.
 
-The null-space posture runs through the same Factorization path as in Python (its q_rest and k0
+The null-space posture runs through the same one-solve path as in Python (its q_rest and k0
 are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
 the box compiled in). Refused (CompiledBackendUnsupported naming it): controllers other than
 ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU).

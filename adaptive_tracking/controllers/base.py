@@ -166,19 +166,35 @@ class Controller(ABC):
         self._choose_inverse_path()
 
     def _choose_inverse_path(self) -> None:
-        """J_hat^+ w and its rate without a Factorization object, when the inverse offers it and
-        no posture term needs the factorization (the per-step case). Chosen once (here, or again
-        after the compiled backend swaps the inverse), so the controllers call
-        `_inverse_with_rate` and never branch per step."""
+        """J_hat^+ w and its rate without a Factorization object when the inverse offers
+        `solve_with_rate` (the per-step case; with a posture term, one solve of the shifted
+        rate), else through its Factorization. Chosen once (here, or again after the compiled
+        backend swaps the inverse), so the controllers call `_inverse_with_rate` and never
+        branch per step."""
         posture = self.posture
         solve = getattr(self.inverse, "solve_with_rate", None)
-        self._solve_with_rate = solve if posture is None else None
-        if self._solve_with_rate is not None:
-            fast = self._solve_with_rate
-            self._inverse_with_rate = lambda J_hat, J_hat_rate, w, dw, q, dq: fast(
+        self._solve_with_rate = solve
+        if solve is None:
+            self._inverse_with_rate = self._factored_inverse_with_rate
+        elif posture is None:
+            self._inverse_with_rate = lambda J_hat, J_hat_rate, w, dw, q, dq: solve(
                 J_hat, J_hat_rate, w, dw)
         else:
-            self._inverse_with_rate = self._factored_inverse_with_rate
+            self._inverse_with_rate = self._posture_inverse_with_rate
+
+    def _posture_inverse_with_rate(
+        self, J_hat, J_hat_rate, w, dw, q, dq
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """J_hat^+ w + (I - J_hat^+ J_hat) p and its rate, written p + J_hat^+ (w - J_hat p):
+        J_hat^+ is linear (the damped inverse too), so this is the factored form's vector
+        (equal to 2e-15 on panda) from one solve instead of a factorization applied twice,
+        which took 21 of ABTTC's 59 us per evaluation. p = k0 (q_rest (-) q), p' = -k0 q'."""
+        posture = self.posture
+        p = posture.k0 * posture.displacement(q, self._difference)
+        dp = -posture.k0 * dq
+        solution, rate = self._solve_with_rate(
+            J_hat, J_hat_rate, w - J_hat @ p, dw - J_hat_rate @ p - J_hat @ dp)
+        return solution + p, rate + dp
 
     def _set_up_bounds(self, kinematic_bounds, dynamic_bounds) -> None:
         """The optional projection boxes (controllers.projection.BoxBounds) of theta_k_hat and
