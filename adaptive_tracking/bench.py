@@ -683,34 +683,17 @@ class BenchStore:
 def check_bench_target(out, resume: bool = False, overwrite: bool = False,
                        lock_held: bool = False) -> None:
     """Refuse an --out a bench cannot use, before any case runs and creating nothing (one
-    line, OutputError): see `outputs.check_target`, plus a non-empty DIR that is not a bench
-    store under --resume, and a bench store without --resume or --overwrite."""
-    from adaptive_tracking.exceptions import OutputError
-    from adaptive_tracking.outputs import check_target
+    line, OutputError; `outputs.check_case_store_target`)."""
+    from adaptive_tracking.outputs import check_case_store_target
 
-    if resume and overwrite:
-        raise ParameterError("--resume continues a bench and --overwrite replaces it: "
-                             "choose one")
-    check_target(out, overwrite=overwrite, what="--out", existing_ok=True, lock_held=lock_held)
-    target = Path(out)
-    if overwrite or not target.is_dir() or not any(target.iterdir()):
-        return
-    if BenchStore.is_store(target):
-        if not resume:
-            count = len(BenchStore(target).load()[0])
-            raise OutputError(f"--out {out} already holds a bench ({count} finished case(s)): "
-                              f"use --resume to run only the missing cases, or --overwrite "
-                              f"to replace it")
-        return
-    if resume:
-        raise OutputError(f"--out {out} holds files but no bench (no {CASES_DIRNAME}/ folder) "
-                          f"to resume: choose another --out, or --overwrite to replace it")
-    check_target(out, what="--out", lock_held=True)  # the generic "already holds" refusal
+    check_case_store_target(out, resume, overwrite, lock_held, "bench", BenchStore,
+                            f"no {CASES_DIRNAME}/ folder")
 
 
 def open_store(out, resume: bool = False, overwrite: bool = False):
-    """The bench store of `out`, a context manager yielding the BenchStore (`outputs.open_case_store`: refusals first, the lock, DIR and DIR/cases prepared,
-    an --overwrite replacing the old directory whole; a store this call created that kept no
+    """The bench store of `out`, a context manager yielding the BenchStore
+    (`outputs.open_case_store`: refusals first, the lock, DIR and DIR/cases prepared, an
+    --overwrite replacing the old directory whole; a store this call created that kept no
     case is removed again)."""
     from adaptive_tracking.outputs import open_case_store
 

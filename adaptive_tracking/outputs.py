@@ -432,6 +432,33 @@ def remove_atomic_leftovers(*directories: Path) -> None:
                 path.unlink()
 
 
+def check_case_store_target(out, resume: bool, overwrite: bool, lock_held: bool, kind: str,
+                            store_class, marker: str) -> None:
+    """Refuse an --out that a `kind` ("bench", "study") cannot use, before any case runs and
+    creating nothing (one line): `check_target`'s refusals, --resume with --overwrite, a
+    non-empty DIR that is not a `store_class` store under --resume (`marker` says what such a
+    store holds), and a store without --resume or --overwrite."""
+    from adaptive_tracking.exceptions import ParameterError
+
+    if resume and overwrite:
+        raise ParameterError(f"--resume continues a {kind} and --overwrite replaces it: choose one")
+    check_target(out, overwrite=overwrite, what="--out", existing_ok=True, lock_held=lock_held)
+    target = Path(out)
+    if overwrite or not target.is_dir() or not any(target.iterdir()):
+        return
+    if store_class.is_store(target):
+        if not resume:
+            count = len(store_class(target).load()[0])
+            raise OutputError(f"--out {out} already holds a {kind} ({count} finished case(s)): "
+                              f"use --resume to run only the missing cases, or --overwrite to "
+                              f"replace it")
+        return
+    if resume:
+        raise OutputError(f"--out {out} holds files but no {kind} ({marker}) to resume: choose "
+                          f"another --out, or --overwrite to replace it")
+    check_target(out, what="--out", lock_held=True)  # the generic "already holds" refusal
+
+
 @contextlib.contextmanager
 def open_case_store(out, check: Callable, make_store: Callable, resume: bool = False,
                     overwrite: bool = False, cases_dirname: str = "cases"):

@@ -125,7 +125,7 @@ def find_runs(root: Path) -> list[RunInfo]:
                 links = {entry.name for entry in entries if entry.is_symlink()}
         except OSError:
             links = set(files)
-        outside = {name for name in links if not _inside(root, here / name)}
+        outside = {name for name in links if not study_page.inside(root, here / name)}
         if "metrics.json" in outside:
             info.error = "metrics.json points outside the served directory"
         else:
@@ -198,14 +198,6 @@ class PageCache:
                 while len(self._pages) > self.size:
                     self._pages.popitem(last=False)
             return page
-
-
-def _inside(root: Path, candidate: Path) -> bool:
-    try:
-        candidate.resolve().relative_to(root)
-        return True
-    except (ValueError, OSError, RuntimeError):
-        return False
 
 
 # --------------------------------------------------------------------------- pages
@@ -480,7 +472,7 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             return self._error(404, "not found", head)
         root = self.root
         target = root.joinpath(*segments)
-        if not _inside(root, target):
+        if not study_page.inside(root, target):
             return self._error(403, "path outside the served directory", head)
         pages = self.server.pages  # type: ignore[attr-defined]
         if not segments:

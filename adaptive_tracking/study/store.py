@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from adaptive_tracking.exceptions import OutputError, ParameterError
+from adaptive_tracking.exceptions import OutputError
 from adaptive_tracking.study.execution import IDENTITY_COLUMNS
 
 CASES_DIRNAME = "cases"
@@ -157,28 +157,11 @@ def read_results(out):
 def check_study_target(out, resume: bool = False, overwrite: bool = False,
                        lock_held: bool = False) -> None:
     """Refuse an --out a study cannot use, before any case runs and creating nothing (one line,
-    OutputError): `outputs.check_target`'s refusals, a non-empty DIR that is not a study under
-    --resume, and a study without --resume or --overwrite."""
-    from adaptive_tracking.outputs import check_target
+    OutputError; `outputs.check_case_store_target`)."""
+    from adaptive_tracking.outputs import check_case_store_target
 
-    if resume and overwrite:
-        raise ParameterError("--resume continues a study and --overwrite replaces it: choose one")
-    check_target(out, overwrite=overwrite, what="--out", existing_ok=True, lock_held=lock_held)
-    target = Path(out)
-    if overwrite or not target.is_dir() or not any(target.iterdir()):
-        return
-    if StudyStore.is_store(target):
-        if not resume:
-            count = len(StudyStore(target).load()[0])
-            raise OutputError(f"--out {out} already holds a study ({count} finished case(s)): "
-                              f"use --resume to run only the missing cases, or --overwrite to "
-                              f"replace it")
-        return
-    if resume:
-        raise OutputError(f"--out {out} holds files but no study (no {SPEC_NAME} and "
-                          f"{CASES_DIRNAME}/) to resume: choose another --out, or --overwrite "
-                          f"to replace it")
-    check_target(out, what="--out", lock_held=True)  # the generic "already holds" refusal
+    check_case_store_target(out, resume, overwrite, lock_held, "study", StudyStore,
+                            f"no {SPEC_NAME} and {CASES_DIRNAME}/")
 
 
 def open_store(out, resume: bool = False, overwrite: bool = False):

@@ -38,7 +38,9 @@ class StudyInfo:
     error: str | None = None
 
 
-def _inside(root: Path, candidate: Path) -> bool:
+def inside(root: Path, candidate: Path) -> bool:
+    """Whether `candidate`, with its links resolved, lies under `root` (a resolved path): what
+    the run browser checks before it serves or lists a file."""
     try:
         candidate.resolve().relative_to(root)
         return True
@@ -62,7 +64,7 @@ def read_study(root: Path, folder: Path) -> StudyInfo:
         return info
     for name in names:
         path = folder / name
-        if name.startswith(".") or not path.is_file() or not _inside(root, path):
+        if name.startswith(".") or not path.is_file() or not inside(root, path):
             continue
         if name.endswith(FIGURE_SUFFIXES):
             info.figures.append(name)
