@@ -152,8 +152,12 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     if loaded is None:
         loaded = robots.load(c.robot, frame=c.frame, task=c.task, gravity=c.gravity,
                              keep_joints=c.keep_joints)
-    if control_model is None:
-        control_model = PinocchioControlModel(loaded, unknown_tool_offset=True)
+    from adaptive_tracking.scenario.physics import PAPER_DEFAULT, apply_physics, physics_of
+
+    physics = physics_of(c, paper=True)
+    if control_model is None:  # with the physics' joint terms: apply_physics then reuses it
+        control_model = PinocchioControlModel(loaded, unknown_tool_offset=True,
+                                              joint_terms=physics.model_terms)
     name = loaded.spec.name
 
     true_plant = build_true_plant(loaded, c.payload, c.tool_offset, c.length_perturbation, c.seed)
@@ -244,9 +248,6 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         truth=truth, theta_k0=theta_k0, theta_d0=theta_d0, controller=controller,
         gain_details=details, placement=placement, disturbance=disturbance, meta=meta,
     )
-    from adaptive_tracking.scenario.physics import PAPER_DEFAULT, apply_physics, physics_of
-
-    physics = physics_of(c, paper=True)
     if physics == PAPER_DEFAULT:
         return scenario  # the rigid, frictionless world: nothing to rebuild
     return apply_physics(scenario, physics)
