@@ -221,13 +221,25 @@ def markdown(name: str, spec: dict, meta: dict, data: dict, cells: list[dict], p
 # --------------------------------------------------------------------------- plots
 
 
-def _pyplot():
-    import matplotlib
+def _figure(width: float, height: float):
+    """A matplotlib Figure on its own Agg canvas: no pyplot, so a report written from a user's
+    session (a notebook, a GUI) neither switches their backend nor leaves a figure open."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    figure = Figure(figsize=(width, height))
+    FigureCanvasAgg(figure)
+    return figure
 
-    return plt
+
+def _save(figure, path: Path) -> Path:
+    """Lay out and write `figure` as a PNG at `path`, atomically."""
+    from adaptive_tracking.outputs import atomic_path
+
+    figure.tight_layout()
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=110, format="png")
+    return path
 
 
 def _log_ticks(axis) -> None:
@@ -252,9 +264,6 @@ def _ok_errors(data: dict, rows: list[int]) -> list[float]:
 
 def box_plot(path: Path, data: dict, cells: list[dict], levels: tuple[str, ...],
              tolerance: float) -> Path:
-    from adaptive_tracking.outputs import atomic_path
-
-    plt = _pyplot()
     groups = analysis.group_rows(data, ("robot", "controller", *levels))
     labels, samples = [], []
     for key, rows in groups.items():
@@ -264,63 +273,50 @@ def box_plot(path: Path, data: dict, cells: list[dict], levels: tuple[str, ...],
             for name, v in zip(levels, level_values))
         labels.append(label)
         samples.append([v * 1e3 for v in _ok_errors(data, rows)])
-    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(labels) + 1.5), 4.2))
-    try:
-        ax.boxplot([s if s else [float("nan")] for s in samples], whis=(5, 95), showfliers=True)
-        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
-        ax.set_yscale("log")
-        _log_ticks(ax.yaxis)
-        ax.axhline(tolerance * 1e3, color="tab:red", lw=0.8, ls="--",
-                   label=f"success tolerance {formatting.significant(tolerance * 1e3)} mm")
-        ax.set_ylabel("tail error: max |x - x_d|, 2nd half (mm)")
-        ax.set_title("Tail error per cell (ok cases; whiskers 5-95 %)")
-        ax.legend(fontsize=8, loc="best")
-        fig.tight_layout()
-        with atomic_path(path) as temporary:
-            fig.savefig(temporary, dpi=110, format="png")
-    finally:
-        plt.close(fig)
-    return path
+    fig = _figure(max(4.0, 1.1 * len(labels) + 1.5), 4.2)
+    ax = fig.subplots()
+    ax.boxplot([s if s else [float("nan")] for s in samples], whis=(5, 95), showfliers=True)
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+    ax.set_yscale("log")
+    _log_ticks(ax.yaxis)
+    ax.axhline(tolerance * 1e3, color="tab:red", lw=0.8, ls="--",
+               label=f"success tolerance {formatting.significant(tolerance * 1e3)} mm")
+    ax.set_ylabel("tail error: max |x - x_d|, 2nd half (mm)")
+    ax.set_title("Tail error per cell (ok cases; whiskers 5-95 %)")
+    ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)
 
 
 def cdf_plot(path: Path, data: dict, tolerance: float) -> Path:
     import numpy as np
 
-    from adaptive_tracking.outputs import atomic_path
-
-    plt = _pyplot()
     robots = list(dict.fromkeys(k[0] for k in analysis.group_rows(data, ("robot",))))
-    fig, axes = plt.subplots(1, len(robots), figsize=(4.6 * len(robots), 3.8), squeeze=False)
-    try:
-        for ax, robot in zip(axes[0], robots):
-            subset = {k: [v for v, r in zip(values, data["robot"]) if r == robot]
-                      for k, values in data.items()}
-            per_controller = analysis.group_rows(subset, ("controller",))
-            for (controller,), rows in per_controller.items():
-                ran = sum(subset["status"][i] in ("ok", "diverged") for i in rows)
-                errors = np.sort(np.asarray(_ok_errors(subset, rows)) * 1e3)
-                if not ran or not errors.size:
-                    continue
-                fraction = np.arange(1, errors.size + 1) / ran
-                ax.step(np.concatenate([[errors[0]], errors]),
-                        np.concatenate([[0.0], fraction]), where="post",
-                        label=f"{_label(controller)} ({errors.size}/{ran} ok)")
-            ax.set_xscale("log")
-            _log_ticks(ax.xaxis)
-            ax.set_ylim(0.0, 1.02)
-            ax.axvline(tolerance * 1e3, color="tab:red", lw=0.8, ls="--")
-            ax.set_xlabel("tail error (mm)")
-            ax.set_ylabel("fraction of cases that ran")
-            ax.set_title(str(robot))
-            ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize=8, loc="lower right")
-        fig.suptitle("Tail error CDF (dashed: success tolerance)")
-        fig.tight_layout()
-        with atomic_path(path) as temporary:
-            fig.savefig(temporary, dpi=110, format="png")
-    finally:
-        plt.close(fig)
-    return path
+    fig = _figure(4.6 * len(robots), 3.8)
+    axes = fig.subplots(1, len(robots), squeeze=False)
+    for ax, robot in zip(axes[0], robots):
+        subset = {k: [v for v, r in zip(values, data["robot"]) if r == robot]
+                  for k, values in data.items()}
+        per_controller = analysis.group_rows(subset, ("controller",))
+        for (controller,), rows in per_controller.items():
+            ran = sum(subset["status"][i] in ("ok", "diverged") for i in rows)
+            errors = np.sort(np.asarray(_ok_errors(subset, rows)) * 1e3)
+            if not ran or not errors.size:
+                continue
+            fraction = np.arange(1, errors.size + 1) / ran
+            ax.step(np.concatenate([[errors[0]], errors]),
+                    np.concatenate([[0.0], fraction]), where="post",
+                    label=f"{_label(controller)} ({errors.size}/{ran} ok)")
+        ax.set_xscale("log")
+        _log_ticks(ax.xaxis)
+        ax.set_ylim(0.0, 1.02)
+        ax.axvline(tolerance * 1e3, color="tab:red", lw=0.8, ls="--")
+        ax.set_xlabel("tail error (mm)")
+        ax.set_ylabel("fraction of cases that ran")
+        ax.set_title(str(robot))
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    fig.suptitle("Tail error CDF (dashed: success tolerance)")
+    return _save(fig, path)
 
 
 # --------------------------------------------------------------------------- report
