@@ -57,6 +57,7 @@ import numpy as np
 from adaptive_tracking.choices import CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError, ParameterError
 from adaptive_tracking.jsonsafe import json_safe
+from adaptive_tracking.outputs import CaseFileStore
 
 SCENARIOS: dict[str, dict] = {
     "nominal": {},
@@ -605,13 +606,10 @@ def case_key(case: BenchCase) -> str:
     return f"{readable[:80]}-{digest}"
 
 
-class BenchStore:
+class BenchStore(CaseFileStore):
     """The case files of one bench directory (see above)."""
 
-    def __init__(self, root: Path, fresh: bool = False) -> None:
-        self.root = Path(root)
-        self.cases_dir = self.root / CASES_DIRNAME
-        self.fresh = fresh  # created by this bench (removed again if it keeps nothing)
+    cases_dirname = CASES_DIRNAME
 
     @staticmethod
     def is_store(path) -> bool:
@@ -628,25 +626,11 @@ class BenchStore:
                   "row": bench_row(case, study_row), "study_row": study_row}
         return atomic_write_text(self.case_path(case), json.dumps(json_safe(record), indent=2) + "\n")
 
-    def load(self) -> tuple[dict[str, dict], list[Path]]:
-        """({key: row} of every readable case file, [unreadable files]). Hidden files (the
-        temporary names of atomic writes) are not cases."""
-        rows, unreadable = {}, []
-        if not self.cases_dir.is_dir():
-            return rows, unreadable
-        for path in sorted(self.cases_dir.glob("*.json")):
-            if path.name.startswith("."):
-                continue
-            try:
-                record = json.loads(path.read_text())
-                row, key = record["row"], record["key"]
-                if key != path.stem or not isinstance(row, dict) or set(COLUMNS) - set(row):
-                    raise ValueError("not a bench case")
-            except (OSError, ValueError, KeyError, TypeError):
-                unreadable.append(path)
-                continue
-            rows[key] = row
-        return rows, unreadable
+    def _row_of(self, record: dict, stem: str) -> dict:
+        row = record["row"]
+        if record["key"] != stem or not isinstance(row, dict) or set(COLUMNS) - set(row):
+            raise ValueError("not a bench case")
+        return row
 
     def finished(self, cases: list[BenchCase]) -> list[dict]:
         """The rows of `cases` that have a case file, in grid order."""
@@ -672,12 +656,6 @@ class BenchStore:
     def missing(self, cases: list[BenchCase]) -> list[BenchCase]:
         rows, _ = self.load()
         return [case for case in cases if case_key(case) not in rows]
-
-    def remove_leftovers(self) -> None:
-        """Temporary files of atomic writes cut short by SIGKILL or a power loss."""
-        from adaptive_tracking.outputs import remove_atomic_leftovers
-
-        remove_atomic_leftovers(self.root, self.cases_dir)
 
 
 def check_bench_target(out, resume: bool = False, overwrite: bool = False,

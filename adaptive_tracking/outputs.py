@@ -432,6 +432,45 @@ def remove_atomic_leftovers(*directories: Path) -> None:
                 path.unlink()
 
 
+class CaseFileStore:
+    """One file per finished case in DIR/cases/ (`bench`, `study`): the directory, the
+    leftovers of cut-short atomic writes, and reading the case files back. A subclass says what
+    a valid record is (`_row_of`) and how its cases are written."""
+
+    cases_dirname = "cases"
+
+    def __init__(self, root: Path, fresh: bool = False) -> None:
+        self.root = Path(root)
+        self.cases_dir = self.root / self.cases_dirname
+        self.fresh = fresh  # created by this run (removed again if it keeps nothing)
+
+    def _row_of(self, record: dict, stem: str) -> dict:
+        """The row a case file's parsed `record` holds, or ValueError/KeyError/TypeError when it
+        is not a whole case of this store (its name is `stem`.json)."""
+        raise NotImplementedError
+
+    def load(self) -> tuple[dict[str, dict], list[Path]]:
+        """({file stem: row} of every readable case file, [unreadable files]). Hidden files
+        (the temporary names of atomic writes) are not cases."""
+        import json
+
+        rows, unreadable = {}, []
+        if not self.cases_dir.is_dir():
+            return rows, unreadable
+        for path in sorted(self.cases_dir.glob("*.json")):
+            if path.name.startswith("."):
+                continue
+            try:
+                rows[path.stem] = self._row_of(json.loads(path.read_text()), path.stem)
+            except (OSError, ValueError, KeyError, TypeError):
+                unreadable.append(path)
+        return rows, unreadable
+
+    def remove_leftovers(self) -> None:
+        """Temporary files of atomic writes cut short by SIGKILL or a power loss."""
+        remove_atomic_leftovers(self.root, self.cases_dir)
+
+
 def check_case_store_target(out, resume: bool, overwrite: bool, lock_held: bool, kind: str,
                             store_class, marker: str) -> None:
     """Refuse an --out that a `kind` ("bench", "study") cannot use, before any case runs and

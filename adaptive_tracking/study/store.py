@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 
 from adaptive_tracking.exceptions import OutputError
+from adaptive_tracking.outputs import CaseFileStore
 from adaptive_tracking.study.execution import IDENTITY_COLUMNS
 
 CASES_DIRNAME = "cases"
@@ -35,13 +36,10 @@ def normalized(row: dict) -> dict:
     return json.loads(json.dumps(json_safe(row)))
 
 
-class StudyStore:
+class StudyStore(CaseFileStore):
     """The files of one study directory (module docstring)."""
 
-    def __init__(self, root: Path, fresh: bool = False) -> None:
-        self.root = Path(root)
-        self.cases_dir = self.root / CASES_DIRNAME
-        self.fresh = fresh  # created by this study (removed again if it keeps nothing)
+    cases_dirname = CASES_DIRNAME
 
     @staticmethod
     def is_store(path) -> bool:
@@ -62,26 +60,12 @@ class StudyStore:
         atomic_write_text(self.case_path(case.case_id), json.dumps(record, indent=1) + "\n")
         return row
 
-    def load(self) -> tuple[dict[str, dict], list[Path]]:
-        """({case_id: row} of every readable case file, [unreadable files]). Hidden files (the
-        temporary names of atomic writes) are not cases."""
-        rows, unreadable = {}, []
-        if not self.cases_dir.is_dir():
-            return rows, unreadable
-        for path in sorted(self.cases_dir.glob("*.json")):
-            if path.name.startswith("."):
-                continue
-            try:
-                record = json.loads(path.read_text())
-                row = record["row"]
-                if (record["case_id"] != path.stem or not isinstance(row, dict)
-                        or set(IDENTITY_COLUMNS) - set(row) or row["case_id"] != path.stem):
-                    raise ValueError("not a study case")
-            except (OSError, ValueError, KeyError, TypeError):
-                unreadable.append(path)
-                continue
-            rows[path.stem] = row
-        return rows, unreadable
+    def _row_of(self, record: dict, stem: str) -> dict:
+        row = record["row"]
+        if (record["case_id"] != stem or not isinstance(row, dict)
+                or set(IDENTITY_COLUMNS) - set(row) or row["case_id"] != stem):
+            raise ValueError("not a study case")
+        return row
 
     def write_results(self, cases, rows: dict[str, dict]) -> Path:
         """results.parquet of the finished `cases` (in case order), written atomically."""
@@ -109,11 +93,6 @@ class StudyStore:
         return atomic_write_text(self.root / META_NAME,
                                  json.dumps(json_safe(meta), indent=2) + "\n")
 
-    def remove_leftovers(self) -> None:
-        """Temporary files of atomic writes cut short by SIGKILL or a power loss."""
-        from adaptive_tracking.outputs import remove_atomic_leftovers
-
-        remove_atomic_leftovers(self.root, self.cases_dir)
 
 
 def results_table(rows: list[dict], factor_order: list[str] | None = None):
