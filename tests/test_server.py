@@ -12,7 +12,6 @@ left behind. Numbers on the pages are rounded for people."""
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import http.client
 import json
 import os
@@ -30,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from viz_fixtures import synthetic_run, write_run_folder
+from viz_fixtures import serving, synthetic_run, write_run_folder
 
 from adaptive_tracking import robots
 from adaptive_tracking.cli import main as cli_main
@@ -208,22 +207,6 @@ def test_not_a_directory(tmp_path):
 # --------------------------------------------------------------------------- load, idle, hang-ups
 
 
-@contextlib.contextmanager
-def _serving(directory, **options):
-    """A server on 127.0.0.1, port 0, stopped (threads and all) whatever the test does."""
-    server, thread = start_server(directory, port=0, **options)
-    try:
-        yield server
-    finally:
-        server.shutdown()
-        server.server_close()
-        thread.join(timeout=5)
-        assert not thread.is_alive()
-        prefix = getattr(server, "thread_name_prefix", None)
-        if prefix:  # no worker left behind
-            assert not [t for t in threading.enumerate() if t.name.startswith(prefix)]
-
-
 def _read_response(stream):
     """(status, headers with lower-case names, body) of one response read from `stream`."""
     status_line = stream.readline()
@@ -288,7 +271,7 @@ def test_cached_pages_follow_the_directory(tmp_path):
     # metrics.json and a new file must show at once.
     root = tmp_path / "runs"
     write_run_folder(root / "a", metrics={"rms_error_tail": 0.001})
-    with _serving(root) as server:
+    with serving(root) as server:
         assert b"1 mm" in _get(server, "/")[2] and b"/b/" not in _get(server, "/")[2]
         write_run_folder(root / "b", metrics={"rms_error_tail": 0.002})
         assert b'href="/b/"' in _get(server, "/")[2]
@@ -308,7 +291,7 @@ def test_a_metrics_json_linking_outside_is_not_read(tmp_path):
     (tmp_path / "runs" / "sneaky" / "metrics.json").symlink_to(outside)
     [run] = find_runs(tmp_path / "runs")
     assert run.controllers == {} and "outside the served directory" in run.error
-    with _serving(tmp_path / "runs") as server:
+    with serving(tmp_path / "runs") as server:
         page = _get(server, "/")[2]
         assert b"outside the served directory" in page and b"77.7 mm" not in page
 
@@ -316,7 +299,7 @@ def test_a_metrics_json_linking_outside_is_not_read(tmp_path):
 def test_200_concurrent_requests_are_all_answered_by_a_bounded_pool(runs_dir):
     paths = ["/", "/case1/replay.html", "/case1/path.png", "/case1/metrics.json"] * 50
     expected = {p: (runs_dir / p.lstrip("/")).read_bytes() for p in paths if p != "/"}
-    with _serving(runs_dir) as server:
+    with serving(runs_dir) as server:
         host, port = server.server_address[:2]
         pool_size = getattr(server, "workers", 16)
         peak, sampling = [0], [True]
@@ -365,7 +348,7 @@ def test_200_concurrent_requests_are_all_answered_by_a_bounded_pool(runs_dir):
 
 
 def test_idle_connections_are_closed_by_the_server_and_hold_no_thread(runs_dir):
-    with _serving(runs_dir, idle_timeout=0.5, workers=4) as server:
+    with serving(runs_dir, idle_timeout=0.5, workers=4) as server:
         address = server.server_address[:2]
         silent = [socket.create_connection(address, timeout=10) for _ in range(25)]
         kept = []
@@ -404,7 +387,7 @@ def test_idle_connections_are_closed_by_the_server_and_hold_no_thread(runs_dir):
 
 
 def test_http11_keeps_the_connection_and_answers_pipelined_requests(runs_dir):
-    with _serving(runs_dir, idle_timeout=30.0) as server, \
+    with serving(runs_dir, idle_timeout=30.0) as server, \
             socket.create_connection(server.server_address[:2], timeout=10) as sock, \
             sock.makefile("rb") as stream:
         request = "GET /case1/metrics.json HTTP/1.1\r\nHost: localhost\r\n\r\n"
@@ -422,7 +405,7 @@ def test_http11_keeps_the_connection_and_answers_pipelined_requests(runs_dir):
 
 
 def test_http10_closes_after_the_response_unless_asked_to_keep_it(runs_dir):
-    with _serving(runs_dir, idle_timeout=30.0) as server:
+    with serving(runs_dir, idle_timeout=30.0) as server:
         with socket.create_connection(server.server_address[:2], timeout=10) as sock, \
                 sock.makefile("rb") as stream:
             sock.sendall(b"GET /case1/metrics.json HTTP/1.0\r\n\r\n")  # 1.0 may omit Host
@@ -504,7 +487,7 @@ def test_a_client_that_hangs_up_is_one_log_line(tmp_path):
 
 
 def test_a_stalled_request_is_dropped_after_the_request_timeout(runs_dir, capsys):
-    with _serving(runs_dir, quiet=False, request_timeout=0.3, idle_timeout=30.0) as server:
+    with serving(runs_dir, quiet=False, request_timeout=0.3, idle_timeout=30.0) as server:
         with socket.create_connection(server.server_address[:2], timeout=10) as sock:
             sock.sendall(b"GET / HTTP/1.1\r\nHost: loc")  # and nothing more
             assert _closed_by_peer(sock)  # well before the 10 s socket timeout here
@@ -576,7 +559,7 @@ def test_allow_host_extends_the_check(runs_dir):
     args = build_parser().parse_args(["serve", str(runs_dir), "--allow-host", "box.local",
                                       "--allow-host", "box"])
     assert args.allow_host == ["box.local", "box"]
-    with _serving(runs_dir, allowed_hosts=args.allow_host) as server:
+    with serving(runs_dir, allowed_hosts=args.allow_host) as server:
         request = "GET / HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n"
         assert _exchange(server, request.format("box.local:8000"))[0] == 200
         assert _exchange(server, request.format("evil.example"))[0] == 403

@@ -5,31 +5,14 @@ study's folder, symlinks out not listed). Every server a test starts is stopped.
 
 from __future__ import annotations
 
-import contextlib
 import http.client
 import json
-import threading
 
 import pytest
 from test_study_analysis import synthetic_table, write_study
-from viz_fixtures import write_run_folder
+from viz_fixtures import serving, write_run_folder
 
-from adaptive_tracking.server import start_server
 from adaptive_tracking.viz import study_page
-
-
-@contextlib.contextmanager
-def serving(directory):
-    server, thread = start_server(directory, port=0)
-    try:
-        yield server
-    finally:
-        server.shutdown()
-        server.server_close()
-        thread.join(timeout=5)
-        assert not thread.is_alive()
-        assert not [t for t in threading.enumerate()
-                    if t.name.startswith(server.thread_name_prefix)]
 
 
 def get(server, path: str):

@@ -1,10 +1,13 @@
 """Synthetic runs for the visualization and server tests: a joint-space sinusoid on a
 registered robot, its task positions by Pinocchio forward kinematics of the loaded model, and
-a fixture run folder (metrics.json, replay.html, a PNG). No simulator involved."""
+a fixture run folder (metrics.json, replay.html, a PNG), and `serving`, a run browser that is
+stopped whatever the test does. No simulator involved."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import threading
 import zlib
 from pathlib import Path
 
@@ -90,3 +93,21 @@ def write_run_folder(folder: Path, replay_runs=None, metrics=None) -> Path:
     if replay_runs:
         write_replay(folder / "replay.html", replay_runs, fps=30)
     return folder
+
+
+@contextlib.contextmanager
+def serving(directory, **options):
+    """A run browser on 127.0.0.1, port 0, stopped (threads and all) whatever the test does."""
+    from adaptive_tracking.server import start_server
+
+    server, thread = start_server(directory, port=0, **options)
+    try:
+        yield server
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(timeout=5)
+        assert not thread.is_alive()
+        prefix = getattr(server, "thread_name_prefix", None)
+        if prefix:  # no worker left behind
+            assert not [t for t in threading.enumerate() if t.name.startswith(prefix)]
