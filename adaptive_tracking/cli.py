@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"adaptive-tracking {command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as interrupt:  # Ctrl-C, or SIGTERM where a command turned it into one
-        from adaptive_tracking.outputs import (
+        from adaptive_tracking.io.outputs import (
             forget_caught_interrupt,
             interrupt_exit_code,
             interrupt_name,

@@ -6,7 +6,7 @@ makes, timed in the same run on the same states. Prints medians and ratios.
     python benchmarks/bench_controllers.py [--duration 40] [--models urdf,analytic] [--calls 2000]
                                            [--robots panda] [--skip-runs]
 
-Per evaluation the URDF path (adaptive_tracking/dynamics.py, kinematics.py) calls:
+Per evaluation the URDF path (adaptive_tracking/model/dynamics.py, kinematics.py) calls:
   Y_d           2 computeJointTorqueRegressor (polarization in two calls, the second on a
                 gravity-free model copy), then one take() of the base columns;
   Y_k           computeJointJacobiansTimeVariation on the constant estimate model (virtual
@@ -59,7 +59,7 @@ def per_step(model_path: str, calls: int, repeats: int) -> list[tuple[str, float
 
     from adaptive_tracking.controllers import Measurement
     from adaptive_tracking.experiments.paper import paper_setup
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
     setup = paper_setup(1, model_path)
     plant, model = setup.plant, setup.control_model

@@ -1,4 +1,4 @@
-"""Time of the paper's PNG figures (adaptive_tracking.figures.write_figures) on case-1 runs: the
+"""Time of the paper's PNG figures (adaptive_tracking.viz.figures.write_figures) on case-1 runs: the
 first call in a fresh process (what `paper` pays: matplotlib's import, font and mathtext caches)
 and the median of later calls, beside the way they were drawn before (tight_layout, then
 savefig, which lays the text out a second time, titles auto-placed, zlib level 6), timed in
@@ -27,7 +27,7 @@ CHILD = r"""
 import json, sys, tempfile, time
 start = time.process_time()
 from adaptive_tracking.simulation.log import load_npz
-import adaptive_tracking.figures as figures
+import adaptive_tracking.viz.figures as figures
 sys.path.insert(0, sys.argv[3])
 from bench_figures import figure_inputs, use_reference_drawing
 runs, kwargs = figure_inputs(sys.argv[1])
@@ -64,7 +64,7 @@ def use_reference_drawing() -> None:
     """Draw as before: a new figure per PNG, titles auto-placed, tight_layout, then savefig (a
     second layout) at the default PNG compression. (Before, pyplot made the figures: the fresh
     process's import row imports it too.)"""
-    from adaptive_tracking import figures
+    from adaptive_tracking.viz import figures
 
     class Reference(figures._Figure):
         def start(self, title, height=3.6):
@@ -99,7 +99,7 @@ def cold(logs: str, mode: str) -> dict:
 def warm(logs: str, repeats: int) -> dict[str, float]:
     """Median CPU seconds of later write_figures calls, current and reference drawing
     alternated."""
-    from adaptive_tracking import figures
+    from adaptive_tracking.viz import figures
 
     runs, kwargs = figure_inputs(logs)
     current_figure, current_title = figures._Figure, figures._set_title

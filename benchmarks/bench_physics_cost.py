@@ -14,7 +14,7 @@ import numpy as np
 from _timing import median_microseconds
 
 from adaptive_tracking.controllers import Measurement
-from adaptive_tracking.dynamics import JointTerms
+from adaptive_tracking.model.dynamics import JointTerms
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 from adaptive_tracking.scenario.physics import Physics, apply_physics
 from adaptive_tracking.simulation.sensors import CameraModel

@@ -6,7 +6,7 @@ column selection).
 
     python benchmarks/bench_regressors.py [--robot panda] [--calls 2000] [--repeats 7]
 
-What the per-step path calls (adaptive_tracking/dynamics.py, kinematics.py):
+What the per-step path calls (adaptive_tracking/model/dynamics.py, kinematics.py):
   Y_d            two computeJointTorqueRegressor calls (polarization folded into two): one on the
                  model at ((q' + v)/2, a), one on its gravity-free copy at ((q' - v)/2, 0), then
                  one take() of the base columns.
@@ -29,8 +29,8 @@ import numpy as np
 import pinocchio as pin
 from _timing import median_microseconds
 
-from adaptive_tracking import robots
-from adaptive_tracking.pinocchio_model import PinocchioControlModel
+from adaptive_tracking.model import robots
+from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
 
 def main() -> None:

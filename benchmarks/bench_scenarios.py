@@ -24,8 +24,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
 
-    from adaptive_tracking import robots
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model import robots
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
     from adaptive_tracking.scenario import ScenarioConfig, build_scenario, default_tool_direction
 
     print(f"{'robot':<20}{'models (s)':>12}{'scenario (s)':>14}{'simulate (s)':>14}"

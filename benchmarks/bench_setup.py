@@ -30,7 +30,7 @@ def busy_core():
 
 def instrumented_builds(loaded, builds: int, joint_terms) -> dict[str, list[float]]:
     """Build `builds` control models; per build the seconds of each part (module docstring)."""
-    from adaptive_tracking import dynamics, kinematics, pinocchio_model
+    from adaptive_tracking.model import dynamics, kinematics, pinocchio_model
 
     times: dict[str, list[float]] = defaultdict(list)
     originals = {
@@ -73,7 +73,7 @@ def setup_medians(robot: str = "panda", builds: int = 20, load: bool = True,
                   joint_terms=None) -> dict[str, float]:
     """Median milliseconds per part over `builds` builds (after one warm-up build), with one
     core kept busy by a child process when `load`."""
-    from adaptive_tracking import robots
+    from adaptive_tracking.model import robots
 
     loaded = robots.load(robot)
     instrumented_builds(loaded, 1, joint_terms)  # warm-up: imports, first-call costs
@@ -99,7 +99,7 @@ def main() -> None:
     args = parser.parse_args()
     joint_terms = None
     if args.joint_terms:
-        from adaptive_tracking.dynamics import JointTerms
+        from adaptive_tracking.model.dynamics import JointTerms
 
         joint_terms = JointTerms()
     medians = setup_medians(args.robot, args.builds, not args.no_load, joint_terms)

@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from adaptive_tracking.dynamics import JointTerms
+from adaptive_tracking.model.dynamics import JointTerms
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 from adaptive_tracking.scenario.physics import Physics, apply_physics
 from adaptive_tracking.simulation.friction import JointFriction

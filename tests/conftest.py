@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from adaptive_tracking import robots
-from adaptive_tracking.pinocchio_model import PinocchioControlModel
+from adaptive_tracking.model import robots
+from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
 
 class _RobotModels:

@@ -15,9 +15,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.cli import main
-from adaptive_tracking.joint_coordinates import JointCoordinates
+from adaptive_tracking.model.joint_coordinates import JointCoordinates
 from adaptive_tracking.viz.replay import ReplayRun, read_replay, write_replay
 
 FIXTURE = Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf"

@@ -21,9 +21,9 @@ from pathlib import Path
 import pytest
 from process_helpers import cli_env, read_only_prefix, start_cli, wait_exit
 
-from adaptive_tracking import bench
+from adaptive_tracking.commands import bench_grid as bench
 from adaptive_tracking.cli import main
-from adaptive_tracking.outputs import OutputLock
+from adaptive_tracking.io.outputs import OutputLock
 
 FAST = ["bench", "--robots", "space_robot_2link", "--controllers", "abttc",
         "--duration", "0.2", "--jobs", "1"]

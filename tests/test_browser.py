@@ -115,7 +115,7 @@ def chromium(tmp_path):
 
 
 def test_replay_renders_and_animates_in_headless_chromium(tmp_path, chromium):
-    from adaptive_tracking.server import start_server
+    from adaptive_tracking.viz.server import start_server
     from adaptive_tracking.viz.replay import side_by_side
 
     started = time.monotonic()

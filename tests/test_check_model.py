@@ -10,7 +10,8 @@ import sys
 import pytest
 from random_chains import TOOL_FRAME, write_random_chain
 
-from adaptive_tracking import cli, robots
+from adaptive_tracking import cli
+from adaptive_tracking.model import robots
 
 REQUIRED_KEYS = {
     "dynamic_full_parameters",

@@ -19,7 +19,7 @@ import pytest
 
 casadi = pytest.importorskip("casadi")
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.compiled import loop as compiled_loop
 from adaptive_tracking.controllers import registry
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
@@ -153,7 +153,7 @@ def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
 
 
 def loaded_configurations(loaded, rng, count=3):
-    from adaptive_tracking.joint_coordinates import JointCoordinates
+    from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
     return JointCoordinates(loaded.model).random_configurations(count, seed=int(rng.integers(100)))
 
@@ -161,8 +161,8 @@ def loaded_configurations(loaded, rng, count=3):
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_symbolic_control_model_matches_the_urdf_model(robot):
     from adaptive_tracking.compiled.models import SymbolicControlModel
-    from adaptive_tracking.dynamics import JointTerms
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.dynamics import JointTerms
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
     loaded = robots.load(robot)
     model = PinocchioControlModel(loaded, unknown_tool_offset=True, joint_terms=JointTerms())
@@ -276,7 +276,7 @@ def test_paper_cases_on_the_compiled_loop(compiled_cache, case):
         _, compiled = run_controller(setup, name, 1.5, backend="compiled")
         assert compiled.meta["backend"]["mechanism"] == "compiled"
         assert_equivalent(python, compiled)
-        from adaptive_tracking.metrics import compute_metrics
+        from adaptive_tracking.simulation.metrics import compute_metrics
 
         for key, value in compute_metrics(python, setup.controller(name)).items():
             other = compute_metrics(compiled, setup.controller(name))[key]
@@ -291,7 +291,7 @@ def test_paper_cases_on_the_compiled_loop(compiled_cache, case):
 def test_second_build_is_a_cache_hit_and_gains_are_inputs(fresh_compiled_cache):
     compiled_cache = fresh_compiled_cache
     from adaptive_tracking.experiments.paper import paper_setup
-    from adaptive_tracking.gains import AJACGains
+    from adaptive_tracking.controllers.gains import AJACGains
 
     setup = paper_setup(1)
     first = setup.controller("ajac")
@@ -336,7 +336,7 @@ def test_cache_location_follows_the_environment(monkeypatch, tmp_path):
 
 def test_structure_key_ignores_gains_and_estimates_but_not_structure():
     from adaptive_tracking.experiments.paper import paper_setup
-    from adaptive_tracking.gains import ABTTCGains
+    from adaptive_tracking.controllers.gains import ABTTCGains
 
     setup = paper_setup(1)
     one = setup.controller("abttc")
@@ -367,7 +367,7 @@ def refused(scenario_or_arguments) -> str:
 
 def test_refusals_name_the_feature(interpreted):
     from adaptive_tracking.experiments.paper import paper_setup
-    from adaptive_tracking.inverse import DampedRightInverse
+    from adaptive_tracking.controllers.inverse import DampedRightInverse
     from adaptive_tracking.scenario import ScenarioConfig, build_scenario
     from adaptive_tracking.simulation.sensors import camera_model
 
@@ -424,7 +424,7 @@ def test_unknown_backend_is_refused():
 def test_joint_terms_and_tanh_friction_agree(interpreted, mode_rate):
     """The model's armature, viscous and Coulomb columns against a truth with armature,
     viscous and tanh Coulomb friction."""
-    from adaptive_tracking.dynamics import JointTerms
+    from adaptive_tracking.model.dynamics import JointTerms
     from adaptive_tracking.scenario.physics import Physics, apply_physics
     from adaptive_tracking.simulation.friction import JointFriction
 
@@ -453,7 +453,7 @@ def test_without_casadi_a_compiled_run_says_so(monkeypatch):
 
 
 def test_vectorized_sampling_matches_sample():
-    from adaptive_tracking import disturbances, trajectories
+    from adaptive_tracking.references import disturbances, trajectories
     from adaptive_tracking.compiled.sampling import disturbance_rows, reference_rows
     from adaptive_tracking.scenario.disturbance import ScaledPaperDisturbance
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from adaptive_tracking.controllers import ABTTC, AJAC, Measurement, NullSpacePosture, Reference
-from adaptive_tracking.disturbances import (
+from adaptive_tracking.references.disturbances import (
     ConstantDisturbance,
     PaperDisturbance,
     SinusoidalDisturbance,
@@ -25,20 +25,20 @@ from adaptive_tracking.exceptions import (
     SingularJacobianError,
     TrajectoryError,
 )
-from adaptive_tracking.gains import (
+from adaptive_tracking.controllers.gains import (
     ABTTCGains,
     AJACGains,
     gains_for_l2_gain,
     guaranteed_l2_gain,
 )
-from adaptive_tracking.inverse import DampedRightInverse, RightInverse
+from adaptive_tracking.controllers.inverse import DampedRightInverse, RightInverse
 from adaptive_tracking.space_robot import (
     PAPER_EXPERIMENT,
     SpaceRobotAnalyticModel,
     fit_dynamic_parameters,
     paper_kinematic_parameters,
 )
-from adaptive_tracking.trajectories import Blend, Circle, FigureEight, MinimumJerk
+from adaptive_tracking.references.trajectories import Blend, Circle, FigureEight, MinimumJerk
 
 RNG = np.random.default_rng(1234)
 
@@ -357,8 +357,8 @@ def test_posture_term_keeps_the_task_identity(analytic):
 
 @pytest.fixture(scope="module")
 def space_robot_urdf_model():
-    from adaptive_tracking import robots
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model import robots
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
     loaded = robots.load("space_robot_2link")
     return loaded, PinocchioControlModel(loaded)

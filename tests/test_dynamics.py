@@ -1,4 +1,4 @@
-"""Slotine-Li dynamic regressor in base parameters (adaptive_tracking.dynamics), checked against
+"""Slotine-Li dynamic regressor in base parameters (adaptive_tracking.model.dynamics), checked against
 Pinocchio's own crba / computeCoriolisMatrix / computeGeneralizedGravity, finite differences and
 rnea, on every registered robot and on seeded random serial chains (fixed and prismatic joints;
 the "mixed" chains add continuous joints, q as (cos, sin))."""
@@ -12,8 +12,8 @@ import pinocchio as pin
 import pytest
 from random_chains import random_chain_model
 
-from adaptive_tracking import robots
-from adaptive_tracking.dynamics import DynamicRegressor, pivoted_qr_base_columns
+from adaptive_tracking.model import robots
+from adaptive_tracking.model.dynamics import DynamicRegressor, pivoted_qr_base_columns
 from adaptive_tracking.exceptions import ParameterError
 
 # Base-parameter counts: panda/ur5/xarm7 as in FACTS.md (and the issue); z1 with its gripper
@@ -287,7 +287,7 @@ def test_base_count_does_not_depend_on_the_samples(name):
 def test_batched_set_up_regressor_equals_per_state_rnea_regressors():
     """The set-up fills one array from one Pinocchio call per state (and the per-DoF columns in
     one batch): each state's rows must be exactly that state's torque regressor and columns."""
-    from adaptive_tracking.dynamics import JointTerms
+    from adaptive_tracking.model.dynamics import JointTerms
 
     loaded = robots.load("panda")
     regressor = DynamicRegressor(loaded.model, samples=5, joint_terms=JointTerms())
@@ -314,7 +314,7 @@ def test_panda_base_selection_is_pinned():
     the set-up's sampling or algebra must not move them. With the terms, joint1's armature
     (column 70) regroups with the rotational inertia about joint1's fixed axis, which moves one
     base column; the other 20 per-DoF columns are independent."""
-    from adaptive_tracking.dynamics import JointTerms
+    from adaptive_tracking.model.dynamics import JointTerms
 
     _, plain = registered("panda")
     np.testing.assert_array_equal(plain.base_indices, PANDA_BASE)

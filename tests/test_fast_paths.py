@@ -12,8 +12,8 @@ import pytest
 
 from adaptive_tracking.controllers import ABTTC, AJAC, Measurement, Reference
 from adaptive_tracking.exceptions import SingularJacobianError
-from adaptive_tracking.inverse import DampedRightInverse, RightInverse
-from adaptive_tracking.kinematics import KinematicRegressor
+from adaptive_tracking.controllers.inverse import DampedRightInverse, RightInverse
+from adaptive_tracking.model.kinematics import KinematicRegressor
 from adaptive_tracking.space_robot import SpaceRobotAnalyticModel
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

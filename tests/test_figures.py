@@ -1,4 +1,4 @@
-"""The PNG figures (adaptive_tracking.figures): which files a set of runs gets, their pixel size
+"""The PNG figures (adaptive_tracking.viz.figures): which files a set of runs gets, their pixel size
 (figure inches x DPI), the layout (fixed margins when every panel's labels fit, tight_layout
 when they do not, so that no label leaves the canvas or crosses the next panel), and that the
 panels reused from one PNG to the next draw pixel for pixel what a fresh figure per PNG draws."""
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from adaptive_tracking import figures
-from adaptive_tracking.figures import DPI, _Figure, write_figures
+from adaptive_tracking.viz import figures
+from adaptive_tracking.viz.figures import DPI, _Figure, write_figures
 from adaptive_tracking.simulation import SimulationResult
 
 

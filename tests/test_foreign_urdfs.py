@@ -21,9 +21,10 @@ import pinocchio as pin
 import pytest
 from random_chains import TOOL_FRAME, random_chain_urdf
 
-from adaptive_tracking import cli, robots
+from adaptive_tracking import cli
+from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import PhysicallyInvalidModelError, RobotLoadError
-from adaptive_tracking.pinocchio_model import PinocchioControlModel
+from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
 FIXTURES = Path(__file__).parent / "fixtures"
 ARM5 = FIXTURES / "arm5_continuous_prismatic.urdf"

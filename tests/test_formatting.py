@@ -1,4 +1,4 @@
-"""Numbers printed for people (`adaptive_tracking.formatting`): significant figures, units,
+"""Numbers printed for people (`adaptive_tracking.io.formatting`): significant figures, units,
 the settle-time convention (0.0 = never exceeded, None = still exceeds at the end), metrics
 lines, and that the module loads without numpy."""
 
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from adaptive_tracking import formatting as fmt
+from adaptive_tracking.io import formatting as fmt
 
 
 @pytest.mark.parametrize("value, text", [
@@ -104,7 +104,7 @@ def test_metrics_lines():
 
 
 def test_imports_without_numpy():
-    code = ("import sys, adaptive_tracking.formatting as f; "
+    code = ("import sys, adaptive_tracking.io.formatting as f; "
             "assert 'numpy' not in sys.modules, 'numpy imported'; print(f.seconds(0.94))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=60)

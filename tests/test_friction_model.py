@@ -10,16 +10,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.controllers import ABTTC, AJAC
-from adaptive_tracking.dynamics import JointTerms
+from adaptive_tracking.model.dynamics import JointTerms
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.gains import ABTTCGains, AJACGains
-from adaptive_tracking.pinocchio_model import PinocchioControlModel
+from adaptive_tracking.controllers.gains import ABTTCGains, AJACGains
+from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 from adaptive_tracking.simulation import PinocchioPlant, Truth, simulate
 from adaptive_tracking.simulation.friction import JointFriction
 from adaptive_tracking.space_robot import PAPER_EXPERIMENT
-from adaptive_tracking.trajectories import Circle
+from adaptive_tracking.references.trajectories import Circle
 
 WIDTH = 0.05
 

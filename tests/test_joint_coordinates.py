@@ -9,9 +9,9 @@ import pinocchio as pin
 import pytest
 from random_chains import random_chain_model
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.joint_coordinates import JointCoordinates
+from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
 
 def mixed_model():

@@ -1,5 +1,5 @@
-"""Kinematic regressor, J_0, estimated Jacobian and its rate (adaptive_tracking.kinematics) and the
-ControlModel wrapper (adaptive_tracking.pinocchio_model), checked against Pinocchio's frame
+"""Kinematic regressor, J_0, estimated Jacobian and its rate (adaptive_tracking.model.kinematics) and the
+ControlModel wrapper (adaptive_tracking.model.pinocchio_model), checked against Pinocchio's frame
 Jacobians and finite differences on every registered robot and on seeded random serial chains
 (random axes and placement rotations, fixed and prismatic joints; the "mixed" chains add
 continuous joints, q as (cos, sin), so finite differences move q with pin.integrate)."""
@@ -13,11 +13,11 @@ import pinocchio as pin
 import pytest
 from random_chains import random_chain_model
 
-from adaptive_tracking import robots
-from adaptive_tracking.control_model import ControlModel
+from adaptive_tracking.model import robots
+from adaptive_tracking.model.control_model import ControlModel
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.kinematics import KinematicRegressor
-from adaptive_tracking.pinocchio_model import PinocchioControlModel
+from adaptive_tracking.model.kinematics import KinematicRegressor
+from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
 REGISTERED = sorted(robots.registered_robots())
 CHAIN_SEEDS = [0, 1, 2, 3, 6, 7]

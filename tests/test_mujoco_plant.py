@@ -12,7 +12,8 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco", reason="the MuJoCo plant needs the optional 'mujoco' package")
 
-from adaptive_tracking import robots, scenario
+from adaptive_tracking import scenario
+from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import ParameterError, RobotLoadError
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 from adaptive_tracking.simulation import PinocchioPlant, Plant

@@ -1,4 +1,4 @@
-"""`adaptive_tracking.outputs`: files written atomically, output directories that are whole or
+"""`adaptive_tracking.io.outputs`: files written atomically, output directories that are whole or
 absent (refusals that create nothing, a lock against a second writer, overwrite that replaces
 whole, a failed or interrupted run kept beside the target), and signals as exceptions.
 
@@ -20,7 +20,7 @@ import pytest
 from process_helpers import cli_env, read_only_prefix
 
 from adaptive_tracking.exceptions import AdaptiveTrackingError, OutputError
-from adaptive_tracking.outputs import (
+from adaptive_tracking.io.outputs import (
     Interrupted,
     OutputDirectory,
     OutputLock,
@@ -148,7 +148,7 @@ def test_read_only_file_system_is_refused_for_real(tmp_path):
         pytest.skip("no way to make a read-only directory here (root without unshare)")
     script = textwrap.dedent(f"""
         from adaptive_tracking.exceptions import OutputError
-        from adaptive_tracking.outputs import OutputDirectory
+        from adaptive_tracking.io.outputs import OutputDirectory
         for target in ({str(read_only / 'run')!r}, {str(read_only / 'a' / 'b')!r}):
             try:
                 OutputDirectory(target)
@@ -271,7 +271,7 @@ def test_a_second_writer_is_refused_in_one_line(tmp_path):
 def test_a_second_writer_in_another_process_is_refused(tmp_path):
     target = tmp_path / "run"
     script = textwrap.dedent(f"""
-        from adaptive_tracking.outputs import OutputDirectory
+        from adaptive_tracking.io.outputs import OutputDirectory
         from adaptive_tracking.exceptions import OutputError
         try:
             with OutputDirectory({str(target)!r}) as directory:
@@ -345,7 +345,7 @@ def test_a_caught_interrupt_does_not_turn_into_death_by_sigint(tmp_path):
     (package / "__init__.py").write_text("")
     (package / "__main__.py").write_text(textwrap.dedent("""
         import sys
-        from adaptive_tracking.outputs import forget_caught_interrupt
+        from adaptive_tracking.io.outputs import forget_caught_interrupt
         try:
             exec("raise KeyboardInterrupt")
         except KeyboardInterrupt:

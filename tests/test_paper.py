@@ -11,7 +11,7 @@ import pytest
 
 from adaptive_tracking import cli
 from adaptive_tracking.experiments.paper import comparison_table, paper_setup, run_controller
-from adaptive_tracking.metrics import METRIC_KEYS, compute_metrics
+from adaptive_tracking.simulation.metrics import METRIC_KEYS, compute_metrics
 from adaptive_tracking.space_robot import PAPER_EXPERIMENT, paper_kinematic_parameters
 
 FIGURES = ("path.png", "tracking_error.png", "torque.png", "kinematic_estimates.png",
@@ -105,7 +105,7 @@ def test_abttc_settles_by_about_5_s_while_ajac_is_still_far_off():
 
 def test_figures_of_a_single_3d_run_without_truth(tmp_path):
     """write_figures also serves `run` on any arm: one run, a 3-D task, no Lyapunov log."""
-    from adaptive_tracking.figures import write_figures
+    from adaptive_tracking.viz.figures import write_figures
     from adaptive_tracking.simulation import SimulationResult
 
     t = np.linspace(0.0, 2.0, 201)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptive_tracking.dynamics import JointTerms
+from adaptive_tracking.model.dynamics import JointTerms
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 from adaptive_tracking.scenario.physics import ARM_DEFAULT, PAPER_DEFAULT, Physics, apply_physics

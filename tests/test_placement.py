@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptive_tracking import robots, scenario
+from adaptive_tracking import scenario
+from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import ParameterError, TrajectoryError
 from adaptive_tracking.scenario import placement as placement_module
 from adaptive_tracking.scenario.build import rest_configuration

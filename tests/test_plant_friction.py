@@ -8,7 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptive_tracking import robots, scenario
+from adaptive_tracking import scenario
+from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.simulation import PinocchioPlant
 from adaptive_tracking.simulation.friction import DEFAULT_COULOMB_WIDTH, JointFriction

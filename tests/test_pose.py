@@ -11,11 +11,11 @@ import pytest
 import adaptive_tracking as at
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.controllers.task import PoseTask, orientation_error_angle
-from adaptive_tracking.default_gains import abttc_default_gains, ajac_default_gains
+from adaptive_tracking.controllers.default_gains import abttc_default_gains, ajac_default_gains
 from adaptive_tracking.exceptions import TaskSpecError, TrajectoryError
-from adaptive_tracking.metrics import compute_metrics
-from adaptive_tracking.orientation import OrientationReference, PoseTrajectory
-from adaptive_tracking.trajectories import Blend
+from adaptive_tracking.simulation.metrics import compute_metrics
+from adaptive_tracking.references.orientation import OrientationReference, PoseTrajectory
+from adaptive_tracking.references.trajectories import Blend
 
 H = 1e-6
 
@@ -135,7 +135,7 @@ def test_lyapunov_function_never_increases_on_a_pose_task(panda_pose, name):
 
 
 def test_pose_task_grammar():
-    from adaptive_tracking.robots import parse_task
+    from adaptive_tracking.model.robots import parse_task
 
     assert parse_task("pose") == ("xyz", True)
     assert parse_task("xy,rx,ry,rz") == ("xy", True)
@@ -147,7 +147,7 @@ def test_pose_task_grammar():
 
 
 def test_pose_runs_draw_an_orientation_figure(panda_pose, tmp_path):
-    from adaptive_tracking.figures import write_figures
+    from adaptive_tracking.viz.figures import write_figures
 
     _, model, _ = panda_pose
     _, result = _pose_run(panda_pose, "abttc", model.nominal_kinematic_parameters(),

@@ -98,7 +98,7 @@ def _paper_loop(controller_name, sign=1.0, duration=1.0, dt=2.5e-4):
     """The paper's case 1 on the URDF path with tight boxes around the truth and the initial
     estimate (both in the inner box), which the estimates reach during the run."""
     from adaptive_tracking.experiments.paper import paper_setup
-    from adaptive_tracking.gains import ABTTCGains, AJACGains
+    from adaptive_tracking.controllers.gains import ABTTCGains, AJACGains
     from adaptive_tracking.simulation import simulate
 
     setup = paper_setup(case=1, model_path="urdf")
@@ -156,10 +156,10 @@ def test_a_projection_with_the_wrong_sign_breaks_the_bounds():
 def test_default_bounds_hold_every_scenarios_truth_and_initial_estimates(name):
     """1 kg on a 0.15 m tool, the URDF's own friction, 30 % parameter error (three seeds): the
     truth in the inner box (where the proof holds), the initial estimates in the box."""
-    from adaptive_tracking import robots
-    from adaptive_tracking.default_gains import default_bounds
-    from adaptive_tracking.dynamics import JointTerms
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model import robots
+    from adaptive_tracking.controllers.default_gains import default_bounds
+    from adaptive_tracking.model.dynamics import JointTerms
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
     from adaptive_tracking.scenario import build_true_plant, default_tool_direction, nominal_estimates
     from adaptive_tracking.simulation.friction import JointFriction
 

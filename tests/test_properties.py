@@ -25,9 +25,9 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from random_chains import random_chain_model  # noqa: E402
 
-from adaptive_tracking.dynamics import DynamicRegressor  # noqa: E402
-from adaptive_tracking.joint_coordinates import JointCoordinates  # noqa: E402
-from adaptive_tracking.kinematics import KinematicRegressor  # noqa: E402
+from adaptive_tracking.model.dynamics import DynamicRegressor  # noqa: E402
+from adaptive_tracking.model.joint_coordinates import JointCoordinates  # noqa: E402
+from adaptive_tracking.model.kinematics import KinematicRegressor  # noqa: E402
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TASK_ROWS = [[0], [1], [2], [0, 1], [0, 2], [1, 2], [0, 1, 2]]

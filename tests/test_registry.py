@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from adaptive_tracking.choices import CONTROLLER_NAMES
+from adaptive_tracking.io.choices import CONTROLLER_NAMES
 from adaptive_tracking.controllers import ABTTC, AJAC, registry
 from adaptive_tracking.exceptions import GainError, ParameterError
-from adaptive_tracking.gains import ABTTCGains, AJACGains
+from adaptive_tracking.controllers.gains import ABTTCGains, AJACGains
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 
 

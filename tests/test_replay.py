@@ -8,7 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptive_tracking import robots, space_robot
+from adaptive_tracking import space_robot
+from adaptive_tracking.model import robots
 from adaptive_tracking.viz import scene
 from adaptive_tracking.viz.replay import (ReplayRun, read_replay, replay_summary, side_by_side,
                                           write_replay)
@@ -209,7 +210,7 @@ def test_paper_command_end_to_end_writes_a_replay_that_serve_lists(tmp_path, cap
     import urllib.request
 
     from adaptive_tracking.cli import main
-    from adaptive_tracking.server import start_server
+    from adaptive_tracking.viz.server import start_server
 
     out = tmp_path / "paper" / "case1"
     assert main(["paper", "--case", "1", "--duration", "1", "--view", "--out", str(out)]) == 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import FrameNotFoundError, RobotLoadError, TaskSpecError
 
 EXPECTED_JOINTS = {"space_robot_2link": 3, "panda": 7, "ur5": 6, "xarm7": 7, "z1": 6}

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.cli import main
-from adaptive_tracking.metrics import METRIC_KEYS
+from adaptive_tracking.simulation.metrics import METRIC_KEYS
 
 NPZ_KEYS = {"t", "q", "dq", "x", "dx", "x_d", "dx_d", "tau", "theta_k_hat", "theta_d_hat",
             "lyapunov", "meta"}

@@ -9,14 +9,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptive_tracking import robots, scenario
-from adaptive_tracking.default_gains import (
+from adaptive_tracking import scenario
+from adaptive_tracking.model import robots
+from adaptive_tracking.controllers.default_gains import (
     abttc_default_gains,
     estimated_mass_matrix,
     payload_parameter_change,
 )
 from adaptive_tracking.exceptions import ParameterError, TrajectoryError
-from adaptive_tracking.pinocchio_model import PinocchioControlModel
+from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
 ARMS = ("panda", "ur5", "xarm7", "z1")
 ALL_ROBOTS = ARMS + ("space_robot_2link",)

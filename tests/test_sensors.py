@@ -79,7 +79,7 @@ def test_bad_camera_settings_and_pose_tasks_are_refused():
 def test_the_simulator_feeds_the_camera_to_the_controller_and_logs_the_truth():
     from adaptive_tracking.experiments.paper import paper_setup, run_controller  # noqa: F401
     from adaptive_tracking.controllers import ABTTC
-    from adaptive_tracking.gains import ABTTCGains
+    from adaptive_tracking.controllers.gains import ABTTCGains
     from adaptive_tracking.simulation import simulate
 
     setup = paper_setup(case=1, model_path="urdf")

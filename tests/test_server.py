@@ -31,10 +31,10 @@ import numpy as np
 import pytest
 from viz_fixtures import serving, synthetic_run, write_run_folder
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.cli import main as cli_main
 from adaptive_tracking.exceptions import ServeError
-from adaptive_tracking.server import find_runs, make_server, start_server
+from adaptive_tracking.viz.server import find_runs, make_server, start_server
 
 
 @pytest.fixture(scope="module")
@@ -529,7 +529,7 @@ def test_two_host_headers_are_refused(server):
 
 
 def test_host_policy_follows_the_bind_address():
-    from adaptive_tracking.server import HostPolicy, host_name
+    from adaptive_tracking.viz.server import HostPolicy, host_name
 
     loopback = HostPolicy.for_bind("127.0.0.1")
     assert loopback.allows("localhost:8000") and loopback.allows("[::1]")

@@ -19,12 +19,12 @@ import json
 import numpy as np
 import pytest
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.controllers import ABTTC, AJAC, Measurement, Reference
-from adaptive_tracking.disturbances import PaperDisturbance
+from adaptive_tracking.references.disturbances import PaperDisturbance
 from adaptive_tracking.exceptions import ParameterError, TrajectoryError
-from adaptive_tracking.gains import ABTTCGains, AJACGains, guaranteed_l2_gain
-from adaptive_tracking.metrics import METRIC_KEYS, compute_metrics
+from adaptive_tracking.controllers.gains import ABTTCGains, AJACGains, guaranteed_l2_gain
+from adaptive_tracking.simulation.metrics import METRIC_KEYS, compute_metrics
 from adaptive_tracking.simulation import PinocchioPlant, Truth, load_npz, simulate
 from adaptive_tracking.space_robot import (
     PAPER_EXPERIMENT,
@@ -32,7 +32,7 @@ from adaptive_tracking.space_robot import (
     paper_dynamic_parameters,
     paper_kinematic_parameters,
 )
-from adaptive_tracking.trajectories import Circle, MinimumJerk
+from adaptive_tracking.references.trajectories import Circle, MinimumJerk
 
 DT = 1e-3
 PAPER = PAPER_EXPERIMENT
@@ -256,7 +256,7 @@ def test_theorem_2_l2_gain_inequality_with_the_paper_disturbance(space_robot, an
 
 
 def _exact_estimate_run(loaded, q0, controller_class, duration=1.0):
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
     model = PinocchioControlModel(loaded, samples=120)
     plant = PinocchioPlant.from_loaded(loaded)
@@ -280,7 +280,7 @@ def _exact_estimate_run(loaded, q0, controller_class, duration=1.0):
 
 
 def _comfortable_configuration(loaded):
-    from adaptive_tracking.robots import sample_configurations
+    from adaptive_tracking.model.robots import sample_configurations
 
     if loaded.spec.name == "space_robot_2link":
         return np.array(PAPER.q0)
@@ -316,7 +316,7 @@ def test_exact_initial_estimates_track_on_a_random_chain_with_prismatic_joints(t
     """x' = Y_k theta_k + J_0 q' with J_0 != 0 (prismatic joints on the support)."""
     from random_chains import TOOL_FRAME, write_random_chain
 
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
     for seed in range(20):
         path = write_random_chain(tmp_path, seed, joints=5, prismatic_probability=0.5)

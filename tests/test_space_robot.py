@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import ParameterError, RobotLoadError
 from adaptive_tracking.space_robot import (
     PAPER_EXPERIMENT,
@@ -45,7 +45,7 @@ def floating():
 
 @pytest.fixture(scope="module")
 def generic(equivalent):
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
     return PinocchioControlModel(equivalent[0])
 
@@ -189,7 +189,7 @@ def test_floating_models_are_planar_rooted_with_visuals(floating):
 
 
 def test_analytic_model_satisfies_the_control_model_protocol():
-    from adaptive_tracking.control_model import ControlModel
+    from adaptive_tracking.model.control_model import ControlModel
 
     assert isinstance(ANALYTIC, ControlModel)
     q, dq, v, a = next(random_states(1, seed=9))

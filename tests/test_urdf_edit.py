@@ -1,4 +1,4 @@
-"""The true robot's URDF (adaptive_tracking.urdf_edit, written with yourdfpy) as an independent
+"""The true robot's URDF (adaptive_tracking.model.urdf_edit, written with yourdfpy) as an independent
 cross-check of the Pinocchio edit that builds the true plant (scenario.build_true_plant): loaded
 back by robots.load_robot, it must give the same mass matrix, gravity, inverse dynamics, tool-tip
 placement and Jacobian on random configurations (panda, ur5, z1 and a random chain; payload,
@@ -17,7 +17,8 @@ import pinocchio as pin
 import pytest
 from random_chains import TOOL_FRAME, write_random_chain
 
-from adaptive_tracking import robots, scenario, urdf_edit
+from adaptive_tracking import scenario
+from adaptive_tracking.model import robots, urdf_edit
 from adaptive_tracking.exceptions import ParameterError
 
 TOLERANCE = 1e-10

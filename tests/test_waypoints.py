@@ -10,7 +10,7 @@ import pytest
 
 from adaptive_tracking.exceptions import TrajectoryError
 from adaptive_tracking.scenario.waypoints import read_waypoints
-from adaptive_tracking.trajectories import MinimumJerk, Waypoints
+from adaptive_tracking.references.trajectories import MinimumJerk, Waypoints
 
 TIMES = np.array([0.5, 1.5, 2.0, 3.5, 5.0])
 POINTS = np.array([[0.4, 0.0, 0.45], [0.45, 0.05, 0.47], [0.43, 0.1, 0.5], [0.38, 0.06, 0.48],

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptive_tracking import robots
+from adaptive_tracking.model import robots
 
 # Rest postures away from joint limits; amplitude (rad) and frequency (Hz) of the motion.
 REST = {
@@ -98,7 +98,7 @@ def write_run_folder(folder: Path, replay_runs=None, metrics=None) -> Path:
 @contextlib.contextmanager
 def serving(directory, **options):
     """A run browser on 127.0.0.1, port 0, stopped (threads and all) whatever the test does."""
-    from adaptive_tracking.server import start_server
+    from adaptive_tracking.viz.server import start_server
 
     server, thread = start_server(directory, port=0, **options)
     try:

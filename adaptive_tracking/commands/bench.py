@@ -18,7 +18,7 @@ differences per robot and scenario, plots). A non-empty DIR is refused unless
 --resume (run only the cases whose file is missing) or --overwrite (replace DIR whole). Ctrl-C
 or SIGTERM stops the bench within a second (exit 130 / 143), workers included, keeps the
 finished cases, writes the reports from them and says so. Scenarios, metrics and the store:
-`adaptive_tracking.bench`.
+`adaptive_tracking.commands.bench_grid`.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def _stderr(message: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from adaptive_tracking.outputs import (
+    from adaptive_tracking.io.outputs import (
         forget_caught_interrupt,
         interrupt_exit_code,
         interrupt_name,
@@ -96,8 +96,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace, state: dict) -> int:
-    from adaptive_tracking import bench
-    from adaptive_tracking.outputs import (
+    from adaptive_tracking.commands import bench_grid as bench
+    from adaptive_tracking.io.outputs import (
         deferred_signals,
         forget_caught_interrupt,
         interrupt_exit_code,
@@ -178,8 +178,8 @@ def robots_and_frames(robots, frames) -> list:
     for the i-th path (or one frame for all). Unknown names, missing files, frames that do
     not match the paths in number, or that a URDF does not have, fail here, before any case
     runs (the URDF is loaded once to check its frame)."""
-    from adaptive_tracking import bench
-    from adaptive_tracking import robots as registry
+    from adaptive_tracking.commands import bench_grid as bench
+    from adaptive_tracking.model import robots as registry
     from adaptive_tracking.exceptions import FrameNotFoundError, ParameterError
 
     names = _split(robots) or bench.default_robots()

@@ -89,8 +89,8 @@ def check_model(
     import pinocchio as pin
 
     from adaptive_tracking.exceptions import ParameterError
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
-    from adaptive_tracking.robots import load
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.robots import load
 
     if states < 1:
         raise ParameterError(f"--states must be at least 1, got {states}")
@@ -208,8 +208,8 @@ def _joint_terms_check(loaded, samples: int, seed: int, states: int):
     import numpy as np
     import pinocchio as pin
 
-    from adaptive_tracking.dynamics import JointTerms
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.dynamics import JointTerms
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
     from adaptive_tracking.simulation.friction import JointFriction
 
     extended = PinocchioControlModel(loaded, samples=samples, seed=seed, joint_terms=JointTerms())

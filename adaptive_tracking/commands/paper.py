@@ -6,7 +6,7 @@
 
 Without --case both cases run, into DIR/case1 and DIR/case2. Each case directory gets
 metrics.json, log_<controller>.npz, PNG figures (cf. Figs. 3-9) and replay.html. DIR is written
-whole or not at all (`adaptive_tracking.outputs.OutputDirectory`): a non-empty DIR is refused
+whole or not at all (`adaptive_tracking.io.outputs.OutputDirectory`): a non-empty DIR is refused
 unless --overwrite, a second writer is refused, and an interrupted or failed run keeps what it
 computed in DIR.incomplete.
 """
@@ -21,7 +21,7 @@ from adaptive_tracking.commands.arguments import (
     integer_at_least,
     positive,
 )
-from adaptive_tracking.choices import BACKEND_NAMES
+from adaptive_tracking.io.choices import BACKEND_NAMES
 from adaptive_tracking.exceptions import ParameterError
 
 
@@ -74,7 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from adaptive_tracking.experiments.paper import run_case
-    from adaptive_tracking.outputs import OutputDirectory, sigterm_as_interrupt
+    from adaptive_tracking.io.outputs import OutputDirectory, sigterm_as_interrupt
 
     if args.dt > 0.05:
         raise ParameterError(f"--dt {args.dt} s is too coarse for the paper's dynamics (use <= 0.05)")

@@ -13,11 +13,11 @@ tool and parameter error, end to end.
 Writes into DIR what `paper` writes: metrics.json ({"<controller>": {...}} with the same keys,
 plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html, and
 true_robot.urdf: the true robot (nominal URDF + `tool_tip` link + payload sphere + perturbed
-lengths, written with yourdfpy by `adaptive_tracking.urdf_edit`; its task frame is `tool_tip`),
+lengths, written with yourdfpy by `adaptive_tracking.model.urdf_edit`; its task frame is `tool_tip`),
 which the replay draws with its tool and payload (the nominal robot if the export fails). The
 scenario
 (true plant, knowledge, placement) is `adaptive_tracking.scenario`; the gains are
-`adaptive_tracking.default_gains`. Unreachable or singular trajectories are refused before
+`adaptive_tracking.controllers.default_gains`. Unreachable or singular trajectories are refused before
 simulating; when no rest posture fits the path, the refusal says the largest size that does.
 Joints off the task chain are locked (one line says which; `--keep-joints` controls them) and
 URDF warnings print as `warning: ...` on stderr. The meta block's q_rest and q0 are readable
@@ -32,7 +32,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from adaptive_tracking.choices import CONTROLLER_NAMES
+from adaptive_tracking.io.choices import CONTROLLER_NAMES
 from adaptive_tracking.commands import physics
 from adaptive_tracking.commands.arguments import (
     fraction,
@@ -52,7 +52,7 @@ if TYPE_CHECKING:
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags shared by `run` (and reusable by other commands): the scenario's definition."""
-    from adaptive_tracking.choices import DISTURBANCE_KINDS, TRAJECTORY_KINDS
+    from adaptive_tracking.io.choices import DISTURBANCE_KINDS, TRAJECTORY_KINDS
 
     parser.add_argument("--frame", default=None,
                         help="task frame (required for a URDF path; overrides a robot's default)")
@@ -166,7 +166,7 @@ def config_from_args(args: argparse.Namespace):
                              f"{args.trajectory!r}")
     keep_joints = None
     if args.keep_joints is not None:
-        from adaptive_tracking.robots import parse_keep_joints
+        from adaptive_tracking.model.robots import parse_keep_joints
 
         keep_joints = parse_keep_joints(args.keep_joints)
     return ScenarioConfig(
@@ -207,7 +207,7 @@ def config_from_args(args: argparse.Namespace):
 def _plane(args: argparse.Namespace) -> str:
     """The path's plane; a --plane that would not be used is refused (ParameterError)."""
     from adaptive_tracking.exceptions import ParameterError
-    from adaptive_tracking.robots import parse_task
+    from adaptive_tracking.model.robots import parse_task
 
     if args.plane is None:
         return "xy"
@@ -227,7 +227,7 @@ def write_true_robot(writer, scenario):
     """DIR/true_robot.urdf of the scenario's true plant; returns its RobotSpec (task frame
     `tool_tip`), or None after a one-line warning when the export fails (the replay then
     draws the nominal robot)."""
-    from adaptive_tracking.urdf_edit import TRUE_ROBOT_FILENAME, write_true_plant_urdf
+    from adaptive_tracking.model.urdf_edit import TRUE_ROBOT_FILENAME, write_true_plant_urdf
 
     return writer.secondary(
         "true_robot.urdf",
@@ -281,7 +281,7 @@ def announce_model(scenario, echo=print) -> None:
 def summary_lines(name: str, metrics: dict) -> list[str]:
     """A short summary of one run's metrics, rounded for people (`formatting`); metrics.json
     keeps full precision."""
-    from adaptive_tracking import formatting as f
+    from adaptive_tracking.io import formatting as f
 
     ratio = metrics.get("max_torque_ratio")
     lines = [
@@ -392,7 +392,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
 
 
 def run(args: argparse.Namespace) -> int:
-    from adaptive_tracking.outputs import OutputDirectory, sigterm_as_interrupt
+    from adaptive_tracking.io.outputs import OutputDirectory, sigterm_as_interrupt
 
     config = config_from_args(args)
     directory = OutputDirectory(args.out, args.overwrite)  # refused here, before any work

@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from adaptive_tracking.server import find_runs, make_server
+    from adaptive_tracking.viz.server import find_runs, make_server
     from adaptive_tracking.viz.study_page import find_studies
 
     server = make_server(args.directory, host=args.host, port=args.port, quiet=args.quiet,

@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from adaptive_tracking.outputs import (
+    from adaptive_tracking.io.outputs import (
         forget_caught_interrupt,
         interrupt_exit_code,
         sigterm_as_interrupt,

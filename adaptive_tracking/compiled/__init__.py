@@ -6,7 +6,7 @@ cached on disk, with the readable Python path as the reference it must match.
     ScenarioConfig(..., backend="compiled");   adaptive-tracking paper|run --backend compiled
 
 How it keeps one source of truth: the controllers' equation groups (ABTTC's and AJAC's methods
-and the right inverse of `adaptive_tracking.inverse`) are evaluated on numpy object arrays of
+and the right inverse of `adaptive_tracking.controllers.inverse`) are evaluated on numpy object arrays of
 CasADi SX scalars with symbolic gains (`laws`), on symbolic versions of the same robot models
 (`models`, built by `symbolic` from the constant `pin.Model`s), and the expressions they return
 are what is compiled. A law changed in Python is a law changed in the compiled backend.

@@ -6,7 +6,7 @@ is a `SymbolicControlModel`, whose gains are SX symbols (through the controller'
 code) and whose right inverse records its singularity test instead of raising. Calling the copy's
 `output(...)` / `lyapunov_expression(...)` on object arrays of SX then runs exactly the Python
 methods (tracking errors, kinematic_update, virtual_control, estimated_sliding, control_torque,
-dynamic_update, and the right inverse with its rate of `adaptive_tracking.inverse`), and what
+dynamic_update, and the right inverse with its rate of `adaptive_tracking.controllers.inverse`), and what
 they return are the expressions the compiled backend generates C code from.
 
 Gains are inputs (`gain_vector(controller)` packs a controller's resolved gains in the order of
@@ -29,7 +29,7 @@ import numpy as np
 from adaptive_tracking.compiled.symbolic import as_objects
 from adaptive_tracking.controllers.base import jacobian_and_rate_of
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
-from adaptive_tracking.inverse import RightInverse
+from adaptive_tracking.controllers.inverse import RightInverse
 
 
 class SingularityRecorder:

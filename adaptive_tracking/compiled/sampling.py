@@ -83,7 +83,7 @@ def _blend(trajectory, t):
 
 def reference_blocks(trajectory, t):
     """[x_d, x_d', x_d''] at the times t (T,), each (T, m), or None for a class not known here."""
-    from adaptive_tracking import trajectories
+    from adaptive_tracking.references import trajectories
 
     vectorized = {trajectories.Circle: _circle, trajectories.FigureEight: _figure_eight,
                   trajectories.MinimumJerk: _minimum_jerk, trajectories.Blend: _blend}
@@ -103,7 +103,7 @@ def reference_rows(trajectory, times) -> np.ndarray:
 
 def disturbance_rows(disturbance, times, n: int) -> np.ndarray:
     """tau_d at each time, (T, n)."""
-    from adaptive_tracking import disturbances
+    from adaptive_tracking.references import disturbances
     from adaptive_tracking.scenario.disturbance import ScaledPaperDisturbance
 
     t = np.asarray(times, dtype=float)

@@ -33,14 +33,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.control_model import ControlModel
+from adaptive_tracking.model.control_model import ControlModel
 from adaptive_tracking.controllers.base import (
     Controller,
     Measurement,
     NullSpacePosture,
     Reference,
 )
-from adaptive_tracking.gains import ABTTCGains, guaranteed_l2_gain
+from adaptive_tracking.controllers.gains import ABTTCGains, guaranteed_l2_gain
 
 
 class ABTTC(Controller):

@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.control_model import ControlModel
+from adaptive_tracking.model.control_model import ControlModel
 from adaptive_tracking.controllers.base import (
     Controller,
     Measurement,
     NullSpacePosture,
     Reference,
 )
-from adaptive_tracking.gains import AJACGains
+from adaptive_tracking.controllers.gains import AJACGains
 
 
 class AJAC(Controller):

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptive_tracking.control_model import ControlModel
+from adaptive_tracking.model.control_model import ControlModel
 from adaptive_tracking.controllers.task import task_of
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.inverse import Factorization, RightInverse
+from adaptive_tracking.controllers.inverse import Factorization, RightInverse
 
 
 @dataclass(slots=True)

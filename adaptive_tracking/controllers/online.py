@@ -47,7 +47,7 @@ from adaptive_tracking.exceptions import (
     MeasurementError,
     ParameterError,
 )
-from adaptive_tracking.validation import positive_number
+from adaptive_tracking.io.validation import positive_number
 
 CHECKPOINT_FORMAT = "adaptive_tracking.OnlineController/1"
 

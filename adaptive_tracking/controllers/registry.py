@@ -7,7 +7,7 @@ of listing controller names, so a new controller is added here once:
     gains, posture, details = entry.default_gains(control_model, q_rest, theta_k0, theta_d0, dt)
     controller = entry.build(control_model, gains, theta_k0, theta_d0, posture=posture)
 
-`default_gains` is the documented rule of `adaptive_tracking.default_gains`, imported on first
+`default_gains` is the documented rule of `adaptive_tracking.controllers.default_gains`, imported on first
 use (it needs the model layer; the controllers themselves know no Pinocchio).
 `with_overrides(gains, {"eta": 400.0}, flag)` replaces named gains, refusing unknown names with
 the list of the gains there are.
@@ -24,7 +24,7 @@ from adaptive_tracking.controllers.abttc import ABTTC
 from adaptive_tracking.controllers.ajac import AJAC
 from adaptive_tracking.controllers.base import Controller
 from adaptive_tracking.exceptions import GainError, ParameterError
-from adaptive_tracking.gains import ABTTCGains, AJACGains
+from adaptive_tracking.controllers.gains import ABTTCGains, AJACGains
 
 
 @dataclass(frozen=True)
@@ -55,9 +55,9 @@ class ControllerEntry:
 _ENTRIES: dict[str, ControllerEntry] = {
     entry.name: entry
     for entry in (
-        ControllerEntry("abttc", ABTTC, ABTTCGains, "adaptive_tracking.default_gains:abttc_default_gains",
+        ControllerEntry("abttc", ABTTC, ABTTCGains, "adaptive_tracking.controllers.default_gains:abttc_default_gains",
                         "the paper's adaptive backstepping tracking controller"),
-        ControllerEntry("ajac", AJAC, AJACGains, "adaptive_tracking.default_gains:ajac_default_gains",
+        ControllerEntry("ajac", AJAC, AJACGains, "adaptive_tracking.controllers.default_gains:ajac_default_gains",
                         "approximate-Jacobian adaptive controller (Cheah, Liu, Slotine 2006)"),
     )
 }

@@ -73,9 +73,9 @@ class PaperSetup:
 
 def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
     """Build the section-4 experiment for `case` (1 or 2) with the controller model `model_path`."""
-    from adaptive_tracking import robots
-    from adaptive_tracking.disturbances import PaperDisturbance
-    from adaptive_tracking.gains import ABTTCGains, AJACGains
+    from adaptive_tracking.model import robots
+    from adaptive_tracking.references.disturbances import PaperDisturbance
+    from adaptive_tracking.controllers.gains import ABTTCGains, AJACGains
     from adaptive_tracking.simulation import PinocchioPlant, Truth
     from adaptive_tracking.space_robot import (
         PAPER_EXPERIMENT,
@@ -85,7 +85,7 @@ def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
         paper_dynamic_parameters,
         paper_kinematic_parameters,
     )
-    from adaptive_tracking.trajectories import Circle
+    from adaptive_tracking.references.trajectories import Circle
 
     if case not in CASES:
         raise ParameterError(f"--case {case!r}: the paper has cases 1 (no disturbance) and 2 (disturbance)")
@@ -103,7 +103,7 @@ def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
         meta["parameter_names"] = {"theta_k": control_model.kinematic_parameter_names,
                                    "theta_d": control_model.dynamic_parameter_names}
     else:
-        from adaptive_tracking.pinocchio_model import PinocchioControlModel
+        from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
         control_model = PinocchioControlModel(loaded)
         fitted = fit_paper_initial_estimates(control_model)
@@ -172,7 +172,7 @@ def run_controller(setup: PaperSetup, name: str, duration: float, dt: float = 1e
 def comparison_table(metrics: dict, title: str = "") -> str:
     """A plain-text table of the main metrics, one column per controller, with numbers rounded
     for people (`formatting`: `0.94 s`, `not reached`); metrics.json keeps full precision."""
-    from adaptive_tracking import formatting
+    from adaptive_tracking.io import formatting
 
     settle = formatting.settle_time
     number = functools.partial(formatting.significant, missing="-")
@@ -229,7 +229,7 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     "compiled" runs the closed loop in generated C (adaptive_tracking.compiled), refusing what it
     does not cover before anything is written."""
     from adaptive_tracking.experiments.preflight import probe_sampling_rate
-    from adaptive_tracking.metrics import compute_metrics
+    from adaptive_tracking.simulation.metrics import compute_metrics
     from adaptive_tracking.simulation.recording import check_run_fits
     from adaptive_tracking.viz.replay import ReplayRun, side_by_side
 

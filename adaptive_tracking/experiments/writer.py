@@ -74,7 +74,7 @@ class RunWriter:
 
     def figures(self, **kwargs) -> None:
         """The PNG figures of every run kept so far (`figures.write_figures` keywords)."""
-        from adaptive_tracking.figures import write_figures
+        from adaptive_tracking.viz.figures import write_figures
 
         self.secondary("figures", lambda: write_figures(self.directory, self.results, **kwargs))
 

@@ -12,7 +12,7 @@ A scenario is the experiment a control engineer sets up on a real arm:
   rewriting the URDF with yourdfpy: the nominal model already has its fixed
   links merged and its locked joints removed, so editing it keeps the joint tree identical to the
   controller's model by construction (the base-parameter maps apply unchanged), is exact (no
-  float formatting round trip), and costs microseconds. `adaptive_tracking.urdf_edit` writes
+  float formatting round trip), and costs microseconds. `adaptive_tracking.model.urdf_edit` writes
   the same truth as a URDF with yourdfpy (tool tip, payload, scaled lengths): `run` saves it as
   DIR/true_robot.urdf and its replay draws it; tests/test_urdf_edit.py checks that this edit
   and that URDF give the same dynamics and tool tip.
@@ -37,7 +37,7 @@ A scenario is the experiment a control engineer sets up on a real arm:
   other arms rescaled joint by joint by effective inertia), constant or sinusoidal.
 
 `build_scenario(ScenarioConfig(...))` assembles all of it with the default gains of the
-controller registry (`adaptive_tracking.default_gains`); `Scenario.simulate()` and
+controller registry (`adaptive_tracking.controllers.default_gains`); `Scenario.simulate()` and
 `Scenario.metrics(result)` run it.
 
 The package has one module per concern, each importing only those before it:
@@ -51,7 +51,7 @@ The package has one module per concern, each importing only those before it:
 Units: SI throughout (m, kg, kg m^2, rad, s).
 """
 
-from adaptive_tracking.payload import PAYLOAD_RADIUS, payload_inertia
+from adaptive_tracking.model.payload import PAYLOAD_RADIUS, payload_inertia
 from adaptive_tracking.scenario.build import (
     Scenario,
     ScenarioConfig,

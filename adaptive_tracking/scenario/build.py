@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.payload import PAYLOAD_RADIUS
+from adaptive_tracking.model.payload import PAYLOAD_RADIUS
 from adaptive_tracking.scenario.disturbance import make_disturbance
 from adaptive_tracking.scenario.knowledge import nominal_estimates
 from adaptive_tracking.scenario.placement import (
@@ -98,7 +98,7 @@ def with_orientation(placement: Placement, plant, config) -> Placement:
     `orientation_axis` (orientation.OrientationReference)."""
     import dataclasses
 
-    from adaptive_tracking.orientation import OrientationReference, PoseTrajectory
+    from adaptive_tracking.references.orientation import OrientationReference, PoseTrajectory
 
     at_rest = np.zeros(plant.n)
     R_rest = plant.measure(placement.q_rest, at_rest)[2]
@@ -137,9 +137,9 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     control model only; the truth (payload, tool, lengths) lives in the plant and in `truth`.
 
     `loaded` / `control_model` may be passed to reuse models built once (bench workers)."""
-    from adaptive_tracking import robots
+    from adaptive_tracking.model import robots
     from adaptive_tracking.controllers import registry
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
     from adaptive_tracking.simulation import PinocchioPlant, Truth
 
     c = config

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.choices import DISTURBANCE_KINDS
+from adaptive_tracking.io.choices import DISTURBANCE_KINDS
 from adaptive_tracking.exceptions import ParameterError
 
 # Effective inertias 1 / (M^-1)_ii (kg m^2) of the paper's space robot at its initial posture
@@ -34,7 +34,7 @@ class ScaledPaperDisturbance:
     suffers the accelerations the paper's joint c suffered. N m."""
 
     def __init__(self, scale: np.ndarray) -> None:
-        from adaptive_tracking.disturbances import PaperDisturbance
+        from adaptive_tracking.references.disturbances import PaperDisturbance
 
         self._paper = PaperDisturbance()
         self.scale = np.asarray(scale, dtype=float)
@@ -56,7 +56,7 @@ def make_disturbance(kind: str, robot_name: str, true_model, q_rest: np.ndarray)
     'paper' is eq. 57 itself on the paper's space robot, and on other arms eq. 57 rescaled as in
     ScaledPaperDisturbance; 'constant' is DISTURBANCE_ACCELERATION x I_eff; 'sine' that
     amplitude at DISTURBANCE_FREQUENCY."""
-    from adaptive_tracking import disturbances
+    from adaptive_tracking.references import disturbances
 
     if kind not in DISTURBANCE_KINDS:
         raise ParameterError(f"unknown disturbance {kind!r}: use {', '.join(DISTURBANCE_KINDS)}")

@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from adaptive_tracking.default_gains import DEFAULT_BOUND_RULE, BoundRule, default_bounds
-from adaptive_tracking.dynamics import JointTerms
+from adaptive_tracking.controllers.default_gains import DEFAULT_BOUND_RULE, BoundRule, default_bounds
+from adaptive_tracking.model.dynamics import JointTerms
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
 from adaptive_tracking.scenario.knowledge import nominal_estimates
@@ -80,7 +80,7 @@ def physics_of(config, paper: bool = False) -> Physics:
         camera_latency: float = 0.0           --camera-latency S
         camera_noise: float = 0.0             --camera-noise M
     """
-    from adaptive_tracking.default_gains import BoundRule
+    from adaptive_tracking.controllers.default_gains import BoundRule
     from adaptive_tracking.simulation.friction import JointFriction
     from adaptive_tracking.simulation.sensors import camera_model
 
@@ -154,7 +154,7 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
     controller name than the scenario's (e.g. "ajac" for the same truth and start);
     control_model: a PinocchioControlModel with `physics.model_terms` to reuse."""
     from adaptive_tracking.controllers import registry
-    from adaptive_tracking.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
     from adaptive_tracking.simulation import Truth
     from adaptive_tracking.simulation.engines import make_plant
 

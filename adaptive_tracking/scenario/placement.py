@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from adaptive_tracking.choices import TRAJECTORY_KINDS
+from adaptive_tracking.io.choices import TRAJECTORY_KINDS
 from adaptive_tracking.exceptions import TrajectoryError
 from adaptive_tracking.scenario.truth import support_joints
 
@@ -61,7 +61,7 @@ class TaskKinematics:
     def __init__(self, plant) -> None:
         import pinocchio as pin
 
-        from adaptive_tracking.joint_coordinates import JointCoordinates
+        from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
         self._pin = pin
         self.plant = plant
@@ -260,7 +260,7 @@ def _scored_samples(kinematics: TaskKinematics, seed: int, candidates: int):
     continuous joints anywhere on the circle), each with its score: the smallest singular value
     of the task Jacobian per m of reach (distance from singularity) minus a penalty for the
     distance of the bounded joints from mid-range. Returns (configurations, scores)."""
-    from adaptive_tracking.robots import sample_configurations
+    from adaptive_tracking.model.robots import sample_configurations
 
     lower, upper = kinematics.lower, kinematics.upper
     middle = 0.5 * (lower + upper)
@@ -401,11 +401,11 @@ def make_trajectory(
     plane: str = "xy",
 ):
     """A trajectory of `kind` centred at `center` (task coordinates, m) in the task-axis plane
-    `plane` ('xy' by default), built from `adaptive_tracking.trajectories`:
+    `plane` ('xy' by default), built from `adaptive_tracking.references.trajectories`:
     circle: radius `size`, one turn per `period` s; figure8: +-size along the first plane axis and
     +-size/2 along the second, one figure per `period`; ptp: a minimum-jerk stroke from
     center - size u to center + size u over min(period, duration / 2) s, then hold."""
-    from adaptive_tracking import trajectories
+    from adaptive_tracking.references import trajectories
 
     axes = task_axes
     if kind not in TRAJECTORY_KINDS:
@@ -524,7 +524,7 @@ def place_trajectory(
     """
     import time
 
-    from adaptive_tracking import trajectories
+    from adaptive_tracking.references import trajectories
 
     axes = "".join("xyz"[r] for r in kinematics.rows)
     if trajectory is None:

@@ -59,7 +59,7 @@ class Scenario:
 
     def metrics(self, result) -> dict:
         """compute_metrics' keys plus the effort-limit check (max |tau_i| / limit_i)."""
-        from adaptive_tracking.metrics import compute_metrics
+        from adaptive_tracking.simulation.metrics import compute_metrics
 
         metrics = compute_metrics(result, self.controller)
         limit = self.true_plant.effort_limit

@@ -7,7 +7,7 @@ payload inertia added to the parent joint's inertia, a new frame for the tool ti
 placements scaled), not by rewriting the URDF with yourdfpy: the nominal model already has its
 fixed links merged and its locked joints removed, so editing it keeps the joint tree identical to
 the controller's model by construction (the base-parameter maps apply unchanged), is exact (no
-float formatting round trip), and costs microseconds. `adaptive_tracking.urdf_edit` writes the
+float formatting round trip), and costs microseconds. `adaptive_tracking.model.urdf_edit` writes the
 same truth as a URDF with yourdfpy, and tests/test_urdf_edit.py checks the two agree.
 
 Units: SI (m, kg, kg m^2).
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.payload import PAYLOAD_RADIUS, payload_inertia
+from adaptive_tracking.model.payload import PAYLOAD_RADIUS, payload_inertia
 
 __all__ = ["PAYLOAD_RADIUS", "TOOL_TIP_FRAME", "TruePlant", "build_true_plant",
            "default_tool_direction", "parse_vector3", "payload_inertia", "scale_lengths",

@@ -45,7 +45,7 @@ class WaypointFile:
 def read_waypoints(path, task_axes: str) -> WaypointFile:
     """Read and check `path` (see the module docstring) for a task along `task_axes` ('xyz',
     'xy', ...); returns the WaypointFile."""
-    from adaptive_tracking.trajectories import Waypoints
+    from adaptive_tracking.references.trajectories import Waypoints
 
     path = Path(path)
     if not path.is_file():

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptive_tracking.jsonsafe import json_safe
+from adaptive_tracking.io.jsonsafe import json_safe
 
 REQUIRED_KEYS = (
     "t", "q", "dq", "x", "dx", "x_d", "dx_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov",

@@ -178,7 +178,7 @@ def _locked_values(loaded) -> dict:
     reference = np.asarray(loaded.q_locked_reference, dtype=float)
     if not spec.locked_joints or reference.size == 0:
         return {}
-    from adaptive_tracking.robots import _build_pinocchio_model
+    from adaptive_tracking.model.robots import _build_pinocchio_model
 
     full = _build_pinocchio_model(Path(spec.urdf_path))
     values = {}
@@ -258,7 +258,7 @@ class MujocoPlant:
         """Plant of a scenario's `TruePlant` built from the nominal `loaded`: its URDF is
         written by `urdf_edit.write_true_plant_urdf` (to `urdf_path`, e.g. a run's
         DIR/true_robot.urdf, or a temporary file) and imported as described above."""
-        from adaptive_tracking.urdf_edit import write_true_plant_urdf
+        from adaptive_tracking.model.urdf_edit import write_true_plant_urdf
 
         import_mujoco()  # refuse before writing anything
         if urdf_path is None:
@@ -436,7 +436,7 @@ class MujocoPlant:
 def _samples(plant: MujocoPlant, samples: int, seed: int):
     """Seeded (q, q') within the joint limits of the truth ([-pi, pi] where unlimited), q' in
     [-1, 1] rad/s."""
-    from adaptive_tracking.robots import sample_configurations
+    from adaptive_tracking.model.robots import sample_configurations
 
     model = plant.pin_model
     rng = np.random.default_rng([seed, 0x3C0])

@@ -44,8 +44,8 @@ from adaptive_tracking.exceptions import (
 from adaptive_tracking.simulation.integrator import RK4, PlantStepper
 from adaptive_tracking.simulation.log import SimulationResult
 from adaptive_tracking.simulation.recording import Logger, TickBook, check_run_fits, log_rows
-from adaptive_tracking.trajectories import check_trajectory
-from adaptive_tracking.validation import positive_number
+from adaptive_tracking.references.trajectories import check_trajectory
+from adaptive_tracking.io.validation import positive_number
 
 MODES = ("continuous", "sampled")
 BACKENDS = ("python", "compiled")  # choices.BACKEND_NAMES

@@ -1,7 +1,7 @@
 """The space robot in the paper's own parameterization, from its formulas with plain numpy.
 
 An independent oracle for the URDF-generic model: it shares no code with Pinocchio or with
-`adaptive_tracking.pinocchio_model`, and satisfies `adaptive_tracking.control_model.ControlModel`
+`adaptive_tracking.model.pinocchio_model`, and satisfies `adaptive_tracking.model.control_model.ControlModel`
 with n = 3 joints (q0 base attitude, q1, q2; rad), m = 2 task axes (end-effector x, y; m),
 3 kinematic parameters theta_k = (V0, V1, V2) (m) and 6 dynamic parameters
 theta_d = (t1, ..., t6) (kg m^2) as in eq. 56.

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptive_tracking.control_model import ControlModel
+from adaptive_tracking.model.control_model import ControlModel
 from adaptive_tracking.exceptions import ParameterError
 
 

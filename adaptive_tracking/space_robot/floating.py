@@ -22,7 +22,7 @@ FLOATING_URDF_NAME = "space_robot_2link_floating.urdf"
 
 def floating_urdf_path() -> Path:
     """Path of the floating-base URDF in the project's urdf/ folder."""
-    from adaptive_tracking.robots import project_urdf_dir
+    from adaptive_tracking.model.robots import project_urdf_dir
 
     return project_urdf_dir() / FLOATING_URDF_NAME
 

@@ -56,7 +56,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None,
     """A Client on a new LocalCluster (`workers` processes, one thread each, on 127.0.0.1) or
     on the scheduler at `scheduler`; closed (with the cluster) on the way out."""
     distributed = _import_distributed()
-    from adaptive_tracking.outputs import deferred_signals
+    from adaptive_tracking.io.outputs import deferred_signals
 
     cluster = client = None
     try:

@@ -38,8 +38,8 @@ def _models(config):
     terms = physics_of(config).model_terms
     key = (config.robot, config.frame, config.task, config.gravity, config.keep_joints, terms)
     if key not in _MODELS:
-        from adaptive_tracking import robots
-        from adaptive_tracking.pinocchio_model import PinocchioControlModel
+        from adaptive_tracking.model import robots
+        from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
         loaded = robots.load(config.robot, frame=config.frame, task=config.task,
                              gravity=config.gravity, keep_joints=config.keep_joints)
@@ -50,7 +50,7 @@ def _models(config):
 
 def flatten(metrics: dict, prefix: str = "") -> dict:
     """Nested dicts flattened with "."; lists, tuples and other non-scalars as JSON strings."""
-    from adaptive_tracking.jsonsafe import json_safe
+    from adaptive_tracking.io.jsonsafe import json_safe
 
     flat: dict = {}
     for key, value in metrics.items():

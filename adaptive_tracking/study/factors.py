@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from adaptive_tracking.choices import DISTURBANCE_KINDS, TRAJECTORY_KINDS
+from adaptive_tracking.io.choices import DISTURBANCE_KINDS, TRAJECTORY_KINDS
 
 DISTRIBUTIONS = ("uniform", "normal", "choice", "grid")
 

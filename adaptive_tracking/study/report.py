@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from adaptive_tracking import formatting
+from adaptive_tracking.io import formatting
 from adaptive_tracking.exceptions import OutputError
 from adaptive_tracking.study import analysis
 
@@ -234,7 +234,7 @@ def _figure(width: float, height: float):
 
 def _save(figure, path: Path) -> Path:
     """Lay out and write `figure` as a PNG at `path`, atomically."""
-    from adaptive_tracking.outputs import atomic_path
+    from adaptive_tracking.io.outputs import atomic_path
 
     figure.tight_layout()
     with atomic_path(path) as temporary:
@@ -325,8 +325,8 @@ def cdf_plot(path: Path, data: dict, tolerance: float) -> Path:
 def report(out, tolerance: float = analysis.SUCCESS_TOLERANCE_M, plots: bool = True) -> Path:
     """Write study.md, analysis.json and (with `plots`) the PNGs into DIR `out`; returns the
     path of study.md."""
-    from adaptive_tracking.jsonsafe import json_safe
-    from adaptive_tracking.outputs import atomic_write_text
+    from adaptive_tracking.io.jsonsafe import json_safe
+    from adaptive_tracking.io.outputs import atomic_write_text
 
     out = Path(out)
     table = read_table(out)

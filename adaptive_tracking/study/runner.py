@@ -128,7 +128,7 @@ class StudyRun:
 
     def execute(self, progress: bool, dashboard_address: str | None,
                 retries: int | None) -> None:
-        from adaptive_tracking.outputs import deferred_signals
+        from adaptive_tracking.io.outputs import deferred_signals
         from adaptive_tracking.study.dask_executor import (
             DEFAULT_DASHBOARD,
             DEFAULT_RETRIES,

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from adaptive_tracking.choices import CONTROLLER_NAMES
+from adaptive_tracking.io.choices import CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError, StudySpecError
 from adaptive_tracking.study.factors import (
     DISTRIBUTIONS,
@@ -229,7 +229,7 @@ class _Parser:
                          text=text)
 
     def robots(self, value) -> tuple[RobotEntry, ...]:
-        from adaptive_tracking.robots import resolve_robot
+        from adaptive_tracking.model.robots import resolve_robot
 
         if value is None:
             self.fail("study.robots", "missing: add [[study.robots]] tables, each with robot = "

@@ -10,7 +10,7 @@
 so every file in DIR is whole at every moment and `--resume` runs only the cases whose file is
 missing (case files of other specs stay, out of results.parquet). A non-empty DIR is refused
 unless --resume or --overwrite (replace it whole when the study starts); a lock beside DIR
-refuses a second study writing it at once (`adaptive_tracking.outputs`).
+refuses a second study writing it at once (`adaptive_tracking.io.outputs`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 
 from adaptive_tracking.exceptions import OutputError
-from adaptive_tracking.outputs import CaseFileStore
+from adaptive_tracking.io.outputs import CaseFileStore
 from adaptive_tracking.study.execution import IDENTITY_COLUMNS
 
 CASES_DIRNAME = "cases"
@@ -31,7 +31,7 @@ META_NAME = "study.json"
 def normalized(row: dict) -> dict:
     """`row` as its case file holds it (a JSON round trip: NaN and inf become None), so a row
     read back from disk and one just computed give the same table."""
-    from adaptive_tracking.jsonsafe import json_safe
+    from adaptive_tracking.io.jsonsafe import json_safe
 
     return json.loads(json.dumps(json_safe(row)))
 
@@ -51,7 +51,7 @@ class StudyStore(CaseFileStore):
 
     def save(self, case, row: dict) -> dict:
         """Write the case file of a finished case; returns the row as stored."""
-        from adaptive_tracking.outputs import atomic_write_text
+        from adaptive_tracking.io.outputs import atomic_write_text
         from adaptive_tracking.study.cases import case_definition
 
         row = normalized(row)
@@ -71,7 +71,7 @@ class StudyStore(CaseFileStore):
         """results.parquet of the finished `cases` (in case order), written atomically."""
         import pyarrow.parquet as pq
 
-        from adaptive_tracking.outputs import atomic_path
+        from adaptive_tracking.io.outputs import atomic_path
 
         finished = [rows[case.case_id] for case in cases if case.case_id in rows]
         factor_order = list(cases[0].factor_columns()) if cases else []
@@ -82,13 +82,13 @@ class StudyStore(CaseFileStore):
         return path
 
     def write_spec(self, text: str) -> Path:
-        from adaptive_tracking.outputs import atomic_write_text
+        from adaptive_tracking.io.outputs import atomic_write_text
 
         return atomic_write_text(self.root / SPEC_NAME, text)
 
     def write_meta(self, meta: dict) -> Path:
-        from adaptive_tracking.jsonsafe import json_safe
-        from adaptive_tracking.outputs import atomic_write_text
+        from adaptive_tracking.io.jsonsafe import json_safe
+        from adaptive_tracking.io.outputs import atomic_write_text
 
         return atomic_write_text(self.root / META_NAME,
                                  json.dumps(json_safe(meta), indent=2) + "\n")
@@ -137,7 +137,7 @@ def check_study_target(out, resume: bool = False, overwrite: bool = False,
                        lock_held: bool = False) -> None:
     """Refuse an --out a study cannot use, before any case runs and creating nothing (one line,
     OutputError; `outputs.check_case_store_target`)."""
-    from adaptive_tracking.outputs import check_case_store_target
+    from adaptive_tracking.io.outputs import check_case_store_target
 
     check_case_store_target(out, resume, overwrite, lock_held, "study", StudyStore,
                             f"no {SPEC_NAME} and {CASES_DIRNAME}/")
@@ -148,6 +148,6 @@ def open_store(out, resume: bool = False, overwrite: bool = False):
     (`outputs.open_case_store`: refusals first, the lock, DIR and DIR/cases prepared, an
     --overwrite replacing the old directory whole; a store this call created that kept no
     case is removed again)."""
-    from adaptive_tracking.outputs import open_case_store
+    from adaptive_tracking.io.outputs import open_case_store
 
     return open_case_store(out, check_study_target, StudyStore, resume, overwrite, CASES_DIRNAME)

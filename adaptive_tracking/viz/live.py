@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_tracking.exceptions import AdaptiveTrackingError
-from adaptive_tracking.robots import RobotSpec
+from adaptive_tracking.model.robots import RobotSpec
 from adaptive_tracking.viz import scene
 
 MAX_TRACE_POINTS = 2000

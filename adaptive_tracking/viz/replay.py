@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.robots import RobotSpec
+from adaptive_tracking.model.robots import RobotSpec
 from adaptive_tracking.viz import scene
 from adaptive_tracking.viz.replay_html import (
     REPLAY_FORMAT,

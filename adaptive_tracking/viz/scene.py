@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_tracking.exceptions import RobotLoadError
-from adaptive_tracking.robots import AXIS_INDEX, RobotSpec
+from adaptive_tracking.model.robots import AXIS_INDEX, RobotSpec
 from adaptive_tracking.viz.meshes import (
     _geometry_classes,
     color_int,
@@ -171,7 +171,7 @@ class DisplayRobot:
     def coordinates(self):
         """`JointCoordinates` of the drawn model (built once)."""
         if self._coordinates is None:
-            from adaptive_tracking.joint_coordinates import JointCoordinates
+            from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
             self._coordinates = JointCoordinates(self.model)
         return self._coordinates
@@ -268,7 +268,7 @@ def stick_figure(model) -> object:
 def _locked_joint_names(spec: RobotSpec) -> tuple[str, ...]:
     """The joints `robots.load` removes for `spec` (its own and the automatic off-chain ones);
     the spec's own list when the URDF does not load as a controlled robot (drawing still works)."""
-    from adaptive_tracking import robots
+    from adaptive_tracking.model import robots
     from adaptive_tracking.exceptions import AdaptiveTrackingError
 
     try:
@@ -382,7 +382,7 @@ def frame_positions(robot: DisplayRobot, q_display: np.ndarray) -> np.ndarray | 
     planar task leaves out when paths are drawn in 3D."""
     import pinocchio as pin
 
-    from adaptive_tracking.robots import find_frame
+    from adaptive_tracking.model.robots import find_frame
 
     name = robot.spec.task_frame
     if not robot.model.existFrame(name):

@@ -6,7 +6,7 @@ writes). The browser reads only the report's text files (study.md, analysis.json
 never the parquet table, so serving needs no pyarrow. study.md is rendered by a small
 Markdown subset of our own (headings, pipe tables, images, paragraphs) that escapes all text:
 the report is ours, but the served folder may hold anything, so nothing in it becomes markup.
-Standard library only; `adaptive_tracking.server` routes to these pages.
+Standard library only; `adaptive_tracking.viz.server` routes to these pages.
 """
 
 from __future__ import annotations

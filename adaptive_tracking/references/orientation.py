@@ -32,7 +32,7 @@ import numpy as np
 
 from adaptive_tracking.controllers.base import Reference
 from adaptive_tracking.exceptions import TrajectoryError
-from adaptive_tracking.trajectories import Trajectory, _quintic
+from adaptive_tracking.references.trajectories import Trajectory, _quintic
 
 
 def _rotation(name: str, value) -> np.ndarray:

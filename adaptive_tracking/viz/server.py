@@ -46,7 +46,7 @@ from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler
 from pathlib import Path
 
-from adaptive_tracking import formatting
+from adaptive_tracking.io import formatting
 from adaptive_tracking.exceptions import ServeError
 from adaptive_tracking.viz import study_page
 

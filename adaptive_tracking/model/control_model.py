@@ -1,6 +1,6 @@
 """The seam between robots and controllers: what ABTTC and AJAC need to know about a robot.
 
-Both the URDF-generic model (`adaptive_tracking.pinocchio_model.PinocchioControlModel`) and the
+Both the URDF-generic model (`adaptive_tracking.model.pinocchio_model.PinocchioControlModel`) and the
 analytic model of the paper (`adaptive_tracking.space_robot.analytic.SpaceRobotAnalyticModel`)
 satisfy this protocol, so the controllers are tested against an oracle that shares no code
 with the generic path. Controllers must use nothing but these members: no Pinocchio, no truth.

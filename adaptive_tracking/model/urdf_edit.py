@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError, RobotLoadError
-from adaptive_tracking.robots import RobotSpec
+from adaptive_tracking.model.robots import RobotSpec
 
 TOOL_TIP_LINK = "tool_tip"
 PAYLOAD_LINK = "payload"
@@ -229,7 +229,8 @@ def write_true_robot_urdf(
     """
     import pinocchio as pin
 
-    from adaptive_tracking import robots, scenario
+    from adaptive_tracking import scenario
+    from adaptive_tracking.model import robots
 
     if not np.isfinite(payload_mass) or payload_mass < 0:
         raise ParameterError(f"payload mass must be >= 0 kg, got {payload_mass}")
@@ -246,7 +247,7 @@ def write_true_robot_urdf(
         if not np.all(np.isfinite(factors)) or np.any(factors <= 0):
             raise ParameterError(f"length factors must be finite and > 0, got {factors}")
 
-    from adaptive_tracking.outputs import deferred_signals
+    from adaptive_tracking.io.outputs import deferred_signals
 
     # yourdfpy's import (through trimesh) swallows a Ctrl-C that lands in it, and the run would
     # go on: hold SIGINT and SIGTERM for the import and deliver them right after.
@@ -323,7 +324,7 @@ def write_true_robot_urdf(
     from lxml import etree
 
     factors_text = "nominal" if factors is None else " ".join(f"{v:.6g}" for v in factors)
-    note = (f" True robot written by adaptive_tracking.urdf_edit from {source}: payload "
+    note = (f" True robot written by adaptive_tracking.model.urdf_edit from {source}: payload "
             f"{payload_mass:g} kg (solid sphere, radius {radius:g} m) at tool offset "
             f"{' '.join(repr(float(v)) for v in offset)} m in {nominal_spec.task_frame!r}; "
             f"length factors {factors_text}; task frame {TOOL_TIP_LINK!r}. ")

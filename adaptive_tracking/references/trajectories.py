@@ -21,7 +21,7 @@ import numpy as np
 
 from adaptive_tracking.controllers.base import Reference
 from adaptive_tracking.exceptions import TrajectoryError
-from adaptive_tracking.validation import positive_number
+from adaptive_tracking.io.validation import positive_number
 
 
 def _vector(name: str, value, size: int | None = None) -> np.ndarray:

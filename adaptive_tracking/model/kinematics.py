@@ -45,13 +45,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.dynamics import (
+from adaptive_tracking.model.dynamics import (
     joint_tree_signature,
     pivoted_qr_base_columns,
     single_blas_thread,
 )
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.joint_coordinates import JointCoordinates
+from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
 KINEMATIC_MODES = ("structured", "full")
 _AXIS_NAMES = ("x", "y", "z")

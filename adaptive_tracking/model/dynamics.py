@@ -75,8 +75,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.joint_coordinates import JointCoordinates
-from adaptive_tracking.validation import positive_number
+from adaptive_tracking.model.joint_coordinates import JointCoordinates
+from adaptive_tracking.io.validation import positive_number
 
 INERTIA_PARAMETER_SUFFIXES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
 DEFAULT_MODEL_COULOMB_WIDTH = 0.05  # rad/s: see JointTerms

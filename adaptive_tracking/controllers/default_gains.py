@@ -151,7 +151,7 @@ def payload_parameter_change(control_model, mass: float, distance: float) -> np.
     the task frame along +-x, +-y, +-z of that frame (the prior payload), shape (n_dynamic,)."""
     import pinocchio as pin
 
-    from adaptive_tracking.payload import payload_inertia
+    from adaptive_tracking.model.payload import payload_inertia
 
     loaded = control_model.loaded
     model = loaded.model
@@ -416,7 +416,7 @@ def abttc_default_gains(
     """ABTTC gains for this robot by the rule above (see the module docstring).
 
     Returns (ABTTCGains, NullSpacePosture | None, details dict for the log)."""
-    from adaptive_tracking.gains import ABTTCGains
+    from adaptive_tracking.controllers.gains import ABTTCGains
 
     design = _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, rule.beta)
     eta = design.joint_damping
@@ -445,7 +445,7 @@ def ajac_default_gains(
     """AJAC gains for this robot with the same care as ABTTC's (module docstring).
 
     Returns (AJACGains, NullSpacePosture | None, details dict)."""
-    from adaptive_tracking.gains import AJACGains
+    from adaptive_tracking.controllers.gains import AJACGains
 
     k_v = rule.ajac_k_v
     k_p = rule.task_rate * k_v

@@ -46,7 +46,7 @@ from adaptive_tracking.exceptions import (
     RobotLoadError,
     TaskSpecError,
 )
-from adaptive_tracking.urdf_checks import (
+from adaptive_tracking.model.urdf_checks import (
     UrdfFacts,
     check_every_joint_moves_mass,
     read_urdf_facts,
@@ -140,7 +140,7 @@ class LoadedRobot:
     @cached_property
     def coordinates(self):
         """The model's `joint_coordinates.JointCoordinates` (built once)."""
-        from adaptive_tracking.joint_coordinates import JointCoordinates
+        from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
         return JointCoordinates(self.model)
 
@@ -191,7 +191,7 @@ def project_urdf_dir() -> Path:
     override = os.environ.get("ADAPTIVE_TRACKING_URDF_DIR")
     candidates = [Path(override)] if override else []
     candidates += [
-        Path(__file__).resolve().parent.parent / "urdf",
+        Path(__file__).resolve().parents[2] / "urdf",
         Path(sys.prefix) / "share" / "adaptive_tracking" / "urdf",
     ]
     for candidate in candidates:
@@ -515,7 +515,7 @@ def load_robot(spec: RobotSpec) -> LoadedRobot:
     FrameNotFoundError listing the frames."""
     import pinocchio as pin
 
-    from adaptive_tracking.joint_coordinates import joint_kind, unsupported_joints
+    from adaptive_tracking.model.joint_coordinates import joint_kind, unsupported_joints
 
     urdf_path = Path(spec.urdf_path)
     facts = read_urdf_facts(urdf_path) if urdf_path.is_file() else None
@@ -585,6 +585,6 @@ def sample_configurations(model, count: int, seed: int, margin: float = 0.0) -> 
     (cos, sin) is always on the unit circle. `margin` shrinks each range by that fraction at both
     ends. For a model without continuous joints the draws are the same as they always were.
     """
-    from adaptive_tracking.joint_coordinates import JointCoordinates
+    from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
     return JointCoordinates(model).random_configurations(count, seed, margin)

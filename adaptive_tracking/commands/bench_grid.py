@@ -1,7 +1,7 @@
 """Robot x controller x scenario comparison: the table a reviewer asks for.
 
 Scenarios (each on a 10 cm-radius circle at 1 rad/s placed by `adaptive_tracking.scenario`,
-default gains of `adaptive_tracking.default_gains`, torques saturated at the URDF's limits):
+default gains of `adaptive_tracking.controllers.default_gains`, torques saturated at the URDF's limits):
 
     nominal        the controller knows the URDF exactly: no payload, no tool, no error
     payload_tool   an unknown 1 kg payload on an unknown 0.1 m tool (along the task frame's
@@ -54,10 +54,10 @@ from pathlib import Path
 import numpy as np
 
 # the registry's names (bench's parent process does not import the controllers)
-from adaptive_tracking.choices import CONTROLLER_NAMES
+from adaptive_tracking.io.choices import CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError, ParameterError
-from adaptive_tracking.jsonsafe import json_safe
-from adaptive_tracking.outputs import CaseFileStore
+from adaptive_tracking.io.jsonsafe import json_safe
+from adaptive_tracking.io.outputs import CaseFileStore
 
 SCENARIOS: dict[str, dict] = {
     "nominal": {},
@@ -426,7 +426,7 @@ class WorkerPool:
         self._workers.clear()
 
     def __exit__(self, *exc) -> None:
-        from adaptive_tracking.outputs import deferred_signals
+        from adaptive_tracking.io.outputs import deferred_signals
 
         # A second Ctrl-C must not cut the stop short and leave a worker running.
         with deferred_signals():
@@ -503,7 +503,7 @@ def write_outputs(out: Path, rows: list[dict], duration: float, settings: dict,
     """bench.md, bench.csv (one row per run), bench.json (settings, completeness, rows,
     summary), each written atomically. `missing` > 0 (an interrupted bench) makes the reports
     say that they cover only the finished runs."""
-    from adaptive_tracking.outputs import atomic_write_text
+    from adaptive_tracking.io.outputs import atomic_write_text
 
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(rows)
@@ -537,7 +537,7 @@ def write_study_outputs(out: Path, cases: list[BenchCase], study_rows: list[dict
     import pyarrow.parquet as pq
 
     from adaptive_tracking import __version__
-    from adaptive_tracking.outputs import atomic_path, atomic_write_text
+    from adaptive_tracking.io.outputs import atomic_path, atomic_write_text
     from adaptive_tracking.study.report import report
     from adaptive_tracking.study.store import META_NAME, RESULTS_NAME, results_table
 
@@ -620,7 +620,7 @@ class BenchStore(CaseFileStore):
 
     def save(self, case: BenchCase, study_row: dict) -> Path:
         """The case file of a finished case: the table's row and the study row it came from."""
-        from adaptive_tracking.outputs import atomic_write_text
+        from adaptive_tracking.io.outputs import atomic_write_text
 
         record = {"key": case_key(case), "case": case_definition(case),
                   "row": bench_row(case, study_row), "study_row": study_row}
@@ -662,7 +662,7 @@ def check_bench_target(out, resume: bool = False, overwrite: bool = False,
                        lock_held: bool = False) -> None:
     """Refuse an --out a bench cannot use, before any case runs and creating nothing (one
     line, OutputError; `outputs.check_case_store_target`)."""
-    from adaptive_tracking.outputs import check_case_store_target
+    from adaptive_tracking.io.outputs import check_case_store_target
 
     check_case_store_target(out, resume, overwrite, lock_held, "bench", BenchStore,
                             f"no {CASES_DIRNAME}/ folder")
@@ -673,13 +673,13 @@ def open_store(out, resume: bool = False, overwrite: bool = False):
     (`outputs.open_case_store`: refusals first, the lock, DIR and DIR/cases prepared, an
     --overwrite replacing the old directory whole; a store this call created that kept no
     case is removed again)."""
-    from adaptive_tracking.outputs import open_case_store
+    from adaptive_tracking.io.outputs import open_case_store
 
     return open_case_store(out, check_bench_target, BenchStore, resume, overwrite, CASES_DIRNAME)
 
 
 def default_robots() -> list[str]:
-    from adaptive_tracking.robots import registered_robots
+    from adaptive_tracking.model.robots import registered_robots
 
     return list(registered_robots())
 

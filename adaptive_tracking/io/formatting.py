@@ -13,7 +13,7 @@ anyway: every function takes anything `float()` accepts.
     newtons(41.0)                      -> '41 N'          newton_metres(1.5e9) -> '1.5e9 N m'
     metrics_lines({...})               -> ['RMS error (2nd half): 0.31 mm', ...]
 
-Settle-time convention (see `adaptive_tracking.metrics.settle_time`): the metric is the last
+Settle-time convention (see `adaptive_tracking.simulation.metrics.settle_time`): the metric is the last
 time the error exceeded the threshold, so 0.0 means it never exceeded it ("from the start")
 and None means it still exceeds it at the end of the run ("not reached").
 """

@@ -124,7 +124,7 @@ def check_every_joint_moves_mass(model, urdf_path: Path) -> None:
     link it carries is massless): M_ii = 0 for that joint at every configuration tried."""
     import pinocchio as pin
 
-    from adaptive_tracking.joint_coordinates import JointCoordinates
+    from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
     data = model.createData()
     configurations = np.vstack(

@@ -2,8 +2,8 @@
 
 `PinocchioControlModel` wraps a `LoadedRobot` (constant Pinocchio model, task frame, task axes)
 into the controller's view: the Slotine-Li dynamic regressor in base parameters
-(`adaptive_tracking.dynamics.DynamicRegressor`) and the kinematic regressor with the estimated
-Jacobian and its rate (`adaptive_tracking.kinematics.KinematicRegressor`). It also reads the
+(`adaptive_tracking.model.dynamics.DynamicRegressor`) and the kinematic regressor with the estimated
+Jacobian and its rate (`adaptive_tracking.model.kinematics.KinematicRegressor`). It also reads the
 parameters of *other* models with the same joint tree (the true plant with a payload merged,
 perturbed lengths, a tool offset) in the same parameterization, which is what the simulator and
 the scenario builders need to evaluate Lyapunov functions and parameter errors; controllers use
@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_tracking.dynamics import DynamicRegressor, JointTerms
-from adaptive_tracking.kinematics import KinematicRegressor
-from adaptive_tracking.robots import LoadedRobot
+from adaptive_tracking.model.dynamics import DynamicRegressor, JointTerms
+from adaptive_tracking.model.kinematics import KinematicRegressor
+from adaptive_tracking.model.robots import LoadedRobot
 
 
 class PinocchioControlModel:
