@@ -12,17 +12,27 @@ and dynamics are only partly known.
 Everything a user needs is importable from here; each name is imported from its module on
 first use (PEP 562), so `import adaptive_tracking` costs no numpy or Pinocchio import.
 
-Layers (each knows only the one below it):
-    robots          URDF + task frame + task axes + gravity -> Pinocchio model (registry of named robots)
-    dynamics        Slotine-Li dynamic regressor Y_d reduced to base parameters
-    kinematics      kinematic regressor Y_k, estimated Jacobian J_hat and its rate
+Layers, one package each, lowest first (each imports only its own layer and those below;
+tests/test_structure.py checks it):
+    exceptions, io  the library's errors; validation, JSON, run directories, terminal formatting
+    model           URDF + task frame + axes + gravity -> Pinocchio model (registry of named
+                    robots), the dynamic regressor Y_d (base parameters), the kinematic regressor
+                    Y_k and J_hat, the TRUE robot of a scenario, URDF editing, the ControlModel seam
     space_robot     the paper's 2-link free-floating space robot (analytic oracle, floating model)
     controllers     ABTTC (the paper) and AJAC (the baseline), written against `ControlModel`;
-                    OnlineController for a user's loop; the controller registry
-    simulation      the plant seam, true plants, one RK4 step, the closed loop, logs
-    scenario        truth vs knowledge on any arm, trajectory placement, disturbances
-    experiments     the paper's section 4, the shared run writer
-    viz, server     meshcat replays and the HTTP index of runs
+                    gains and their default rules, the right inverses, OnlineController for a
+                    user's loop, the controller registry
+    references      desired trajectories (position, orientation) and disturbances
+    simulation      the plant seam, true plants (Pinocchio, MuJoCo), one RK4 step, the closed
+                    loop, logs and metrics; compiled: the same loop generated as C (CasADi)
+    scenario        truth vs knowledge on any arm, trajectory placement, physics
+    viz             meshcat scenes, replays, figures, the HTTP server of runs
+    experiments     the paper's section 4 and the shared run writer; study: studies on Dask
+    commands, cli   the `adaptive-tracking` commands
+
+Where a new piece goes: a robot-model feature in model/, a trajectory in references/, a
+controller in controllers/ (and its registry entry), a plant in simulation/, an output format
+in io/ or viz/, a command in commands/.
 """
 
 from __future__ import annotations

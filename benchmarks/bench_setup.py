@@ -1,6 +1,6 @@
 """Set-up time of a panda control model under load: the median of 20 builds of
 `PinocchioControlModel(loaded panda, unknown_tool_offset=True)` (what `run` and `bench` build:
-scenario/build.py, bench._models) while another process keeps one core busy, with a breakdown.
+scenario/build.py, study.execution.models_for) while another process keeps one core busy, with a breakdown.
 
     python benchmarks/bench_setup.py [--robot panda] [--builds 20] [--no-load] [--joint-terms]
 

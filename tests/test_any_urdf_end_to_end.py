@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from adaptive_tracking.simulation.plant import PinocchioPlant
 from adaptive_tracking.model import robots
 from adaptive_tracking.cli import main
 from adaptive_tracking.model.joint_coordinates import JointCoordinates
@@ -128,7 +129,7 @@ def test_rest_posture_gravity_and_waypoints_from_the_command_line(tmp_path, caps
 
     loaded = robots.load(str(FIXTURE), frame="tool")
     true = scenario.build_true_plant(loaded)
-    kinematics = scenario.TaskKinematics(true.pinocchio_plant())
+    kinematics = scenario.TaskKinematics(PinocchioPlant.from_truth(true))
     x = kinematics.position(kinematics.configuration([0.2, 0.5, -1.0, 0.05, 0.1]))
     waypoints = [(1.0, x), (2.0, x + [0.04, 0, 0]), (3.0, x + [0.04, 0.04, 0]), (3.5, x)]
     for t, p in waypoints:

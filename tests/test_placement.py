@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from adaptive_tracking.simulation.plant import PinocchioPlant
 from adaptive_tracking import scenario
 from adaptive_tracking.model import robots
 from adaptive_tracking.exceptions import ParameterError, TrajectoryError
@@ -26,7 +27,7 @@ def arm5():
     """The 5-DOF fixture (continuous elbow, prismatic forearm) with a 1 kg payload, 0.1 m tool."""
     loaded = robots.load(str(FIXTURE), frame="tool")
     true = scenario.build_true_plant(loaded, 1.0, (0.0, 0.0, 0.1))
-    return loaded, scenario.TaskKinematics(true.pinocchio_plant())
+    return loaded, scenario.TaskKinematics(PinocchioPlant.from_truth(true))
 
 
 def _assert_valid(kinematics, q):
@@ -97,7 +98,7 @@ def test_registered_robots_keep_their_ready_pose():
     for name in ("panda", "ur5"):
         loaded = robots.load(name)
         true = scenario.build_true_plant(loaded, 1.0, (0.0, 0.0, 0.1))
-        kinematics = scenario.TaskKinematics(true.pinocchio_plant())
+        kinematics = scenario.TaskKinematics(PinocchioPlant.from_truth(true))
         placed = scenario.place_trajectory(kinematics, name, duration=4.0,
                                            ready_pose=loaded.spec.ready_pose)
         assert placed.search == {"rest_posture": "ready pose", "tried": 1,

@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from adaptive_tracking.simulation.plant import PinocchioPlant
 from adaptive_tracking import scenario
 from adaptive_tracking.model import robots
 from adaptive_tracking.controllers.default_gains import (
@@ -177,7 +178,7 @@ def test_truth_never_reaches_the_controller(models):
 def test_placement_starts_at_rest_off_the_path_and_blends_onto_it(models):
     loaded, _ = models["ur5"]
     true = scenario.build_true_plant(loaded, 1.0, (0, 0, 0.1))
-    kinematics = scenario.TaskKinematics(true.pinocchio_plant())
+    kinematics = scenario.TaskKinematics(PinocchioPlant.from_truth(true))
     placement = scenario.place_trajectory(kinematics, "ur5", duration=8.0,
                                          ready_pose=loaded.spec.ready_pose)
     first = placement.base_trajectory.sample(0.0).x
@@ -199,7 +200,7 @@ def test_placement_starts_at_rest_off_the_path_and_blends_onto_it(models):
 def test_unreachable_and_singular_trajectories_are_refused_with_where_and_why(models):
     loaded, _ = models["space_robot_2link"]
     true = scenario.build_true_plant(loaded)
-    kinematics = scenario.TaskKinematics(true.pinocchio_plant())
+    kinematics = scenario.TaskKinematics(PinocchioPlant.from_truth(true))
     with pytest.raises(TrajectoryError, match=r"reachable workspace.*t=0\.00 s.*beyond its reach"):
         scenario.place_trajectory(kinematics, "space_robot_2link", center=np.array([5.0, 0.0]),
                                   duration=4.0, ready_pose=loaded.spec.ready_pose)

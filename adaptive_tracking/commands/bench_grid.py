@@ -125,9 +125,9 @@ def study_case(case: BenchCase):
     """The study engine's StudyCase of a bench case (its full ScenarioConfig and content hash).
     The robot's models come from the engine's per-process cache, which `run_case` reuses."""
     from adaptive_tracking.study.cases import StudyCase, case_id
-    from adaptive_tracking.study.execution import _models
+    from adaptive_tracking.study.execution import models_for
 
-    loaded, _ = _models(scenario_config(case))  # the cache key does not involve the tool
+    loaded, _ = models_for(scenario_config(case))  # the cache key does not involve the tool
     config = scenario_config(case, loaded)
     return StudyCase(case_id(config), STUDY_NAME, case.robot, case.frame, case.controller,
                      draw=case.seed, sample=case.seed, seed=case.seed,

@@ -116,7 +116,7 @@ def symbolic_controller(controller, model):
         bounds = getattr(controller, attribute)
         if bounds is not None:
             setattr(clone, attribute, SymbolicBoxBounds(bounds))
-    clone._choose_inverse_path()
+    clone.choose_inverse_path()
     return clone, ca.vertcat(*symbols), recorder
 
 

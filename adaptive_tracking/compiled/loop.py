@@ -105,6 +105,7 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
     """Everything compiled into the loop (JSON-safe; floats exact through repr)."""
     control_model = controller.model
     kinematic, dynamic = control_model.kinematic, control_model.dynamic
+    estimate, columns = kinematic.structure, dynamic.structure
     return {
         "backend_version": BACKEND_VERSION,
         "casadi": ca.__version__,
@@ -122,15 +123,15 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
                    for bounds in (controller.kinematic_bounds, controller.dynamic_bounds)],
         "posture": None if controller.posture is None else list(
             np.shape(controller.posture.k0)),
-        "estimate_model": _model_structure(kinematic._estimate_model),
-        "estimate_frame": _frame_structure(kinematic._estimate_model, kinematic._estimate_frame),
-        "real_q": np.asarray(kinematic._real_q).tolist(),
-        "virtual_q": np.asarray(kinematic._virtual_q).tolist(),
+        "estimate_model": _model_structure(estimate.estimate_model),
+        "estimate_frame": _frame_structure(estimate.estimate_model, estimate.estimate_frame),
+        "real_q": np.asarray(estimate.real_q).tolist(),
+        "virtual_q": np.asarray(estimate.virtual_q).tolist(),
         "task_rows": np.asarray(kinematic.task_rows).tolist(),
         "dynamic_model": _model_structure(dynamic.model),
-        "base_inertia": np.asarray(dynamic._base_inertia).tolist(),
+        "base_inertia": np.asarray(columns.base_inertia).tolist(),
         "base_extra": {kind: [np.asarray(d).tolist(), np.asarray(c).tolist()]
-                       for kind, (d, c) in sorted(dynamic._base_extra.items())},
+                       for kind, (d, c) in sorted(columns.joint_terms.items())},
         "model_coulomb_width": float(dynamic.coulomb_width),
         "plant_model": _model_structure(plant.model),
         "plant_frame": _frame_structure(plant.model, plant.frame_id, with_offset=False),

@@ -67,16 +67,17 @@ class SymbolicControlModel:
         theta, dtheta = ca.SX.sym("theta_k", nk), ca.SX.sym("dtheta_k", nk)
 
         # Kinematics: the frame position of the estimate model at [q, theta] (kinematics.py).
-        estimate = kinematic._estimate_model
+        structure = kinematic.structure
+        estimate = structure.estimate_model
         chain = JointChain(estimate)
         entries = [None] * estimate.nq
-        for i, index in enumerate(kinematic._real_q):
+        for i, index in enumerate(structure.real_q):
             entries[int(index)] = q[i]
-        for i, index in enumerate(kinematic._virtual_q):
+        for i, index in enumerate(structure.virtual_q):
             entries[int(index)] = theta[i]
         configuration = ca.vertcat(*entries)
-        rows = [int(r) for r in kinematic.task_rows]
-        position = chain.frame_position(configuration, kinematic._estimate_frame)[rows]
+        rows = [int(r) for r in structure.task_rows]
+        position = chain.frame_position(configuration, structure.estimate_frame)[rows]
         J = ca.jacobian(position, q)
         # Y_k: the rate of d position / d theta along q' (virtual prismatic columns depend on
         # q only), as the virtual columns of Pinocchio's Jacobian time variation
@@ -88,20 +89,21 @@ class SymbolicControlModel:
 
         # Dynamics: Y(q, p, a) - Y_0(q, q' - p, 0), p = (q' + v) / 2 (dynamics.py), base columns.
         v, a = ca.SX.sym("v", n), ca.SX.sym("a", n)
-        model = dynamic.model
+        columns = dynamic.structure
+        model = columns.model
         chain = JointChain(model)
         half = (dq + v) * 0.5
         regressor = chain.regressor_difference(q, (half, a, np.array(model.gravity.linear)),
                                                (dq - half, ca.SX.zeros(n), None))
-        inertia_columns = regressor[:, [int(c) for c in dynamic._base_inertia]]
-        extra_count = self.n_dynamic - int(dynamic._base_inertia.size)
+        inertia_columns = regressor[:, [int(c) for c in columns.base_inertia]]
+        extra_count = self.n_dynamic - int(columns.base_inertia.size)
         extra = ca.SX.zeros(n, extra_count)
-        inertia_count = int(dynamic._base_inertia.size)
-        for kind, (dofs, columns) in dynamic._base_extra.items():
-            for dof, column in zip(dofs.tolist(), columns.tolist()):
+        inertia_count = int(columns.base_inertia.size)
+        for kind, (dofs, positions) in columns.joint_terms.items():
+            for dof, column in zip(dofs.tolist(), positions.tolist()):
                 value = {"armature": a[dof], "viscous": v[dof]}.get(kind)
                 if value is None:
-                    value = ca.tanh(v[dof] * dynamic._inverse_width)
+                    value = ca.tanh(v[dof] * columns.coulomb_inverse_width)
                 extra[dof, column - inertia_count] = value
         Y_d = ca.horzcat(inertia_columns, extra) if extra_count else inertia_columns
         self._Y_d = ca.Function("Y_d", [q, dq, v, a], [Y_d])

@@ -154,12 +154,12 @@ class _Run:
             self._log(ticks[logged] * period, starts[:, logged], references[logged],
                       disturbances[logged], tau[:, logged], x[:, logged], dx[:, logged])
         if book.observer_stride and book.observer is not None:
-            from adaptive_tracking.simulation.recording import _call_observer
+            from adaptive_tracking.simulation.recording import call_observer
 
             for j in np.flatnonzero(ticks % book.observer_stride == 0):
                 if book.observer is None:
                     break
-                book.observer = _call_observer(book.observer, float(ticks[j] * period),
+                book.observer = call_observer(book.observer, float(ticks[j] * period),
                                                starts[:n, j], x[:, j], references[j, :m])
 
     def _log(self, times, states, references, disturbances, tau, x, dx):

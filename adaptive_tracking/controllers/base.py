@@ -163,13 +163,13 @@ class Controller(ABC):
         # difference (the short way round); elsewhere plain subtraction.
         self._difference = self.model.difference if self.nq != self.n else None
         self._jacobian_and_rate = jacobian_and_rate_of(self.model)
-        self._choose_inverse_path()
+        self.choose_inverse_path()
 
-    def _choose_inverse_path(self) -> None:
+    def choose_inverse_path(self) -> None:
         """J_hat^+ w and its rate without a Factorization object when the inverse offers
         `solve_with_rate` (the per-step case; with a posture term, one solve of the shifted
-        rate), else through its Factorization. Chosen once (here, or again after the compiled
-        backend swaps the inverse), so the controllers call `_inverse_with_rate` and never
+        rate), else through its Factorization. Chosen once here; call it again after swapping
+        `self.inverse` (the compiled backend does), so the controllers call `_inverse_with_rate` and never
         branch per step."""
         posture = self.posture
         solve = getattr(self.inverse, "solve_with_rate", None)

@@ -176,7 +176,7 @@ def joint_term_prior_sigma(control_model, rule: GainRule) -> np.ndarray:
     and Coulomb terms of the model (zeros without them): |E| times the full-parameter sigmas
     (`prior_armature`, `prior_viscous`, `prior_coulomb` per joint)."""
     dynamic = getattr(control_model, "dynamic", None)
-    extra = getattr(dynamic, "_extra_columns", None)
+    extra = getattr(dynamic, "joint_term_columns", None)
     if extra is None:
         return np.zeros(int(control_model.n_dynamic))
     per_kind = {"armature": rule.prior_armature, "viscous": rule.prior_viscous,
@@ -284,7 +284,7 @@ def default_bounds(control_model, rule: BoundRule = DEFAULT_BOUND_RULE):
     lower_full = full - radius
     upper_full = full + radius
     for j in range(inertia_columns, full.size):
-        kind, dof = dynamic._extra_columns[j - inertia_columns]
+        kind, dof = dynamic.joint_term_columns[j - inertia_columns]
         top = rule.armature_max if kind == "armature" else friction_top[dof]
         lower_full[j], upper_full[j] = -0.1 * top, top
         lower_extra[j] = True

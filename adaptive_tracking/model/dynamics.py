@@ -205,6 +205,21 @@ def joint_tree_signature(model) -> tuple:
     )
 
 
+@dataclass(frozen=True)
+class DynamicStructure:
+    """How a `DynamicRegressor`'s base columns are made, for code that re-derives Y_d
+    symbolically (the compiled backend): base column c < len(base_inertia) is column
+    `base_inertia[c]` of the rigid-body torque regressor of `model` (Pinocchio's per-joint
+    [m, mc, I] order); for each joint-term kind ("armature", "viscous", "coulomb"), `joint_terms`
+    maps it to (DoFs, base column positions) whose entries are a_i, v_i or tanh(v_i / w) with
+    1 / w = `coulomb_inverse_width` (s/rad). Read-only."""
+
+    model: object  # pin.Model
+    base_inertia: np.ndarray
+    joint_terms: dict
+    coulomb_inverse_width: float
+
+
 class DynamicRegressor:
     """Slotine-Li regressor Y_d of a constant Pinocchio model, in base parameters.
 
@@ -354,6 +369,18 @@ class DynamicRegressor:
             block[..., dofs, column + np.arange(dofs.size)] = values[..., dofs]
             column += dofs.size
         return block
+
+    @property
+    def joint_term_columns(self) -> list[tuple[str, int]]:
+        """(kind, DoF) of each full-parameter column after the 10 per-body inertial ones, in
+        order ("armature", "viscous" or "coulomb"); empty without joint terms."""
+        return self._extra_columns
+
+    @property
+    def structure(self) -> DynamicStructure:
+        """The base columns' origin (see `DynamicStructure`)."""
+        return DynamicStructure(self.model, self._base_inertia, dict(self._base_extra),
+                                self._inverse_width)
 
     def full_regressor(
         self, q: np.ndarray, dq: np.ndarray, v: np.ndarray, a: np.ndarray

@@ -39,9 +39,15 @@ Continuous joints (nq = 2 per joint, q as (cos, sin)) are copied into the estima
 are, so its configuration interleaves nq-sized q slots (`idx_q`) and its velocity nv-sized ones
 (`idx_v`); the virtual prismatic joints take one entry in each. Set-up samples are valid
 configurations (`JointCoordinates.random_configurations`).
+
+This module is long because the estimate model's construction (virtual joints, index sets), the
+regressor, J_hat with its rate and the true-parameter readers share one set of index maps, and
+`KinematicStructure` exposes them for the compiled backend.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -59,6 +65,21 @@ _AXIS_NAMES = ("x", "y", "z")
 STRUCTURAL_ZERO = 1e-12
 # Joint placement rotations of a "same structure" model must agree to this.
 _ROTATION_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class KinematicStructure:
+    """The estimate model behind a `KinematicRegressor`, for code that re-derives x(q, theta_k)
+    symbolically (the compiled backend): the task position is frame `estimate_frame` of
+    `estimate_model` at the configuration whose entries `real_q` hold q and `virtual_q` hold
+    theta_k (the virtual prismatic joints carrying the unknown lengths, m), rows `task_rows`.
+    Read-only: the regressor's own per-step path uses these very objects."""
+
+    estimate_model: object  # pin.Model
+    estimate_frame: int
+    real_q: np.ndarray
+    virtual_q: np.ndarray
+    task_rows: np.ndarray
 
 
 class KinematicRegressor:
@@ -280,6 +301,12 @@ class KinematicRegressor:
         # Lengths move the task point, never the frame's orientation: angular rows are zero.
         six_rows = np.concatenate((full, np.zeros((states, 3, self.n_full))), axis=1)
         return six_rows[:, self.task_rows]
+
+    @property
+    def structure(self) -> KinematicStructure:
+        """The estimate model and its index sets (see `KinematicStructure`)."""
+        return KinematicStructure(self._estimate_model, self._estimate_frame, self._real_q,
+                                  self._virtual_q, self.task_rows)
 
     def full_regressor(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Y_k(q, q') over the full unknown set, shape (m, n_full)."""

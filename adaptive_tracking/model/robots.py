@@ -421,7 +421,9 @@ def _native_stderr_captured(sink: list[str]):
             sink.append(held.read().decode(errors="replace"))
 
 
-def _build_pinocchio_model(urdf_path: Path):
+def build_pinocchio_model(urdf_path: Path):
+    """The whole Pinocchio model of a URDF (no joint locked), RobotLoadError naming the file
+    when it cannot be read; `load_robot` and the MuJoCo plant's joint check start from it."""
     import pinocchio as pin
 
     if not urdf_path.is_file():
@@ -519,7 +521,7 @@ def load_robot(spec: RobotSpec) -> LoadedRobot:
 
     urdf_path = Path(spec.urdf_path)
     facts = read_urdf_facts(urdf_path) if urdf_path.is_file() else None
-    full_model = _build_pinocchio_model(urdf_path)
+    full_model = build_pinocchio_model(urdf_path)
     axes = spec.task_axes if spec.orientation and not spec.task_axes else parse_task_axes(spec.task_axes)
     if not full_model.existFrame(spec.task_frame):
         names = sorted({f.name for f in full_model.frames if f.name != "universe"})

@@ -1,7 +1,7 @@
 """URDF of the TRUE robot of a scenario, written with yourdfpy: the nominal URDF plus the tool and
 the payload (and the perturbed link lengths), for users to inspect and reuse, for replays that
 draw the tool and the payload, and as an independent cross-check of the Pinocchio edit that
-`adaptive_tracking.scenario.build_true_plant` makes (the plant itself stays that edit).
+`adaptive_tracking.model.truth.build_true_plant` makes (the plant itself stays that edit).
 
 `write_true_robot_urdf(nominal_spec, out_path, payload_mass, tool_offset, ...)` loads the nominal
 URDF with yourdfpy (no scene graph, no meshes) and adds
@@ -159,7 +159,7 @@ def _tool_visual(start: np.ndarray, end: np.ndarray, yourdfpy) -> Any | None:
 
 def _scaled_joint_origins(model, frame_id: int, factors: np.ndarray, joint_map: dict) -> dict:
     """New URDF origins (4x4) of the support joints whose placement translation is scaled."""
-    from adaptive_tracking.scenario import support_joints
+    from adaptive_tracking.model.truth import support_joints
 
     joints = support_joints(model, frame_id)
     if factors.shape != (len(joints) + 1,):
@@ -229,15 +229,15 @@ def write_true_robot_urdf(
     """
     import pinocchio as pin
 
-    from adaptive_tracking import scenario
+    from adaptive_tracking.model import truth
     from adaptive_tracking.model import robots
 
     if not np.isfinite(payload_mass) or payload_mass < 0:
         raise ParameterError(f"payload mass must be >= 0 kg, got {payload_mass}")
-    radius = scenario.PAYLOAD_RADIUS if payload_radius is None else float(payload_radius)
+    radius = truth.PAYLOAD_RADIUS if payload_radius is None else float(payload_radius)
     if not np.isfinite(radius) or radius <= 0:
         raise ParameterError(f"payload radius must be > 0 m, got {payload_radius}")
-    offset = scenario.parse_vector3(tool_offset, "tool offset")
+    offset = truth.parse_vector3(tool_offset, "tool offset")
     if nominal is None:
         nominal = robots.load_robot(nominal_spec)
     model, frame_id = nominal.model, nominal.frame_id
@@ -290,7 +290,7 @@ def write_true_robot_urdf(
         name=TOOL_TIP_LINK + "_joint", type="fixed", parent=attach_link, child=TOOL_TIP_LINK,
         origin=(link_in_attach * tip_in_link).homogeneous))
     if payload_mass > 0:
-        inertia = scenario.payload_inertia(payload_mass, radius)
+        inertia = truth.payload_inertia(payload_mass, radius)
         robot.links.append(yourdfpy.Link(
             name=PAYLOAD_LINK,
             inertial=yourdfpy.Inertial(origin=np.eye(4), mass=float(payload_mass),

@@ -1,6 +1,7 @@
 """External joint disturbances tau_d(t) (N m per joint) added to the plant: M q'' + C q' + g = tau + tau_d.
 
-Each disturbance is callable, `tau_d(t) -> (n,)`, has `n` (joints) and `describe()`.
+Each disturbance is callable, `tau_d(t) -> (n,)`, has `n` (joints), `describe()` and
+`sample_many(times) -> (T, n)` (the same formula on a vector of times, for the simulators' inputs).
 
     PaperDisturbance   the paper's case 2 (section 4.2, eq. 57), for its 3-joint space robot:
                        (20 + 5 cos 20t + 5 e^-3t, 15 + 5 sin 30t + 5 e^-2t, 15 + 5 sin 40t + 5 e^-t)
@@ -37,6 +38,17 @@ class Disturbance:
     def __call__(self, t: float) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def sample_many(self, times) -> np.ndarray:
+        """tau_d at each time of `times` (s), shape (T, n), N m; the class's own vectorized
+        formula (`_sample_times`) when it defines one beside its `__call__`, else one call per
+        time (so a subclass that redefines `__call__` is never given a formula it does not match)."""
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        kind = type(self)
+        vectorized = next((k for k in kind.__mro__ if "_sample_times" in vars(k)), None)
+        if vectorized is not None and vectorized is next(k for k in kind.__mro__ if "__call__" in vars(k)):
+            return self._sample_times(t)
+        return np.array([self(float(time)) for time in t], dtype=float).reshape(t.size, self.n)
+
     def describe(self) -> dict:
         return {"disturbance": type(self).__name__}
 
@@ -56,6 +68,11 @@ class PaperDisturbance(Disturbance):
             ]
         )
 
+    def _sample_times(self, t: np.ndarray) -> np.ndarray:
+        return np.stack((20.0 + 5.0 * np.cos(20.0 * t) + 5.0 * np.exp(-3.0 * t),
+                         15.0 + 5.0 * np.sin(30.0 * t) + 5.0 * np.exp(-2.0 * t),
+                         15.0 + 5.0 * np.sin(40.0 * t) + 5.0 * np.exp(-t)), axis=1)
+
     def describe(self) -> dict:
         return {"disturbance": "paper",
                 "formula": "(20+5cos20t+5e^-3t, 15+5sin30t+5e^-2t, 15+5sin40t+5e^-t) N m"}
@@ -70,6 +87,9 @@ class ConstantDisturbance(Disturbance):
 
     def __call__(self, t: float) -> np.ndarray:
         return self.value.copy()
+
+    def _sample_times(self, t: np.ndarray) -> np.ndarray:
+        return np.tile(self.value, (t.size, 1))
 
     def describe(self) -> dict:
         return {"disturbance": "constant", "value": self.value.tolist()}
@@ -87,6 +107,9 @@ class SinusoidalDisturbance(Disturbance):
 
     def __call__(self, t: float) -> np.ndarray:
         return self.offset + self.amplitude * np.sin(self.omega * t + self.phase)
+
+    def _sample_times(self, t: np.ndarray) -> np.ndarray:
+        return self.offset + self.amplitude * np.sin(self.omega * t[:, None] + self.phase)
 
     def describe(self) -> dict:
         return {"disturbance": "sine", "amplitude": self.amplitude.tolist(),

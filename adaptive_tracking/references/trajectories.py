@@ -1,7 +1,9 @@
 """Desired task-space trajectories with analytic position, velocity and acceleration.
 
 Every trajectory has `m` (task dimension) and `sample(t) -> Reference(x_d, x_d', x_d'')` in m,
-m/s, m/s^2 at time t (s). All are validated on construction (TrajectoryError naming the value).
+m/s, m/s^2 at time t (s), and `sample_many(times) -> (x_d, x_d', x_d'')`, each (T, m), at many
+times at once (the simulators' inputs: the compiled backend samples a whole run before it starts).
+All are validated on construction (TrajectoryError naming the value).
 
     Circle        x_d = c + r (cos(w t + p) u + sin(w t + p) v); the paper's eq. 54 is
                   Circle(center=(0, 0), radius=1.8, omega=1.0)
@@ -51,6 +53,11 @@ def _finite(name: str, value) -> float:
     return number
 
 
+def _defining_class(kind: type, attribute: str) -> type | None:
+    """The class in kind's method resolution order whose body defines `attribute`."""
+    return next((klass for klass in kind.__mro__ if attribute in vars(klass)), None)
+
+
 def _plane_basis(name: str, basis, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Two orthonormal vectors of R^m spanning the plane of a planar curve (default e1, e2)."""
     if m < 2:
@@ -86,6 +93,26 @@ class Trajectory:
     def positions(self, times) -> np.ndarray:
         """x_d at each time, shape (T, m)."""
         return np.array([self.sample(float(t)).x for t in np.atleast_1d(times)])
+
+    def sample_many(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_d, x_d', x_d'') at each time of `times` (s), each of shape (T, m).
+
+        A class with a closed form evaluates it on the whole vector (`_sample_times`, the same
+        formulas in the same operation order as its `sample`, so the two agree to rounding); a
+        subclass that redefines `sample` without `_sample_times` is sampled one time at a time,
+        so a vectorized formula never stands in for a `sample` it does not match.
+        """
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        kind = type(self)
+        vectorized = _defining_class(kind, "_sample_times")
+        if vectorized is not None and vectorized is _defining_class(kind, "sample"):
+            return self._sample_times(t)
+        samples = [self.sample(float(time)) for time in t]
+        if not samples:
+            empty = np.zeros((0, self.m))
+            return empty, empty.copy(), empty.copy()
+        return (np.array([r.x for r in samples]), np.array([r.dx for r in samples]),
+                np.array([r.ddx for r in samples]))
 
     def describe(self) -> dict:
         return {"trajectory": type(self).__name__}
@@ -134,6 +161,19 @@ class Circle(Trajectory):
             np.array([ddc * ru + dds * rv for _, ru, rv in axes]),
         )
 
+    def _sample_times(self, t: np.ndarray):
+        w = self.omega
+        angle = w * t + self.phase
+        c, s = np.cos(angle), np.sin(angle)
+        dc, ds = -w * s, w * c
+        ddc, dds = -w * w * c, -w * w * s
+        columns = ([], [], [])
+        for center, ru, rv in self._axes:
+            columns[0].append(center + (c * ru + s * rv))
+            columns[1].append(dc * ru + ds * rv)
+            columns[2].append(ddc * ru + dds * rv)
+        return tuple(np.stack(block, axis=1) for block in columns)
+
     def describe(self) -> dict:
         return {"trajectory": "circle", "center": self.center.tolist(), "radius": self.radius,
                 "omega": self.omega, "phase": self.phase, "u": self.u.tolist(), "v": self.v.tolist()}
@@ -166,6 +206,15 @@ class FigureEight(Trajectory):
         rows[0] += self.center
         return Reference(rows[0], rows[1], rows[2])
 
+    def _sample_times(self, t: np.ndarray):
+        w = self.omega
+        s1, c1 = np.sin(w * t), np.cos(w * t)
+        s2, c2 = np.sin(2 * w * t), np.cos(2 * w * t)
+        basis = self._basis
+        return (np.stack((s1, s2), axis=1) @ basis + self.center,
+                np.stack((w * c1, 2 * w * c2), axis=1) @ basis,
+                np.stack((-w * w * s1, -4 * w * w * s2), axis=1) @ basis)
+
     def describe(self) -> dict:
         return {"trajectory": "figure8", "center": self.center.tolist(), "width": self.width,
                 "height": self.height, "omega": self.omega, "u": self.u.tolist(), "v": self.v.tolist()}
@@ -186,6 +235,19 @@ def _quintic(tau: float) -> tuple[float, float, float]:
     )
 
 
+def _quintic_many(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_quintic` on a vector of tau, the same formulas and ends."""
+    t2 = tau * tau
+    sigma = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+    dsigma = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+    ddsigma = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+    before, after = tau <= 0.0, tau >= 1.0
+    sigma = np.where(before, 0.0, np.where(after, 1.0, sigma))
+    dsigma = np.where(before | after, 0.0, dsigma)
+    ddsigma = np.where(before | after, 0.0, ddsigma)
+    return sigma, dsigma, ddsigma
+
+
 class MinimumJerk(Trajectory):
     """Point to point from `start` to `goal` (m) in `duration` (s) starting at `t0` (s), with the
     minimum-jerk quintic: at rest at both ends, holding `start` before and `goal` after."""
@@ -203,6 +265,13 @@ class MinimumJerk(Trajectory):
         sigma, dsigma, ddsigma = _quintic((t - self.t0) / T)
         delta = self._delta
         return Reference(self.start + sigma * delta, (dsigma / T) * delta, (ddsigma / (T * T)) * delta)
+
+    def _sample_times(self, t: np.ndarray):
+        T = self.duration
+        sigma, dsigma, ddsigma = _quintic_many((t - self.t0) / T)
+        delta = self._delta
+        return (self.start + sigma[:, None] * delta, (dsigma / T)[:, None] * delta,
+                (ddsigma / (T * T))[:, None] * delta)
 
     def describe(self) -> dict:
         return {"trajectory": "ptp", "start": self.start.tolist(), "goal": self.goal.tolist(),
@@ -236,6 +305,23 @@ class Blend(Trajectory):
             dsigma * offset + sigma * target.dx,
             ddsigma * offset + (2.0 * dsigma) * target.dx + sigma * target.ddx,
         )
+
+    def _sample_times(self, t: np.ndarray):
+        target = self.trajectory.sample_many(t)
+        T = self.blend_time
+        blending = t < T
+        if not blending.any():
+            return target
+        x, dx, ddx = target
+        sigma, dsigma, ddsigma = _quintic_many(t / T)
+        dsigma = dsigma / T
+        ddsigma = ddsigma / (T * T)
+        offset = x - self.start
+        s, d, dd = sigma[:, None], dsigma[:, None], ddsigma[:, None]
+        blended = (self.start + s * offset, d * offset + s * dx,
+                   dd * offset + (2.0 * d) * dx + s * ddx)
+        keep = blending[:, None]
+        return tuple(np.where(keep, new, old) for new, old in zip(blended, target))
 
     def describe(self) -> dict:
         return {"trajectory": "blend", "start": self.start.tolist(), "blend_time": self.blend_time,

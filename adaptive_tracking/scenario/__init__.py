@@ -81,7 +81,7 @@ from adaptive_tracking.scenario.placement import (
     make_trajectory,
     place_trajectory,
 )
-from adaptive_tracking.scenario.truth import (
+from adaptive_tracking.model.truth import (
     TOOL_TIP_FRAME,
     TruePlant,
     build_true_plant,

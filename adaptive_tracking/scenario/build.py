@@ -23,7 +23,7 @@ from adaptive_tracking.scenario.placement import (
     place_trajectory,
 )
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
-from adaptive_tracking.scenario.truth import build_true_plant
+from adaptive_tracking.model.truth import build_true_plant
 
 
 @dataclass(frozen=True)

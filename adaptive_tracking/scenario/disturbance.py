@@ -44,6 +44,10 @@ class ScaledPaperDisturbance:
     def __call__(self, t: float) -> np.ndarray:
         return self._paper(t)[self._component] * self.scale
 
+    def sample_many(self, times) -> np.ndarray:
+        """tau_d at each time (s), (T, n), N m: the paper's formula on the vector of times."""
+        return self._paper.sample_many(times)[:, self._component] * self.scale
+
     def describe(self) -> dict:
         return {"disturbance": "paper (scaled by effective inertia)", "scale": self.scale.tolist(),
                 "formula": "eq. 57 component (i mod 3) x I_eff,i / I_eff,paper,(i mod 3)"}

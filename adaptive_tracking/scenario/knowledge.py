@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
-from adaptive_tracking.scenario.truth import scale_lengths, support_joints
+from adaptive_tracking.model.truth import scale_lengths, support_joints
 
 
 def perturbed_nominal_model(

@@ -35,7 +35,7 @@ import numpy as np
 
 from adaptive_tracking.io.choices import TRAJECTORY_KINDS
 from adaptive_tracking.exceptions import TrajectoryError
-from adaptive_tracking.scenario.truth import support_joints
+from adaptive_tracking.model.truth import support_joints
 
 # Refuse paths where the task Jacobian's smallest singular value falls below this fraction
 # of the arm's reach (m/rad per m of reach): near there the damped inverse distorts tracking.

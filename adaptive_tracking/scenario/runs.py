@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from adaptive_tracking.scenario.placement import Placement
-from adaptive_tracking.scenario.truth import TruePlant
+from adaptive_tracking.model.truth import TruePlant
 
 
 @dataclass

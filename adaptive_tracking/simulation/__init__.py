@@ -1,5 +1,6 @@
-"""Closed-loop simulation: the plant seam, the Pinocchio plant, the RK4 / sampled-data loop, and
-its log."""
+"""Closed-loop simulation: the plant seam (`protocol`), the Pinocchio and MuJoCo plants, joint
+friction, sensors, the RK4 / sampled-data loop, its log and the metrics computed from it
+(`metrics`). A new plant goes here, behind the `Plant` protocol."""
 
 from adaptive_tracking.simulation.log import SimulationResult, load_npz
 from adaptive_tracking.simulation.plant import PinocchioPlant

@@ -178,9 +178,9 @@ def _locked_values(loaded) -> dict:
     reference = np.asarray(loaded.q_locked_reference, dtype=float)
     if not spec.locked_joints or reference.size == 0:
         return {}
-    from adaptive_tracking.model.robots import _build_pinocchio_model
+    from adaptive_tracking.model.robots import build_pinocchio_model
 
-    full = _build_pinocchio_model(Path(spec.urdf_path))
+    full = build_pinocchio_model(Path(spec.urdf_path))
     values = {}
     for name in spec.locked_joints:
         joint = full.joints[full.getJointId(name)]
@@ -276,7 +276,7 @@ class MujocoPlant:
     def from_loaded(cls, loaded, effort_limit=None, *, friction: JointFriction | None = None
                     ) -> MujocoPlant:
         """Plant of a nominal robot (no payload, no tool: the task point is the task frame)."""
-        from adaptive_tracking.scenario import build_true_plant
+        from adaptive_tracking.model.truth import build_true_plant
 
         return cls.from_truth(loaded, build_true_plant(loaded), effort_limit, friction=friction)
 

@@ -54,6 +54,12 @@ class PinocchioPlant:
 
     engine = "pinocchio"
 
+    @classmethod
+    def from_truth(cls, true_plant, effort_limit=None, **options) -> PinocchioPlant:
+        """The plant of a scenario's `model.truth.TruePlant` (task point: the tool tip)."""
+        return cls(true_plant.model, true_plant.frame_id, true_plant.task_rows,
+                   effort_limit=effort_limit, **options)
+
     def __init__(self, model, frame_id: int, task_rows, effort_limit=None, *,
                  friction: JointFriction | None = None, description: dict | None = None) -> None:
         import pinocchio as pin

@@ -155,7 +155,7 @@ class Logger:
         )
 
 
-def _call_observer(observer, t, q, x, x_d):
+def call_observer(observer, t, q, x, x_d):
     """Observer failures must not lose the run: warn once, then stop calling it."""
     try:
         observer(t, q.copy(), x.copy(), x_d.copy())
@@ -199,7 +199,7 @@ class TickBook:
                 tau_d = self.no_disturbance if self.disturbance is None else self.disturbance(t)
             self.logger.record(t, measurement, reference, tau, tau_d, state.copy())
         if self.observer_stride and tick % self.observer_stride == 0 and self.observer is not None:
-            self.observer = _call_observer(self.observer, t, measurement.q, measurement.x, reference.x)
+            self.observer = call_observer(self.observer, t, measurement.q, measurement.x, reference.x)
 
     def stop(self, reason: str) -> None:
         self.diverged, self.diverged_at, self.reason = True, float(self.t_now), reason

@@ -30,7 +30,7 @@ IDENTITY_COLUMNS = ("case_id", "study", "robot", "frame", "controller", "draw", 
 _MODELS: dict[tuple, tuple] = {}
 
 
-def _models(config):
+def models_for(config):
     """(LoadedRobot, PinocchioControlModel) for `config`, built once per process. The control
     model carries the joint terms `apply_physics` wants, so it is reused, not rebuilt."""
     from adaptive_tracking.scenario.physics import physics_of
@@ -91,7 +91,7 @@ def run_case(case) -> dict:
                  "wall_time_s": None, "case_wall_time_s": None, "worker": _worker_address()}
     row.update(case.factor_columns())
     try:
-        loaded, control_model = _models(case.config)
+        loaded, control_model = models_for(case.config)
         scenario = build_scenario(case.config, loaded, control_model)
         result = scenario.simulate()
         metrics = flatten(scenario.metrics(result))

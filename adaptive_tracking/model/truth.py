@@ -1,4 +1,5 @@
-"""The TRUE robot of a scenario: the nominal Pinocchio model plus a payload (a solid sphere of
+"""The TRUE robot of a scenario (a model edit, so it lives in the model layer; scenarios, plants
+and the URDF writer all build on it): the nominal Pinocchio model plus a payload (a solid sphere of
 `payload_mass` kg) rigidly held at a tool tip `tool_offset` (m, in the task frame) beyond the task
 frame, optionally with seeded perturbations of the link lengths.
 
@@ -45,12 +46,6 @@ class TruePlant:
     @property
     def n(self) -> int:
         return int(self.model.nv)
-
-    def pinocchio_plant(self, effort_limit=None):
-        """This truth as a `simulation.PinocchioPlant` (task point: the tool tip)."""
-        from adaptive_tracking.simulation import PinocchioPlant
-
-        return PinocchioPlant(self.model, self.frame_id, self.task_rows, effort_limit=effort_limit)
 
 
 def parse_vector3(text: str | tuple | list | np.ndarray, what: str) -> np.ndarray:
