@@ -1,4 +1,5 @@
-"""The README's Python example runs as written and does what it says (docs that stay true)."""
+"""The README's Python example and the user-loop guide page's example run as written and do what
+they say (docs that stay true)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+USER_LOOP_GUIDE = ROOT / "docs" / "guide" / "user-loop.md"
 
 
 def python_blocks(text: str) -> list[str]:
@@ -31,10 +34,10 @@ def test_readme_python_example_runs_and_tracks(tmp_path):
 
 def test_readme_user_loop_example_runs_and_tracks(tmp_path):
     """The OnlineController example: a plain 1 kHz loop that tracks and checkpoints."""
-    blocks = python_blocks(README.read_text())
-    assert len(blocks) >= 2, "README.md lost its OnlineController example"
+    blocks = python_blocks(USER_LOOP_GUIDE.read_text())
+    assert blocks, "docs/guide/user-loop.md lost its OnlineController example"
     script = tmp_path / "loop.py"
-    script.write_text(blocks[1])
+    script.write_text(blocks[0])
     completed = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                                text=True, timeout=300)
     assert completed.returncode == 0, completed.stderr

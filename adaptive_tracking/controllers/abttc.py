@@ -238,7 +238,7 @@ class ABTTC(Controller):
         )
 
     def theorem1_bound(self, v2_initial: float) -> float:
-        """Theorem 1 (ii): int |z1|^2 dt <= V2(0) / alpha, with the smallest alpha (m^2 s)."""
+        """Theorem 1 (ii): ``int |z1|^2 dt <= V2(0) / alpha``, with the smallest alpha (m^2 s)."""
         return float(v2_initial) / float(np.min(self.alpha))
 
     def guaranteed_l2_gain(self, rho=1.0) -> float | None:

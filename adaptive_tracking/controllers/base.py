@@ -129,7 +129,7 @@ class Controller(ABC):
     """Interface the simulator uses. Subclasses define the state layout and the laws.
 
     `capabilities` names the optional analyses a controller offers (metrics ask for them
-    instead of comparing names): "theorem1_bound" (int |z1|^2 <= V(0) / alpha) and
+    instead of comparing names): "theorem1_bound" (``int |z1|^2 <= V(0) / alpha``) and
     "guaranteed_l2_gain" (the L2 gain its gains guarantee)."""
 
     name: str = "controller"

@@ -57,7 +57,7 @@ class OnlineController:
 
     controller: ABTTC, AJAC or any Controller; rate: calls per second (Hz);
     max_late_periods: how many periods a call may come after the previous one and still be
-    integrated (default 5); effort_limit: optional (n,) or scalar N m, |tau| is clipped to it
+    integrated (default 5); effort_limit: optional (n,) or scalar N m, ``|tau|`` is clipped to it
     (the adaptation laws do not depend on tau, so clipping changes no estimate).
     """
 

@@ -27,8 +27,8 @@ REQUIRED_KEYS = (
 class SimulationResult:
     """Logged signals of one run (decimated), full-rate accumulators, and how the run ended.
 
-    `ise` is the integral of |z1|^2 = |x - x_d|^2 (m^2 s) over the whole run at the integration
-    step (trapezoid), `max_abs_tau` the largest applied |tau| per joint at any step (N m).
+    `ise` is the integral of ``|z1|^2 = |x - x_d|^2`` (m^2 s) over the whole run at the integration
+    step (trapezoid), `max_abs_tau` the largest applied ``|tau|`` per joint at any step (N m).
     """
 
     t: np.ndarray
@@ -55,7 +55,7 @@ class SimulationResult:
 
     @property
     def error(self) -> np.ndarray:
-        """|x - x_d| at each log sample (T,), m."""
+        """``|x - x_d|`` at each log sample (T,), m."""
         return np.linalg.norm(self.x - self.x_d, axis=1)
 
     @property
