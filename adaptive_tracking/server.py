@@ -13,34 +13,32 @@ once and must be relative, without `.`/`..` or hidden segments, backslashes or N
 must resolve (symlinks followed) inside the directory. Anything else is 403 or 404. A Host
 header that does not name this server is refused (403), against DNS rebinding (`HostPolicy`).
 
-Serving: the server binds 127.0.0.1 by default. One loop thread accepts connections and
-watches idle ones; a bounded pool of worker threads serves requests; idle keep-alive
-connections are closed after a timeout; the listen backlog is 512 (see `RunServer` for why
-the stdlib's ThreadingHTTPServer was not enough). A client that hangs up is logged as one line.
-`request_stop()` (signal-safe) ends `serve_forever`; `server_close()` then stops every worker at
-once, by shutting down their sockets.
+Serving: the server binds 127.0.0.1 by default. An asyncio event loop holds every connection
+and reads each request's head within a whole-request deadline (408 after `request_timeout`,
+10 s by default) and size limits (414 for a request line over 8190 bytes, 431 for headers over
+32 KiB); a bounded pool of worker threads computes the responses from complete heads, so no
+number of slow or idle clients delays anyone else (`viz.http_loop`; the limits for users are in
+docs/guide/serve.md). Every malformed or oversized path is answered (400, 403, 404, 414) and
+every log line is cut to a bounded length. `request_stop()` (signal-safe) ends
+`serve_forever`, which closes every connection; `server_close()` then stops the workers.
 
-This module is long because a server that holds a crowd on the standard library alone
-needs its own connection loop (bounded worker pool, idle timeouts, keep-alive, Host checks)
-beside the pages it serves; both halves change together when a page needs a new header.
+This module is long because the run browser's pages (index, run pages, cache) and the request
+handler that checks and serves paths change together when a page needs a new header.
 """
 
 from __future__ import annotations
 
 import collections
+import errno
 import html
+import io
 import ipaddress
 import json
 import mimetypes
 import os
-import selectors
 import socket
-import socketserver
-import sys
 import threading
-import time
 import urllib.parse
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler
@@ -49,6 +47,7 @@ from pathlib import Path
 from adaptive_tracking import formatting
 from adaptive_tracking.exceptions import ServeError
 from adaptive_tracking.viz import study_page
+from adaptive_tracking.viz.http_loop import LoopServer, Response
 
 METRIC_COLUMNS = (
     ("rms_error_tail", "RMS error tail", "m"),
@@ -74,6 +73,7 @@ CONTENT_TYPES = {
 }
 FIGURE_SUFFIXES = (".png", ".svg")
 SMALL_FILE = 256 * 1024  # files up to this size go out with their headers in one write
+NAME_MAX = 255  # bytes of one file name on Linux, macOS and Windows filesystems
 
 
 # --------------------------------------------------------------------------- runs
@@ -362,36 +362,50 @@ class HostPolicy:
 # --------------------------------------------------------------------------- HTTP
 
 
-HANGUP_ERRORS = (ConnectionError, TimeoutError)  # BrokenPipe, ConnectionReset/Aborted, timeouts
-
-
 class RunRequestHandler(BaseHTTPRequestHandler):
-    """GET/HEAD only; see the module docstring for what is served. One handler object lives as
-    long as its connection: `RunServer` calls `handle_one_request` once per request."""
+    """GET/HEAD only; see the module docstring for what is served. One handler answers one
+    complete request head in a worker thread: `rfile` holds the head (read by the event loop,
+    `viz.http_loop`), `wfile` collects the response, and a large file is left open in
+    `pending_file` for the loop to send. The handler never touches the socket."""
 
     server_version = "adaptive-tracking-serve"
     protocol_version = "HTTP/1.1"
-    # Headers and body go out in separate writes; with Nagle's algorithm the body would wait
-    # for the client's delayed ACK of the headers (~40 ms on Linux) on every keep-alive request.
-    disable_nagle_algorithm = True
-    timeout = None  # RunServer sets the socket timeouts itself
+
+    @classmethod
+    def answer(cls, server: RunServer, head: bytes, address) -> Response:
+        """The response to one request head (the standard library's parser reads it)."""
+        # Built without __init__, which would read requests from a socket to the end.
+        handler = cls.__new__(cls)
+        handler.server, handler.client_address = server, address
+        handler.request = handler.connection = None
+        handler.rfile, handler.wfile = io.BytesIO(head), io.BytesIO()
+        handler.close_connection = True
+        handler.requestline = ""
+        handler.pending_file, handler.pending_size = None, 0
+        try:
+            handler.handle_one_request()
+        except BaseException:
+            if handler.pending_file is not None:
+                handler.pending_file.close()
+            raise
+        return Response(handler.wfile.getvalue(), close=handler.close_connection,
+                        request_line=handler.requestline, file=handler.pending_file,
+                        file_size=handler.pending_size)
 
     @property
     def root(self) -> Path:
         return self.server.root  # type: ignore[attr-defined]
 
     def log_message(self, format: str, *args) -> None:
-        if not getattr(self.server, "quiet", False):
-            sys.stderr.write(f"{self.address_string()} - {format % args}\n")
+        self.server.log(f"{self.address_string()} - {format % args}")  # type: ignore[attr-defined]
 
     def parse_request(self) -> bool:
-        # A request completed by the shutdown itself (our SHUT_RDWR ends a stalled read, and
-        # the stdlib takes EOF as the end of the headers) is not served: nobody would read it.
-        parsed = super().parse_request()  # reads the headers: a stalled client waits here
-        if self.server.stopping:  # type: ignore[attr-defined]
-            self.close_connection = True
+        if not self.raw_requestline.strip():  # the stdlib answers nothing to a blank line
+            self.command, self.request_version = None, self.default_request_version
+            self.requestline = ""
+            self.send_error(400, "empty request line")
             return False
-        return parsed
+        return super().parse_request()
 
     def log_request(self, code="-", size="-") -> None:
         self.server.count_request()  # type: ignore[attr-defined]
@@ -408,6 +422,7 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         closes it unless the client asked `Connection: keep-alive` (both decided by
         parse_request). Say which, and how long an idle connection is kept."""
         if self.close_connection or self.server.stopping:  # type: ignore[attr-defined]
+            self.close_connection = True
             self.send_header("Connection", "close")
         else:
             self.send_header("Connection", "keep-alive")
@@ -420,19 +435,9 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         self.send_header("Content-Length", str(len(body)))
         self.send_header("X-Content-Type-Options", "nosniff")
         self._connection_headers()
-        self._end_headers_with(b"" if head else body)
-
-    def _end_headers_with(self, body: bytes) -> None:
-        """end_headers, with `body` in the same write: one send per small response instead of
-        two (the stdlib buffers headers in `_headers_buffer` until `flush_headers`)."""
-        if body and isinstance(getattr(self, "_headers_buffer", None), list):
-            self._headers_buffer.append(b"\r\n")
-            self._headers_buffer.append(body)
-            self.flush_headers()
-        else:
-            self.end_headers()
-            if body:
-                self.wfile.write(body)
+        self.end_headers()
+        if not head:
+            self.wfile.write(body)
 
     def _error(self, status: int, reason: str, head: bool) -> None:
         body = f"{status} {HTTPStatus(status).phrase}: {reason}\n".encode()
@@ -454,6 +459,10 @@ class RunRequestHandler(BaseHTTPRequestHandler):
                      "use the URL serve printed, or start serve with --allow-host")
 
     def _respond(self, head: bool) -> None:
+        if self.headers.get("Transfer-Encoding") or self.headers.get(
+                "Content-Length", "0").strip() not in ("", "0"):
+            # A GET with a body: its bytes would be read as the next request; not reused.
+            self.close_connection = True
         refused = self._check_host()
         if refused:
             return self._error(*refused, head)
@@ -463,13 +472,27 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             decoded = urllib.parse.unquote(raw, errors="strict")
         except UnicodeDecodeError:
             return self._error(400, "the path is not valid UTF-8", head)
+        if not decoded.startswith("/"):
+            return self._error(400, "the path must start with /", head)
         relative = decoded.removeprefix("/")
         segments = [s for s in relative.split("/") if s != ""]
-        if (not decoded.startswith("/") or decoded.startswith("//") or "\\" in decoded
+        if (decoded.startswith("//") or "\\" in decoded
                 or "\x00" in decoded or any(s in (".", "..") for s in segments)):
             return self._error(403, "path outside the served directory", head)
         if any(s.startswith(".") for s in segments):
             return self._error(404, "not found", head)
+        if any(len(os.fsencode(s)) > NAME_MAX for s in segments):
+            return self._error(404, f"not found (a path segment is longer than {NAME_MAX} "
+                               "bytes: no file has such a name)", head)
+        try:
+            self._serve_path(raw, decoded, segments, head)
+        except OSError as error:  # e.g. a path longer than the filesystem takes
+            status = 403 if isinstance(error, PermissionError) else 404
+            name = errno.errorcode.get(error.errno or 0, type(error).__name__)
+            self.log_message("cannot read %s (%s)", decoded, name)
+            self._error(status, f"{HTTPStatus(status).phrase.lower()} ({name})", head)
+
+    def _serve_path(self, raw: str, decoded: str, segments: list[str], head: bool) -> None:
         root = self.root
         target = root.joinpath(*segments)
         if not study_page.inside(root, target):
@@ -511,7 +534,7 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             handle = target.open("rb")
         except OSError:
             return self._error(404, "not found", head)
-        with handle:
+        try:
             size = os.fstat(handle.fileno()).st_size
             small = size <= SMALL_FILE
             body = handle.read(size) if small and not head else b""
@@ -522,14 +545,16 @@ class RunRequestHandler(BaseHTTPRequestHandler):
             self.send_header("Content-Length", str(size))
             self.send_header("X-Content-Type-Options", "nosniff")
             self._connection_headers()
-            if small:
-                return self._end_headers_with(body)
             self.end_headers()
-            # sendfile: the kernel copies the file, without the GIL or Python chunks. At most
-            # `size` bytes, as announced; if the file shrank meanwhile, the stream is out of
-            # step, so the connection is not reused.
-            if not head and self.connection.sendfile(handle, 0, size) < size:
-                self.close_connection = True
+            if small or head:
+                self.wfile.write(body)
+            else:
+                # The loop sends it with sendfile (the kernel copies the file); this handle
+                # is its to close.
+                self.pending_file, self.pending_size, handle = handle, size, None
+        finally:
+            if handle is not None:
+                handle.close()
 
 
 def _run_page_bytes(root: Path, folder: Path) -> bytes | None:
@@ -540,318 +565,26 @@ def _run_page_bytes(root: Path, folder: Path) -> bytes | None:
     return run_page(run).encode()
 
 
-class _Connection:
-    """One accepted socket and the handler that reads requests from it (its buffered rfile
-    may already hold the next, pipelined request)."""
-
-    __slots__ = ("address", "deadline", "handler", "sock")
-
-    def __init__(self, server: RunServer, sock: socket.socket, address) -> None:
-        self.sock = sock
-        self.address = address
-        self.deadline = 0.0
-        # Built without __init__, which would serve the connection to its end in one go.
-        handler = RunRequestHandler.__new__(RunRequestHandler)
-        handler.request, handler.client_address, handler.server = sock, address, server
-        handler.setup()
-        self.handler = handler
-
-    def close(self) -> None:
-        try:
-            self.handler.finish()
-        except OSError:
-            pass
-        try:
-            self.sock.close()
-        except OSError:
-            pass
-
-
-_LISTEN, _WAKE = object(), object()
-
-
-class RunServer(socketserver.TCPServer):
+class RunServer(LoopServer):
     """The run browser's HTTP server over `root`; `url` is where it listens.
 
-    Why not the stdlib's ThreadingHTTPServer: it listens with a backlog of 5 (a burst of 200
-    clients overflows it and waits out SYN retransmits of 1, 3, 7... s), starts one thread per
-    connection without bound, and lets an idle keep-alive connection hold its thread forever.
-    Here one loop thread (the caller of `serve_forever`) accepts connections and watches idle
-    ones with a selector; when one has a request, a bounded pool of `workers` threads serves it
-    and hands the connection back. Idle connections cost no thread and are closed after
-    `idle_timeout` s (fresh ones too, if they never send a request); a request that starts but
-    stalls is dropped after `request_timeout` s per read or write. At most `max_connections`
-    are open; more wait in the kernel's listen queue (`request_queue_size`, capped by
-    net.core.somaxconn: see `listen_backlog`)."""
-
-    allow_reuse_address = True
-    request_queue_size = 512
+    The connections are held by an event loop (`viz.http_loop.LoopServer`: whole-request
+    deadline `request_timeout`, idle timeout `idle_timeout`, size limits, at most
+    `max_connections` with the longest-idle evicted for a newcomer, listen backlog 512);
+    `workers` threads compute the responses (`RunRequestHandler`). Why not the stdlib's
+    ThreadingHTTPServer: its backlog of 5 overflows in a burst, it starts a thread per
+    connection without bound, and any client that sends slowly or not at all holds its thread
+    (issue 11, issue 20)."""
 
     def __init__(self, root: Path, host: str, port: int, quiet: bool = False, *,
-                 workers: int = 16, idle_timeout: float = 10.0, request_timeout: float = 10.0,
-                 max_connections: int = 1024, allowed_hosts=()) -> None:
-        if workers < 1 or idle_timeout <= 0 or request_timeout <= 0 or max_connections < 1:
-            raise ServeError("workers, timeouts and max_connections must be positive")
+                 allowed_hosts=(), **options) -> None:
         self.root = root
-        self.quiet = quiet
-        self.workers = int(workers)
-        self.idle_timeout = float(idle_timeout)
-        self.request_timeout = float(request_timeout)
-        self.max_connections = int(max_connections)
         self.host_policy = HostPolicy.for_bind(host, allowed_hosts)
         self.pages = PageCache()
-        self.thread_name_prefix = f"serve-worker-{id(self):x}"
-        self.stopping = False  # a plain flag: request_stop may run in a signal handler
-        self.requests_served = 0
-        self._count_lock = threading.Lock()
-        self._connections: set[_Connection] = set()
-        self._connections_lock = threading.Lock()
-        self._returned: collections.deque[_Connection] = collections.deque()
-        self._loop_running = False
-        self._listen_paused = False
-        self._loop_done = threading.Event()
-        self._loop_done.set()
-        self._wake_receive, self._wake_send = socket.socketpair()
-        self._wake_receive.setblocking(False)
-        self._wake_send.setblocking(False)
-        self._pool = ThreadPoolExecutor(max_workers=self.workers,
-                                        thread_name_prefix=self.thread_name_prefix)
-        if ":" in host:
-            self.address_family = socket.AF_INET6
-        try:
-            super().__init__((host, port), RunRequestHandler)
-        except BaseException:
-            self._release()
-            raise
+        super().__init__(host, port, quiet, **options)
 
-    # ---- public
-
-    @property
-    def url(self) -> str:
-        host, port = self.server_address[:2]
-        shown = f"[{host}]" if ":" in str(host) else host
-        return f"http://{shown}:{port}/"
-
-    @property
-    def listen_backlog(self) -> int:
-        """The listen queue length in effect: Linux silently caps `listen()`'s argument at
-        net.core.somaxconn."""
-        try:
-            cap = int(Path("/proc/sys/net/core/somaxconn").read_text())
-        except (OSError, ValueError):
-            cap = socket.SOMAXCONN
-        return min(self.request_queue_size, cap)
-
-    @property
-    def open_connections(self) -> int:
-        with self._connections_lock:
-            return len(self._connections)
-
-    def count_request(self) -> None:
-        with self._count_lock:
-            self.requests_served += 1
-
-    def request_stop(self) -> None:
-        """Ask `serve_forever` to return; returns at once (safe in a signal handler or in the
-        loop thread itself, unlike `shutdown`)."""
-        self.stopping = True
-        self._wake()
-
-    def shutdown(self) -> None:
-        """Stop `serve_forever` (running in another thread) and wait until it has returned."""
-        self.request_stop()
-        if self._loop_running:
-            self._loop_done.wait()
-
-    def serve_forever(self, poll_interval: float = 0.5) -> None:
-        self._loop_running = True
-        self._loop_done.clear()
-        self.socket.setblocking(False)
-        idle: dict[_Connection, None] = {}  # parked connections, in the loop thread only
-        try:
-            with selectors.DefaultSelector() as selector:
-                selector.register(self._wake_receive, selectors.EVENT_READ, _WAKE)
-                listening = False
-                while not self.stopping:
-                    # Past max_connections, leave new clients in the kernel's listen queue.
-                    want = self.open_connections < self.max_connections
-                    if want != listening:
-                        if want:
-                            selector.register(self.socket, selectors.EVENT_READ, _LISTEN)
-                        else:
-                            selector.unregister(self.socket)
-                        listening = want
-                        self._listen_paused = not want
-                    while self._returned:
-                        connection = self._returned.popleft()
-                        try:
-                            selector.register(connection.sock, selectors.EVENT_READ, connection)
-                        except (ValueError, OSError):  # closed meanwhile: nothing to watch
-                            self._close(connection)
-                            continue
-                        idle[connection] = None
-                    now = time.monotonic()
-                    timeout = poll_interval
-                    if idle:
-                        soonest = min(c.deadline for c in idle)
-                        timeout = max(0.0, min(timeout, soonest - now))
-                    for key, _ in selector.select(timeout):
-                        if key.data is _WAKE:
-                            self._drain_wake()
-                        elif key.data is _LISTEN:
-                            self._accept(selector, idle)
-                        elif key.data in idle:
-                            connection = key.data
-                            selector.unregister(connection.sock)
-                            del idle[connection]
-                            self._submit(connection)
-                    now = time.monotonic()
-                    for connection in [c for c in idle if c.deadline <= now]:
-                        selector.unregister(connection.sock)
-                        del idle[connection]
-                        self._close(connection)
-                    self.service_actions()
-        finally:
-            for connection in list(idle):
-                self._close(connection)
-            self._loop_running = False
-            self._loop_done.set()
-
-    def server_close(self) -> None:
-        """Close the listening socket and every connection, and stop the workers. Sockets are
-        shut down first, so a worker blocked in a read or write returns at once instead of
-        after request_timeout: this is what lets SIGINT/SIGTERM stop `serve` in well under a
-        second."""
-        self.stopping = True
-        super().server_close()
-        with self._connections_lock:
-            connections = list(self._connections)
-        for connection in connections:
-            try:
-                connection.sock.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-        self._pool.shutdown(wait=True, cancel_futures=True)
-        with self._connections_lock:
-            connections = list(self._connections)  # those whose work was cancelled or parked
-            self._connections.clear()
-        for connection in connections:
-            connection.close()
-        self._returned.clear()
-        self._release()
-
-    # ---- internals
-
-    def _release(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for sock in (self._wake_receive, self._wake_send):
-            sock.close()
-
-    def _wake(self) -> None:
-        try:
-            self._wake_send.send(b"\0")
-        except OSError:  # buffer full (already awake) or closed (stopped)
-            pass
-
-    def _drain_wake(self) -> None:
-        try:
-            while self._wake_receive.recv(4096):
-                pass
-        except OSError:
-            pass
-
-    def _accept(self, selector, idle: dict) -> None:
-        deadline = time.monotonic() + self.idle_timeout
-        for _ in range(64):  # take a burst at once, but let the loop breathe
-            if self.open_connections >= self.max_connections:
-                return
-            try:
-                sock, address = self.socket.accept()
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError as error:  # e.g. EMFILE: keep serving who we have
-                self._log(f"accept failed: {error}")
-                return
-            try:
-                connection = _Connection(self, sock, address)
-            except OSError:
-                sock.close()
-                continue
-            with self._connections_lock:
-                self._connections.add(connection)
-            # Usually the request is already there: a worker serves it at once. If not, the
-            # worker parks the connection in the selector, like an idle one, so a client
-            # that connects and says nothing holds no worker.
-            connection.deadline = deadline
-            self._submit(connection, fresh=True)
-
-    def _submit(self, connection: _Connection, fresh: bool = False) -> None:
-        try:
-            self._pool.submit(self._serve_connection, connection, fresh)
-        except RuntimeError:  # the pool is shut down: we are stopping
-            self._close(connection)
-
-    def _serve_connection(self, connection: _Connection, fresh: bool = False) -> None:
-        """Serve the requests the connection has ready, then park it (or close it). A `fresh`
-        connection (just accepted) may have sent nothing yet: then it is parked at once."""
-        handler = connection.handler
-        sock = connection.sock
-        try:
-            if fresh:
-                sock.settimeout(0)
-                try:
-                    first = sock.recv(1, socket.MSG_PEEK)
-                except BlockingIOError:
-                    self._returned.append(connection)  # keeps the accept-time deadline
-                    self._wake()
-                    return
-                if not first:  # closed without a word (a browser's unused preconnect): no log
-                    self._close(connection)
-                    return
-            sock.settimeout(self.request_timeout)
-            while not self.stopping:
-                handler.requestline = ""
-                handler.handle_one_request()
-                if handler.close_connection or self.stopping:
-                    break
-                # Another request already buffered (pipelining)? A non-blocking peek reads
-                # what has arrived without waiting; the selector would not see buffered bytes.
-                sock.settimeout(0)
-                try:
-                    pending = handler.rfile.peek(1)
-                finally:
-                    sock.settimeout(self.request_timeout)
-                if not pending:
-                    connection.deadline = time.monotonic() + self.idle_timeout
-                    # If we are stopping, the loop may be gone; server_close closes it then.
-                    self._returned.append(connection)
-                    self._wake()
-                    return
-        except HANGUP_ERRORS as error:
-            if not self.stopping:
-                doing = (f"during {handler.requestline!r}" if handler.requestline
-                         else "between requests")
-                what = (f"client stalled {doing}; dropped after {self.request_timeout:g} s"
-                        if isinstance(error, TimeoutError) else
-                        f"client hung up {doing} ({type(error).__name__})")
-                self._log(f"{connection.address[0]} - {what}")
-        except OSError as error:
-            if not self.stopping:
-                self._log(f"{connection.address[0]} - connection error: {error}")
-        except Exception:  # noqa: BLE001 - a bug of ours: log its traceback, keep serving
-            self.handle_error(sock, connection.address)
-        self._close(connection)
-
-    def _close(self, connection: _Connection) -> None:
-        with self._connections_lock:
-            self._connections.discard(connection)
-        connection.close()
-        if self._listen_paused and not self.stopping:
-            self._wake()  # the loop waits to listen again (it was at max_connections)
-
-    def _log(self, line: str) -> None:
-        if not self.quiet:
-            sys.stderr.write(line + "\n")
+    def handle_request(self, head: bytes, address) -> Response:
+        return RunRequestHandler.answer(self, head, address)
 
 
 def make_server(directory, host: str = "127.0.0.1", port: int = 8000,

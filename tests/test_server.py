@@ -486,11 +486,14 @@ def test_a_client_that_hangs_up_is_one_log_line(tmp_path):
     assert all("GET /big/log.npz" in line for line in hung_up)
 
 
-def test_a_stalled_request_is_dropped_after_the_request_timeout(runs_dir, capsys):
+def test_a_stalled_request_gets_408_after_the_request_timeout(runs_dir, capsys):
     with serving(runs_dir, quiet=False, request_timeout=0.3, idle_timeout=30.0) as server:
-        with socket.create_connection(server.server_address[:2], timeout=10) as sock:
+        with socket.create_connection(server.server_address[:2], timeout=10) as sock, \
+                sock.makefile("rb") as stream:
             sock.sendall(b"GET / HTTP/1.1\r\nHost: loc")  # and nothing more
-            assert _closed_by_peer(sock)  # well before the 10 s socket timeout here
+            status, headers, _ = _read_response(stream)  # well before the 10 s timeout here
+            assert status == 408 and headers["connection"] == "close"
+            assert stream.read() == b""  # and closed
         with urllib.request.urlopen(server.url, timeout=10) as response:
             assert response.status == 200
     err = capsys.readouterr().err
