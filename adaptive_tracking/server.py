@@ -370,6 +370,9 @@ class RunRequestHandler(BaseHTTPRequestHandler):
 
     server_version = "adaptive-tracking-serve"
     protocol_version = "HTTP/1.1"
+    # The stdlib's default, HTTP/0.9, answers a malformed request line without a status line
+    # (a bare HTML page); nobody speaks 0.9 any more, so errors get a real status line.
+    default_request_version = "HTTP/1.0"
 
     @classmethod
     def answer(cls, server: RunServer, head: bytes, address) -> Response:
@@ -469,8 +472,11 @@ class RunRequestHandler(BaseHTTPRequestHandler):
         # Not urlsplit: it would read "//etc/passwd" as a host name plus "/passwd".
         raw = self.path.split("?", 1)[0].split("#", 1)[0]
         try:
-            decoded = urllib.parse.unquote(raw, errors="strict")
-        except UnicodeDecodeError:
+            # The stdlib decodes the request line as Latin-1: undo that for bytes a client
+            # sent unescaped (curl sends UTF-8 as typed), then decode the %-escapes.
+            decoded = urllib.parse.unquote(raw.encode("latin-1").decode("utf-8"),
+                                           errors="strict")
+        except UnicodeError:
             return self._error(400, "the path is not valid UTF-8", head)
         if not decoded.startswith("/"):
             return self._error(400, "the path must start with /", head)

@@ -54,6 +54,7 @@ MAX_HEADER_BYTES = 32 * 1024  # the header section after the request line; longe
 MAX_LOG_LINE = 400  # characters of one log line, the rest cut with a note of how much
 READ_SIZE = 64 * 1024
 SENDFILE_CHUNK = 4 << 20  # a large file goes out in pieces, each under the stall deadline
+LINGER_S, LINGER_BYTES = 2.0, 1 << 20  # what a closing connection still reads and drops
 
 _IDLE, _HEAD, _BUSY = "idle", "head", "busy"
 HANGUP_ERRORS = (ConnectionError, asyncio.IncompleteReadError)
@@ -342,7 +343,7 @@ class LoopServer:
 
     async def _serve(self, connection: _Connection, sock: socket.socket) -> None:
         loop = asyncio.get_running_loop()
-        writer = None
+        reader = writer = None
         buffer = bytearray()  # bytes received and not yet part of an answered request
         request_line = ""
         clean = False
@@ -408,7 +409,7 @@ class LoopServer:
             if writer is None:
                 sock.close()
             else:
-                await self._close(writer, graceful=clean and not self.stopping)
+                await self._close(writer, reader, graceful=clean and not self.stopping)
 
     def _set_state(self, connection: _Connection, state: str) -> None:
         connection.state, connection.since = state, asyncio.get_running_loop().time()
@@ -498,18 +499,34 @@ class LoopServer:
         async with asyncio.timeout(self.request_timeout):
             await writer.drain()
 
-    async def _close(self, writer: asyncio.StreamWriter, graceful: bool) -> None:
-        """Close after the last bytes went out; a client that does not take them within
-        request_timeout (or any close while stopping) is cut off at once."""
-        if not graceful:
-            writer.transport.abort()
+    async def _close(self, writer: asyncio.StreamWriter, reader: asyncio.StreamReader | None,
+                     graceful: bool) -> None:
+        """Close after the last bytes went out. Graceful: half-close, then read and drop what
+        the client still sends (up to LINGER_BYTES for LINGER_S s) before closing, so that
+        closing with unread input (the rest of a 70,000-byte URL) does not reset the
+        connection and destroy the answer in flight. Otherwise (stopping, errors, eviction),
+        or for a client that does not take the answer within request_timeout: cut off."""
+        transport = writer.transport
+        if not graceful or reader is None or transport.is_closing():
+            transport.abort()
             return
-        writer.close()
         try:
+            async with asyncio.timeout(self.request_timeout):
+                await writer.drain()
+            if writer.can_write_eof():
+                writer.write_eof()
+            dropped = 0
+            async with asyncio.timeout(LINGER_S):
+                while dropped < LINGER_BYTES:
+                    chunk = await reader.read(READ_SIZE)
+                    if not chunk:
+                        break
+                    dropped += len(chunk)
+            writer.close()
             async with asyncio.timeout(self.request_timeout):
                 await writer.wait_closed()
         except (TimeoutError, OSError, asyncio.CancelledError):
-            writer.transport.abort()
+            transport.abort()
 
 
 def _plain_response(status: int, reason: str) -> bytes:
