@@ -11,10 +11,17 @@ starts `serve` on 127.0.0.1, port 0, in a subprocess, then
    `--keep-alive`), and reports requests served, errors and timeouts, latency percentiles
    (p50/p90/p99/max), the server's resident memory at start and end and its thread count.
 
+With `--slow-clients N`, N more connections are open during both phases, each sending one
+byte of a never-ending request a second (issue 20: 16 of them used to hold every worker of the
+old server, and other requests waited 20-30 s); one that the server closes (408 at its
+whole-request deadline) is reopened at once, so N stay connected. The report says how many
+408 answers they got.
+
 The server is stopped at the end whatever happens (SIGTERM to its process group, then SIGKILL).
 All traffic stays on loopback, and every loop is bounded in time.
 
     python benchmarks/soak_serve.py [--seconds 60] [--clients 50] [--burst 200]
+    python benchmarks/soak_serve.py --slow-clients 100 --clients 1 --seconds 20 --burst 0
     python benchmarks/soak_serve.py --source /path/to/other/checkout   # measure another tree
 
 Numbers depend on the machine and on what else runs on it: say so when you quote them.
@@ -236,6 +243,77 @@ async def keep_alive_client(host: str, port: int, paths: list[str], end: float, 
         writer.close()
 
 
+class SlowLoad:
+    """`count` connections sending one byte a second of a request that never ends, reopened
+    when the server closes them, until `stop()`; counts the server's answers (408s)."""
+
+    PREFIX = b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: "
+
+    def __init__(self, host: str, port: int, count: int) -> None:
+        self.host, self.port, self.count = host, port, count
+        self.answers: dict[str, int] = {}
+        self.reconnects = 0
+        self._tasks: list[asyncio.Task] = []
+        self._connected = 0
+
+    async def _one(self) -> None:
+        while True:
+            try:
+                reader, writer = await asyncio.open_connection(self.host, self.port)
+            except OSError:
+                await asyncio.sleep(1.0)
+                continue
+            self._connected += 1
+            try:
+                position = 0
+                while True:
+                    writer.write(self.PREFIX[position:position + 1] or b"a")
+                    position += 1
+                    try:
+                        data = await asyncio.wait_for(reader.read(256), 1.0)
+                    except asyncio.TimeoutError:
+                        continue
+                    if data.startswith(b"HTTP/1.1 "):
+                        status = data.split(b" ", 2)[1].decode()
+                        self.answers[status] = self.answers.get(status, 0) + 1
+                    break  # answered or closed: reconnect
+            except OSError:
+                pass
+            finally:
+                self._connected -= 1
+                writer.close()
+            self.reconnects += 1
+
+    async def start(self) -> None:
+        self._tasks = [asyncio.create_task(self._one()) for _ in range(self.count)]
+        deadline = time.monotonic() + 10.0
+        while self._connected < self.count and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        await asyncio.sleep(2.1)  # two bytes each: every one is inside its request
+
+    async def stop(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+
+    def describe(self) -> str:
+        answers = ", ".join(f"{n} x {s}" for s, n in sorted(self.answers.items())) or "none"
+        return (f"{self.count} slow clients (one byte a second): server answers {answers}; "
+                f"{self.reconnects} reconnects")
+
+
+async def with_slow_clients(slow: int, host: str, port: int, work):
+    """Run the coroutine `work()` while `slow` slow clients are connected; (its result, load)."""
+    load = SlowLoad(host, port, slow) if slow else None
+    if load:
+        await load.start()
+    try:
+        return await work(), load
+    finally:
+        if load:
+            await load.stop()
+
+
 async def burst(host: str, port: int, paths: list[str], count: int, timeout: float) -> Stats:
     stats = Stats()
     await asyncio.gather(*(one_request(host, port, paths[k % len(paths)], timeout, stats)
@@ -291,11 +369,15 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=30.0, help="per-request timeout (30 s)")
     parser.add_argument("--keep-alive", action="store_true",
                         help="soak clients keep their connection (default: one per request)")
+    parser.add_argument("--slow-clients", type=int, default=0, metavar="N",
+                        help="N connections sending one byte a second during the run (0)")
     parser.add_argument("--source", type=Path, default=REPO,
                         help="checkout whose adaptive_tracking to serve (default: this one)")
     args = parser.parse_args(argv)
-    if not (0 < args.seconds <= 3600 and 0 < args.clients <= 1000 and 0 <= args.burst <= 2000):
-        parser.error("keep --seconds in (0, 3600], --clients in 1..1000, --burst in 0..2000")
+    if not (0 < args.seconds <= 3600 and 0 < args.clients <= 1000 and 0 <= args.burst <= 2000
+            and 0 <= args.slow_clients <= 900):
+        parser.error("keep --seconds in (0, 3600], --clients in 1..1000, --burst in 0..2000, "
+                     "--slow-clients in 0..900")
 
     workdir = Path(tempfile.mkdtemp(prefix="soak-serve-"))
     process = None
@@ -310,13 +392,18 @@ def main(argv=None) -> int:
             sampler.start()
             print(f"serving {url} from {args.source.resolve()} (pid {process.pid}); "
                   f"{len(paths)} paths; load average {os.getloadavg()[0]:.2f} at start")
+            slow = args.slow_clients
             if args.burst:
-                stats = asyncio.run(burst("127.0.0.1", port, paths, args.burst, args.timeout))
+                stats, load = asyncio.run(with_slow_clients(slow, "127.0.0.1", port, lambda: burst(
+                    "127.0.0.1", port, paths, args.burst, args.timeout)))
                 print(f"burst of {args.burst} simultaneous requests: {describe(stats)}")
+                if load:
+                    print(f"  with {load.describe()}")
             began = time.monotonic()
-            stats = asyncio.run(soak("127.0.0.1", port, paths, args.clients, args.seconds,
-                                     args.timeout, args.keep_alive))
-            elapsed = time.monotonic() - began
+            stats, load = asyncio.run(with_slow_clients(slow, "127.0.0.1", port, lambda: soak(
+                "127.0.0.1", port, paths, args.clients, args.seconds, args.timeout,
+                args.keep_alive)))
+            elapsed = time.monotonic() - began - (2.1 if slow else 0.0)
             end = proc_status(process.pid)
             sampler.running = False
             sampler.join()
@@ -326,6 +413,8 @@ def main(argv=None) -> int:
               f"({'kept-alive connections' if args.keep_alive else 'a connection per request'}): "
               f"{describe(stats)}; {len(stats.latencies) / elapsed:.0f} requests/s, "
               f"{stats.bytes / elapsed / 1e6:.1f} MB/s")
+        if load:
+            print(f"  with {load.describe()}")
         print(f"server memory (RSS): {start.get('VmRSS', 0) / 1024:.1f} MB at start, "
               f"{end.get('VmRSS', 0) / 1024:.1f} MB at end, {sampler.peak_rss / 1024:.1f} MB peak; "
               f"threads: {start.get('Threads', 0)} at start, {sampler.peak_threads} peak")
