@@ -2,6 +2,10 @@
 under DIR (index of studies and of runs with key metrics; a study's report and plots; replays,
 figures, metrics files) over HTTP on loopback.
 
+No client can block another: an event loop holds the connections, a request not complete 10 s
+after it began gets 408, over-long request lines 414, oversized headers 431 (the limits are in
+docs/guide/serve.md).
+
 SIGINT (Ctrl-C) and SIGTERM stop it within a second: the handler only asks the server loop to
 return, then every connection and worker is closed; it says so in one line and exits 130 or
 143 (128 + the signal number, as a shell reports a process killed by it)."""
