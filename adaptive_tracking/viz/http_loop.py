@@ -57,6 +57,7 @@ SENDFILE_CHUNK = 4 << 20  # a large file goes out in pieces, each under the stal
 LINGER_S, LINGER_BYTES = 2.0, 1 << 20  # what a closing connection still reads and drops
 
 _IDLE, _HEAD, _BUSY = "idle", "head", "busy"
+_ABORT, _CLOSE, _LINGER = "abort", "close", "linger"
 HANGUP_ERRORS = (ConnectionError, asyncio.IncompleteReadError)
 
 
@@ -346,7 +347,7 @@ class LoopServer:
         reader = writer = None
         buffer = bytearray()  # bytes received and not yet part of an answered request
         request_line = ""
-        clean = False
+        ending = _ABORT  # how the connection is closed: see _close
         try:
             reader, writer = await asyncio.open_connection(sock=sock, limit=READ_SIZE)
             connection.writer = writer
@@ -354,7 +355,7 @@ class LoopServer:
                 request_line = ""
                 self._set_state(connection, _IDLE)
                 if not await self._await_request(reader, buffer):
-                    clean = True  # idle timeout, or the client closed between requests
+                    ending = _CLOSE  # idle timeout, or the client closed between requests
                     return
                 self._set_state(connection, _HEAD)
                 request_line = _first_line(buffer)
@@ -368,7 +369,7 @@ class LoopServer:
                              f"it began (request line begins {_first_line(buffer)!r})")
                     await self._send_refusal(writer, 408, "the request was not complete "
                                              f"within {self.request_timeout:g} s")
-                    clean = True
+                    ending = _LINGER  # the rest of the request may still be on its way
                     return
                 except _Refusal as refusal:
                     self.count_request()
@@ -376,7 +377,7 @@ class LoopServer:
                              f"{HTTPStatus(refusal.status).phrase}: {refusal.reason} "
                              f"(request line begins {_first_line(buffer)!r})")
                     await self._send_refusal(writer, refusal.status, refusal.reason)
-                    clean = True
+                    ending = _LINGER
                     return
                 self._set_state(connection, _BUSY)
                 response = await loop.run_in_executor(self._pool, self._answer, head,
@@ -387,7 +388,7 @@ class LoopServer:
                 finally:
                     response.release()
                 if response.close:
-                    clean = True
+                    ending = _LINGER if buffer else _CLOSE  # unread input (a body?) or not
                     return
         except HANGUP_ERRORS as error:
             if not self.stopping:
@@ -409,7 +410,7 @@ class LoopServer:
             if writer is None:
                 sock.close()
             else:
-                await self._close(writer, reader, graceful=clean and not self.stopping)
+                await self._close(writer, reader, _ABORT if self.stopping else ending)
 
     def _set_state(self, connection: _Connection, state: str) -> None:
         connection.state, connection.since = state, asyncio.get_running_loop().time()
@@ -499,29 +500,31 @@ class LoopServer:
         async with asyncio.timeout(self.request_timeout):
             await writer.drain()
 
-    async def _close(self, writer: asyncio.StreamWriter, reader: asyncio.StreamReader | None,
-                     graceful: bool) -> None:
-        """Close after the last bytes went out. Graceful: half-close, then read and drop what
-        the client still sends (up to LINGER_BYTES for LINGER_S s) before closing, so that
-        closing with unread input (the rest of a 70,000-byte URL) does not reset the
-        connection and destroy the answer in flight. Otherwise (stopping, errors, eviction),
-        or for a client that does not take the answer within request_timeout: cut off."""
+    async def _close(self, writer: asyncio.StreamWriter, reader: asyncio.StreamReader,
+                     ending: str) -> None:
+        """Close the connection: `_ABORT` at once (stopping, errors, eviction); `_CLOSE` after
+        the last bytes went out; `_LINGER` (after a refusal, or with unread input) half-closes,
+        then reads and drops what the client still sends (up to LINGER_BYTES, for LINGER_S s)
+        before closing, so that closing with unread input (the rest of a 70,000-byte URL) does
+        not reset the connection and destroy the answer in flight. A client that does not take
+        the last bytes within request_timeout is cut off."""
         transport = writer.transport
-        if not graceful or reader is None or transport.is_closing():
+        if ending == _ABORT or transport.is_closing():
             transport.abort()
             return
         try:
-            async with asyncio.timeout(self.request_timeout):
-                await writer.drain()
-            if writer.can_write_eof():
-                writer.write_eof()
-            dropped = 0
-            async with asyncio.timeout(LINGER_S):
-                while dropped < LINGER_BYTES:
-                    chunk = await reader.read(READ_SIZE)
-                    if not chunk:
-                        break
-                    dropped += len(chunk)
+            if ending == _LINGER:
+                async with asyncio.timeout(self.request_timeout):
+                    await writer.drain()
+                if writer.can_write_eof():
+                    writer.write_eof()
+                dropped = 0
+                async with asyncio.timeout(LINGER_S):
+                    while dropped < LINGER_BYTES:
+                        chunk = await reader.read(READ_SIZE)
+                        if not chunk:
+                            break
+                        dropped += len(chunk)
             writer.close()
             async with asyncio.timeout(self.request_timeout):
                 await writer.wait_closed()
