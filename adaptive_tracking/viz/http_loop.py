@@ -113,8 +113,8 @@ def bounded(line: str, limit: int = MAX_LOG_LINE) -> str:
     line = printable(line)
     if len(line) <= limit:
         return line
-    note = f"... [{len(line) - limit + 40} more characters]"
-    return line[:limit - 40] + note[:40]
+    keep = limit - 40  # the note below is at most 32 characters for any line under 10**10
+    return f"{line[:keep]}... [{len(line) - keep} more characters]"
 
 
 def _head_end(buffer: bytearray, line_end: int) -> int:
