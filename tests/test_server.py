@@ -676,7 +676,7 @@ def test_live_view_stops_its_server_on_an_exception():
 def test_live_view_stops_its_server_when_the_command_is_terminated(tmp_path):
     script = (
         "import sys, time\n"
-        "from adaptive_tracking import robots\n"
+        "from adaptive_tracking.model import robots\n"
         "from adaptive_tracking.viz.live import LiveView\n"
         "with LiveView(robots.resolve_robot('space_robot_2link'), quiet=True) as view:\n"
         "    print(view.server_pid, flush=True)\n"
