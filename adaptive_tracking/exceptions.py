@@ -78,6 +78,12 @@ class StudyError(AdaptiveTrackingError):
     its cases (the finished cases are kept)."""
 
 
+class LogError(AdaptiveTrackingError):
+    """A robot log (CSV or NPZ of t, q, q', tau) cannot be read or cannot identify the robot: a
+    joint missing, time not increasing, a non-finite value, too short, a joint not excited (the
+    message names the file, the column or joint, and the value)."""
+
+
 class CompiledBackendUnsupported(AdaptiveTrackingError):
     """A run asked for the compiled backend (adaptive_tracking.compiled) with a feature it does
     not cover yet; the message names the feature. Nothing is approximated: use the Python

@@ -1,0 +1,16 @@
+"""Identification of a robot's dynamics from a torque log: `adaptive-tracking identify`.
+
+    log = read_log("panda_log.csv", loaded.coordinates.joint_names)     # logs
+    filtered = preprocess(log)                                          # resample, filter, q''
+    check_excitation(filtered)
+    result = identify_base_parameters(loaded, filtered, validation=0.3) # least_squares
+    links = feasible_links(result)                                      # feasible (cvxpy)
+
+The modules, each importing only those before it:
+    logs           reading CSV / NPZ logs, refusals, resampling, Savitzky-Golay filtering
+    least_squares  the project's base regressor with joint terms, fitted by least squares
+    feasible       physically consistent link parameters (LMI / SDP fit, optional cvxpy)
+    report         identification.json, identified.urdf, the torque plot
+    initial        identification.json -> initial estimates theta_d_hat(0) of a control model
+    synthetic      synthetic logs of a known truth, written as a real robot writes them
+"""
