@@ -22,6 +22,7 @@ SUBCOMMANDS = {
     "bench": ("bench", "robot x controller x scenario comparison table"),
     "study": ("study", "Monte-Carlo study from a TOML spec, serial or on Dask, to results.parquet"),
     "study-report": ("study_report", "rewrite a study's report (study.md, analysis.json, plots) from its results"),
+    "identify": ("identify", "identify a robot's dynamic parameters from a torque log (CSV, NPZ)"),
     "check-model": ("check_model", "verify regressors and Jacobians of a robot against Pinocchio"),
     "serve": ("serve", "browse runs (index, replays, figures) over HTTP on loopback"),
 }

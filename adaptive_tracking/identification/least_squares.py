@@ -48,7 +48,7 @@ class Identification:
     out); nominal_*: the same for the URDF's parameters; `predicted`: Y_b theta on every row;
     `split`: index of the first validation row; `r_factor`: R of the training regressor's QR
     (n_base, n_base), so that a parameter change d raises the training mean squared residual by
-    |R d|^2 / rows (what the feasible fit weighs); `regressor`: the DynamicRegressor."""
+    |R d|^2 / rows (what the feasible fit weighs); `regressor`: the DynamicRegressor; `rows`: Y_b at every row."""
 
     log: FilteredLog
     regressor: DynamicRegressor
@@ -63,6 +63,7 @@ class Identification:
     r_factor: np.ndarray
     training_rows: int
     condition_number: float
+    rows: np.ndarray | None = None  # Y_b at every row, (N, n, n_base)
     extras: dict = field(default_factory=dict)
 
 
@@ -139,6 +140,6 @@ def identify_base_parameters(loaded, log: FilteredLog, validation: float = DEFAU
         training_rms=training_rms, validation_rms=validation_rms,
         nominal_training_rms=nominal_training, nominal_validation_rms=nominal_validation,
         r_factor=r_factor, training_rows=int(training.shape[0]),
-        condition_number=singular_ratio,
+        condition_number=singular_ratio, rows=rows,
         extras={"nominal_theta": nominal},
     )
