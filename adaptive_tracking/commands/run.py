@@ -119,6 +119,11 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                              "alpha=5,beta=10 (':' separates the entries of a diagonal gain; "
                              "ABTTC: alpha beta eta gamma_k gamma_d mu0 nu0; AJAC: alpha k_v "
                              "k_p k l_k l_d); recorded in metrics.json")
+    parser.add_argument("--initial-estimates", type=Path, default=None,
+                        metavar="IDENTIFICATION.json",
+                        help="start the dynamic estimates from `adaptive-tracking identify`'s "
+                             "identification.json (same robot and joints) instead of the URDF's "
+                             "values off by --param-error (which then affects the lengths only)")
     physics.add_physics_arguments(parser)
 
 
@@ -201,6 +206,8 @@ def config_from_args(args: argparse.Namespace):
         log_every=0.01 if args.log_stride is None else args.log_stride * (
             args.dt if args.rate is None else 1.0 / args.rate),
         backend=getattr(args, "backend", "python"),
+        initial_estimates=None if getattr(args, "initial_estimates", None) is None
+        else str(args.initial_estimates),
     )
 
 

@@ -153,10 +153,15 @@ class FeasibleFit:
     regularization: float
     weight: float
     solver: str
+    full_names: list | None = None
 
     def describe(self) -> dict:
         return {
             "base_parameters": [float(v) for v in self.theta_base],
+            # per body about its joint frame (Pinocchio's order), then the joint terms: what
+            # `identification.initial` maps through a control model's own base map
+            "full_parameters": {"names": list(self.full_names or []),
+                                "values": [float(v) for v in self.theta_full]},
             "training_rms": [float(v) for v in self.training_rms],
             "validation_rms": None if self.validation_rms is None
             else [float(v) for v in self.validation_rms],
@@ -226,4 +231,5 @@ def feasible_fit(result, regularization: float | None = None) -> FeasibleFit:
     extras_ok = problem.extra == 0 or bool(np.all(theta_full[10 * problem.bodies:] >= -1e-9))
     physical = bool(min(eigenvalues.values()) > 0 and extras_ok)
     return FeasibleFit(theta_full, theta_base, links, joint_terms, eigenvalues, physical,
-                       predicted, training, validation, regularization, weight, solver)
+                       predicted, training, validation, regularization, weight, solver,
+                       list(regressor.full_parameter_names))

@@ -15,7 +15,7 @@ import numpy as np
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.payload import PAYLOAD_RADIUS
 from adaptive_tracking.scenario.disturbance import make_disturbance
-from adaptive_tracking.scenario.knowledge import nominal_estimates
+from adaptive_tracking.scenario.knowledge import initial_estimates
 from adaptive_tracking.scenario.placement import (
     Placement,
     TaskKinematics,
@@ -89,6 +89,10 @@ class ScenarioConfig:
     # "python" (the readable reference) or "compiled" (adaptive_tracking.compiled: the same
     # loop generated as C; what it does not cover is refused, naming the feature)
     backend: str = "python"
+    # identification.json of `adaptive-tracking identify`: the initial dynamic estimates
+    # theta_d_hat(0) come from it (identification.initial) instead of the perturbed nominal
+    # values; the kinematic ones keep their length error
+    initial_estimates: str | None = None
 
 
 def with_orientation(placement: Placement, plant, config) -> Placement:
@@ -166,8 +170,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
             control_model.true_kinematic_parameters(true_plant.model, true_plant.frame_id)),
         theta_d=np.asarray(control_model.true_dynamic_parameters(true_plant.model)),
     )
-    theta_k0, theta_d0 = nominal_estimates(control_model, loaded, c.param_error, c.seed,
-                                           c.length_error)
+    theta_k0, theta_d0 = initial_estimates(control_model, loaded, c)
 
     limit = effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
     plant = PinocchioPlant(true_plant.model, true_plant.frame_id, true_plant.task_rows,
@@ -242,6 +245,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         "dynamic_parameter_names": list(control_model.dynamic_parameter_names),
         "theta_k0": theta_k0.tolist(),
         "theta_d0": theta_d0.tolist(),
+        "initial_estimates": c.initial_estimates,
     }
     scenario = Scenario(
         config=c, loaded=loaded, control_model=control_model, true_plant=true_plant, plant=plant,

@@ -1,5 +1,6 @@
 """What the controller KNOWS in a scenario: the nominal structure and initial estimates off by a
-seeded, physically valid error, with no payload and no tool (the tool offset is then an unknown
+seeded, physically valid error (or, for the dynamics, what an identification found), with no
+payload and no tool (the tool offset is then an unknown
 kinematic parameter of `PinocchioControlModel(..., unknown_tool_offset=True)`).
 
 Units: SI; errors are fractions.
@@ -59,4 +60,18 @@ def nominal_estimates(
     model = perturbed_nominal_model(loaded, param_error, length_error, seed)
     theta_k0 = np.asarray(control_model.true_kinematic_parameters(model, loaded.frame_id), float)
     theta_d0 = np.asarray(control_model.true_dynamic_parameters(model), float)
+    return theta_k0, theta_d0
+
+
+def initial_estimates(control_model, loaded, config) -> tuple[np.ndarray, np.ndarray]:
+    """(theta_k0, theta_d0) of a ScenarioConfig: `nominal_estimates`, with theta_d0 replaced by
+    what `adaptive-tracking identify` found when `config.initial_estimates` names its
+    identification.json (`identification.initial.initial_dynamic_estimates`)."""
+    theta_k0, theta_d0 = nominal_estimates(control_model, loaded, config.param_error,
+                                           config.seed, config.length_error)
+    source = getattr(config, "initial_estimates", None)
+    if source:
+        from adaptive_tracking.identification.initial import initial_dynamic_estimates
+
+        theta_d0 = initial_dynamic_estimates(source, control_model)
     return theta_k0, theta_d0

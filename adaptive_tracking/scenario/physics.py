@@ -29,7 +29,7 @@ from adaptive_tracking.default_gains import DEFAULT_BOUND_RULE, BoundRule, defau
 from adaptive_tracking.dynamics import JointTerms
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
-from adaptive_tracking.scenario.knowledge import nominal_estimates
+from adaptive_tracking.scenario.knowledge import initial_estimates
 
 
 @dataclass(frozen=True)
@@ -178,8 +178,7 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
         theta_d=np.asarray(control_model.true_dynamic_parameters(true_plant.model,
                                                                  plant.friction)),
     )
-    theta_k0, theta_d0 = nominal_estimates(control_model, loaded, c.param_error, c.seed,
-                                           c.length_error)
+    theta_k0, theta_d0 = initial_estimates(control_model, loaded, c)
     entry = registry.get(controller or c.controller)
     step = 1.0 / c.rate if c.rate else c.dt
     gains, posture, details = entry.default_gains(
