@@ -30,11 +30,13 @@ import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
 
+# The record's format tag (identification.report writes it; here so that reading a record,
+# which scenario.knowledge does, imports nothing else)
+IDENTIFICATION_FORMAT = "adaptive_tracking.identification/1"
+
 
 def read_identification(path) -> dict:
     """The record of an identification.json (ParameterError when unreadable or not one)."""
-    from adaptive_tracking.identification.report import IDENTIFICATION_FORMAT
-
     path = Path(path)
     try:
         record = json.loads(path.read_text())

@@ -14,8 +14,7 @@ time stamp twice), start at rest and carry sensor noise, and have no acceleratio
 (FACTS.md, "Real robot logs"). `preprocess` does, in order:
 
 1. drop repeated time stamps (the first sample of each is kept) and refuse time that goes back;
-2. resample to a uniform grid at the log's nominal rate (the median positive gap, or the rate
-   given): q (and q' when logged) by a cubic spline (C2, so its second derivative is smooth
+2. resample to a uniform grid at the log's nominal rate (`nominal_rate`, or the rate given): q (and q' when logged) by a cubic spline (C2, so its second derivative is smooth
    across the gaps), tau linearly (a spline would ring on the noise); a gap longer than
    `max_gap` (default: half the filter window) is refused, as nothing can be filled in there;
 3. filter with a Savitzky-Golay filter (scipy.signal.savgol_filter: a least-squares polynomial
@@ -233,6 +232,18 @@ def _check_values(log: RobotLog) -> None:
 # --------------------------------------------------------------------------- preprocessing
 
 
+def nominal_rate(gaps: np.ndarray) -> float:
+    """The stream's nominal rate (Hz): the median positive gap's rate, rounded to two
+    significant digits when that moves it by less than 1 % (999.6 Hz of a jittered 1 kHz stream
+    is 1000 Hz), so the grid is the rate the robot was meant to log at."""
+    rate = 1.0 / float(np.median(gaps))
+    if not np.isfinite(rate) or rate <= 0:
+        return rate
+    digits = 1 - int(np.floor(np.log10(rate)))
+    rounded = round(rate, digits)
+    return float(rounded) if abs(rounded - rate) < 0.01 * rate else rate
+
+
 def savgol_window(window: float, rate: float, order: int) -> int:
     """The Savitzky-Golay window in samples: odd, nearest to window * rate, at least order + 2."""
     samples = int(round(window * rate))
@@ -255,7 +266,7 @@ def preprocess(log: RobotLog, settings: Preprocessing | None = None) -> Filtered
         raise LogError(f"log {source}: {t.size} distinct time stamps: too short to identify "
                        f"(needs at least {MIN_DURATION:g} s)")
     gaps = np.diff(t)
-    rate = settings.rate if settings.rate is not None else 1.0 / float(np.median(gaps))
+    rate = settings.rate if settings.rate is not None else nominal_rate(gaps)
     if not np.isfinite(rate) or rate <= 0:
         raise LogError(f"log {source}: sampling rate {rate} Hz is not positive")
     window = savgol_window(settings.window, rate, settings.order)

@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-IDENTIFICATION_FORMAT = "adaptive_tracking.identification/1"
+from adaptive_tracking.identification.initial import IDENTIFICATION_FORMAT
+
 JSON_NAME = "identification.json"
 URDF_NAME = "identified.urdf"
 PLOT_NAME = "torques.png"
@@ -109,7 +110,6 @@ def write_identified_urdf(loaded, links: dict, joint_terms: dict, out_path) -> P
     # unless Pinocchio kept their frames: every URDF link that is not an identified body and
     # hangs (through fixed or locked joints) below one is merged into it
     children: dict[str, list[str]] = {}
-    moving_child = {}
     locked = set(loaded.locked_joints)
     for joint in root.findall("joint"):
         parent = joint.find("parent").get("link")
@@ -117,7 +117,6 @@ def write_identified_urdf(loaded, links: dict, joint_terms: dict, out_path) -> P
         rigid = joint.get("type") == "fixed" or joint.get("name") in locked
         if rigid:
             children.setdefault(parent, []).append(child)
-        moving_child[child] = not rigid
     stack = list(links)
     while stack:
         for child in children.get(stack.pop(), []):
@@ -137,9 +136,10 @@ def write_identified_urdf(loaded, links: dict, joint_terms: dict, out_path) -> P
                          rpy="0 0 0")
         etree.SubElement(inertial, "mass", value=repr(float(values["mass"])))
         inertia = np.asarray(values["inertia"], dtype=float)
-        etree.SubElement(inertial, "inertia", ixx=repr(inertia[0, 0]), ixy=repr(inertia[0, 1]),
-                         ixz=repr(inertia[0, 2]), iyy=repr(inertia[1, 1]),
-                         iyz=repr(inertia[1, 2]), izz=repr(inertia[2, 2]))
+        etree.SubElement(inertial, "inertia", **{
+            key: repr(float(inertia[i, j])) for key, (i, j) in (
+                ("ixx", (0, 0)), ("ixy", (0, 1)), ("ixz", (0, 2)), ("iyy", (1, 1)),
+                ("iyz", (1, 2)), ("izz", (2, 2)))})
         element.insert(0, inertial)
     for name in merged:
         element = link_elements.get(name)
