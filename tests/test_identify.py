@@ -69,6 +69,7 @@ def _write_csv(path, header, table):
     return path
 
 
+@pytest.mark.slow
 def test_csv_and_npz_logs_read_the_same(panda, noisy_log):
     names = panda.coordinates.joint_names
     from_csv = logs.read_log(noisy_log["csv"], names)
@@ -159,6 +160,7 @@ def test_unidentifiable_logs_are_refused(case, message):
         logs.check_excitation(filtered)
 
 
+@pytest.mark.slow
 def test_feasible_without_cvxpy_says_which_extra(tmp_path, noisy_log, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "cvxpy", None)  # import cvxpy raises ImportError
     code = cli(["identify", "panda", str(noisy_log["csv"]), "--out", str(tmp_path / "o"),
@@ -166,6 +168,31 @@ def test_feasible_without_cvxpy_says_which_extra(tmp_path, noisy_log, monkeypatc
     error = capsys.readouterr().err.strip()
     assert code == 2 and "\n" not in error
     assert "pip install 'adaptive_tracking[identify]'" in error
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_identify_without_cvxpy_and_without_validation(tmp_path, noisy_log, monkeypatch):
+    """Least squares needs no cvxpy: physical consistency is then unknown (null), and
+    --validation 0 fits on the whole log with no validation score."""
+    monkeypatch.setitem(sys.modules, "cvxpy", None)
+    out = tmp_path / "o"
+    assert cli(["identify", "panda", str(noisy_log["npz"]), "--out", str(out),
+                "--validation", "0"]) == 0
+    record = json.loads((out / "identification.json").read_text())
+    assert record["physically_consistent"] is None and "links" not in record
+    assert record["validation_rms"] is None and len(record["training_rms"]) == 7
+    assert record["log"]["validation_samples"] == 0
+    assert not (out / "identified.urdf").exists() and (out / "torques.png").exists()
+
+
+def test_identify_refuses_a_bad_log_in_one_line(tmp_path, capsys):
+    bad = _write_csv(tmp_path / "bad.csv", ["t", "q:panda_joint1", "tau:panda_joint1"],
+                     np.zeros((5, 3)))
+    assert cli(["identify", "panda", str(bad), "--out", str(tmp_path / "o")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("adaptive-tracking identify: error: log ") and "\n" not in error
+    assert "no column q:panda_joint2" in error
     assert not (tmp_path / "o").exists()
 
 
@@ -233,6 +260,7 @@ def test_least_squares_recovers_a_known_truth_exactly(panda):
     assert min(result.nominal_validation_rms) > 0.1  # the URDF's values do not
 
 
+@pytest.mark.slow
 def test_noisy_log_identified_near_its_noise(identified, noisy_log):
     record, out = identified
     truth = noisy_log["exact"].truth
@@ -249,6 +277,7 @@ def test_noisy_log_identified_near_its_noise(identified, noisy_log):
 # --------------------------------------------------------------------------- feasible
 
 
+@pytest.mark.slow
 def test_feasible_links_have_positive_definite_pseudo_inertias(identified, panda):
     pytest.importorskip("cvxpy")
     record, _ = identified
@@ -269,6 +298,7 @@ def test_feasible_links_have_positive_definite_pseudo_inertias(identified, panda
     assert np.mean(record["feasible"]["validation_rms"]) < 1.1 * np.mean(record["validation_rms"])
 
 
+@pytest.mark.slow
 def test_identified_urdf_loads_with_the_identified_links(identified, panda):
     pytest.importorskip("cvxpy")
     from adaptive_tracking import robots
@@ -288,6 +318,7 @@ def test_identified_urdf_loads_with_the_identified_links(identified, panda):
 # --------------------------------------------------------------------------- initial estimates
 
 
+@pytest.mark.slow
 def test_initial_estimates_round_trip(identified, panda, tmp_path):
     from adaptive_tracking.identification.initial import initial_dynamic_estimates
     from adaptive_tracking.pinocchio_model import PinocchioControlModel

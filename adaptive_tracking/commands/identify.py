@@ -57,6 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from adaptive_tracking.outputs import OutputDirectory, sigterm_as_interrupt
 
+    if args.feasible:  # refused before the output directory is touched
+        from adaptive_tracking.identification.feasible import import_cvxpy
+
+        import_cvxpy()
     directory = OutputDirectory(args.out, args.overwrite)
     with sigterm_as_interrupt(), directory:
         execute(args, directory.path, shown=directory.final)
@@ -67,15 +71,12 @@ def execute(args: argparse.Namespace, out: Path, shown: Path | None = None, echo
     """Identify and write into `out`; returns the identification.json record."""
     from adaptive_tracking import robots
     from adaptive_tracking.dynamics import JointTerms
-    from adaptive_tracking.identification import logs, report
+    from adaptive_tracking.identification import feasible, logs, report
     from adaptive_tracking.identification.least_squares import identify_base_parameters
 
     shown = out if shown is None else shown
-    feasible_module = None
     if args.feasible:  # refused before any work when cvxpy is missing
-        from adaptive_tracking.identification import feasible as feasible_module
-
-        feasible_module.import_cvxpy()
+        feasible.import_cvxpy()
     keep = None
     if args.keep_joints is not None:
         keep = robots.parse_keep_joints(args.keep_joints)
@@ -92,16 +93,11 @@ def execute(args: argparse.Namespace, out: Path, shown: Path | None = None, echo
          f"{filtered.facts['repeated_time_stamps_dropped']} repeated stamps dropped, largest "
          f"gap {filtered.facts['largest_gap_ms']:.1f} ms)")
     result = identify_base_parameters(loaded, filtered, args.validation, terms)
-    consistency = None
-    fit = None
-    try:
-        from adaptive_tracking.identification import feasible as feasible_module
-    except ImportError:  # pragma: no cover - the module imports cvxpy lazily
-        feasible_module = None
-    if feasible_module is not None and feasible_module.cvxpy_available():
-        consistency = feasible_module.check_consistency(result)
+    consistency = fit = None
+    if feasible.cvxpy_available():  # the consistency check of the LS solution needs it too
+        consistency = feasible.check_consistency(result)
         if args.feasible:
-            fit = feasible_module.feasible_fit(result, regularization=args.regularization)
+            fit = feasible.feasible_fit(result, regularization=args.regularization)
     run_settings = {"validation_fraction": args.validation, "preprocessing": settings.describe(),
                     "joint_terms": terms.describe(), "feasible": bool(args.feasible)}
     record = report.identification_record(loaded, result, run_settings, consistency, fit)
