@@ -117,12 +117,13 @@ def summary_lines(record: dict) -> list[str]:
     def joined(values):
         return "n/a" if values is None else " ".join(f"{v:.3f}" for v in values)
 
+    nominal = record["nominal_validation_rms"] or [float("nan")]
     lines = [
         f"training RMS per joint (N m): {joined(record['training_rms'])}",
         f"validation RMS per joint (N m): {joined(record['validation_rms'])}"
         + ("" if record["mean_validation_rms"] is None
            else f" (mean {record['mean_validation_rms']:.3f}; URDF's parameters "
-                f"{sum(record['nominal_validation_rms']) / len(record['nominal_validation_rms']):.3f})"),
+                f"{sum(nominal) / len(nominal):.3f})"),
         f"torque noise estimate (N m): {joined(record['torque_noise_estimate'])}",
     ]
     consistent = record["physically_consistent"]

@@ -13,15 +13,16 @@ full parameters are linear in the J's, and the base parameters are E theta_full
 open-source Clarabel, else SCS):
 
 - `check_consistency(result)`: does ANY physical set reproduce the least-squares base
-  parameters? min |R (E theta - theta_LS)|^2 / rows over physical theta, with R the training
+  parameters? min norm(R (E theta - theta_LS))^2 / rows over physical theta, with R the training
   regressor's triangular factor, so the optimum is how much the training mean squared torque
   residual must grow for the parameters to be physical; consistent when that costs less than
-  `CONSISTENCY_TOLERANCE` N m RMS (the solvers' accuracy, far below any sensor noise).
+  `CONSISTENCY_TOLERANCE` N m RMS (1e-3: far below any torque sensor's noise, far above the
+  solvers' accuracy).
 - `feasible_fit(result, regularization)`: the physical set closest to the data,
 
-      min  |R (E theta - theta_LS)|^2 / rows                       data: the growth of the training MSE
-           + lambda sum_k d(J_k, J_k_URDF)                        pull toward the URDF's links
-           + lambda sum_i |x_i - x_i_URDF|^2 / (1 unit)^2          and joint terms
+      min  norm(R (E theta - theta_LS))^2 / rows             data: growth of the training MSE
+           + lambda sum_k d(J_k, J_k_URDF)                  pull toward the URDF's links
+           + lambda sum_i (x_i - x_i_URDF)^2 / (1 unit)^2    and joint terms
 
   where d(J, J0) = -log det(J J0^-1) + tr(J0^-1 J) - 4 is the Bregman (log-det) divergence of
   Lee, Wensing & Park (it is invariant to the body's frame and units, infinite on the boundary
@@ -130,7 +131,7 @@ def check_consistency(result) -> dict:
     extra = float(np.sqrt(max(program.value, 0.0)))
     return {"consistent": bool(extra < CONSISTENCY_TOLERANCE), "extra_training_rms_Nm": extra,
             "tolerance_Nm": CONSISTENCY_TOLERANCE, "solver": solver,
-            "test": "min |R (E theta - theta_LS)| / sqrt(rows) over pseudo-inertias >= 0 and "
+            "test": "min norm(R (E theta - theta_LS)) / sqrt(rows) over pseudo-inertias >= 0 and "
                     "joint terms >= 0"}
 
 
@@ -170,7 +171,7 @@ class FeasibleFit:
             "regularization_weight_Nm2": self.weight,
             "solver": self.solver,
             "method": "LMI/SDP: pseudo-inertias positive definite, joint terms >= 0; data term "
-                      "|R (E theta - theta_LS)|^2 / rows plus weight x (log-det divergence to "
+                      "norm(R (E theta - theta_LS))^2 / rows plus weight x (log-det divergence to "
                       "the URDF's pseudo-inertias + squared joint-term deviation)",
         }
 
@@ -180,7 +181,6 @@ def feasible_fit(result, regularization: float | None = None) -> FeasibleFit:
     docstring)."""
     import pinocchio as pin
 
-    from adaptive_tracking.dynamics import _body_names
     from adaptive_tracking.identification.least_squares import rms
 
     cp = import_cvxpy()
@@ -200,14 +200,16 @@ def feasible_fit(result, regularization: float | None = None) -> FeasibleFit:
         # d(J, J0) = -log det J + tr(J0^-1 J) + constants (log det J0, -4)
         prior = prior - cp.log_det(J) + cp.trace(J0_inverse @ J)
     if problem.extra:
-        prior = prior + cp.sum_squares(problem.x - np.maximum(nominal_full[10 * problem.bodies:], 0))
+        nominal_terms = np.maximum(nominal_full[10 * problem.bodies:], 0.0)
+        prior = prior + cp.sum_squares(problem.x - nominal_terms)
     program = cp.Problem(cp.Minimize(problem.data + weight * prior))
     solver = _solve(program, cp)
     theta_full = problem.values()
     theta_base = regressor.E @ theta_full
 
     model = regressor.model
-    bodies = _body_names(model)
+    inertia_names = regressor.full_parameter_names[:10 * problem.bodies]
+    bodies = [name.rsplit(".", 1)[0] for name in inertia_names[::10]]
     links, eigenvalues = {}, {}
     for k, body in enumerate(bodies):
         parameters = theta_full[10 * k:10 * k + 10]

@@ -41,7 +41,8 @@ def read_identification(path) -> dict:
     try:
         record = json.loads(path.read_text())
     except OSError as error:
-        raise ParameterError(f"initial estimates {path}: cannot read it ({error.strerror})") from error
+        raise ParameterError(f"initial estimates {path}: cannot read it "
+                             f"({error.strerror})") from error
     except ValueError as error:
         raise ParameterError(f"initial estimates {path}: not JSON ({error})") from error
     if not isinstance(record, dict) or record.get("format") != IDENTIFICATION_FORMAT:

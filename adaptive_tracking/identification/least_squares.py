@@ -45,10 +45,12 @@ class Identification:
 
     theta: base parameters (n_base,), named `parameter_names`; training_rms / validation_rms:
     per joint (n,), N m, against the measured torque (validation None when nothing is held
-    out); nominal_*: the same for the URDF's parameters; `predicted`: Y_b theta on every row;
-    `split`: index of the first validation row; `r_factor`: R of the training regressor's QR
-    (n_base, n_base), so that a parameter change d raises the training mean squared residual by
-    |R d|^2 / rows (what the feasible fit weighs); `regressor`: the DynamicRegressor; `rows`: Y_b at every row."""
+    out); nominal_training_rms, nominal_validation_rms: the same for the URDF's parameters;
+    `predicted`: Y_b theta on every row; `split`: index of the first validation row;
+    `r_factor`: the upper triangular R with R^T R = Y^T Y for the training regressor Y
+    (n_base, n_base), so that a parameter change d raises the training mean squared residual
+    by norm(R d)^2 / rows (what the feasible fit weighs); `regressor`: the DynamicRegressor;
+    `rows`: Y_b at every row."""
 
     log: FilteredLog
     regressor: DynamicRegressor
@@ -119,7 +121,7 @@ def identify_base_parameters(loaded, log: FilteredLog, validation: float = DEFAU
                        f"{n_base} base parameters (mostly {', '.join(weak[:4])}"
                        f"{', ...' if len(weak) > 4 else ''}): it needs richer motion")
     theta = scipy.linalg.solve(gram, scaled.T @ target, assume_a="pos") / scale
-    # |R d|^2 = d^T Y^T Y d for the unscaled training regressor Y
+    # norm(R d)^2 = d^T Y^T Y d for the unscaled training regressor Y
     r_factor = scipy.linalg.cholesky(gram, lower=False) * scale
     singular_ratio = float(np.sqrt(eigenvalues[-1] / eigenvalues[0]))
     predicted = (rows @ theta).reshape(count, n)

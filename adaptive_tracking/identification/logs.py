@@ -14,8 +14,9 @@ time stamp twice), start at rest and carry sensor noise, and have no acceleratio
 (FACTS.md, "Real robot logs"). `preprocess` does, in order:
 
 1. drop repeated time stamps (the first sample of each is kept) and refuse time that goes back;
-2. resample to a uniform grid at the log's nominal rate (`nominal_rate`, or the rate given): q (and q' when logged) by a cubic spline (C2, so its second derivative is smooth
-   across the gaps), tau linearly (a spline would ring on the noise); a gap longer than
+2. resample to a uniform grid at the log's nominal rate (`nominal_rate`, or the rate given):
+   q (and q' when logged) by a cubic spline (C2, so its second derivative is smooth across
+   the gaps), tau linearly (a spline would ring on the noise); a gap longer than
    `max_gap` (default: half the filter window) is refused, as nothing can be filled in there;
 3. filter with a Savitzky-Golay filter (scipy.signal.savgol_filter: a least-squares polynomial
    of `order` 3 over a sliding window of `window` 41 ms), which is zero-phase (the window is
@@ -140,7 +141,8 @@ def _read_csv(path: Path, names: tuple[str, ...]) -> RobotLog:
     except (OSError, UnicodeDecodeError) as error:
         raise LogError(f"log {path}: cannot read it ({error})") from error
     if not header:
-        raise LogError(f"log {path}: empty file (expected a header row t,q:<joint>,...,tau:<joint>)")
+        raise LogError(f"log {path}: empty file (expected a header row "
+                       "t,q:<joint>,...,tau:<joint>)")
     header = [column.strip() for column in header]
     index = {column: k for k, column in enumerate(header)}
     if "t" not in index:

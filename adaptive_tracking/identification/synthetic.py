@@ -111,7 +111,8 @@ class SyntheticLog:
         tau = self.tau + torque * rng.standard_normal(self.tau.shape)
         q = self.q + position * rng.standard_normal(self.q.shape)
         dq = self.dq + velocity * rng.standard_normal(self.dq.shape)
-        order = np.concatenate([np.repeat(np.arange(repeated), 2), np.arange(repeated, self.t.size)])
+        order = np.concatenate([np.repeat(np.arange(repeated), 2),
+                                np.arange(repeated, self.t.size)])
         return replace(self, t=self.t[order], q=q[order], dq=dq[order], tau=tau[order],
                        description={**self.description, "torque_noise_Nm": torque,
                                     "position_noise_rad": position,
@@ -146,14 +147,18 @@ def generate_log(loaded, duration: float = 20.0, *, plant: str = "mujoco", paylo
     from adaptive_tracking.simulation.engines import make_plant
     from adaptive_tracking.simulation.friction import JointFriction
 
-    friction = JointFriction(coulomb=1.0, viscous=0.5, armature=0.1) if friction is None else friction
+    if friction is None:
+        friction = JointFriction(coulomb=1.0, viscous=0.5, armature=0.1)
     true_plant = build_true_plant(loaded, payload, tool_offset, 0.0, seed)
     physics = make_plant(plant, loaded, true_plant, None, friction=friction)
     coordinates = loaded.coordinates
     if trajectory is None:
         ready = loaded.spec.ready_pose
-        center = np.asarray(ready, dtype=float) if ready is not None and len(ready) == coordinates.n \
-            else 0.5 * (np.clip(coordinates.lower, -np.pi, np.pi) + np.clip(coordinates.upper, -np.pi, np.pi))
+        if ready is not None and len(ready) == coordinates.n:
+            center = np.asarray(ready, dtype=float)
+        else:  # the middle of each joint's range
+            center = 0.5 * (np.clip(coordinates.lower, -np.pi, np.pi)
+                            + np.clip(coordinates.upper, -np.pi, np.pi))
         trajectory = exciting_trajectory(coordinates, center, seed=seed)
     nominal = loaded.model
     data = nominal.createData()
