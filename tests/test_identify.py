@@ -340,6 +340,9 @@ def test_initial_estimates_round_trip(identified, panda, tmp_path):
     other = dict(record, joint_names=record["joint_names"][:-1])
     with pytest.raises(ParameterError, match="identified for joints"):
         initial_dynamic_estimates(other, model)
+    with pytest.raises(ParameterError, match="identified for robot 'ur5', the controller's "
+                                             "robot is 'panda'"):
+        initial_dynamic_estimates(dict(record, robot="ur5"), model)
     rigid = PinocchioControlModel(panda, unknown_tool_offset=True)
     with pytest.raises(ParameterError, match="not the controller's"):
         initial_dynamic_estimates(path, rigid, prefer="least_squares")

@@ -51,14 +51,21 @@ def read_identification(path) -> dict:
     return record
 
 
-def initial_dynamic_estimates(source, control_model, prefer: str = "feasible") -> np.ndarray:
+def initial_dynamic_estimates(source, control_model, prefer: str = "feasible",
+                              same_robot: bool = True) -> np.ndarray:
     """theta_d_hat(0) (control_model.n_dynamic,) from an identification.json (a path or its
     record) for a PinocchioControlModel (module docstring). prefer: "feasible" (the physical
-    links when the record has them) or "least_squares"."""
+    links when the record has them) or "least_squares"; same_robot: refuse a record of another
+    robot name (False: only the joints must match, e.g. for the identified.urdf itself)."""
     if prefer not in ("feasible", "least_squares"):
         raise ParameterError(f"prefer={prefer!r}: use feasible or least_squares")
     record = source if isinstance(source, dict) else read_identification(source)
     where = f"initial estimates {source}" if not isinstance(source, dict) else "initial estimates"
+    loaded = getattr(control_model, "loaded", None)
+    name = None if loaded is None else loaded.spec.name
+    if same_robot and name is not None and record.get("robot") != name:
+        raise ParameterError(f"{where}: identified for robot {record.get('robot')!r}, the "
+                             f"controller's robot is {name!r}")
     joints = list(control_model.coordinates.joint_names)
     logged = list(record.get("joint_names", []))
     if logged != joints:
