@@ -227,6 +227,17 @@ def test_savitzky_golay_derivatives_match_analytic_signals():
         assert filtered.noise == pytest.approx([0.05 * np.sqrt(2 / 3)] * 2, rel=0.1)
 
 
+def test_continuous_joint_angles_are_unwrapped():
+    t = np.arange(0.0, 3.0, 1e-3)
+    angle = 2.0 * t  # turns past pi: logged wrapped into (-pi, pi]
+    wrapped = np.angle(np.exp(1j * angle))
+    q = np.column_stack([wrapped, 0.3 * np.sin(t)])
+    filtered = logs.preprocess(logs.RobotLog("c", t, q, None, np.zeros_like(q), ("c", "r")),
+                               continuous=[True, False])
+    np.testing.assert_allclose(filtered.dq[:, 0], 2.0, atol=1e-6)
+    assert np.ptp(filtered.q[:, 0]) > 5.0
+
+
 # --------------------------------------------------------------------------- least squares
 
 

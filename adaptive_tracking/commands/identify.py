@@ -85,7 +85,8 @@ def execute(args: argparse.Namespace, out: Path, shown: Path | None = None, echo
         echo(loaded.notice)
     names = loaded.coordinates.joint_names
     settings = logs.Preprocessing(rate=args.rate, window=args.window)
-    filtered = logs.preprocess(logs.read_log(args.log, names), settings)
+    filtered = logs.preprocess(logs.read_log(args.log, names), settings,
+                               continuous=loaded.coordinates.continuous)
     logs.check_excitation(filtered)
     terms = JointTerms(coulomb_width=args.coulomb_width)
     echo(f"{loaded.spec.name}: identifying {len(names)} joints from {args.log} "

@@ -253,9 +253,12 @@ def savgol_window(window: float, rate: float, order: int) -> int:
     return max(samples, order + 2 + (order + 1) % 2)
 
 
-def preprocess(log: RobotLog, settings: Preprocessing | None = None) -> FilteredLog:
+def preprocess(log: RobotLog, settings: Preprocessing | None = None,
+               continuous=None) -> FilteredLog:
     """Resample, filter and differentiate `log` (module docstring); LogError when it is too
-    short or has a gap too long to fill."""
+    short or has a gap too long to fill. continuous: per joint, True for a continuous joint,
+    whose logged angle may wrap at +-pi: it is unwrapped before resampling (the filtered
+    angle is then continuous; `JointCoordinates.configuration` takes it as it is)."""
     from scipy.interpolate import CubicSpline
     from scipy.signal import savgol_coeffs, savgol_filter
 
@@ -286,7 +289,12 @@ def preprocess(log: RobotLog, settings: Preprocessing | None = None) -> Filtered
         raise LogError(f"log {source}: {t[-1] - t[0]:.3g} s long, {max(usable, 0):.3g} s usable "
                        f"after filtering: too short to identify (needs at least "
                        f"{MIN_DURATION:g} s)")
-    q = CubicSpline(t, log.q[keep], axis=0)(grid)
+    angles = log.q[keep]
+    if continuous is not None and np.any(continuous):
+        angles = angles.copy()
+        columns = np.flatnonzero(np.asarray(continuous, dtype=bool))
+        angles[:, columns] = np.unwrap(angles[:, columns], axis=0)
+    q = CubicSpline(t, angles, axis=0)(grid)
     tau_raw = np.column_stack([np.interp(grid, t, column) for column in log.tau[keep].T])
 
     def sg(values, deriv=0):
