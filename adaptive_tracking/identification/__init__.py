@@ -1,10 +1,11 @@
 """Identification of a robot's dynamics from a torque log: `adaptive-tracking identify`.
 
-    log = read_log("panda_log.csv", loaded.coordinates.joint_names)     # logs
-    filtered = preprocess(log)                                          # resample, filter, q''
+    log = read_log("panda_log.csv", loaded.coordinates.joint_names)      # logs
+    filtered = preprocess(log)                                           # resample, filter, q''
     check_excitation(filtered)
-    result = identify_base_parameters(loaded, filtered, validation=0.3) # least_squares
-    links = feasible_links(result)                                      # feasible (cvxpy)
+    result = identify_base_parameters(loaded, filtered, validation=0.3)  # least_squares
+    fit = feasible_fit(result)                                           # feasible (cvxpy)
+    theta_d0 = initial_dynamic_estimates("identification.json", control_model)  # initial
 
 The modules, each importing only those before it:
     logs           reading CSV / NPZ logs, refusals, resampling, Savitzky-Golay filtering
