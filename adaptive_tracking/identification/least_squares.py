@@ -8,7 +8,7 @@ regressor is evaluated as plain inverse dynamics, v = q' (the Slotine-Li Y_d(q, 
 is Pinocchio's `computeJointTorqueRegressor(q, q', q'')` in base parameters, plus the joint
 columns q''_i, q'_i and tanh(q'_i / width)):
 
-    tau = Y_b(q, q', q'') theta_b,    theta_b = argmin sum over training rows |Y_b theta - tau|^2
+    tau = Y_b(q, q', q'') theta_b,    theta_b = argmin sum over training rows of norm(Y_b theta - tau)^2
 
 fitted on the first 1 - F of the log and scored on the last F (`validation`), per joint as the
 RMS of the measured (resampled, unfiltered) torque minus the prediction. The URDF's own
