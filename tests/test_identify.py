@@ -200,8 +200,9 @@ def test_identify_refuses_a_bad_log_in_one_line(tmp_path, capsys):
 
 
 def test_savitzky_golay_derivatives_match_analytic_signals():
-    """Uneven, repeated stamps; q = sin and a chirp-free sum of sines: q', q'' within a small
-    fraction of their amplitude, zero-phase (no lag), and the noise estimate of white noise."""
+    """Uneven, repeated stamps, 8 ms gaps; two sines: q, q', q'' match the analytic ones on the
+    uniform grid (zero-phase: a lag of one 1 ms sample would put q' off by up to 0.03 rad/s,
+    600 times the tolerance), and the noise estimate of white noise."""
     rng = np.random.default_rng(0)
     gaps = 1e-3 + rng.uniform(-3e-4, 3e-4, 6000)
     gaps[rng.random(6000) < 0.01] = 8e-3
@@ -220,9 +221,12 @@ def test_savitzky_golay_derivatives_match_analytic_signals():
         exact_ddq = np.column_stack([-w[0] ** 2 * np.sin(w[0] * g),
                                      -0.5 * w[1] ** 2 * np.cos(w[1] * g)])
         np.testing.assert_allclose(filtered.q, np.column_stack(
-            [np.sin(w[0] * g), 0.5 * np.cos(w[1] * g)]), atol=1e-5)
-        np.testing.assert_allclose(filtered.dq, exact_dq, atol=2e-3 * w[1])
-        np.testing.assert_allclose(filtered.ddq, exact_ddq, atol=5e-3 * w[1] ** 2)
+            [np.sin(w[0] * g), 0.5 * np.cos(w[1] * g)]), atol=5e-6)
+        np.testing.assert_allclose(filtered.dq, exact_dq, atol=5e-5)
+        # from q, q'' carries the cubic spline's error across the 8 ms gaps (0.07 rad/s^2 of
+        # 34 at most); from a logged q' it is one derivative less
+        np.testing.assert_allclose(filtered.ddq, exact_ddq,
+                                   atol=0.15 if logged_dq is None else 5e-4)
         # linear resampling between uneven samples averages neighbours: variance x ~2/3
         assert filtered.noise == pytest.approx([0.05 * np.sqrt(2 / 3)] * 2, rel=0.1)
 
