@@ -364,6 +364,9 @@ def test_initial_estimates_round_trip(identified, panda, tmp_path):
     # through the full parameters, a rigid-only control model still gets its base parameters
     np.testing.assert_allclose(initial_dynamic_estimates(path, rigid), rigid.dynamic.E @ np.array(
         record["feasible"]["full_parameters"]["values"])[:70], rtol=1e-9, atol=1e-12)
+    assert cli(["run", "panda", "--initial-estimates", str(tmp_path / "absent.json"),
+                "--out", str(tmp_path / "run")]) == 2
+    assert not (tmp_path / "run").exists()
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(ParameterError, match="not an identification.json"):
         initial_dynamic_estimates(tmp_path / "bad.json", model)

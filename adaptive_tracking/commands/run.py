@@ -169,6 +169,10 @@ def config_from_args(args: argparse.Namespace):
     if args.waypoints is not None and args.trajectory != "waypoints":
         raise ParameterError(f"--waypoints is read only with --trajectory waypoints, not "
                              f"{args.trajectory!r}")
+    if getattr(args, "initial_estimates", None) is not None:  # refused before any work
+        from adaptive_tracking.identification.initial import read_identification
+
+        read_identification(args.initial_estimates)
     keep_joints = None
     if args.keep_joints is not None:
         from adaptive_tracking.robots import parse_keep_joints
