@@ -25,6 +25,7 @@ tests/test_structure.py checks it):
     references      desired trajectories (position, orientation) and disturbances
     simulation      the plant seam, true plants (Pinocchio, MuJoCo), one RK4 step, the closed
                     loop, logs and metrics; compiled: the same loop generated as C (CasADi)
+    identification  base parameters (and physically consistent links) from a robot's torque log
     scenario        truth vs knowledge on any arm, trajectory placement, physics
     viz             meshcat scenes, replays, figures, the HTTP server of runs
     experiments     the paper's section 4 and the shared run writer; study: studies on Dask

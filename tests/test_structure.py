@@ -21,6 +21,7 @@ LAYERS = [
     {"controllers"},
     {"references"},
     {"simulation", "compiled"},
+    {"identification"},
     {"scenario"},
     {"viz"},
     {"experiments", "study"},

@@ -119,6 +119,11 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                              "alpha=5,beta=10 (':' separates the entries of a diagonal gain; "
                              "ABTTC: alpha beta eta gamma_k gamma_d mu0 nu0; AJAC: alpha k_v "
                              "k_p k l_k l_d); recorded in metrics.json")
+    parser.add_argument("--initial-estimates", type=Path, default=None,
+                        metavar="IDENTIFICATION.json",
+                        help="start the dynamic estimates from `adaptive-tracking identify`'s "
+                             "identification.json (same robot and joints) instead of the URDF's "
+                             "values off by --param-error (which then affects the lengths only)")
     physics.add_physics_arguments(parser)
 
 
@@ -164,6 +169,10 @@ def config_from_args(args: argparse.Namespace):
     if args.waypoints is not None and args.trajectory != "waypoints":
         raise ParameterError(f"--waypoints is read only with --trajectory waypoints, not "
                              f"{args.trajectory!r}")
+    if getattr(args, "initial_estimates", None) is not None:  # refused before any work
+        from adaptive_tracking.identification.initial import read_identification
+
+        read_identification(args.initial_estimates)
     keep_joints = None
     if args.keep_joints is not None:
         from adaptive_tracking.model.robots import parse_keep_joints
@@ -201,6 +210,8 @@ def config_from_args(args: argparse.Namespace):
         log_every=0.01 if args.log_stride is None else args.log_stride * (
             args.dt if args.rate is None else 1.0 / args.rate),
         backend=getattr(args, "backend", "python"),
+        initial_estimates=None if getattr(args, "initial_estimates", None) is None
+        else str(args.initial_estimates),
     )
 
 
