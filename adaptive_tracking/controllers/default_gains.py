@@ -330,6 +330,48 @@ def kinematic_adaptation_gains(
     return _positive_floor(rule.kinematic_rate * sigma_k**2 / scale)
 
 
+def _scalar_when_uniform(values: np.ndarray):
+    """A per-row gain as one float when every row has the same value (what a task without a
+    lowered row had before), else the tuple."""
+    values = np.asarray(values, dtype=float)
+    return float(values[0]) if np.all(values == values[0]) else tuple(values.tolist())
+
+
+def _fastest_task_mode(M: np.ndarray, J: np.ndarray, damping_rows: np.ndarray) -> float:
+    """The fastest mode (1/s) of M^-1 J^T diag(damping_rows) J: the joint loop's share of the
+    task-velocity term beta J_hat^T s_hat (or AJAC's K_v term)."""
+    return float(np.max(np.real(np.linalg.eigvals(
+        np.linalg.solve(M, J.T @ (damping_rows[:, None] * J))))))
+
+
+def task_damping_rows(M: np.ndarray, J: np.ndarray, task_damping: float, dt: float,
+                      rule: GainRule, fastest_per_bandwidth: float, orientation: bool) -> np.ndarray:
+    """The task-velocity gain per task row (beta for ABTTC, K_v for AJAC): `task_damping` on
+    every row, except on a pose task whose weighted orientation rows alone would eat the step
+    budget: there the orientation rows' gain is lowered (bisection on a common factor) until
+    the joint bandwidth `joint_bandwidth` fits in `step_margin` / dt beside it.
+
+    Why: on a light wrist (a 6-DOF arm whose last link sees 4e-4 kg m^2 about its axis) the
+    orientation rows' mode of M^-1 beta J^T J is ~355 1/s, above the whole budget 250 1/s at
+    1 ms; capping the joint bandwidth instead dropped eta to ~1e-4 of its value, and with it
+    Gamma_d (scaled by eta), so the payload was never adapted (36 mm, 0.1 rad off). Any
+    positive diagonal beta keeps the proof (V2' <= -alpha|z1|^2 - beta_min|s|^2 ...)."""
+    m = J.shape[0]
+    rows = np.full(m, float(task_damping))
+    if dt <= 0 or not orientation:
+        return rows
+    target = rule.step_margin / dt - rule.joint_bandwidth * fastest_per_bandwidth
+    if _fastest_task_mode(M, J, rows) <= target:
+        return rows
+    low, high = 0.0, 1.0  # the orientation rows' factor
+    for _ in range(40):
+        middle = 0.5 * (low + high)
+        rows[-3:] = middle * task_damping
+        low, high = (middle, high) if _fastest_task_mode(M, J, rows) <= target else (low, middle)
+    rows[-3:] = max(low, 1e-3) * task_damping
+    return rows
+
+
 def joint_damping(
     control_model,
     q_rest: np.ndarray,
@@ -338,9 +380,11 @@ def joint_damping(
     dt: float,
     rule: GainRule,
     beta: float,
-) -> tuple[np.ndarray, float]:
-    """eta_i = bandwidth / (M_hat^-1)_ii(q_rest) with the bandwidth capped for step stability;
-    returns (eta, bandwidth used in 1/s)."""
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """eta_i = bandwidth / (M_hat^-1)_ii(q_rest) with the bandwidth capped for step stability,
+    after lowering a pose task's orientation-row task damping where it alone would not leave
+    room for the bandwidth (`task_damping_rows`); returns (eta, bandwidth used in 1/s, the
+    task damping per task row)."""
     M = estimated_mass_matrix(control_model, q_rest, theta_d0)
     try:
         inverse_diagonal = np.diag(np.linalg.inv(M))
@@ -353,7 +397,8 @@ def joint_damping(
         )
     effective_inertia = 1.0 / inverse_diagonal
     J = control_model.jacobian(q_rest, theta_k0)
-    if getattr(control_model, "orientation", False):
+    orientation = bool(getattr(control_model, "orientation", False))
+    if orientation:
         from adaptive_tracking.controllers.task import ORIENTATION_SCALE
 
         J = J.copy()
@@ -361,12 +406,13 @@ def joint_damping(
     fastest_per_bandwidth = float(
         np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, np.diag(effective_inertia)))))
     )
-    fastest_task = float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, beta * J.T @ J)))))
+    rows = task_damping_rows(M, J, beta, dt, rule, fastest_per_bandwidth, orientation)
+    fastest_task = _fastest_task_mode(M, J, rows)
     bandwidth = rule.joint_bandwidth
     if dt > 0:
         allowed = rule.step_margin / dt - fastest_task
         bandwidth = min(bandwidth, max(allowed, 1e-3) / max(fastest_per_bandwidth, 1e-12))
-    return bandwidth * effective_inertia, bandwidth
+    return bandwidth * effective_inertia, bandwidth, rows
 
 
 @dataclass(frozen=True)
@@ -381,6 +427,7 @@ class _SharedDesign:
     reach: float
     posture: object  # NullSpacePosture | None
     details: dict
+    task_damping: np.ndarray  # beta (ABTTC) or K_v (AJAC) per task row
 
 
 def _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_damping) -> _SharedDesign:
@@ -389,7 +436,8 @@ def _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_dam
     from adaptive_tracking.controllers.base import NullSpacePosture
 
     q_rest = np.asarray(q_rest, dtype=float)
-    damping, bandwidth = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_damping)
+    damping, bandwidth, rows = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule,
+                                             task_damping)
     reach = arm_reach(control_model)
     posture = None
     if control_model.n > control_model.m and rule.null_space_gain > 0:
@@ -401,7 +449,9 @@ def _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_dam
         sigma_d=dynamic_prior_sigma(control_model, theta_d0, rule),
         reach=reach,
         posture=posture,
-        details={"rule": rule.__dict__.copy(), "joint_bandwidth_used": bandwidth, "reach_m": reach},
+        details={"rule": rule.__dict__.copy(), "joint_bandwidth_used": bandwidth, "reach_m": reach,
+                 "task_damping_rows": rows.tolist()},
+        task_damping=rows,
     )
 
 
@@ -424,7 +474,7 @@ def abttc_default_gains(
     gamma_d = dynamic_adaptation_gains(control_model, design.q_rest, design.sigma_d, eta, rule)
     gains = ABTTCGains(
         alpha=rule.task_rate,
-        beta=rule.beta,
+        beta=_scalar_when_uniform(design.task_damping),
         eta=tuple(eta),
         gamma_k=tuple(gamma_k),
         gamma_d=tuple(gamma_d),
@@ -448,13 +498,12 @@ def ajac_default_gains(
     from adaptive_tracking.controllers.gains import AJACGains
 
     k_v = rule.ajac_k_v
-    k_p = rule.task_rate * k_v
     design = _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, k_v)
     k = design.joint_damping
     gains = AJACGains(
         alpha=rule.task_rate,
-        k_v=k_v,
-        k_p=k_p,
+        k_v=_scalar_when_uniform(design.task_damping),
+        k_p=_scalar_when_uniform(rule.task_rate * design.task_damping),
         k=tuple(k),
         l_k=tuple(rule.ajac_adaptation_scale
                   * kinematic_adaptation_gains(design.sigma_k, design.reach, rule.task_rate,
