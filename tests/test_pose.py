@@ -137,11 +137,12 @@ def test_lyapunov_function_never_increases_on_a_pose_task(panda_pose, name):
 def test_pose_task_grammar():
     from adaptive_tracking.model.robots import parse_task
 
-    assert parse_task("pose") == ("xyz", True)
-    assert parse_task("xy,rx,ry,rz") == ("xy", True)
-    assert parse_task("xyz") == ("xyz", False)
-    with pytest.raises(TaskSpecError, match="rx, ry, rz together"):
-        parse_task("xyzrz")
+    assert parse_task("pose") == ("xyz", "xyz")
+    assert parse_task("xy,rx,ry,rz") == ("xy", "xyz")
+    assert parse_task("xyz") == ("xyz", "")
+    assert parse_task("xyzrz") == ("xyz", "z")  # a subset (tests/test_task_subsets.py)
+    with pytest.raises(TaskSpecError, match="bad task axes"):
+        parse_task("xxrz")
     loaded = at.load("ur5", task="pose")
     assert loaded.task_rows.tolist() == [0, 1, 2, 3, 4, 5] and loaded.m == 6
 

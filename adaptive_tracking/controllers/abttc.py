@@ -180,7 +180,7 @@ class ABTTC(Controller):
         nu = state[self._nu]
 
         z1, dz1, s, r, dr, aux = self.tracking_errors(measurement, reference)
-        Y_k = model.kinematic_regressor(q, dq)
+        Y_k = self.task.kinematic_rows(model.kinematic_regressor(q, dq))
         dtheta_k, dmu = self.kinematic_update(Y_k, z1, s, theta_k_hat, mu)
 
         J_hat, J_hat_rate = self.task.jacobian(

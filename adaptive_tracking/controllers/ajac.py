@@ -132,7 +132,7 @@ class AJAC(Controller):
         theta_d_hat = state[self._d]
 
         dx, ddx, feedback, r, dr, aux = self.task_errors(measurement, reference)
-        Y_k = model.kinematic_regressor(q, dq)
+        Y_k = self.task.kinematic_rows(model.kinematic_regressor(q, dq))
         dtheta_k = self.kinematic_update(Y_k, feedback, theta_k_hat)
         J_hat, J_hat_rate = self.task.jacobian(
             *self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k), aux)

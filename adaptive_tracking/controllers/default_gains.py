@@ -344,10 +344,25 @@ def _fastest_task_mode(M: np.ndarray, J: np.ndarray, damping_rows: np.ndarray) -
         np.linalg.solve(M, J.T @ (damping_rows[:, None] * J))))))
 
 
+def task_jacobian_at_rest(control_model, q_rest: np.ndarray, theta_k0: np.ndarray) -> np.ndarray:
+    """J_task at the rest posture with no orientation error (R_e = I, where E = I and a
+    single axis's twist gradient is the axis): the position rows, then the tracked angular
+    rows weighted by the orientation scale (controllers.task)."""
+    J = control_model.jacobian(q_rest, theta_k0)
+    if not getattr(control_model, "orientation", False):
+        return J
+    from adaptive_tracking.controllers.task import ORIENTATION_SCALE
+
+    axes = getattr(control_model, "rotation_axes", "xyz") or "xyz"
+    angular = J[-3:][["xyz".index(a) for a in axes]]
+    return np.concatenate((J[:-3], ORIENTATION_SCALE * angular))
+
+
 def task_damping_rows(M: np.ndarray, J: np.ndarray, task_damping: float, dt: float,
-                      rule: GainRule, fastest_per_bandwidth: float, orientation: bool) -> np.ndarray:
+                      rule: GainRule, fastest_per_bandwidth: float, orientation: str) -> np.ndarray:
     """The task-velocity gain per task row (beta for ABTTC, K_v for AJAC): `task_damping` on
-    every row, except on a pose task whose weighted orientation rows alone would eat the step
+    every row, except on a pose task (`orientation`: its rotation axes, the last rows of J)
+    whose weighted orientation rows alone would eat the step
     budget: there the orientation rows' gain is lowered (bisection on a common factor) until
     the joint bandwidth `joint_bandwidth` fits in `step_margin` / dt beside it.
 
@@ -356,19 +371,19 @@ def task_damping_rows(M: np.ndarray, J: np.ndarray, task_damping: float, dt: flo
     1 ms; capping the joint bandwidth instead dropped eta to ~1e-4 of its value, and with it
     Gamma_d (scaled by eta), so the payload was never adapted (36 mm, 0.1 rad off). Any
     positive diagonal beta keeps the proof (V2' <= -alpha|z1|^2 - beta_min|s|^2 ...)."""
-    m = J.shape[0]
-    rows = np.full(m, float(task_damping))
+    rows = np.full(J.shape[0], float(task_damping))
     if dt <= 0 or not orientation:
         return rows
+    m_position = J.shape[0] - len(orientation)
     target = rule.step_margin / dt - rule.joint_bandwidth * fastest_per_bandwidth
     if _fastest_task_mode(M, J, rows) <= target:
         return rows
     low, high = 0.0, 1.0  # the orientation rows' factor
     for _ in range(40):
         middle = 0.5 * (low + high)
-        rows[-3:] = middle * task_damping
+        rows[m_position:] = middle * task_damping
         low, high = (middle, high) if _fastest_task_mode(M, J, rows) <= target else (low, middle)
-    rows[-3:] = max(low, 1e-3) * task_damping
+    rows[m_position:] = max(low, 1e-3) * task_damping
     return rows
 
 
@@ -396,17 +411,13 @@ def joint_damping(
             f"the rest posture (diagonal {np.round(np.diag(M), 6).tolist()}): cannot scale eta by it"
         )
     effective_inertia = 1.0 / inverse_diagonal
-    J = control_model.jacobian(q_rest, theta_k0)
+    J = task_jacobian_at_rest(control_model, q_rest, theta_k0)
     orientation = bool(getattr(control_model, "orientation", False))
-    if orientation:
-        from adaptive_tracking.controllers.task import ORIENTATION_SCALE
-
-        J = J.copy()
-        J[-3:] *= ORIENTATION_SCALE  # the pose task's weighted orientation rows (controllers.task)
     fastest_per_bandwidth = float(
         np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, np.diag(effective_inertia)))))
     )
-    rows = task_damping_rows(M, J, beta, dt, rule, fastest_per_bandwidth, orientation)
+    rotation_axes = (getattr(control_model, "rotation_axes", "xyz") or "xyz") if orientation else ""
+    rows = task_damping_rows(M, J, beta, dt, rule, fastest_per_bandwidth, rotation_axes)
     fastest_task = _fastest_task_mode(M, J, rows)
     bandwidth = rule.joint_bandwidth
     if dt > 0:
@@ -440,7 +451,8 @@ def _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_dam
                                              task_damping)
     reach = arm_reach(control_model)
     posture = None
-    if control_model.n > control_model.m and rule.null_space_gain > 0:
+    if control_model.n > getattr(control_model, "m_task", control_model.m) \
+            and rule.null_space_gain > 0:
         posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain)
     return _SharedDesign(
         q_rest=q_rest,

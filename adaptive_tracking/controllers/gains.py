@@ -96,9 +96,11 @@ class _DiagonalGains:
             object.__setattr__(self, field.name, checked)
 
     def resolve(self, model):
-        """Arrays of the sizes of `model` (a ControlModel): m task axes, n joints, parameters."""
+        """Arrays of the sizes of `model` (a ControlModel): m task axes (its `m_task` when it
+        tracks a subset of the rotation axes), n joints, parameters."""
         sizes = {attribute: int(getattr(model, attribute))
                  for attribute in ("m", "n", "n_kinematic", "n_dynamic")}
+        sizes["m"] = int(getattr(model, "m_task", sizes["m"]))
         return self._resolved(**{
             name: _resolve(name, getattr(self, name), sizes[attribute], what)
             for name, (attribute, what) in self._entries.items()

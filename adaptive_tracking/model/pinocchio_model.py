@@ -60,6 +60,11 @@ class PinocchioControlModel:
         # A pose task: the last three Jacobian rows are the frame's world angular velocity
         # (exact: no length enters them; see controllers.task).
         self.orientation = bool(np.any(np.asarray(loaded.task_rows) >= 3))
+        # the world rotation axes the task tracks ('xyz' on a pose task; a subset such as 'z'
+        # keeps fewer task rows than velocity rows: m_task <= m, see controllers.task)
+        self.rotation_axes = getattr(loaded, "rotation_axes", "xyz" if self.orientation else "")
+        self.m_task = int(np.count_nonzero(np.asarray(loaded.task_rows) < 3)) + len(
+            self.rotation_axes)
         self.n_kinematic = self.kinematic.n_base
         self.n_dynamic = self.dynamic.n_base
         self.dynamic_parameter_names: list[str] = list(self.dynamic.parameter_names)

@@ -69,6 +69,9 @@ class RobotSpec:
     gravity: tuple[float, float, float] = EARTH_GRAVITY
     # A pose task: the task frame's orientation (rx, ry, rz rows) is tracked too.
     orientation: bool = False
+    # The world rotation axes tracked on a pose task ("xyz"; "z" for a yaw, "xy" ...; empty
+    # with orientation=True means all three).
+    rotation_axes: str = ""
     locked_joints: tuple[str, ...] = ()
     # Joints off the task chain to control anyway (else they are locked at neutral), or
     # KEEP_ALL_JOINTS. A name here also overrides `locked_joints`.
@@ -88,13 +91,22 @@ class RobotSpec:
         task_axes: str | None = None,
         gravity: tuple[float, float, float] | None = None,
         keep_joints: tuple[str, ...] | str | None = None,
-        orientation: bool | None = None,
+        orientation: bool | str | None = None,
     ) -> "RobotSpec":
+        """A copy with some fields replaced; `orientation` may be the rotation axes ("xyz",
+        "z", ...; '' for none) or a bool (True: all three)."""
+        if orientation is None:
+            rotation_axes = self.rotation_axes
+        elif isinstance(orientation, str):
+            rotation_axes = orientation
+        else:
+            rotation_axes = "xyz" if orientation else ""
         return replace(
             self,
             task_frame=task_frame if task_frame is not None else self.task_frame,
             task_axes=task_axes if task_axes is not None else self.task_axes,
-            orientation=orientation if orientation is not None else self.orientation,
+            orientation=bool(rotation_axes) if orientation is not None else self.orientation,
+            rotation_axes=rotation_axes,
             gravity=tuple(gravity) if gravity is not None else self.gravity,
             keep_joints=parse_keep_joints(keep_joints) if keep_joints is not None else self.keep_joints,
         )
@@ -135,7 +147,20 @@ class LoadedRobot:
 
     @property
     def m(self) -> int:
+        """Velocity rows of the task (the rows of J and of x'): position rows, then all three
+        angular rows on any task with orientation."""
         return int(self.task_rows.size)
+
+    @property
+    def rotation_axes(self) -> str:
+        """The world rotation axes the task tracks ('' on a position task, 'xyz' on a pose
+        task, 'z' for a yaw ...)."""
+        return spec_rotation_axes(self.spec)
+
+    @property
+    def m_task(self) -> int:
+        """Rows of the task error z1: position rows plus one per tracked rotation axis."""
+        return int(np.count_nonzero(self.task_rows < 3)) + len(self.rotation_axes)
 
     @cached_property
     def coordinates(self):
@@ -300,28 +325,33 @@ def _package_dirs_for(spec: RobotSpec) -> tuple[Path, ...]:
     return ()
 
 
-def parse_task(text: str) -> tuple[str, bool]:
-    """A task: (position axes, orientation) from 'xy', 'xyz', 'pose' (= xyz with orientation)
-    or position letters followed by 'rxryrz' ('xyzrxryrz', 'xy,rx,ry,rz', 'rxryrz' for
-    orientation only). Orientation rows come as rx, ry, rz together (a subset of them is not
-    supported: TaskSpecError)."""
+def spec_rotation_axes(spec: RobotSpec) -> str:
+    """The rotation axes a spec tracks: its `rotation_axes`, all three when it only says
+    `orientation`, '' on a position task."""
+    if not spec.orientation:
+        return ""
+    return spec.rotation_axes or "xyz"
+
+
+def parse_task(text: str) -> tuple[str, str]:
+    """A task: (position axes, rotation axes) from 'xy', 'xyz', 'pose' (= 'xyzrxryrz') or
+    position letters followed by any of rx, ry, rz ('xyrz': x, y and the rotation about the
+    world z axis; 'xyzrz', 'xy,rx,ry,rz', 'rxryrz' for orientation only). The rotation axes
+    come back as letters in x, y, z order ('' for none, 'xyz' for a pose task); the orientation
+    error of a subset is defined in controllers.task."""
     cleaned = "".join(text.strip().lower().replace(",", " ").split())
     if cleaned == "pose":
-        return "xyz", True
+        return "xyz", "xyz"
     rotations = [axis for axis in ("rx", "ry", "rz") if axis in cleaned]
     position = cleaned
     for axis in rotations:
         position = position.replace(axis, "", 1)
-    if rotations and len(rotations) != 3:
-        raise TaskSpecError(
-            f"bad task {text!r}: orientation rows come as rx, ry, rz together ('pose' or "
-            "'xyzrxryrz'); a subset of them is not supported")
     if (not position and not rotations) or any(c not in AXIS_INDEX for c in position) \
             or len(set(position)) != len(position):
         raise TaskSpecError(
             f"bad task axes {text!r}: use distinct letters from x, y, z such as 'xy' or 'xyz', "
-            "optionally with rx ry rz, or 'pose'")
-    return position, bool(rotations)
+            "optionally followed by rotation axes rx, ry, rz (e.g. 'xyrz'), or 'pose'")
+    return position, "".join(axis[1] for axis in rotations)
 
 
 def parse_task_axes(text: str) -> str:
@@ -390,6 +420,7 @@ def resolve_robot(
         task_frame=frame,
         task_axes=task_axes if task_axes is not None else "xyz",
         orientation=bool(orientation),
+        rotation_axes=orientation or "",
         gravity=gravity_vector or EARTH_GRAVITY,
         keep_joints=parse_keep_joints(keep_joints),
         package_dirs=(path.resolve().parent,),

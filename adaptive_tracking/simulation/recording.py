@@ -92,6 +92,9 @@ class Logger:
         self.lyapunov = np.empty(capacity) if truth is not None else None
         # pose tasks: the frame's and the desired rotation, and the angle between them
         self.orientation = bool(plant.orientation)
+        # the error on the axes the task tracks (a yaw task's twist angle, ...)
+        self.rotation_axes = getattr(getattr(controller, "task", None), "rotation_axes", "xyz") \
+            or "xyz"
         if self.orientation:
             self.rotation = np.empty((capacity, 3, 3))
             self.rotation_d = np.empty((capacity, 3, 3))
@@ -117,8 +120,8 @@ class Logger:
         if self.orientation:
             self.rotation[i] = measurement.rotation
             self.rotation_d[i] = reference.rotation
-            self.orientation_error[i] = orientation_error_angle(measurement.rotation,
-                                                                reference.rotation)
+            self.orientation_error[i] = orientation_error_angle(
+                measurement.rotation, reference.rotation, self.rotation_axes)
         for key, value in self.controller.unpack(state).items():
             self.estimates[key][i] = value
         if self.lyapunov is not None:
