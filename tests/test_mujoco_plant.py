@@ -303,3 +303,52 @@ def test_refusals(tmp_path, truths):
     (tmp_path / "bad.urdf").write_text("<robot name='x'><link name='a'/><joint")
     with pytest.raises(RobotLoadError, match="cannot read the URDF for MuJoCo"):
         mujoco_model_from_urdf(tmp_path / "bad.urdf", [0, 0, -9.81])
+
+
+# --------------------------------------------------------------------------- pose tasks
+
+
+@pytest.mark.parametrize("name, task", [("panda", "pose"), ("ur5", "xyzrz")])
+def test_pose_measurements_agree_per_state(name, task):
+    """Position, world angular velocity and world rotation of the task point: MuJoCo's
+    xmat and rotational body Jacobian against Pinocchio's LOCAL_WORLD_ALIGNED frame velocity
+    and placement, on the same truth (1 kg on a 0.1 m tool, perturbed lengths)."""
+    loaded = robots.load(name, task=task)
+    true = scenario.build_true_plant(loaded, 1.0, (0.0, 0.0, 0.1), 0.05, seed=2)
+    mj, reference = MujocoPlant.from_truth(loaded, true), PinocchioPlant.from_truth(true)
+    assert mj.orientation and (mj.m, mj.m_position) == (reference.m, reference.m_position) == (6, 3)
+    rng = np.random.default_rng(4)
+    for q in robots.sample_configurations(true.model, 6, seed=5):
+        dq = rng.uniform(-1.5, 1.5, mj.n)
+        got, want = mj.measure(q, dq), reference.measure(q, dq)
+        assert len(got) == 3 and got[1].shape == (6,) and got[2].shape == (3, 3)
+        for a, b in zip(got, want):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        assert np.abs(got[1][3:]).max() > 0.1  # a real angular velocity was compared
+
+
+@pytest.mark.slow
+def test_pose_closed_loop_agrees_on_both_plants():
+    """ABTTC on a pose task at 1 kHz with friction and armature, 1 s: the same run on MuJoCo
+    and on Pinocchio, position and orientation."""
+    friction = JointFriction(coulomb=1.0, viscous=0.5, armature=0.1)
+
+    def built():
+        return build_scenario(ScenarioConfig(
+            robot="panda", task="pose", payload=1.0, tool_offset=(0.0, 0.0, 0.1),
+            param_error=0.3, rate=1000.0, duration=1.0))
+
+    first = built()
+    limit = first.plant.effort_limit
+    first.plant = PinocchioPlant.from_truth(first.true_plant, limit, friction=friction)
+    reference = first.simulate()
+    second = built()
+    second.plant = MujocoPlant.from_truth(second.loaded, second.true_plant, limit,
+                                          friction=friction)
+    result = second.simulate()
+    assert not reference.diverged and not result.diverged
+    assert reference.extras["orientation_error"].max() > 1e-3  # a real transient
+    np.testing.assert_allclose(result.x, reference.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.extras["rotation"], reference.extras["rotation"],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.lyapunov, reference.lyapunov, rtol=1e-8)

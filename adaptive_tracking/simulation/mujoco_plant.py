@@ -24,7 +24,9 @@ exact solution and the two plants agree to 1e-15 m over 3 s.
 Joints are matched by name to the Pinocchio truth (order, qpos and qvel addresses); a Pinocchio
 continuous joint (cos, sin) is a MuJoCo hinge angle atan2(sin, cos). The task point is the body
 of the URDF link `tool_tip`; its world position and the linear part of its body Jacobian times q'
-are the measurement.
+are the measurement, and on a pose task also its world rotation (xmat) and world angular
+velocity (the rotational part of the body Jacobian times q'), as the Pinocchio plant's
+LOCAL_WORLD_ALIGNED velocity gives them.
 
 Physics per call: `acceleration` sets qpos, qvel and qfrc_applied = tau and runs `mj_forward`;
 q'' is `qacc`: M^-1 (tau - bias + passive damping + constraint forces), armature in M.
@@ -222,12 +224,12 @@ class MujocoPlant:
         self.pin_model = self.reference.model  # armature included
         self.frame_id = self.reference.frame_id
         self.task_rows = self.reference.task_rows
-        if self.reference.orientation:
-            raise ParameterError("the MuJoCo plant measures position tasks only so far; run a pose "
-                                 "task on the Pinocchio plant")
-        self.orientation = False
-        self.position_rows = self.task_rows
-        self.m = self.m_position = self.reference.m
+        # pose tasks: the body's world rotation (xmat) and world angular velocity (the
+        # rotational body Jacobian times q'), the conventions of PinocchioPlant.measure
+        self.orientation = self.reference.orientation
+        self.position_rows = self.reference.position_rows
+        self.m = self.reference.m
+        self.m_position = self.reference.m_position
         self.n = self.reference.n
         self.nq = self.reference.nq
         self.effort_limit = self.reference.effort_limit
@@ -243,6 +245,7 @@ class MujocoPlant:
         self._body = int(body)
         self._apply_friction()
         self._jacp = np.zeros((3, mj_model.nv))
+        self._jacr = np.zeros((3, mj_model.nv)) if self.orientation else None
         self._full_mass = np.zeros((mj_model.nv, mj_model.nv))
         self._forward = mujoco.mj_forward
         self._kinematics = mujoco.mj_kinematics
@@ -343,19 +346,25 @@ class MujocoPlant:
             d.qpos[self._cont_adr] = np.arctan2(q[self._sin_q], q[self._cos_q])
         d.qvel[self._dof] = dq
 
-    def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x, x') of the true task point (the `tool_tip` body), m and m/s, task axes only."""
+    def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple:
+        """(x, x') of the true task point (the `tool_tip` body), m and m/s, task axes only; on
+        a pose task (x, [x'; omega], R) as `PinocchioPlant.measure` (LOCAL_WORLD_ALIGNED): the
+        body's world angular velocity omega (rad/s, rotational body Jacobian times q') and its
+        world rotation R (xmat, the URDF link's frame: MuJoCo's body frame is the link's, its
+        inertial frame is separate)."""
         m, d = self.mj_model, self.mj_data
         self._set_state(q, dq)
         # Only what the body Jacobian needs: positions (mj_kinematics) and the com-based dof
         # motions (mj_comPos), not the whole forward pass.
         self._kinematics(m, d)
         self._com_pos(m, d)
-        self._jac_body(m, d, self._jacp, None, self._body)
-        rows = self.task_rows
+        self._jac_body(m, d, self._jacp, self._jacr, self._body)
+        rows = self.position_rows
         x = d.xpos[self._body][rows]  # fancy indexing copies out of MuJoCo's buffer
-        dx = self._jacp[rows] @ d.qvel
-        return x, dx
+        if not self.orientation:
+            return x, self._jacp[rows] @ d.qvel
+        return (x, np.concatenate((self._jacp[rows] @ d.qvel, self._jacr @ d.qvel)),
+                d.xmat[self._body].reshape(3, 3).copy())
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """Actuator torque after the effort limits (the input unchanged when there are none)."""
