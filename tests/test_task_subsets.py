@@ -122,3 +122,26 @@ def test_planar_arm_tracks_a_circle_with_a_turning_yaw_and_v2_never_rises():
     tail = result.t > 1.5
     assert result.error[tail].max() < 1e-3
     assert result.extras["orientation_error"][tail].max() < 2e-3
+
+
+def test_square_pose_paths_near_a_singularity_are_refused_before_the_run():
+    """On a square task the reference fixes the joint path: the pose path check
+    (scenario.pose_path) refuses the turning yaw that folds the planar arm's elbow (it
+    diverged at 3.3 s with the torques at their limit) and a spherical wrist held straight,
+    and accepts a slower turn."""
+    from adaptive_tracking.exceptions import TrajectoryError
+    from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
+
+    with pytest.raises(TrajectoryError, match=r"near a singularity at t=3\.2\d s"):
+        build_scenario(ScenarioConfig(robot="space_robot_2link", task="xyrz",
+                                      orientation_rate=0.2, duration=20.0))
+    accepted = build_scenario(ScenarioConfig(robot="space_robot_2link", task="xyrz",
+                                             orientation_rate=0.02, duration=20.0))
+    pose_path = accepted.meta["pose_path"]
+    assert pose_path["min_singular_value"] > pose_path["threshold"]
+    from pathlib import Path
+
+    arm = Path(__file__).parent / "fixtures" / "arm6_spherical_wrist.urdf"
+    with pytest.raises(TrajectoryError, match=r"near a singularity at t=0\.00 s"):
+        build_scenario(ScenarioConfig(robot=str(arm), frame="hand", task="pose", duration=1.0,
+                                      rest_posture=(0.86, -0.61, -1.43, -3.04, 0.0, 2.59)))

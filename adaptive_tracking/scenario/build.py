@@ -195,8 +195,14 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     )
 
     path_dynamics = check_path_dynamics(kinematics, placement.reference, placement.path, name)
+    pose_path = None
     if plant.orientation:
         placement = with_orientation(placement, plant, c)
+        if loaded.m_task == plant.n:  # square: the reference fixes the joint path
+            from adaptive_tracking.scenario.pose_path import check_pose_path
+
+            pose_path = check_pose_path(kinematics, placement.reference, c.duration,
+                                        placement.q0, loaded.rotation_axes, name)
 
     step = 1.0 / c.rate if c.rate else c.dt
     gains, posture, details = entry.default_gains(
@@ -237,6 +243,8 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         "trajectory_center": placement.center.tolist(),
         "path_min_singular_value": placement.path.min_singular_value,
         "path_dynamics": path_dynamics,  # largest joint speed and torque / their limits
+        # square tasks with orientation: the pose path's smallest singular value (pose_path)
+        "pose_path": pose_path,
         "gain_rule": details,
         "kinematic_parameter_names": list(control_model.kinematic_parameter_names),
         "dynamic_parameter_names": list(control_model.dynamic_parameter_names),
