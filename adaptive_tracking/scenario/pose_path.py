@@ -45,7 +45,8 @@ def check_pose_path(kinematics, reference, duration: float, q_start: np.ndarray,
     TrajectoryError at the first point near a singularity, out of the joint limits or not
     reached. Returns {"min_singular_value", "min_singular_time", "threshold"} (weighted as the
     module docstring says)."""
-    pin = kinematics._pin
+    import pinocchio as pin
+
     model, data, frame_id = kinematics.model, kinematics.data, kinematics.frame_id
     plant = kinematics.plant
     position_rows = np.asarray(plant.position_rows, dtype=int)
