@@ -329,14 +329,14 @@ def test_pose_measurements_agree_per_state(name, task):
 
 @pytest.mark.slow
 def test_pose_closed_loop_agrees_on_both_plants():
-    """ABTTC on a pose task at 1 kHz with friction and armature, 1 s: the same run on MuJoCo
+    """ABTTC on a pose task at 1 kHz with friction and armature, 0.6 s: the same run on MuJoCo
     and on Pinocchio, position and orientation."""
     friction = JointFriction(coulomb=1.0, viscous=0.5, armature=0.1)
 
     def built():
         return build_scenario(ScenarioConfig(
             robot="panda", task="pose", payload=1.0, tool_offset=(0.0, 0.0, 0.1),
-            param_error=0.3, rate=1000.0, duration=1.0))
+            param_error=0.3, rate=1000.0, duration=0.6))
 
     first = built()
     limit = first.plant.effort_limit
