@@ -89,6 +89,10 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-joints", default=None, metavar="NAMES|all",
                         help="joints off the task chain to control anyway, comma-separated, or "
                              "'all' (default: lock them at their neutral position)")
+    parser.add_argument("--repair-inertia", action="store_true",
+                        help="raise the smallest principal moment of every link inertia that "
+                             "breaks the triangle inequality until it holds, in both plants "
+                             "(MuJoCo refuses such inertias; default: use them as given)")
     parser.add_argument("--gravity", type=vector("--gravity"), default=None, metavar="GX,GY,GZ",
                         help="gravity in the world frame, m/s^2 (default: the robot's)")
     parser.add_argument("--duration", type=positive("--duration"), default=20.0,
@@ -192,6 +196,7 @@ def config_from_args(args: argparse.Namespace):
         effort_limits=not args.no_effort_limits,
         gains=tuple(sorted((args.gains or {}).items())),
         keep_joints=keep_joints,
+        repair_inertia=getattr(args, "repair_inertia", False),
         gravity=args.gravity,
         rest_posture=args.rest_posture,
         waypoints=None if args.waypoints is None else str(args.waypoints),

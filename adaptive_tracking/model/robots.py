@@ -50,6 +50,7 @@ from adaptive_tracking.model.urdf_checks import (
     UrdfFacts,
     check_every_joint_moves_mass,
     read_urdf_facts,
+    repaired_urdf_text,
 )
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -81,6 +82,10 @@ class RobotSpec:
     # A comfortable, well-conditioned posture away from the joint limits (rad or m), where the
     # default trajectory is centred; None: the placement searches for one.
     ready_pose: tuple[float, ...] | None = None
+    # Raise the smallest principal moment of every link inertia that breaks the triangle
+    # inequality until it holds (urdf_checks.repair_link_inertias), in every model of the robot
+    # (Pinocchio's and MuJoCo's, which refuses such inertias); off: used as given, with a warning.
+    repair_inertia: bool = False
 
     def with_overrides(
         self,
@@ -89,9 +94,11 @@ class RobotSpec:
         gravity: tuple[float, float, float] | None = None,
         keep_joints: tuple[str, ...] | str | None = None,
         orientation: bool | None = None,
+        repair_inertia: bool | None = None,
     ) -> "RobotSpec":
         return replace(
             self,
+            repair_inertia=self.repair_inertia if repair_inertia is None else bool(repair_inertia),
             task_frame=task_frame if task_frame is not None else self.task_frame,
             task_axes=task_axes if task_axes is not None else self.task_axes,
             orientation=orientation if orientation is not None else self.orientation,
@@ -350,11 +357,13 @@ def resolve_robot(
     task: str | None = None,
     gravity: str | tuple | None = None,
     keep_joints: str | tuple | list | None = None,
+    repair_inertia: bool | None = None,
 ) -> RobotSpec:
     """A registered name, or a URDF path (then `frame` is required), with optional overrides.
 
     `keep_joints`: joints off the task chain to control anyway, as names ('a,b' or a sequence)
     or 'all' (see `parse_keep_joints`); default none (they are locked at neutral).
+    `repair_inertia`: see `RobotSpec.repair_inertia` (None: the spec's, off).
     Raises RobotLoadError for an unknown name or missing file, TaskSpecError for bad axes or
     gravity. The returned spec has concrete file paths.
     """
@@ -372,7 +381,8 @@ def resolve_robot(
                 _resolve_path(spec.display_urdf_path) if spec.display_urdf_path else None
             ),
         )
-        return spec.with_overrides(frame, task_axes, gravity_vector, keep_joints, orientation)
+        return spec.with_overrides(frame, task_axes, gravity_vector, keep_joints, orientation,
+                                   repair_inertia)
     path = Path(text)
     looks_like_path = path.suffix.lower() in (".urdf", ".xml") or os.sep in text
     if not looks_like_path:
@@ -393,6 +403,7 @@ def resolve_robot(
         gravity=gravity_vector or EARTH_GRAVITY,
         keep_joints=parse_keep_joints(keep_joints),
         package_dirs=(path.resolve().parent,),
+        repair_inertia=bool(repair_inertia),
     )
 
 
@@ -421,17 +432,25 @@ def _native_stderr_captured(sink: list[str]):
             sink.append(held.read().decode(errors="replace"))
 
 
-def build_pinocchio_model(urdf_path: Path):
+def build_pinocchio_model(urdf_path: Path, repair_inertia: bool = False):
     """The whole Pinocchio model of a URDF (no joint locked), RobotLoadError naming the file
-    when it cannot be read; `load_robot` and the MuJoCo plant's joint check start from it."""
+    when it cannot be read; `load_robot` and the MuJoCo plant's joint check start from it.
+    `repair_inertia`: built from the text with `urdf_checks.repair_link_inertias` applied."""
     import pinocchio as pin
 
     if not urdf_path.is_file():
         raise RobotLoadError(f"URDF file not found: {urdf_path}")
+    text = None
+    if repair_inertia:
+        try:
+            text, _ = repaired_urdf_text(urdf_path)
+        except Exception:  # unparsable XML: urdfdom names the problem below
+            text = None
     native_messages: list[str] = []
     try:
         with _native_stderr_captured(native_messages):
-            model = pin.buildModelFromUrdf(str(urdf_path))
+            model = (pin.buildModelFromUrdf(str(urdf_path)) if text is None
+                     else pin.buildModelFromXML(text))
     except (ValueError, RuntimeError, OSError) as error:
         detail = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         if str(urdf_path) in detail:  # Pinocchio's message repeats the path: keep ours only
@@ -521,7 +540,10 @@ def load_robot(spec: RobotSpec) -> LoadedRobot:
 
     urdf_path = Path(spec.urdf_path)
     facts = read_urdf_facts(urdf_path) if urdf_path.is_file() else None
-    full_model = build_pinocchio_model(urdf_path)
+    full_model = build_pinocchio_model(urdf_path, spec.repair_inertia)
+    warnings = facts.warnings if facts is not None else ()
+    if spec.repair_inertia and facts is not None:  # the triangle warning becomes what was done
+        warnings = repaired_urdf_text(urdf_path)[1]
     axes = spec.task_axes if spec.orientation and not spec.task_axes else parse_task_axes(spec.task_axes)
     if not full_model.existFrame(spec.task_frame):
         names = sorted({f.name for f in full_model.frames if f.name != "universe"})
@@ -556,7 +578,7 @@ def load_robot(spec: RobotSpec) -> LoadedRobot:
     return LoadedRobot(spec=spec, model=model, frame_id=frame_id, task_rows=task_rows,
                        q_locked_reference=q_reference, locked_joints=tuple(locked),
                        auto_locked_joints=automatic,
-                       warnings=facts.warnings if facts is not None else ())
+                       warnings=warnings)
 
 
 def locked_joint_names(spec: RobotSpec) -> tuple[str, ...]:
@@ -571,11 +593,14 @@ def load(
     task: str | None = None,
     gravity: str | tuple | None = None,
     keep_joints: str | tuple | list | None = None,
+    repair_inertia: bool | None = None,
 ) -> LoadedRobot:
     """`resolve_robot` then `load_robot`: the one call most users need. `keep_joints`: joints
-    off the task chain to control anyway ('all', 'a,b' or a sequence of names)."""
+    off the task chain to control anyway ('all', 'a,b' or a sequence of names);
+    `repair_inertia`: see `RobotSpec.repair_inertia`."""
     return load_robot(
-        resolve_robot(name_or_path, frame=frame, task=task, gravity=gravity, keep_joints=keep_joints)
+        resolve_robot(name_or_path, frame=frame, task=task, gravity=gravity, keep_joints=keep_joints,
+                      repair_inertia=repair_inertia)
     )
 
 

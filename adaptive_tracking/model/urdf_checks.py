@@ -1,7 +1,10 @@
 """Physical validity of a URDF, checked on its text before Pinocchio parses it (so a bad link
 is named in one line instead of a traceback from the parser) and on the loaded model: masses,
 inertias (positive definite, triangle inequality), joint limits, mimic joints, and that every
-joint moves some mass.
+joint moves some mass; and the one repair offered (`repair_link_inertias`, the `--repair-inertia`
+option): an inertia that breaks the triangle inequality gets its smallest principal moment
+raised until it holds, so that MuJoCo (which refuses such inertias) and Pinocchio simulate the
+same, physically realisable robot.
 
 Units: kg, kg m^2, rad or m.
 """
@@ -117,6 +120,87 @@ def read_urdf_facts(urdf_path: Path) -> UrdfFacts | None:
             f"up to {100 * worst:.3g} %): not physically realisable, used as given"
         )
     return UrdfFacts(mimic=mimic, joint_types=joint_types, warnings=tuple(warnings))
+
+
+def _link_inertia(link):
+    """(inertial element, 3x3 rotational inertia about the COM in the inertial frame) of a URDF
+    <link> (ElementTree or lxml element), or None when it has none or its numbers do not parse."""
+    inertial = link.find("inertial")
+    if inertial is None or inertial.find("inertia") is None:
+        return None
+    values = [_number(inertial.find("inertia"), key)
+              for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")]
+    if any(v is None for v in values) or not np.all(np.isfinite(values)):
+        return None
+    ixx, ixy, ixz, iyy, iyz, izz = values
+    return inertial, np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def triangle_repair(inertia: np.ndarray) -> np.ndarray | None:
+    """The inertia (kg m^2) with its smallest principal moment raised to I3 - I2 (the smallest
+    change that satisfies I1 + I2 >= I3, principal axes kept), or None when it already holds
+    within the module's tolerance (or is not positive semi-definite: refused elsewhere)."""
+    principal, axes = np.linalg.eigh(inertia)
+    tolerance = max(_INERTIA_RELATIVE_TOLERANCE * float(np.abs(principal).max()),
+                    _INERTIA_ABSOLUTE_TOLERANCE)
+    if principal[0] < -tolerance or principal[2] - principal[0] - principal[1] <= tolerance:
+        return None
+    repaired = principal.copy()
+    repaired[0] = principal[2] - principal[1]
+    return axes @ np.diag(repaired) @ axes.T
+
+
+def repair_link_inertias(root) -> list[tuple[str, float, float]]:
+    """Repair, in place, every <link> inertia of a parsed URDF `root` (ElementTree or lxml)
+    that breaks the triangle inequality (`triangle_repair`); returns (link, smallest principal
+    moment before, after) per repaired link, kg m^2."""
+    repaired = []
+    for link in root.iter("link"):
+        found = _link_inertia(link)
+        if found is None:
+            continue
+        inertial, inertia = found
+        fixed = triangle_repair(inertia)
+        if fixed is None:
+            continue
+        element = inertial.find("inertia")
+        for key, (i, j) in (("ixx", (0, 0)), ("ixy", (0, 1)), ("ixz", (0, 2)),
+                            ("iyy", (1, 1)), ("iyz", (1, 2)), ("izz", (2, 2))):
+            element.set(key, repr(float(fixed[i, j])))
+        before, after = np.linalg.eigvalsh(inertia)[0], np.linalg.eigvalsh(fixed)[0]
+        repaired.append((link.get("name", "?"), float(before), float(after)))
+    return repaired
+
+
+def repaired_urdf_text(urdf_path: Path) -> tuple[str, tuple[str, ...]]:
+    """The URDF's text with `repair_link_inertias` applied, and one line saying what changed
+    (empty when nothing needed it)."""
+    tree = ElementTree.parse(urdf_path)
+    repaired = repair_link_inertias(tree.getroot())
+    return ElementTree.tostring(tree.getroot(), encoding="unicode"), repair_notes(urdf_path, repaired)
+
+
+def repair_notes(urdf_path: Path, repaired) -> tuple[str, ...]:
+    """One line naming the links `repair_link_inertias` changed (or none)."""
+    if not repaired:
+        return ()
+    changes = ", ".join(f"{name} {before:.4g} -> {after:.4g}" for name, before, after in repaired)
+    return (f"{Path(urdf_path).name}: --repair-inertia raised the smallest principal moment "
+            f"(kg m^2) of link(s) {changes} to satisfy the triangle inequality",)
+
+
+def triangle_breaking_links(root) -> list[tuple[str, float]]:
+    """(link, relative excess (I3 - I1 - I2) / I3) of every <link> of a parsed URDF that breaks
+    the triangle inequality."""
+    found = []
+    for link in root.iter("link"):
+        entry = _link_inertia(link)
+        if entry is None or triangle_repair(entry[1]) is None:
+            continue
+        principal = np.linalg.eigvalsh(entry[1])
+        found.append((link.get("name", "?"), float((principal[2] - principal[0] - principal[1])
+                                                   / principal[2])))
+    return found
 
 
 def check_every_joint_moves_mass(model, urdf_path: Path) -> None:

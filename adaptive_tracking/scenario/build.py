@@ -63,6 +63,9 @@ class ScenarioConfig:
     # joints off the task chain to control anyway (names, or "all"); None: lock them (robots.load)
     keep_joints: tuple[str, ...] | str | None = None
     gravity: tuple[float, float, float] | None = None  # m/s^2, world frame; None: the robot's
+    # raise the smallest principal moment of link inertias that break the triangle inequality
+    # (RobotSpec.repair_inertia, --repair-inertia); MuJoCo refuses them unrepaired
+    repair_inertia: bool = False
     # readable joint coordinates (n: rad, or m for prismatic joints) of the rest posture; None:
     # the ready pose or the placement search
     rest_posture: tuple[float, ...] | None = None
@@ -151,7 +154,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         raise ParameterError(f"rate must be > 0 Hz, got {c.rate}")
     if loaded is None:
         loaded = robots.load(c.robot, frame=c.frame, task=c.task, gravity=c.gravity,
-                             keep_joints=c.keep_joints)
+                             keep_joints=c.keep_joints, repair_inertia=c.repair_inertia)
     from adaptive_tracking.scenario.physics import PAPER_DEFAULT, apply_physics, physics_of
 
     physics = physics_of(c, paper=True)

@@ -7,8 +7,14 @@ of the scenario's `TruePlant`: tool tip link, payload link, scaled joint origins
 MuJoCo's own URDF parser after three edits with lxml:
 - visual and collision geometry removed (its `package://` meshes do not resolve in MuJoCo, and a
   controller study needs no contacts);
-- locked joints (the spec's `locked_joints`, e.g. the panda's fingers, mimic or not) made fixed
-  at their reference value, as Pinocchio's `buildReducedModel` does;
+- locked joints (every joint the Pinocchio truth locks, `LoadedRobot.locked_joints`: the spec's
+  `locked_joints`, e.g. the panda's fingers, mimic or not, and those locked automatically off
+  the task chain, e.g. pybullet's panda fingers) made fixed at their reference value, as
+  Pinocchio's `buildReducedModel` does;
+- a link inertia that breaks the triangle inequality (I1 + I2 >= I3, which MuJoCo refuses and
+  Pinocchio accepts) refused in one line naming the links, or, with the robot's
+  `repair_inertia` (`--repair-inertia`), repaired as Pinocchio's model of the same spec was
+  (`urdf_checks.repair_link_inertias`: the smallest principal moment raised to I3 - I2);
 - `<mujoco><compiler discardvisual="true" fusestatic="false" balanceinertia="false"
   inertiafromgeom="false"/></mujoco>`: by default MuJoCo merges fixed bodies (the tool tip would
   disappear) and may alter inertias; with these the inertias are the URDF's, to rounding.
@@ -124,16 +130,32 @@ def _fix_joint(joint, value: float) -> None:
             joint.remove(element)
 
 
-def mujoco_xml_from_urdf(urdf_path, locked_joints=(), locked_values=None) -> str:
+def mujoco_xml_from_urdf(urdf_path, locked_joints=(), locked_values=None,
+                         repair_inertia: bool = False, source: str | None = None) -> str:
     """The URDF text MuJoCo imports (see the module docstring): no geometry, locked joints fixed
-    at `locked_values` (name -> rad or m, default 0), the compiler element added."""
+    at `locked_values` (name -> rad or m, default 0), inertias that break the triangle
+    inequality repaired (`repair_inertia`) or refused in one line (naming `source`, the URDF
+    the user gave, default the file itself), the compiler element added."""
     from lxml import etree
+
+    from adaptive_tracking.model.urdf_checks import repair_link_inertias, triangle_breaking_links
 
     path = Path(urdf_path)
     try:
         root = etree.parse(str(path), etree.XMLParser(remove_blank_text=True)).getroot()
     except (OSError, etree.XMLSyntaxError) as error:
         raise RobotLoadError(f"{path}: cannot read the URDF for MuJoCo ({error})") from error
+    if repair_inertia:
+        repair_link_inertias(root)
+    else:
+        broken = triangle_breaking_links(root)
+        if broken:
+            names = ", ".join(f"{name} ({100 * excess:.3g} %)" for name, excess in broken)
+            raise RobotLoadError(
+                f"{source or path.name}: MuJoCo refuses the inertia of link(s) {names}: the largest "
+                "principal moment exceeds the sum of the other two; fix <inertia> in the URDF, "
+                "pass --repair-inertia (raises the smallest moment until I1 + I2 >= I3, on both "
+                "plants) or run on --plant pinocchio")
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
@@ -151,11 +173,12 @@ def mujoco_xml_from_urdf(urdf_path, locked_joints=(), locked_values=None) -> str
     return etree.tostring(root, encoding="unicode")
 
 
-def mujoco_model_from_urdf(urdf_path, gravity, locked_joints=(), locked_values=None):
+def mujoco_model_from_urdf(urdf_path, gravity, locked_joints=(), locked_values=None,
+                           repair_inertia: bool = False, source: str | None = None):
     """MjModel of a URDF (see `mujoco_xml_from_urdf`), gravity (3,) m/s^2 set, 1 ms RK4, no
     contacts, no joint limits, no warm start, solver tolerance 1e-12."""
     mujoco = import_mujoco()
-    xml = mujoco_xml_from_urdf(urdf_path, locked_joints, locked_values)
+    xml = mujoco_xml_from_urdf(urdf_path, locked_joints, locked_values, repair_inertia, source)
     try:
         model = mujoco.MjModel.from_xml_string(xml)
     except ValueError as error:
@@ -172,17 +195,18 @@ def mujoco_model_from_urdf(urdf_path, gravity, locked_joints=(), locked_values=N
 
 
 def _locked_values(loaded) -> dict:
-    """Reference values (rad or m) of the spec's locked joints, from the full model's neutral
-    configuration that `robots.load_robot` locked them at (angle of a continuous joint)."""
+    """Reference values (rad or m) of every joint the loaded robot locked (explicit and off the
+    task chain), from the full model's neutral configuration that `robots.load_robot` locked
+    them at (angle of a continuous joint)."""
     spec = loaded.spec
     reference = np.asarray(loaded.q_locked_reference, dtype=float)
-    if not spec.locked_joints or reference.size == 0:
+    if not loaded.locked_joints or reference.size == 0:
         return {}
     from adaptive_tracking.model.robots import build_pinocchio_model
 
-    full = build_pinocchio_model(Path(spec.urdf_path))
+    full = build_pinocchio_model(Path(spec.urdf_path), spec.repair_inertia)
     values = {}
-    for name in spec.locked_joints:
+    for name in loaded.locked_joints:
         joint = full.joints[full.getJointId(name)]
         q = reference[joint.idx_q: joint.idx_q + joint.nq]
         values[name] = float(np.arctan2(q[1], q[0])) if joint.nq == 2 else float(q[0])
@@ -267,7 +291,9 @@ class MujocoPlant:
                                       urdf_path=Path(directory) / "true_robot.urdf")
         spec = write_true_plant_urdf(loaded, true_plant, urdf_path)
         mj_model = mujoco_model_from_urdf(spec.urdf_path, true_plant.model.gravity.linear,
-                                          loaded.spec.locked_joints, _locked_values(loaded))
+                                          loaded.locked_joints, _locked_values(loaded),
+                                          loaded.spec.repair_inertia,
+                                          source=Path(loaded.spec.urdf_path).name)
         return cls(mj_model, true_plant.model, true_plant.frame_id, true_plant.task_rows,
                    effort_limit=effort_limit, friction=friction,
                    description=truth_description(true_plant))

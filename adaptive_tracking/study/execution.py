@@ -36,13 +36,15 @@ def models_for(config):
     from adaptive_tracking.scenario.physics import physics_of
 
     terms = physics_of(config).model_terms
-    key = (config.robot, config.frame, config.task, config.gravity, config.keep_joints, terms)
+    key = (config.robot, config.frame, config.task, config.gravity, config.keep_joints,
+           getattr(config, "repair_inertia", False), terms)
     if key not in _MODELS:
         from adaptive_tracking.model import robots
         from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
         loaded = robots.load(config.robot, frame=config.frame, task=config.task,
-                             gravity=config.gravity, keep_joints=config.keep_joints)
+                             gravity=config.gravity, keep_joints=config.keep_joints,
+                             repair_inertia=getattr(config, "repair_inertia", False))
         _MODELS[key] = (loaded, PinocchioControlModel(loaded, unknown_tool_offset=True,
                                                       joint_terms=terms))
     return _MODELS[key]

@@ -1,0 +1,104 @@
+"""Arms nobody here wrote, on every plant (issue 19): pybullet's panda (fingers locked off the
+task chain) on the MuJoCo plant, pybullet's xArm6 whose inertias break the triangle inequality
+(refused by MuJoCo in one line, or repaired by `repair_inertia` identically in both plants)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from adaptive_tracking.exceptions import RobotLoadError
+from adaptive_tracking.model import robots
+from adaptive_tracking.model.urdf_checks import triangle_repair
+
+
+def pybullet_data_path() -> Path:
+    pybullet_data = pytest.importorskip(
+        "pybullet_data", reason="pybullet is not installed (pip install pybullet): its URDFs are the test data")
+    return Path(pybullet_data.getDataPath())
+
+
+# --------------------------------------------------------------------------- item 3: MuJoCo
+
+
+def test_triangle_repair_raises_only_the_smallest_moment():
+    rng = np.random.default_rng(3)
+    axes, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    broken = axes @ np.diag([0.1, 0.3, 0.5]) @ axes.T  # 0.1 + 0.3 < 0.5
+    repaired = triangle_repair(broken)
+    moments = np.linalg.eigvalsh(repaired)
+    np.testing.assert_allclose(np.sort(moments), [0.2, 0.3, 0.5], atol=1e-14)
+    # same principal axes: the repair is a change of the smallest moment along its own axis
+    np.testing.assert_allclose(repaired - broken, 0.1 * np.outer(axes[:, 0], axes[:, 0]), atol=1e-14)
+    assert triangle_repair(axes @ np.diag([0.2, 0.3, 0.5]) @ axes.T) is None
+
+
+def test_pybullet_panda_runs_on_mujoco_with_its_fingers_locked_as_in_pinocchio():
+    pytest.importorskip("mujoco")
+    from adaptive_tracking.simulation import PinocchioPlant
+    from adaptive_tracking.simulation.mujoco_plant import (
+        MujocoPlant,
+        mujoco_bias_residual,
+        mujoco_mass_matrix_residual,
+    )
+
+    loaded = robots.load(pybullet_data_path() / "franka_panda/panda.urdf", frame="panda_grasptarget")
+    assert set(loaded.auto_locked_joints) == {"panda_finger_joint1", "panda_finger_joint2"}
+    plant = MujocoPlant.from_loaded(loaded)
+    assert (plant.mj_model.nv, plant.n) == (7, 7)
+    assert mujoco_mass_matrix_residual(plant, samples=4) < 1e-12
+    assert mujoco_bias_residual(plant, samples=4) < 1e-12
+    reference = PinocchioPlant.from_loaded(loaded)
+    q = robots.sample_configurations(loaded.model, 1, seed=4)[0]
+    dq, tau = np.full(7, 0.3), np.linspace(-5.0, 5.0, 7)
+    np.testing.assert_allclose(plant.acceleration(q, dq, tau), reference.acceleration(q, dq, tau),
+                               atol=1e-9)
+    np.testing.assert_allclose(plant.measure(q, dq)[0], reference.measure(q, dq)[0], atol=1e-12)
+
+
+def test_xarm6_inertia_refused_by_mujoco_in_one_line_naming_the_links():
+    pytest.importorskip("mujoco")
+    from adaptive_tracking.simulation.mujoco_plant import MujocoPlant
+
+    loaded = robots.load(pybullet_data_path() / "xarm/xarm6_robot.urdf", frame="link6")
+    with pytest.raises(RobotLoadError) as refused:
+        MujocoPlant.from_loaded(loaded)
+    message = str(refused.value)
+    assert "\n" not in message
+    assert message.startswith("xarm6_robot.urdf: MuJoCo refuses the inertia of link(s) link2")
+    assert "link3 (13.5 %)" in message and "--repair-inertia" in message
+
+
+def test_xarm6_repaired_inertia_is_the_same_in_pinocchio_and_mujoco():
+    pytest.importorskip("mujoco")
+    from adaptive_tracking.simulation.mujoco_plant import (
+        MujocoPlant,
+        mujoco_bias_residual,
+        mujoco_mass_matrix_residual,
+    )
+
+    path = pybullet_data_path() / "xarm/xarm6_robot.urdf"
+    as_given = robots.load(path, frame="link6")
+    loaded = robots.load(path, frame="link6", repair_inertia=True)
+    assert len(loaded.warnings) == 1 and "link3 0.002023 -> 0.003006" in loaded.warnings[0]
+    # Pinocchio's model changed by the repair only (the link's inertia about its COM grew)
+    changed = [k for k in range(1, loaded.model.njoints)
+               if not np.allclose(loaded.model.inertias[k].inertia,
+                                  as_given.model.inertias[k].inertia, atol=1e-12)]
+    assert changed == [loaded.model.getJointId("joint2"), loaded.model.getJointId("joint3")]
+    for k in changed:
+        assert loaded.model.inertias[k].mass == as_given.model.inertias[k].mass
+    plant = MujocoPlant.from_loaded(loaded)
+    assert mujoco_mass_matrix_residual(plant, samples=4) < 1e-12
+    assert mujoco_bias_residual(plant, samples=4) < 1e-12
+
+
+def test_run_repair_inertia_flag_reaches_the_robot():
+    from adaptive_tracking.cli import build_parser
+    from adaptive_tracking.commands.run import config_from_args
+
+    args = build_parser().parse_args(["run", "x.urdf", "--frame", "f", "--repair-inertia", "--out", "o"])
+    assert config_from_args(args).repair_inertia is True
