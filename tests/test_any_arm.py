@@ -102,3 +102,70 @@ def test_run_repair_inertia_flag_reaches_the_robot():
 
     args = build_parser().parse_args(["run", "x.urdf", "--frame", "f", "--repair-inertia", "--out", "o"])
     assert config_from_args(args).repair_inertia is True
+
+
+# --------------------------------------------------------------------------- stiff damping (xarm7)
+
+
+def test_rk4_real_axis_limit_is_where_it_stops_damping():
+    from adaptive_tracking.simulation.integrator import RK4_REAL_AXIS_LIMIT
+
+    def amplification(z):  # RK4's stability polynomial on y' = lambda y, z = h lambda
+        return 1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24
+
+    assert abs(amplification(-RK4_REAL_AXIS_LIMIT)) == pytest.approx(1.0, abs=2e-3)
+    assert abs(amplification(-RK4_REAL_AXIS_LIMIT - 0.05)) > 1.0 > abs(amplification(-2.0))
+
+
+def test_damping_rate_and_substeps_by_hand():
+    from adaptive_tracking.exceptions import ParameterError
+    from adaptive_tracking.simulation.friction import ResolvedFriction
+    from adaptive_tracking.simulation.integrator import damping_rate, stiff_substeps
+
+    class TwoJoints:  # M = diag(2, 0.5) kg m^2, D = diag(1, 3) N m s/rad: rates 0.5 and 6 /s
+        friction = ResolvedFriction(np.zeros(2), np.array([1.0, 3.0]), np.zeros(2), 0.01, "soft", {})
+
+        def mass_matrix(self, q):
+            return np.diag([2.0, 0.5])
+
+    assert damping_rate(TwoJoints(), np.zeros(2)) == (pytest.approx(6.0), 1)
+    assert stiff_substeps(TwoJoints(), np.zeros(2), 0.3) == 1  # 0.3 * 6 = 1.8 <= 2
+    assert stiff_substeps(TwoJoints(), np.zeros(2), 1.0) == 3  # 6 / 3 = 2
+    with pytest.raises(ParameterError, match=r"joint 1 decay at 6 /s: RK4 needs steps below 0.33 s"):
+        stiff_substeps(TwoJoints(), np.zeros(2), 100.0)
+
+
+@pytest.fixture(scope="module")
+def xarm7_without_coulomb():
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    return build_scenario(ScenarioConfig(robot="xarm7", friction="0", truth_friction="urdf",
+                                         duration=0.02))
+
+
+def test_xarm7_without_coulomb_friction_is_sub_stepped_and_stays_finite(xarm7_without_coulomb):
+    result = xarm7_without_coulomb.simulate()
+    assert not result.diverged
+    assert result.meta["stiff_substeps"] == 8  # joint7: 2 N m s/rad on 1.4e-4 kg m^2
+    assert np.all(np.abs(result.q[-1] - result.q[0]) < 0.05)
+
+
+def test_xarm7_without_coulomb_friction_diverges_at_dt_without_the_sub_steps(
+        xarm7_without_coulomb, monkeypatch):
+    import adaptive_tracking.simulation.simulator as simulator
+
+    monkeypatch.setattr(simulator, "stiff_substeps", lambda plant, q, dt: 1)
+    result = xarm7_without_coulomb.simulate()
+    assert result.diverged and result.diverged_at < 0.01  # the 3 ms
+
+
+def test_damping_no_sub_step_can_reach_is_refused_before_the_run(tmp_path, capsys):
+    from adaptive_tracking.cli import main
+
+    code = main(["run", "xarm7", "--friction", "1,2:2:2:2:2:2:500", "--duration", "0.01",
+                 "--no-replay", "--no-figures", "--out", str(tmp_path / "run")])
+    error = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and not (tmp_path / "run").exists()
+    assert error[-1].endswith("the truth's damping makes joint 'joint7' decay at 3.61e+06 /s: RK4 "
+                              "needs steps below 5.5e-07 s, 1805x finer than 0.001 s; lower its "
+                              "viscous friction (--friction C,V) or give a finer --dt")

@@ -329,6 +329,10 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     scenario = build_scenario(config)
     check_run_fits(scenario.plant, scenario.controller, config.duration, config.dt, config.rate,
                    config.log_every)
+    from adaptive_tracking.simulation.integrator import stiff_notice
+
+    # refuses (one line) a damping too stiff for RK4 at any affordable sub-step, before writing
+    stiff = stiff_notice(scenario.plant, scenario.placement.q0, config.dt)
     if getattr(config, "backend", "python") == "compiled":  # refusals before anything is written
         from adaptive_tracking.compiled import preflight
 
@@ -340,6 +344,8 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     name = config.controller
     spec = scenario.loaded.spec
     announce_model(scenario, echo)
+    if stiff:
+        echo(stiff)
     echo(f"{spec.name}: {name.upper()} on a {config.trajectory} of size {config.size:g} m around "
          + "(" + ", ".join(f"{v:.3f}" for v in scenario.placement.center) + ") m, "
          f"payload {config.payload:g} kg, tool ({', '.join(f'{v:g}' for v in config.tool_offset)})"

@@ -13,11 +13,21 @@ This is the classical RK4 (the Runge-Kutta-Munthe-Kaas step with the first-order
 exponential) and reduces to it exactly when nq == n, where `integrate` is addition; in that case
 the step skips the integrate calls and works on y as one vector.
 
+RK4 is explicit: on a linear decay y' = -lambda y it is stable only for h lambda < 2.785 (its
+real-axis limit). A plant's viscous damping D (and the "tanh" Coulomb model's slope F / width)
+makes q' decay at the generalized eigenvalues lambda of (D, M(q)); a light joint with a URDF's
+damping is stiff (the xarm7's last joint: 2 N m s/rad on 1.4e-4 kg m^2, lambda 1.4e4 /s, so
+RK4 at 1 ms blows up in 3 ms once no stiction holds it). `stiff_substeps` says how many RK4
+sub-steps of a step keep h lambda below `STIFF_STEP_LIMIT` (a margin for M(q) away from the
+configuration it is evaluated at), and refuses in one line (ParameterError) beyond
+`MAX_STIFF_SUBSTEPS`, naming the joint and the step it would need.
+
 Units: those of the state (rad, m, rad/s, m/s, controller units); h in s.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -27,6 +37,60 @@ from adaptive_tracking.exceptions import ParameterError
 # derivative(t, y, out) writes y' (tangent, n + r entries) into `out` and may return anything
 # (the first stage's return value is handed back to the caller for its bookkeeping).
 Derivative = Callable[[float, np.ndarray, np.ndarray], object]
+
+
+RK4_REAL_AXIS_LIMIT = 2.785  # h lambda at which classical RK4 stops damping y' = -lambda y
+STIFF_STEP_LIMIT = 2.0  # h lambda kept below this by sub-stepping (28 % margin)
+MAX_STIFF_SUBSTEPS = 64  # beyond: refused (the run would cost 64x its step count)
+
+
+def damping_rate(plant, q: np.ndarray) -> tuple[float, int]:
+    """(largest decay rate 1/s of q' under the plant's linear damping at configuration q, the
+    velocity index that dominates its mode): the largest generalized eigenvalue of (D, M(q)),
+    D = diag(viscous + the tanh Coulomb slope F / width). (0, -1) for a plant without friction."""
+    friction = getattr(plant, "friction", None)
+    if friction is None:
+        return 0.0, -1
+    slope = np.asarray(friction.viscous, dtype=float).copy()
+    if friction.has_coulomb and friction.coulomb_model == "tanh":
+        slope = slope + np.asarray(friction.coulomb, dtype=float) / friction.coulomb_width
+    if not np.any(slope > 0):
+        return 0.0, -1
+    import scipy.linalg
+
+    mass = np.asarray(plant.mass_matrix(q), dtype=float)
+    rates, modes = scipy.linalg.eigh(np.diag(slope), 0.5 * (mass + mass.T))
+    return float(rates[-1]), int(np.argmax(np.abs(modes[:, -1])))
+
+
+def stiff_substeps(plant, q: np.ndarray, step: float) -> int:
+    """RK4 sub-steps of `step` s that keep h lambda <= STIFF_STEP_LIMIT for the plant's damping
+    at q (1 when it is not stiff); ParameterError in one line when more than
+    MAX_STIFF_SUBSTEPS would be needed."""
+    rate, index = damping_rate(plant, q)
+    needed = max(1, int(math.ceil(step * rate / STIFF_STEP_LIMIT - 1e-9)))
+    if needed <= MAX_STIFF_SUBSTEPS:
+        return needed
+    names = getattr(getattr(plant, "model", None), "names", None)
+    joint = repr(str(names[index + 1])) if names is not None and index + 1 < len(names) else str(index)
+    raise ParameterError(
+        f"the truth's damping makes joint {joint} decay at {rate:.3g} /s: RK4 needs steps below "
+        f"{STIFF_STEP_LIMIT / rate:.2g} s, {needed}x finer than {step:g} s; lower its viscous "
+        "friction (--friction C,V) or give a finer --dt")
+
+
+def stiff_notice(plant, q: np.ndarray, step: float) -> str:
+    """One line saying that (and why) the run integrates at step / k, or '' when k = 1;
+    ParameterError as `stiff_substeps` when it cannot."""
+    substeps = stiff_substeps(plant, q, step)
+    if substeps == 1:
+        return ""
+    rate, index = damping_rate(plant, q)
+    names = getattr(getattr(plant, "model", None), "names", None)
+    joint = repr(str(names[index + 1])) if names is not None and index + 1 < len(names) else str(index)
+    return (f"integrating at {step / substeps:.3g} s ({substeps} RK4 sub-steps of {step:g} s): the "
+            f"truth's damping makes joint {joint} decay at {rate:.3g} /s, beyond RK4's reach at "
+            f"{step:g} s (lower its viscous friction with --friction C,V to run faster)")
 
 
 class RK4:

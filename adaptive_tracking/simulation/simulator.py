@@ -8,6 +8,11 @@ Two modes:
                 (held constant, zero-order hold) and advances its own state by one forward-Euler
                 step of its period; the plant is sub-stepped by RK4 at (at most) dt in between.
 
+In both modes a plant whose damping is too stiff for RK4 at dt (a light joint with a URDF's
+viscous friction: `integrator.stiff_substeps`) is integrated at dt / k instead, the smallest k
+that keeps RK4 stable (the run's meta says `stiff_substeps`); more than 64 is refused before
+the run in one line naming the joint.
+
 The controller only receives Measurement(q, q', x, x') of the true task frame. The truth
 (`Truth(theta_k, theta_d)` in the controller model's parameterization, and the plant's M(q)) is
 used here only to log the controller's Lyapunov function.
@@ -41,7 +46,7 @@ from adaptive_tracking.exceptions import (
     ParameterError,
     SimulationDiverged,
 )
-from adaptive_tracking.simulation.integrator import RK4, PlantStepper
+from adaptive_tracking.simulation.integrator import RK4, PlantStepper, stiff_substeps
 from adaptive_tracking.simulation.log import SimulationResult
 from adaptive_tracking.simulation.recording import Logger, TickBook, check_run_fits, log_rows
 from adaptive_tracking.references.trajectories import check_trajectory
@@ -138,17 +143,20 @@ def simulate(
                                  "controller rate (--rate HZ)")
         if hasattr(measurement_model, "reset"):
             measurement_model.reset()
+    # Sub-steps a stiff damping needs at dt (module docstring): the continuous loop then runs
+    # at dt / stiff, the sampled one sub-steps its plant that much finer.
+    stiff = stiff_substeps(plant, q, dt)
     if mode == "sampled":
         if rate is None:
             raise ParameterError("sampled mode needs the controller rate (Hz)")
         period = 1.0 / positive_number("rate", rate)
-        substeps = max(1, int(math.ceil(period / dt - 1e-9)))
+        substeps = max(1, int(math.ceil(period / dt - 1e-9))) * stiff
         step = period / substeps
         control_period = period
     else:
         substeps = 1
-        step = dt
-        control_period = dt
+        step = dt / stiff
+        control_period = step
     # Controller updates ("ticks"): every step (continuous) or every sample (sampled).
     ticks = int(round(duration / control_period))
     if ticks < 1:
@@ -194,6 +202,7 @@ def simulate(
         "mode": mode,
         "rate": rate,
         "substeps": substeps,
+        "stiff_substeps": stiff,
         "log_every": log_stride * control_period,
         "effort_limit": None if plant.effort_limit is None else plant.effort_limit.tolist(),
         "truth": None if truth is None else {
