@@ -169,3 +169,66 @@ def test_damping_no_sub_step_can_reach_is_refused_before_the_run(tmp_path, capsy
     assert error[-1].endswith("the truth's damping makes joint 'joint7' decay at 3.61e+06 /s: RK4 "
                               "needs steps below 5.5e-07 s, 1805x finer than 0.001 s; lower its "
                               "viscous friction (--friction C,V) or give a finer --dt")
+
+
+# --------------------------------------------------------------------------- one set of defaults
+
+
+def _cli_config(*flags):
+    from adaptive_tracking.cli import build_parser
+    from adaptive_tracking.commands.run import config_from_args
+
+    return config_from_args(build_parser().parse_args(["run", *flags, "--out", "o"]))
+
+
+def test_for_arm_is_what_run_runs():
+    import dataclasses
+
+    from adaptive_tracking.scenario import ScenarioConfig
+
+    assert ScenarioConfig.for_arm("panda") == _cli_config("panda")
+    assert (ScenarioConfig.for_arm("ur5", payload=1.0, projection=False)
+            == _cli_config("ur5", "--payload", "1", "--no-projection"))
+    # the library's plain defaults stay the paper's rigid world, and differ in these fields only
+    plain, arm = ScenarioConfig(robot="panda"), ScenarioConfig.for_arm("panda")
+    differing = {f.name for f in dataclasses.fields(plain)
+                 if getattr(plain, f.name) != getattr(arm, f.name)}
+    assert differing == {"truth_friction", "model_friction", "projection"}
+
+
+def test_for_arm_builds_the_physics_run_builds():
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    built = build_scenario(ScenarioConfig.for_arm("panda", duration=0.1))
+    physics = built.meta["physics"]
+    assert physics["projection"] is not None and physics["model_terms"] is not None
+    assert built.plant.friction.sources["viscous"] == "urdf"
+
+
+@pytest.mark.parametrize("flags, message", [
+    (("space_robot_2link", "--plane", "xz"),
+     "plane 'xz' is not used: the task's position axes are 'xy', so the path lies in them; "
+     "drop --plane"),
+    (("panda", "--rotation-rate", "0.5"),
+     "--rotation-rate and --rotation-axis turn a pose task's orientation: the task of panda has "
+     "no orientation axes (give --task pose)"),
+])
+def test_flags_that_cannot_apply_are_refused_in_one_line(flags, message):
+    from adaptive_tracking.exceptions import ParameterError
+    from adaptive_tracking.scenario import build_scenario
+
+    with pytest.raises(ParameterError) as refused:
+        build_scenario(_cli_config(*flags, "--duration", "0.1"))
+    assert str(refused.value) == message
+
+
+def test_no_effort_limits_lifts_the_path_checks_effort_refusal():
+    from adaptive_tracking.exceptions import TrajectoryError
+    from adaptive_tracking.scenario import build_scenario
+
+    demanding = ("z1", "--payload", "6", "--duration", "0.1")  # joint3: 31.2 N m > 30 N m
+    with pytest.raises(TrajectoryError, match="above its effort limit"):
+        build_scenario(_cli_config(*demanding))
+    built = build_scenario(_cli_config(*demanding, "--no-effort-limits"))
+    assert built.plant.effort_limit is None
+    assert built.meta["path_dynamics"]["effort_ratio"] > 1.0

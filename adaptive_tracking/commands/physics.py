@@ -45,8 +45,11 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
 
 def physics_fields(args: argparse.Namespace) -> dict:
     """ScenarioConfig fields of the physics flags."""
+    from adaptive_tracking.scenario.build import ARM_DEFAULTS
+
     return dict(
-        plant=args.plant, friction=args.friction, armature=args.armature, truth_friction="urdf",
+        plant=args.plant, friction=args.friction, armature=args.armature,
+        truth_friction=ARM_DEFAULTS["truth_friction"],
         model_friction=args.model_friction, coulomb_width=args.coulomb_width,
         projection=args.projection, bounds=tuple(sorted((args.bounds or {}).items())),
         camera_rate=args.camera_rate, camera_latency=args.camera_latency,

@@ -7,6 +7,7 @@ Units: SI throughout (m, kg, kg m^2, rad, s).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,10 +27,23 @@ from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
 from adaptive_tracking.model.truth import build_true_plant
 
 
+# What `run` and `bench` set on top of ScenarioConfig's defaults (issue 10's defaults for arms):
+# the URDF's <dynamics> friction and damping in the truth, the model's per-joint armature,
+# viscous and Coulomb columns, and drift protection on both update laws.
+ARM_DEFAULTS = {"truth_friction": "urdf", "model_friction": True, "projection": True}
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
     """Everything that defines a run (SI units). `robot` is a registered name or a URDF path
-    (then `frame` is required); None for center means "at the rest posture's tool point"."""
+    (then `frame` is required); None for center means "at the rest posture's tool point".
+
+    Two sets of defaults, each by one name: `ScenarioConfig(robot=...)` is the paper's rigid,
+    frictionless world (no friction in the truth, the rigid-body regressor, no projection: what
+    the paper's equations and the Lyapunov tests assume, and what stored studies meant);
+    `ScenarioConfig.for_arm(robot, ...)` is what `adaptive-tracking run ROBOT` runs (the
+    URDF's friction in the truth, the model's joint terms, projection on: `ARM_DEFAULTS`).
+    """
 
     robot: str
     frame: str | None = None
@@ -92,6 +106,13 @@ class ScenarioConfig:
     # "python" (the readable reference) or "compiled" (adaptive_tracking.compiled: the same
     # loop generated as C; what it does not cover is refused, naming the feature)
     backend: str = "python"
+
+    @classmethod
+    def for_arm(cls, robot: str, **fields) -> "ScenarioConfig":
+        """The configuration `adaptive-tracking run ROBOT` uses with the same flags: the
+        library's defaults with `ARM_DEFAULTS` on top, then `fields` (any ScenarioConfig field,
+        e.g. payload=1.0 or projection=False)."""
+        return cls(robot=robot, **{**ARM_DEFAULTS, **fields})
 
 
 def with_orientation(placement: Placement, plant, config) -> Placement:
@@ -177,6 +198,13 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
                            effort_limit=limit)
     kinematics = TaskKinematics(plant)
     axes = "".join("xyz"[r] for r in plant.position_rows)
+    if len(axes) < 3 and c.plane not in ("xy", axes[:2]):
+        raise ParameterError(f"plane {c.plane!r} is not used: the task's position axes are "
+                             f"{axes!r}, so the path lies in them; drop --plane")
+    if not plant.orientation and (c.orientation_rate != 0.0
+                                  or tuple(c.orientation_axis) != (0.0, 0.0, 1.0)):
+        raise ParameterError("--rotation-rate and --rotation-axis turn a pose task's orientation: "
+                             f"the task of {name} has no orientation axes (give --task pose)")
     plane = c.plane if len(axes) > 2 else axes[:2]
     q_rest = None if c.rest_posture is None else rest_configuration(kinematics, c.rest_posture)
     waypoints = None
@@ -197,7 +225,8 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         trajectory=None if waypoints is None else waypoints.trajectory,
     )
 
-    path_dynamics = check_path_dynamics(kinematics, placement.reference, placement.path, name)
+    path_dynamics = check_path_dynamics(kinematics, placement.reference, placement.path, name,
+                                        effort_limits=c.effort_limits)
     if plant.orientation:
         placement = with_orientation(placement, plant, c)
 

@@ -697,12 +697,14 @@ def _largest_size(attempt, size: float, postures, time_budget: float) -> float |
 
 
 def check_path_dynamics(kinematics: TaskKinematics, reference, path: PathCheck,
-                        robot_name: str = "the robot") -> dict:
+                        robot_name: str = "the robot", effort_limits: bool = True) -> dict:
     """Refuse (TrajectoryError) a path whose speed or acceleration the TRUE arm cannot follow
     within its velocity and effort limits, at the samples of the path check: the joint velocity
     q' = J^+ x_d' and acceleration q'' = J^+ (x_d'' - J' q') along the IK path, and the torque
     rnea(q, q', q'') they need (gravity included). Limits that are absent, zero or infinite are
-    not checked. Returns the largest ratios found (JSON-safe), for the meta block."""
+    not checked; `effort_limits=False` (a run without saturation, --no-effort-limits) records
+    the effort ratio but does not refuse it. Returns the largest ratios found (JSON-safe), for
+    the meta block."""
     import pinocchio as pin
 
     model, data, frame = kinematics.model, kinematics.model.createData(), kinematics.frame_id
@@ -720,13 +722,14 @@ def check_path_dynamics(kinematics: TaskKinematics, reference, path: PathCheck,
             return
         ratio = np.abs(values[checked]) / limit[checked]
         worst[f"{kind}_ratio"] = max(worst[f"{kind}_ratio"], float(ratio.max()))
-        if ratio.max() > 1.0:
+        if ratio.max() > 1.0 and (kind != "effort" or effort_limits):
             joint = int(np.flatnonzero(checked)[np.argmax(ratio)])
             raise TrajectoryError(
                 f"the path is too demanding for {robot_name} at t={t:.2f} s: joint "
                 f"{_joint_name(model, joint)} would need {abs(values[joint]):.3g} {needs[kind]}, "
                 f"above its {kind} limit {limit[joint]:.3g}; slow it down (--period) or make it "
-                "smaller (--size)")
+                "smaller (--size)" + (", or run without saturation (--no-effort-limits)"
+                                      if kind == "effort" else ""))
 
     for t, q in zip(path.t, path.q):
         sample = reference.sample(float(t))
