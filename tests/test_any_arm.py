@@ -232,3 +232,96 @@ def test_no_effort_limits_lifts_the_path_checks_effort_refusal():
     built = build_scenario(_cli_config(*demanding, "--no-effort-limits"))
     assert built.plant.effort_limit is None
     assert built.meta["path_dynamics"]["effort_ratio"] > 1.0
+
+
+# --------------------------------------------------------------------------- joint limits
+
+
+def test_joint_limit_margin_by_hand_continuous_joints_excluded():
+    from adaptive_tracking.model.joint_coordinates import JointCoordinates
+    from adaptive_tracking.simulation.metrics import joint_limit_margin
+
+    loaded = robots.load(Path(__file__).parent / "fixtures/arm5_continuous_prismatic.urdf",
+                         frame="tool")
+    coordinates = JointCoordinates(loaded.model)
+    assert coordinates.kinds[2] == "continuous" and not coordinates.limited[2]
+    lower, upper = np.array(coordinates.lower), np.array(coordinates.upper)
+    middle = 0.5 * (lower + upper)
+    samples = np.tile(middle, (3, 1))
+    samples[0, 1] = upper[1] - 0.05  # 0.05 from joint 2's upper limit
+    samples[1, 3] = lower[3] - 0.01  # the prismatic joint 1 cm past its lower limit
+    samples[2, 2] = 1e3  # a continuous joint has no limit to come close to
+    names = coordinates.joint_names
+    assert joint_limit_margin(samples, coordinates) == (pytest.approx(-0.01), names[3])
+    assert joint_limit_margin(samples[[0, 2]], coordinates) == (pytest.approx(0.05), names[1])
+    spans = (upper - lower)[coordinates.limited]
+    assert joint_limit_margin(samples[[2]], coordinates) == (pytest.approx(0.5 * spans.min()),
+                                                             np.asarray(names)[coordinates.limited][np.argmin(spans)])
+
+
+def test_joint_limit_term_rate_is_its_time_derivative():
+    from adaptive_tracking.controllers import JointLimitTerm
+    from adaptive_tracking.model.joint_coordinates import JointCoordinates
+
+    term = JointLimitTerm.of_coordinates(JointCoordinates(robots.load("panda").model))
+    rng = np.random.default_rng(5)
+    q = term.lower + (term.upper - term.lower) * np.array([0.5, 0.02, 0.95, 0.85, 0.07, 0.99, 0.5])
+    dq = rng.normal(size=7)
+    velocity, rate = term.velocity_with_rate(q, dq)
+    step = 1e-6
+    numeric = (term.velocity_with_rate(q + step * dq, dq)[0]
+               - term.velocity_with_rate(q - step * dq, dq)[0]) / (2 * step)
+    np.testing.assert_allclose(rate, numeric, atol=1e-7)
+    assert velocity[0] == velocity[6] == 0.0  # the middle of the range: no push
+    assert velocity[1] > 0 > velocity[2]  # pushed back inside from both ends
+    half = 0.5 * (term.upper[5] - term.lower[5])  # near a limit: gain * half * ((s - 0.8) / 0.2)^2
+    s = (q[5] - 0.5 * (term.upper[5] + term.lower[5])) / half
+    assert velocity[5] == pytest.approx(-half * ((s - 0.8) / 0.2) ** 2)
+
+
+@pytest.fixture(scope="module")
+def panda_pulled_past_joint7():
+    """A panda run whose rest posture sits 0.5 rad past joint 7's upper limit: joint 7 turns the
+    tool about its own axis, so on a position task it is pure self-motion, which the posture
+    term drives toward that limit."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig(robot="panda", duration=3.0))
+    posture = scenario.controller.posture
+    q_rest = posture.q_rest.copy()
+    q_rest[6] = posture.limits.upper[6] + 0.5
+    return scenario, q_rest
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("with_limits", [True, False], ids=["limit term", "no limit term"])
+def test_limit_term_keeps_a_driven_joint_off_its_limit(panda_pulled_past_joint7, with_limits):
+    import dataclasses
+
+    from adaptive_tracking.controllers import NullSpacePosture, registry
+
+    scenario, q_rest = panda_pulled_past_joint7
+    default = scenario.controller.posture
+    assert default.limits is not None  # on by default on a redundant arm
+    posture = NullSpacePosture(q_rest=q_rest, k0=default.k0,
+                               limits=default.limits if with_limits else None)
+    controller = registry.get("abttc").build(scenario.control_model, scenario.controller.gains,
+                                             scenario.theta_k0, scenario.theta_d0, posture=posture)
+    run = dataclasses.replace(scenario, controller=controller)
+    result = run.simulate()
+    metrics = run.metrics(result)
+    assert not result.diverged and metrics["lyapunov_max_increase"] == 0.0
+    assert metrics["rms_error_tail"] < 1e-4  # the task is unaffected either way
+    assert metrics["closest_joint_limit_joint"] == "panda_joint7"
+    upper, half = default.limits.upper[6], 0.5 * (default.limits.upper[6] - default.limits.lower[6])
+    if with_limits:
+        # settles where the posture's pull k0 (q_rest - q) meets the push half ((s - 0.8) / 0.2)^2
+        from scipy.optimize import brentq
+
+        balance = brentq(lambda q: (q_rest[6] - q) - half * ((q / half - 0.8) / 0.2) ** 2,
+                         0.8 * half, upper)
+        assert result.q[-1, 6] == pytest.approx(balance, abs=0.01)
+        assert metrics["min_joint_limit_margin"] == pytest.approx(upper - result.q[:, 6].max())
+        assert metrics["min_joint_limit_margin"] > 0.25
+    else:
+        assert metrics["min_joint_limit_margin"] < -0.3  # crossed it, heading for q_rest

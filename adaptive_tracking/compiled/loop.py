@@ -121,8 +121,12 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "bounds": [None if bounds is None else [bounds.lower.tolist(), bounds.upper.tolist(),
                                                 bounds.layer.tolist()]
                    for bounds in (controller.kinematic_bounds, controller.dynamic_bounds)],
-        "posture": None if controller.posture is None else list(
-            np.shape(controller.posture.k0)),
+        "posture": None if controller.posture is None else [
+            list(np.shape(controller.posture.k0)),
+            None if controller.posture.limits is None else [  # compiled in as constants
+                controller.posture.limits.lower.tolist(), controller.posture.limits.upper.tolist(),
+                controller.posture.limits.weight.tolist(), controller.posture.limits.gain,
+                controller.posture.limits.zone]],
         "estimate_model": _model_structure(estimate.estimate_model),
         "estimate_frame": _frame_structure(estimate.estimate_model, estimate.estimate_frame),
         "real_q": np.asarray(estimate.real_q).tolist(),

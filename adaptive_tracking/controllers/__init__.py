@@ -10,11 +10,13 @@ from adaptive_tracking.controllers.abttc import ABTTC
 from adaptive_tracking.controllers.ajac import AJAC
 from adaptive_tracking.controllers.base import (
     Controller,
+    JointLimitTerm,
     Measurement,
     NullSpacePosture,
     Reference,
 )
 from adaptive_tracking.controllers.online import OnlineController
 
-__all__ = ["ABTTC", "AJAC", "Controller", "Measurement", "NullSpacePosture", "OnlineController",
+__all__ = ["ABTTC", "AJAC", "Controller", "JointLimitTerm", "Measurement", "NullSpacePosture",
+           "OnlineController",
            "Reference", "registry"]

@@ -54,14 +54,101 @@ class Reference:
     rotation: np.ndarray | None = None
 
 
+def _ramp(x):
+    """max(x, 0) written with abs only, so that CasADi's symbols go through it as numbers do."""
+    return 0.5 * (x + abs(x))
+
+
+@dataclass(frozen=True)
+class JointLimitTerm:
+    """Joint-limit avoidance inside the null-space posture: a joint velocity that pushes each
+    limited joint back toward the middle of its range once it enters the outer `zone` of it.
+
+    With s_i = (q_i - m_i) / h_i the joint's normalized position (m_i the middle of [lower_i,
+    upper_i], h_i the half range; s = +-1 at the limits) and s0 = 1 - zone, the velocity is
+
+        g_i = -gain h_i ((max(s_i - s0, 0))^2 - (max(-s_i - s0, 0))^2) / zone^2,
+
+    the negative gradient of the barrier B = gain h_i^2 sum_i (max(|s_i| - s0, 0))^3 / (3 zone^2):
+    zero inside the middle of the range, -gain h_i (toward the middle, rad/s or m/s) at a
+    limit, continuously differentiable, so its rate g_i' = -gain (2 max(|s_i| - s0, 0) /
+    zone^2) q_i' is exact and continuous. Continuous joints and joints without limits have
+    weight 0. gain in 1/s; zone a fraction of the half range in (0, 1].
+    """
+
+    lower: np.ndarray  # (n,) readable limits, rad or m
+    upper: np.ndarray
+    q_index: np.ndarray  # (n,) entry of q holding each readable coordinate
+    weight: np.ndarray  # (n,) 1 on limited joints, 0 elsewhere
+    gain: float = 1.0
+    zone: float = 0.2
+
+    def __post_init__(self) -> None:
+        lower = np.asarray(self.lower, dtype=float).ravel()
+        upper = np.asarray(self.upper, dtype=float).ravel()
+        weight = np.asarray(self.weight, dtype=float).ravel()
+        index = np.asarray(self.q_index, dtype=int).ravel()
+        if not (lower.size == upper.size == weight.size == index.size):
+            raise ParameterError("joint-limit term: lower, upper, weight and q_index must have "
+                                 "one entry per joint")
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(upper > lower)):
+            raise ParameterError("joint-limit term: limits must be finite with upper > lower")
+        if not (np.isfinite(self.gain) and self.gain >= 0):
+            raise ParameterError(f"joint-limit gain={self.gain!r} must be finite and >= 0 (1/s)")
+        if not 0 < self.zone <= 1:
+            raise ParameterError(f"joint-limit zone={self.zone!r} must be in (0, 1]")
+        for name, value in (("lower", lower), ("upper", upper), ("weight", weight),
+                            ("q_index", index)):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "gain", float(self.gain))
+        object.__setattr__(self, "zone", float(self.zone))
+        object.__setattr__(self, "_middle", 0.5 * (upper + lower))
+        object.__setattr__(self, "_half", 0.5 * (upper - lower))
+
+    @classmethod
+    def of_coordinates(cls, coordinates, gain: float = 1.0, zone: float = 0.2
+                       ) -> JointLimitTerm | None:
+        """The term of a model's `JointCoordinates` (its limited joints), or None when no joint
+        has limits or the gain is 0."""
+        limited = np.asarray(coordinates.limited, dtype=bool)
+        if gain == 0 or not limited.any():
+            return None
+        return cls(lower=coordinates.lower, upper=coordinates.upper, q_index=coordinates.q_index,
+                   weight=limited.astype(float), gain=gain, zone=zone)
+
+    def velocity_with_rate(self, q, dq):
+        """(g (n,), g' (n,)) at (q, q') (class docstring)."""
+        s = (q[self.q_index] - self._middle) / self._half
+        s0 = 1.0 - self.zone
+        over, under = _ramp(s - s0), _ramp(-s - s0)
+        scale = self.gain * self.weight / self.zone ** 2
+        velocity = -scale * self._half * (over * over - under * under)
+        rate = -scale * 2.0 * (over + under) * dq
+        return velocity, rate
+
+    def describe(self) -> dict:
+        return {"gain": self.gain, "zone": self.zone,
+                "limited_joints": int(np.count_nonzero(self.weight))}
+
+
 @dataclass(frozen=True)
 class NullSpacePosture:
-    """Secondary task for redundant arms: add (I - J^+ J) k0 (q_rest - q) to the reference joint
-    velocity. J_hat times it is 0, so J_hat phi = x_d' - alpha z1 still holds and every proof is
-    kept; its rate (with p' = -k0 q') enters phi'. k0 in 1/s (scalar or per joint)."""
+    """Secondary task for redundant arms: add (I - J^+ J) p to the reference joint velocity,
+    with p = k0 (q_rest - q) + g(q), g the optional `JointLimitTerm` (a push off the joint
+    limits). J_hat times it is 0, so J_hat phi = x_d' - alpha z1 still holds and every proof is
+    kept; its rate (with p' = -k0 q' + g') enters phi'. k0 in 1/s (scalar or per joint).
+
+    What the limit term does to the Lyapunov functions: nothing in task space (V1 and its
+    derivative see J_hat phi only, which the term does not change); in V2 it changes phi, hence
+    z2 = q' - phi and the torque that drives z2 to zero, but not the proof: the derivative of
+    V2 is the same expression in z1, z2 and the estimation errors as without it, because the
+    proof uses only J_hat phi = x_d' - alpha z1 and the exact phi', and g is C1 with its exact
+    rate in phi'. So V2 is non-increasing wherever it was; what the term costs is joint effort
+    (near a limit, z2 asks for the self-motion away from it)."""
 
     q_rest: np.ndarray
     k0: float | np.ndarray = 1.0
+    limits: JointLimitTerm | None = None
 
     def __post_init__(self) -> None:
         q_rest = np.asarray(self.q_rest, dtype=float).ravel()
@@ -81,21 +168,33 @@ class NullSpacePosture:
             raise ParameterError(f"null-space posture q_rest has {self.q_rest.size} entries, robot has {what}")
         if np.ndim(self.k0) and np.size(self.k0) != n:
             raise ParameterError(f"null-space posture k0 has {np.size(self.k0)} entries, robot has {n} joints")
+        if self.limits is not None and (self.limits.weight.size != n
+                                        or np.any(self.limits.q_index >= nq)):
+            raise ParameterError(f"joint-limit term has {self.limits.weight.size} joints, robot "
+                                 f"has {n}")
 
     def displacement(self, q: np.ndarray, difference=None) -> np.ndarray:
         """The tangent vector from q to q_rest (q_rest - q; `difference(q, q_rest)` of the
         model on a configuration with continuous joints, so a joint is pulled the short way)."""
         return self.q_rest - q if difference is None else difference(q, self.q_rest)
 
+    def velocity_with_rate(self, q, dq, difference=None):
+        """(p, p'): p = k0 (q_rest (-) q) + g(q), p' = -k0 q' + g' (g: the limit term)."""
+        p = self.k0 * self.displacement(q, difference)
+        dp = -self.k0 * dq
+        if self.limits is not None:
+            push, push_rate = self.limits.velocity_with_rate(q, dq)
+            p, dp = p + push, dp + push_rate
+        return p, dp
+
     def term_with_rate(
         self, factorization: Factorization, q: np.ndarray, dq: np.ndarray, difference=None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """((I - J^+ J) p, its rate) for p = k0 (q_rest (-) q), p' = -k0 q'."""
-        return factorization.nullspace_with_rate(
-            self.k0 * self.displacement(q, difference), -self.k0 * dq)
+        """((I - J^+ J) p, its rate) for p, p' of `velocity_with_rate`."""
+        return factorization.nullspace_with_rate(*self.velocity_with_rate(q, dq, difference))
 
     def term(self, factorization: Factorization, q: np.ndarray, difference=None) -> np.ndarray:
-        p = self.k0 * self.displacement(q, difference)
+        p, _ = self.velocity_with_rate(q, np.zeros(factorization.J.shape[1]), difference)
         return p - factorization.apply(factorization.J @ p)
 
 
@@ -188,10 +287,8 @@ class Controller(ABC):
         """J_hat^+ w + (I - J_hat^+ J_hat) p and its rate, written p + J_hat^+ (w - J_hat p):
         J_hat^+ is linear (the damped inverse too), so this is the factored form's vector
         (equal to 2e-15 on panda) from one solve instead of a factorization applied twice,
-        which took 21 of ABTTC's 59 us per evaluation. p = k0 (q_rest (-) q), p' = -k0 q'."""
-        posture = self.posture
-        p = posture.k0 * posture.displacement(q, self._difference)
-        dp = -posture.k0 * dq
+        which took 21 of ABTTC's 59 us per evaluation. p, p': `NullSpacePosture.velocity_with_rate`."""
+        p, dp = self.posture.velocity_with_rate(q, dq, self._difference)
         solution, rate = self._solve_with_rate(
             J_hat, J_hat_rate, w - J_hat @ p, dw - J_hat_rate @ p - J_hat @ dp)
         return solution + p, rate + dp
@@ -252,6 +349,8 @@ class Controller(ABC):
             "posture": None if self.posture is None else {
                 "q_rest": self.posture.q_rest.tolist(),
                 "k0": np.asarray(self.posture.k0).tolist(),
+                "joint_limits": None if self.posture.limits is None
+                else self.posture.limits.describe(),
             },
         }
 

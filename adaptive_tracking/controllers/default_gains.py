@@ -43,7 +43,9 @@ ABTTC rule (`abttc_default_gains`):
   small as 1e-5 that is a mode of 1e5 1/s, stiff for any fixed-step integrator, and the smooth
   blend onto the trajectory already keeps the start-up transient small.
 - Redundant arms (n > m): a null-space posture term k0 (q_rest - q) with k0 = `null_space_gain`
-  1/s keeps the self-motion from drifting (it leaves J_hat phi unchanged, so the proof holds).
+  1/s keeps the self-motion from drifting (it leaves J_hat phi unchanged, so the proof holds),
+  plus a joint-limit term (`joint_limit_gain`, `joint_limit_zone`: base.JointLimitTerm) that
+  pushes a joint entering the outer fifth of its range back toward the middle.
 
 AJAC rule (`ajac_default_gains`), the same care for the baseline: its joint damping K_i =
 `joint_bandwidth` / (M_hat^-1)_ii (the role of eta, same cap), alpha = `task_rate`, task
@@ -87,6 +89,10 @@ class GainRule:
     prior_tool_length: float = 0.1  # m
     prior_payload_mass: float = 1.0  # kg
     null_space_gain: float = 1.0  # k0, 1/s
+    # the null-space posture's joint-limit term (controllers.base.JointLimitTerm): its push at
+    # a limit is gain * half range (rad/s), acting in the outer `zone` of each joint's range
+    joint_limit_gain: float = 1.0  # 1/s; 0: no joint-limit term
+    joint_limit_zone: float = 0.2  # fraction of the half range
     # Prior uncertainty of the per-joint model terms (dynamics.JointTerms), when the model has
     # them; they have no nominal value (URDFs rarely state friction), so sigma is the spread
     # across geared arms (a Panda's joints have ~1 N m of dry friction, others up to ~3). Gamma
@@ -386,14 +392,17 @@ class _SharedDesign:
 def _shared_design(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_damping) -> _SharedDesign:
     """The common part of both rules; `task_damping` is the task-velocity gain (beta or K_v)
     that the joint-bandwidth cap accounts for."""
-    from adaptive_tracking.controllers.base import NullSpacePosture
+    from adaptive_tracking.controllers.base import JointLimitTerm, NullSpacePosture
 
     q_rest = np.asarray(q_rest, dtype=float)
     damping, bandwidth = joint_damping(control_model, q_rest, theta_k0, theta_d0, dt, rule, task_damping)
     reach = arm_reach(control_model)
     posture = None
     if control_model.n > control_model.m and rule.null_space_gain > 0:
-        posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain)
+        coordinates = getattr(control_model, "coordinates", None)
+        limits = None if coordinates is None else JointLimitTerm.of_coordinates(
+            coordinates, rule.joint_limit_gain, rule.joint_limit_zone)
+        posture = NullSpacePosture(q_rest=q_rest, k0=rule.null_space_gain, limits=limits)
     return _SharedDesign(
         q_rest=q_rest,
         joint_damping=damping,

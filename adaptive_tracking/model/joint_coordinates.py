@@ -59,7 +59,9 @@ class JointCoordinates:
     Attributes: nq, nv (= n), flat (nq == nv: no continuous joint), continuous (bool mask over the
     n tangent coordinates), kinds (per joint: 'revolute', 'continuous', 'prismatic'), joint_names
     (per tangent coordinate), lower / upper (n,) finite readable limits (rad or m): the model's,
-    with [-pi, pi] for continuous joints and for absent, infinite or empty limits.
+    with [-pi, pi] for continuous joints and for absent, infinite or empty limits; limited (n,)
+    True where those limits are the model's own (not continuous, not absent); q_index (n,) the
+    entry of q holding each readable coordinate (a continuous joint's cos: not readable alone).
     """
 
     def __init__(self, model) -> None:
@@ -114,6 +116,16 @@ class JointCoordinates:
                 )
             lower[self._flat_v[usable]] = low[usable]
             upper[self._flat_v[usable]] = high[usable]
+        limited = np.zeros(self.nv, dtype=bool)
+        if self._flat_q.size:
+            limited[self._flat_v[usable]] = True
+        limited.setflags(write=False)
+        self.limited = limited
+        q_index = np.empty(self.nv, dtype=int)
+        q_index[self._flat_v] = self._flat_q
+        q_index[self._continuous_v] = self._cos_q
+        q_index.setflags(write=False)
+        self.q_index = q_index
         lower.setflags(write=False)
         upper.setflags(write=False)
         self.lower, self.upper = lower, upper

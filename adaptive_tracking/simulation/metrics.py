@@ -15,6 +15,12 @@
     rms_orientation_error_tail,        RMS and max of the orientation error angle (rad) over the
     max_orientation_error_tail         second half, on pose tasks (None on position tasks; the
                                        error keys above always mean position)
+    min_joint_limit_margin             smallest distance (rad, or m for a prismatic joint) of any
+                                       limited joint to its nearer limit over the logged samples;
+                                       negative when a limit was crossed (continuous joints and
+                                       joints without limits excluded; None when none has limits
+                                       or the controller's model does not say)
+    closest_joint_limit_joint          the joint where that happened (its name)
 """
 
 from __future__ import annotations
@@ -41,6 +47,8 @@ METRIC_KEYS = (
     "wall_time_s",
     "rms_orientation_error_tail",
     "max_orientation_error_tail",
+    "min_joint_limit_margin",
+    "closest_joint_limit_joint",
 )
 
 
@@ -54,6 +62,25 @@ def settle_time(t: np.ndarray, error: np.ndarray, threshold: float) -> float | N
     if above[-1] == error.size - 1:
         return None
     return float(t[above[-1]])
+
+
+def joint_limit_margin(angles: np.ndarray, coordinates) -> tuple[float | None, str | None]:
+    """(smallest margin, joint name) of logged readable joint coordinates `angles` (samples, n)
+    to the limits of a model's `JointCoordinates` (its `limited` joints only): min over samples
+    and joints of min(q_i - lower_i, upper_i - q_i), negative past a limit; (None, None) when
+    no joint has limits or there is no sample."""
+    limited = np.asarray(coordinates.limited, dtype=bool)
+    angles = np.asarray(angles, dtype=float)
+    if not limited.any() or angles.ndim != 2 or angles.shape[0] == 0 \
+            or angles.shape[1] != limited.size:
+        return None, None
+    margin = np.minimum(angles - coordinates.lower, coordinates.upper - angles)[:, limited]
+    margin = np.where(np.isfinite(margin), margin, np.inf)
+    per_joint = margin.min(axis=0)
+    worst = int(np.argmin(per_joint))
+    if not np.isfinite(per_joint[worst]):
+        return None, None
+    return float(per_joint[worst]), str(np.asarray(coordinates.joint_names)[limited][worst])
 
 
 def compute_metrics(
@@ -88,6 +115,9 @@ def compute_metrics(
             and math.isfinite(result.lyapunov[0]):
         theorem1 = controller.theorem1_bound(float(result.lyapunov[0]))
 
+    coordinates = getattr(getattr(controller, "model", None), "coordinates", None)
+    margin, closest = (None, None) if coordinates is None else joint_limit_margin(result.q, coordinates)
+
     metrics = {
         "settle_time_1cm": settle_time(t, error, 0.01),
         "settle_time_1mm": settle_time(t, error, 0.001),
@@ -106,5 +136,7 @@ def compute_metrics(
         else float(np.sqrt(np.mean(angle_tail**2))),
         "max_orientation_error_tail": None if angle_tail is None or not angle_tail.size
         else float(np.max(angle_tail)),
+        "min_joint_limit_margin": margin,
+        "closest_joint_limit_joint": closest,
     }
     return json_safe(metrics)
