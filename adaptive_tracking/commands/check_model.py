@@ -65,6 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="random states used to choose the base parameters (default 300)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the base-parameter samples; the check uses seed + 1")
+    parser.add_argument("--repair-inertia", action="store_true",
+                        help="raise the smallest principal moment of link inertias that break the "
+                             "triangle inequality until it holds (MuJoCo refuses them as given)")
     parser.add_argument("--plant", choices=("pinocchio", "mujoco"), default="pinocchio",
                         help="mujoco: also compare MuJoCo's mass matrix and bias with Pinocchio's "
                         "on the same truth (needs the mujoco package)")
@@ -83,6 +86,7 @@ def check_model(
     seed: int = 0,
     keep_joints: str | None = None,
     plant: str = "pinocchio",
+    repair_inertia: bool = False,
 ) -> dict:
     """Build the control model of `robot` and measure its residuals; returns the report dict."""
     import numpy as np
@@ -96,7 +100,8 @@ def check_model(
         raise ParameterError(f"--states must be at least 1, got {states}")
     if samples < 1:
         raise ParameterError(f"--samples must be at least 1, got {samples}")
-    loaded = load(robot, frame=frame, task=task, gravity=gravity, keep_joints=keep_joints)
+    loaded = load(robot, frame=frame, task=task, gravity=gravity, keep_joints=keep_joints,
+                  repair_inertia=repair_inertia)
     spec = loaded.spec
     try:
         control = PinocchioControlModel(
@@ -310,6 +315,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         keep_joints=args.keep_joints,
         plant=getattr(args, "plant", "pinocchio"),
+        repair_inertia=getattr(args, "repair_inertia", False),
     )
     if args.json:
         print(json.dumps(report, indent=2))
