@@ -294,6 +294,11 @@ def summary_lines(name: str, metrics: dict) -> list[str]:
         f"max (2nd half) {f.millimetres(metrics.get('max_error_tail'))}, "
         f"final {f.millimetres(metrics.get('final_error'))}",
     ]
+    if metrics.get("min_joint_limit_margin") is not None:
+        margin = metrics["min_joint_limit_margin"]
+        lines.append(f"  closest to a joint limit: {metrics['closest_joint_limit_joint']}, "
+                     + (f"{f.significant(margin)} rad (or m) inside it" if margin >= 0
+                        else f"past it by {f.significant(-margin)} rad (or m)"))
     if metrics.get("rms_orientation_error_tail") is not None:
         lines.append(f"  orientation error (2nd half): RMS "
                      f"{f.quantity(metrics['rms_orientation_error_tail'], 'rad')}, max "
