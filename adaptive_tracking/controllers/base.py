@@ -102,8 +102,14 @@ class JointLimitTerm:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "gain", float(self.gain))
         object.__setattr__(self, "zone", float(self.zone))
+        # constants of velocity_with_rate, formed once (it runs at every evaluation)
+        half = 0.5 * (upper - lower)
+        scale = self.gain * weight / self.zone ** 2
         object.__setattr__(self, "_middle", 0.5 * (upper + lower))
-        object.__setattr__(self, "_half", 0.5 * (upper - lower))
+        object.__setattr__(self, "_inverse_half", 1.0 / half)
+        object.__setattr__(self, "_velocity_scale", -scale * half)
+        object.__setattr__(self, "_rate_scale", -2.0 * scale)
+        object.__setattr__(self, "_in_order", bool(np.array_equal(index, np.arange(index.size))))
 
     @classmethod
     def of_coordinates(cls, coordinates, gain: float = 1.0, zone: float = 0.2
@@ -118,12 +124,15 @@ class JointLimitTerm:
 
     def velocity_with_rate(self, q, dq):
         """(g (n,), g' (n,)) at (q, q') (class docstring)."""
-        s = (q[self.q_index] - self._middle) / self._half
+        angles = q if self._in_order and len(q) == self.q_index.size else q[self.q_index]
+        s = (angles - self._middle) * self._inverse_half
         s0 = 1.0 - self.zone
-        over, under = _ramp(s - s0), _ramp(-s - s0)
-        scale = self.gain * self.weight / self.zone ** 2
-        velocity = -scale * self._half * (over * over - under * under)
-        rate = -scale * 2.0 * (over + under) * dq
+        if isinstance(s, np.ndarray) and s.dtype != object:
+            over, under = np.maximum(s - s0, 0.0), np.maximum(-s - s0, 0.0)
+        else:  # symbols (the compiled backend): max written with abs
+            over, under = _ramp(s - s0), _ramp(-s - s0)
+        velocity = self._velocity_scale * (over * over - under * under)
+        rate = self._rate_scale * (over + under) * dq
         return velocity, rate
 
     def describe(self) -> dict:
