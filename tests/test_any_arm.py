@@ -59,6 +59,22 @@ def test_pybullet_panda_runs_on_mujoco_with_its_fingers_locked_as_in_pinocchio()
     np.testing.assert_allclose(plant.measure(q, dq)[0], reference.measure(q, dq)[0], atol=1e-12)
 
 
+def test_pybullet_panda_closed_loop_on_mujoco_tracks_as_on_pinocchio():
+    pytest.importorskip("mujoco")
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    path = str(pybullet_data_path() / "franka_panda/panda.urdf")
+    runs = {}
+    for plant in ("mujoco", "pinocchio"):
+        scenario = build_scenario(ScenarioConfig.for_arm(path, frame="panda_grasptarget",
+                                                         plant=plant, duration=0.3))
+        result = scenario.simulate()
+        assert not result.diverged and scenario.plant.engine == plant
+        runs[plant] = result
+    # the same truth on two engines: the same run, to the engines' rounding
+    np.testing.assert_allclose(runs["mujoco"].q, runs["pinocchio"].q, atol=1e-9)
+
+
 def test_xarm6_inertia_refused_by_mujoco_in_one_line_naming_the_links():
     pytest.importorskip("mujoco")
     from adaptive_tracking.simulation.mujoco_plant import MujocoPlant
