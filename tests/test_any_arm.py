@@ -228,12 +228,17 @@ def test_for_arm_builds_the_physics_run_builds():
     (("panda", "--rotation-rate", "0.5"),
      "--rotation-rate and --rotation-axis turn a pose task's orientation: the task of panda has "
      "no orientation axes (give --task pose)"),
+    (("panda", "--bounds", "length_fraction=0.2", "--no-projection"),
+     "--bounds sets the projection's bounds, which --no-projection turns off: drop one of them"),
+    (("panda", "--coulomb-width", "0.1", "--no-model-friction"),
+     "--coulomb-width 0.1 shapes the model's Coulomb column, which --no-model-friction leaves "
+     "out: drop one of them"),
 ])
 def test_flags_that_cannot_apply_are_refused_in_one_line(flags, message):
     from adaptive_tracking.exceptions import ParameterError
     from adaptive_tracking.scenario import build_scenario
 
-    with pytest.raises(ParameterError) as refused:
+    with pytest.raises(ParameterError) as refused:  # by the command line, or by the scenario
         build_scenario(_cli_config(*flags, "--duration", "0.1"))
     assert str(refused.value) == message
 

@@ -44,8 +44,17 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def physics_fields(args: argparse.Namespace) -> dict:
-    """ScenarioConfig fields of the physics flags."""
+    """ScenarioConfig fields of the physics flags; a flag that the others make unused is
+    refused in one line (ParameterError)."""
+    from adaptive_tracking.exceptions import ParameterError
     from adaptive_tracking.scenario.build import ARM_DEFAULTS
+
+    if args.bounds and not args.projection:
+        raise ParameterError("--bounds sets the projection's bounds, which --no-projection "
+                             "turns off: drop one of them")
+    if not args.model_friction and args.coulomb_width != 0.05:
+        raise ParameterError(f"--coulomb-width {args.coulomb_width:g} shapes the model's Coulomb "
+                             "column, which --no-model-friction leaves out: drop one of them")
 
     return dict(
         plant=args.plant, friction=args.friction, armature=args.armature,
