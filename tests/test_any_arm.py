@@ -175,6 +175,26 @@ def test_xarm7_without_coulomb_friction_diverges_at_dt_without_the_sub_steps(
     assert result.diverged and result.diverged_at < 0.01  # the 3 ms
 
 
+@pytest.mark.parametrize("guard", [True, False])
+def test_a_users_plant_stepper_sub_steps_a_stiff_plant_too(xarm7_without_coulomb, guard):
+    from adaptive_tracking.simulation import PinocchioPlant
+    from adaptive_tracking.simulation.integrator import PlantStepper
+
+    plant = xarm7_without_coulomb.plant
+    assert isinstance(plant, PinocchioPlant)
+    stepper = PlantStepper(plant, guard_stiffness=guard)
+    q, dq = xarm7_without_coulomb.placement.q0, np.zeros(plant.n)
+    tau = np.zeros(plant.n)
+    tau[6] = 0.5  # N m on the light last joint: it slides, its damping acts
+    with np.errstate(all="ignore"):
+        for k in range(10):
+            q, dq = stepper.advance(k * 1e-3, q, dq, tau, 1e-3)
+    if guard:  # terminal speed tau / D = 0.25 rad/s, reached within a few ms
+        assert dq[6] == pytest.approx(0.25, rel=0.05)
+    else:
+        assert not np.all(np.abs(dq) < 1e3)
+
+
 def test_damping_no_sub_step_can_reach_is_refused_before_the_run(tmp_path, capsys):
     from adaptive_tracking.cli import main
 

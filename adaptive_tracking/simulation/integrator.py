@@ -143,11 +143,14 @@ class PlantStepper:
         q, dq = stepper.advance(t, q, dq, tau, period, substeps=1)
 
     The actuator torque is saturated by the plant's effort limits before it is held; the
-    disturbance tau_d(t) (N m, not saturated) is evaluated at every stage.
+    disturbance tau_d(t) (N m, not saturated) is evaluated at every stage. On the first call
+    the sub-steps are multiplied by what a stiff damping needs (`stiff_substeps` at that state
+    and step; `guard_stiffness=False` for a caller that already did, as the simulator).
     """
 
-    def __init__(self, plant, disturbance=None) -> None:
+    def __init__(self, plant, disturbance=None, guard_stiffness: bool = True) -> None:
         self.plant = plant
+        self._stiff = None if guard_stiffness else 1
         self.n, self.nq = int(plant.n), int(plant.nq)
         self.disturbance = disturbance
         self._rk4 = RK4(self.nq, self.n, self.n, plant.integrate)
@@ -166,6 +169,9 @@ class PlantStepper:
         """y = [q, q'] after `duration` s under the held actuator torque tau, saturated here
         unless the caller says it already is (`saturated=True`)."""
         self._held = tau if saturated else self.plant.saturate(tau)
+        if self._stiff is None:
+            self._stiff = stiff_substeps(self.plant, y[: self.nq], duration / substeps)
+        substeps *= self._stiff
         step = duration / substeps
         for sub in range(substeps):
             y, _ = self._rk4.step(self._derivative, t + sub * step, y, step)

@@ -305,7 +305,7 @@ def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, s
     measure = plant.measure
     saturate = plant.saturate
     sample = trajectory.sample
-    stepper = PlantStepper(plant, disturbance)
+    stepper = PlantStepper(plant, disturbance, guard_stiffness=False)  # `simulate` did
     y = np.concatenate((q, dq))
     for tick in range(ticks + 1):
         t = book.t_now = tick * period
