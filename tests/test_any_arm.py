@@ -366,3 +366,14 @@ def test_limit_term_keeps_a_driven_joint_off_its_limit(panda_pulled_past_joint7,
         assert metrics["min_joint_limit_margin"] > 0.25
     else:
         assert metrics["min_joint_limit_margin"] < -0.3  # crossed it, heading for q_rest
+
+
+def test_run_says_when_it_sub_steps_a_stiff_plant(tmp_path, capsys):
+    from adaptive_tracking.cli import main
+
+    code = main(["run", "xarm7", "--friction", "0", "--duration", "0.01", "--no-replay",
+                 "--no-figures", "--out", str(tmp_path / "run")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert ("integrating at 0.000125 s (8 RK4 sub-steps of 0.001 s): the truth's damping makes "
+            "joint 'joint7' decay at 1.44e+04 /s") in out
