@@ -7,7 +7,6 @@ Units: SI throughout (m, kg, kg m^2, rad, s).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
