@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 # the registry's names (bench's parent process does not import the controllers)
-from adaptive_tracking.io.choices import CONTROLLER_NAMES
+from adaptive_tracking.io.choices import ARM_DEFAULTS, CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError, ParameterError
 from adaptive_tracking.io.jsonsafe import json_safe
 from adaptive_tracking.io.outputs import CaseFileStore
@@ -73,8 +73,7 @@ SCENARIOS: dict[str, dict] = {
 }
 # The physics every case runs in unless the scenario says otherwise: `run`'s defaults for arms
 # (the URDF's <dynamics> in the truth, the model's joint terms, the projection).
-DEFAULT_PHYSICS: tuple[tuple[str, object], ...] = (
-    ("truth_friction", "urdf"), ("model_friction", True), ("projection", True))
+DEFAULT_PHYSICS: tuple[tuple[str, object], ...] = tuple(ARM_DEFAULTS.items())
 COLUMNS = (
     "robot", "controller", "scenario", "seed", "ise", "settle_time_1cm", "settle_time_1mm",
     "rms_error_tail", "max_error_tail", "max_torque", "max_torque_ratio", "diverged",

@@ -24,12 +24,7 @@ from adaptive_tracking.scenario.placement import (
 )
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
 from adaptive_tracking.model.truth import build_true_plant
-
-
-# What `run` and `bench` set on top of ScenarioConfig's defaults (issue 10's defaults for arms):
-# the URDF's <dynamics> friction and damping in the truth, the model's per-joint armature,
-# viscous and Coulomb columns, and drift protection on both update laws.
-ARM_DEFAULTS = {"truth_friction": "urdf", "model_friction": True, "projection": True}
+from adaptive_tracking.io.choices import ARM_DEFAULTS
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from adaptive_tracking.io.choices import CONTROLLER_NAMES
+from adaptive_tracking.io.choices import ARM_DEFAULTS, CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError, StudySpecError
 from adaptive_tracking.study.factors import (
     DISTRIBUTIONS,
@@ -52,10 +52,9 @@ from adaptive_tracking.study.factors import (
     target_of,
 )
 
-# run's physics for arms (the same pairs as bench.DEFAULT_PHYSICS, spelled here so parsing a
-# spec does not import numpy)
-DEFAULT_PHYSICS: dict[str, Any] = {"truth_friction": "urdf", "model_friction": True,
-                                   "projection": True}
+# run's physics for arms (io.choices.ARM_DEFAULTS, as bench.DEFAULT_PHYSICS: a module that
+# imports nothing, so parsing a spec does not import numpy)
+DEFAULT_PHYSICS: dict[str, Any] = dict(ARM_DEFAULTS)
 
 # Fixed settings [study.scenario] accepts, with their types
 SCENARIO_SETTINGS: dict[str, str] = {
