@@ -63,6 +63,13 @@ def damping_rate(plant, q: np.ndarray) -> tuple[float, int]:
     return float(rates[-1]), int(np.argmax(np.abs(modes[:, -1])))
 
 
+def _joint_label(plant, index: int) -> str:
+    """The quoted name of the joint of velocity `index` (every supported joint has one
+    velocity), or the index when the plant has no Pinocchio model."""
+    names = getattr(getattr(plant, "model", None), "names", None)
+    return repr(str(names[index + 1])) if names is not None and index + 1 < len(names) else str(index)
+
+
 def stiff_substeps(plant, q: np.ndarray, step: float) -> int:
     """RK4 sub-steps of `step` s that keep h lambda <= STIFF_STEP_LIMIT for the plant's damping
     at q (1 when it is not stiff); ParameterError in one line when more than
@@ -71,8 +78,7 @@ def stiff_substeps(plant, q: np.ndarray, step: float) -> int:
     needed = max(1, int(math.ceil(step * rate / STIFF_STEP_LIMIT - 1e-9)))
     if needed <= MAX_STIFF_SUBSTEPS:
         return needed
-    names = getattr(getattr(plant, "model", None), "names", None)
-    joint = repr(str(names[index + 1])) if names is not None and index + 1 < len(names) else str(index)
+    joint = _joint_label(plant, index)
     raise ParameterError(
         f"the truth's damping makes joint {joint} decay at {rate:.3g} /s: RK4 needs steps below "
         f"{STIFF_STEP_LIMIT / rate:.2g} s, {needed}x finer than {step:g} s; lower its viscous "
@@ -86,8 +92,7 @@ def stiff_notice(plant, q: np.ndarray, step: float) -> str:
     if substeps == 1:
         return ""
     rate, index = damping_rate(plant, q)
-    names = getattr(getattr(plant, "model", None), "names", None)
-    joint = repr(str(names[index + 1])) if names is not None and index + 1 < len(names) else str(index)
+    joint = _joint_label(plant, index)
     return (f"integrating at {step / substeps:.3g} s ({substeps} RK4 sub-steps of {step:g} s): the "
             f"truth's damping makes joint {joint} decay at {rate:.3g} /s, beyond RK4's reach at "
             f"{step:g} s (lower its viscous friction with --friction C,V to run faster)")
