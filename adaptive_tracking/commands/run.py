@@ -89,6 +89,10 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-joints", default=None, metavar="NAMES|all",
                         help="joints off the task chain to control anyway, comma-separated, or "
                              "'all' (default: lock them at their neutral position)")
+    parser.add_argument("--repair-inertia", action="store_true",
+                        help="raise the smallest principal moment of every link inertia that "
+                             "breaks the triangle inequality until it holds, in both plants "
+                             "(MuJoCo refuses such inertias; default: use them as given)")
     parser.add_argument("--gravity", type=vector("--gravity"), default=None, metavar="GX,GY,GZ",
                         help="gravity in the world frame, m/s^2 (default: the robot's)")
     parser.add_argument("--duration", type=positive("--duration"), default=20.0,
@@ -201,6 +205,7 @@ def config_from_args(args: argparse.Namespace):
         effort_limits=not args.no_effort_limits,
         gains=tuple(sorted((args.gains or {}).items())),
         keep_joints=keep_joints,
+        repair_inertia=getattr(args, "repair_inertia", False),
         gravity=args.gravity,
         rest_posture=args.rest_posture,
         waypoints=None if args.waypoints is None else str(args.waypoints),
@@ -300,6 +305,11 @@ def summary_lines(name: str, metrics: dict) -> list[str]:
         f"max (2nd half) {f.millimetres(metrics.get('max_error_tail'))}, "
         f"final {f.millimetres(metrics.get('final_error'))}",
     ]
+    if metrics.get("min_joint_limit_margin") is not None:
+        margin = metrics["min_joint_limit_margin"]
+        lines.append(f"  closest to a joint limit: {metrics['closest_joint_limit_joint']}, "
+                     + (f"{f.significant(margin)} rad (or m) inside it" if margin >= 0
+                        else f"past it by {f.significant(-margin)} rad (or m)"))
     if metrics.get("rms_orientation_error_tail") is not None:
         lines.append(f"  orientation error (2nd half): RMS "
                      f"{f.quantity(metrics['rms_orientation_error_tail'], 'rad')}, max "
@@ -335,6 +345,10 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     scenario = build_scenario(config)
     check_run_fits(scenario.plant, scenario.controller, config.duration, config.dt, config.rate,
                    config.log_every)
+    from adaptive_tracking.simulation.integrator import stiff_notice
+
+    # refuses (one line) a damping too stiff for RK4 at any affordable sub-step, before writing
+    stiff = stiff_notice(scenario.plant, scenario.placement.q0, config.dt)
     if getattr(config, "backend", "python") == "compiled":  # refusals before anything is written
         from adaptive_tracking.compiled import preflight
 
@@ -346,6 +360,8 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     name = config.controller
     spec = scenario.loaded.spec
     announce_model(scenario, echo)
+    if stiff:
+        echo(stiff)
     echo(f"{spec.name}: {name.upper()} on a {config.trajectory} of size {config.size:g} m around "
          + "(" + ", ".join(f"{v:.3f}" for v in scenario.placement.center) + ") m, "
          f"payload {config.payload:g} kg, tool ({', '.join(f'{v:g}' for v in config.tool_offset)})"

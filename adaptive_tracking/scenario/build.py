@@ -24,12 +24,20 @@ from adaptive_tracking.scenario.placement import (
 )
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
 from adaptive_tracking.model.truth import build_true_plant
+from adaptive_tracking.io.choices import ARM_DEFAULTS
 
 
 @dataclass(frozen=True)
 class ScenarioConfig:
     """Everything that defines a run (SI units). `robot` is a registered name or a URDF path
-    (then `frame` is required); None for center means "at the rest posture's tool point"."""
+    (then `frame` is required); None for center means "at the rest posture's tool point".
+
+    Two sets of defaults, each by one name: `ScenarioConfig(robot=...)` is the paper's rigid,
+    frictionless world (no friction in the truth, the rigid-body regressor, no projection: what
+    the paper's equations and the Lyapunov tests assume, and what stored studies meant);
+    `ScenarioConfig.for_arm(robot, ...)` is what `adaptive-tracking run ROBOT` runs (the
+    URDF's friction in the truth, the model's joint terms, projection on: `ARM_DEFAULTS`).
+    """
 
     robot: str
     frame: str | None = None
@@ -63,6 +71,9 @@ class ScenarioConfig:
     # joints off the task chain to control anyway (names, or "all"); None: lock them (robots.load)
     keep_joints: tuple[str, ...] | str | None = None
     gravity: tuple[float, float, float] | None = None  # m/s^2, world frame; None: the robot's
+    # raise the smallest principal moment of link inertias that break the triangle inequality
+    # (RobotSpec.repair_inertia, --repair-inertia); MuJoCo refuses them unrepaired
+    repair_inertia: bool = False
     # readable joint coordinates (n: rad, or m for prismatic joints) of the rest posture; None:
     # the ready pose or the placement search
     rest_posture: tuple[float, ...] | None = None
@@ -93,6 +104,13 @@ class ScenarioConfig:
     # theta_d_hat(0) come from it (identification.initial) instead of the perturbed nominal
     # values; the kinematic ones keep their length error
     initial_estimates: str | None = None
+
+    @classmethod
+    def for_arm(cls, robot: str, **fields) -> "ScenarioConfig":
+        """The configuration `adaptive-tracking run ROBOT` uses with the same flags: the
+        library's defaults with `ARM_DEFAULTS` on top, then `fields` (any ScenarioConfig field,
+        e.g. payload=1.0 or projection=False)."""
+        return cls(robot=robot, **{**ARM_DEFAULTS, **fields})
 
 
 def with_orientation(placement: Placement, plant, config) -> Placement:
@@ -155,7 +173,7 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         raise ParameterError(f"rate must be > 0 Hz, got {c.rate}")
     if loaded is None:
         loaded = robots.load(c.robot, frame=c.frame, task=c.task, gravity=c.gravity,
-                             keep_joints=c.keep_joints)
+                             keep_joints=c.keep_joints, repair_inertia=c.repair_inertia)
     from adaptive_tracking.scenario.physics import PAPER_DEFAULT, apply_physics, physics_of
 
     physics = physics_of(c, paper=True)
@@ -177,6 +195,13 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
                            effort_limit=limit)
     kinematics = TaskKinematics(plant)
     axes = "".join("xyz"[r] for r in plant.position_rows)
+    if len(axes) < 3 and c.plane not in ("xy", axes[:2]):
+        raise ParameterError(f"plane {c.plane!r} is not used: the task's position axes are "
+                             f"{axes!r}, so the path lies in them; drop --plane")
+    if not plant.orientation and (c.orientation_rate != 0.0
+                                  or tuple(c.orientation_axis) != (0.0, 0.0, 1.0)):
+        raise ParameterError("--rotation-rate and --rotation-axis turn a pose task's orientation: "
+                             f"the task of {name} has no orientation axes (give --task pose)")
     plane = c.plane if len(axes) > 2 else axes[:2]
     q_rest = None if c.rest_posture is None else rest_configuration(kinematics, c.rest_posture)
     waypoints = None
@@ -197,7 +222,8 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
         trajectory=None if waypoints is None else waypoints.trajectory,
     )
 
-    path_dynamics = check_path_dynamics(kinematics, placement.reference, placement.path, name)
+    path_dynamics = check_path_dynamics(kinematics, placement.reference, placement.path, name,
+                                        effort_limits=c.effort_limits)
     pose_path = None
     if plant.orientation:
         placement = with_orientation(placement, plant, c)
