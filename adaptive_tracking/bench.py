@@ -78,7 +78,7 @@ DEFAULT_PHYSICS: tuple[tuple[str, object], ...] = (
 COLUMNS = (
     "robot", "controller", "scenario", "seed", "ise", "settle_time_1cm", "settle_time_1mm",
     "rms_error_tail", "max_error_tail", "max_torque", "max_torque_ratio", "diverged",
-    "diverged_at", "wall_time_s", "error",
+    "diverged_at", "divergence_reason", "wall_time_s", "error",
 )
 
 

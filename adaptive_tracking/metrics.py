@@ -6,7 +6,9 @@
     max_error_tail, rms_error_tail     max and RMS of |z1| (m) over the second half of the run
     max_torque                         largest applied |tau_i| (N m) at any step
     final_error                        |z1| at the end (m)
-    diverged, diverged_at              whether and when (s) the run stopped on divergence
+    diverged, diverged_at              whether the run failed by the one failure rule
+                                       (simulation.failure) and when (s) it began
+    divergence_reason                  why (one line), None when it did not
     lyapunov_max_increase              largest increase of the Lyapunov function between log
                                        samples (0.0 if it never increased; None without truth)
     theorem1_bound                     V2(0) / alpha (ABTTC, m^2 s): Theorem 1 bounds ise by it
@@ -35,6 +37,7 @@ METRIC_KEYS = (
     "final_error",
     "diverged",
     "diverged_at",
+    "divergence_reason",
     "lyapunov_max_increase",
     "theorem1_bound",
     "guaranteed_l2_gain",
@@ -98,6 +101,7 @@ def compute_metrics(
         "final_error": float(error[-1]) if error.size else None,
         "diverged": bool(result.diverged),
         "diverged_at": None if result.diverged_at is None else float(result.diverged_at),
+        "divergence_reason": result.divergence_reason if result.diverged else None,
         "lyapunov_max_increase": lyapunov_increase,
         "theorem1_bound": theorem1,
         "guaranteed_l2_gain": l2_gain,

@@ -7,8 +7,8 @@ own `TickBook` and `Logger` (ISE summed tick by tick in the same order, peak |ta
 log stride, the observer); divergence is found where the Python loop finds it. A chunk computes
 on past a divergence (its later ticks are discarded): the first tick whose evaluation found
 J_hat singular (the Python loop raises there, before booking the tick), or whose new state fails
-the simulator's `_check_state` (booked, then stopped one step later), ends the run with the
-Python path's reason.
+the one failure rule's state check (`simulation.failure.within_limits` and `check_state`:
+booked, then stopped one step later), ends the run with the Python path's reason.
 
 Units: those of the simulator.
 """
@@ -16,6 +16,8 @@ Units: those of the simulator.
 from __future__ import annotations
 
 import numpy as np
+
+from adaptive_tracking.simulation.failure import Diverged, check_state, within_limits
 
 # the Python path's reasons (simulate's `f"{type(error).__name__}: {error}"` and _run_sampled's)
 SINGULAR_REASON = ("SingularJacobianError: J_hat is singular (J_hat J_hat^T not numerically "
@@ -100,8 +102,6 @@ class _Run:
         evaluation_stops: [(flags per tick, reason)] of the controller's evaluations (the tick
         is not booked); states: the state after each checked tick (columns; the tick is booked,
         then the run stops)."""
-        from adaptive_tracking.simulation.simulator import _check_state, _Diverged
-
         n = self.n
         candidates = []
         for order, (flags, reason) in enumerate(evaluation_stops):
@@ -109,20 +109,15 @@ class _Run:
             if hits.size:
                 candidates.append((int(hits[0]), order, reason, False))
         if states.shape[1]:
-            dq, c = states[n:2 * n], states[2 * n:]
-            with np.errstate(invalid="ignore", over="ignore"):
-                size = np.abs(c).max(axis=0) if c.shape[0] else np.zeros(states.shape[1])
-                good = (np.isfinite(states).all(axis=0)
-                        & (np.abs(dq).max(axis=0) <= self.velocity_limit)
-                        & (size <= self.state_limit))
+            good = within_limits(states, n, self.velocity_limit, self.state_limit)
             bad = np.flatnonzero(~good)
             if bad.size:
                 index = int(bad[0])
                 try:
-                    _check_state(states[:n, index], dq[:, index], c[:, index],
-                                 self.velocity_limit, self.state_limit)
-                    reason = "non-finite state"  # pragma: no cover - _check_state agrees
-                except _Diverged as error:
+                    check_state(states[:n, index], states[n:2 * n, index], states[2 * n:, index],
+                                self.velocity_limit, self.state_limit)
+                    reason = "non-finite state"  # pragma: no cover - check_state agrees
+                except Diverged as error:
                     reason = error.reason
                 candidates.append((index, len(evaluation_stops), reason, True))
         if not candidates:

@@ -5,9 +5,13 @@ line and creates nothing.
 a fraction of a second (the paper's Table 2 gains need more than 300 Hz: at 300 Hz ABTTC's
 torque reaches 3e6 N m by 0.08 s). No closed-form bound predicts this well (the fast modes
 come from the joint gain eta, the task gains and the adaptation together, and depend on the
-state), so the check simulates the first `PROBE_SECONDS` of the very run at the requested rate:
-cheap (a few hundred controller steps) and exactly the run's own behaviour. `run` and `paper`
-both call it, so both refuse the same way.
+state), so the check simulates the start of the very run at the requested rate: PROBE_SECONDS,
+or PROBE_SAMPLES controller periods when those are longer (at 10 Hz, 2 s: a slow controller's
+instability takes a few of its periods to show), and never more than the run. It is cheap (a
+few hundred controller steps) and exactly the run's own behaviour, judged by the one failure
+rule (`simulation.failure`: a non-finite state, an error grown far beyond its start, sustained
+saturation with a rising Lyapunov function), not only by finiteness. `run` and `paper` both
+call it, so both refuse the same way (ParameterError: exit code 2).
 """
 
 from __future__ import annotations
@@ -17,16 +21,17 @@ from typing import Callable
 from adaptive_tracking.exceptions import ParameterError
 
 PROBE_SECONDS = 0.5
+PROBE_SAMPLES = 20
 
 
 def probe_sampling_rate(simulate_for: Callable[[float], object], rate: float | None,
                         duration: float, what: str = "the controller") -> None:
     """Refuse (ParameterError) a sampled-data run that diverges within its first
-    PROBE_SECONDS; `simulate_for(seconds)` runs the same closed loop for that long and returns
+    probe window (module docstring); `simulate_for(seconds)` runs the same closed loop for that long and returns
     its SimulationResult. Continuous runs (rate None) are not probed."""
     if rate is None:
         return
-    probe = min(PROBE_SECONDS, duration)
+    probe = min(max(PROBE_SECONDS, PROBE_SAMPLES / rate), duration)
     result = simulate_for(probe)
     if result.diverged:
         raise ParameterError(

@@ -21,9 +21,12 @@ its x, x' (a camera's), while logs, metrics and the ISE keep the TRUE task posit
 bookkeeping below (TickBook, Logger, divergence rules) is shared, and what that backend does not
 cover is refused with CompiledBackendUnsupported naming the feature.
 
-A run that produces a non-finite value, a joint speed above `velocity_limit` or a controller
-state above `state_limit`, or whose J_hat becomes singular, stops there: `diverged=True`,
-`diverged_at` = the time reached, and the log up to then is kept.
+Whether a run failed is decided by the one rule of `simulation.failure`: a run that produces a
+non-finite value, a joint speed above `velocity_limit` or a controller state above
+`state_limit`, or whose J_hat becomes singular, stops there (`diverged=True`, `diverged_at` =
+the time reached, and the log up to then is kept); a run whose task error ends far above its
+start, or that sits at its effort limits while its Lyapunov function rises by orders of
+magnitude, is marked `diverged` after it ends, with the reason and the time the failure began.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from adaptive_tracking.exceptions import (
     ParameterError,
     SimulationDiverged,
 )
+from adaptive_tracking.simulation.failure import Diverged, assess_result, check_state
 from adaptive_tracking.simulation.integrator import RK4, PlantStepper
 from adaptive_tracking.simulation.log import SimulationResult
 from adaptive_tracking.simulation.recording import Logger, TickBook, check_run_fits, log_rows
@@ -57,12 +61,6 @@ class Truth:
 
     theta_k: np.ndarray
     theta_d: np.ndarray
-
-
-class _Diverged(Exception):
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
 
 
 def simulate(
@@ -179,7 +177,7 @@ def simulate(
             online = OnlineController(controller, float(rate))
             _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, control_period,
                          substeps, book, velocity_limit, state_limit, measurement_model)
-    except _Diverged as error:
+    except Diverged as error:
         book.stop(error.reason)
     except (SimulationDiverged, FloatingPointError, np.linalg.LinAlgError) as error:
         book.stop(f"{type(error).__name__}: {error}")
@@ -207,7 +205,7 @@ def simulate(
     if compiled is not None:
         run_meta["backend"] = compiled.describe()
     run_meta.update(meta or {})
-    return logger.result(
+    result = logger.result(
         diverged=book.diverged,
         diverged_at=book.diverged_at,
         reason=book.reason,
@@ -218,19 +216,12 @@ def simulate(
         dt=step,
         meta=run_meta,
     )
-
-
-def _check_state(q, dq, state, velocity_limit, state_limit):
-    """Stop on a non-finite or exploding state, saying which (NaN fails every comparison)."""
-    q_size = np.abs(q).max()
-    speed = np.abs(dq).max()
-    size = np.abs(state).max() if state.size else 0.0
-    if not (q_size < math.inf and speed < math.inf and size < math.inf):
-        raise _Diverged("non-finite state")
-    if not speed <= velocity_limit:
-        raise _Diverged(f"joint speed {speed:.3g} rad/s above the limit {velocity_limit:g}")
-    if not size <= state_limit:
-        raise _Diverged(f"controller state {size:.3g} above the limit {state_limit:g}")
+    # the one failure rule (simulation.failure) judges the whole log: growth, saturation
+    failure = assess_result(result, plant.effort_limit)
+    if failure is not None:
+        result.diverged, result.diverged_at = True, failure.at
+        result.divergence_reason = failure.reason
+    return result
 
 
 def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ticks, h,
@@ -285,7 +276,7 @@ def _run_continuous(plant, controller, trajectory, disturbance, q, dq, state, ti
         # One dot product flags any non-finite entry (NaN fails <=) or any entry as large as
         # the smaller limit; only then the detailed check runs (and says what went wrong).
         if not y.dot(y) <= quick_limit2:
-            _check_state(y[iq], y[idq], y[ic], velocity_limit, state_limit)
+            check_state(y[iq], y[idq], y[ic], velocity_limit, state_limit)
 
 
 def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, substeps,
@@ -308,10 +299,10 @@ def _run_sampled(plant, online, trajectory, disturbance, q, dq, ticks, period, s
         try:
             tau = saturate(online.step(t, seen, reference))
         except ControllerOutputError as error:
-            raise _Diverged("non-finite torque or controller rate") from error
+            raise Diverged("non-finite torque or controller rate") from error
         book.account(tick, t, measurement, reference, tau, online.last_state)
         if tick == ticks:
             break
         y = stepper.advance_state(t, y, tau, period, substeps, saturated=True)
         book.t_now = t + period
-        _check_state(y[:nq], y[nq:], online.state_view, velocity_limit, state_limit)
+        check_state(y[:nq], y[nq:], online.state_view, velocity_limit, state_limit)
