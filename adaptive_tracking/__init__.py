@@ -76,8 +76,26 @@ _EXPORTS = {
     # scenarios on any arm
     "ScenarioConfig": "adaptive_tracking.scenario",
     "build_scenario": "adaptive_tracking.scenario",
-    # errors
+    # errors: every class of adaptive_tracking.exceptions
     "AdaptiveTrackingError": "adaptive_tracking.exceptions",
+    "RobotLoadError": "adaptive_tracking.exceptions",
+    "FrameNotFoundError": "adaptive_tracking.exceptions",
+    "TaskSpecError": "adaptive_tracking.exceptions",
+    "GainError": "adaptive_tracking.exceptions",
+    "TrajectoryError": "adaptive_tracking.exceptions",
+    "ParameterError": "adaptive_tracking.exceptions",
+    "SimulationDiverged": "adaptive_tracking.exceptions",
+    "ServeError": "adaptive_tracking.exceptions",
+    "SingularJacobianError": "adaptive_tracking.exceptions",
+    "MeasurementError": "adaptive_tracking.exceptions",
+    "ControllerTimingError": "adaptive_tracking.exceptions",
+    "ControllerOutputError": "adaptive_tracking.exceptions",
+    "CheckpointError": "adaptive_tracking.exceptions",
+    "PhysicallyInvalidModelError": "adaptive_tracking.exceptions",
+    "OutputError": "adaptive_tracking.exceptions",
+    "StudySpecError": "adaptive_tracking.exceptions",
+    "StudyError": "adaptive_tracking.exceptions",
+    "CompiledBackendUnsupported": "adaptive_tracking.exceptions",
 }
 # public name -> a whole module
 _MODULES = {"controller_registry": "adaptive_tracking.controllers.registry"}

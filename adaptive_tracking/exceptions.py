@@ -57,6 +57,11 @@ class ControllerOutputError(SimulationDiverged):
     """A controller produced a non-finite torque or state rate (its state is kept as it was)."""
 
 
+class CheckpointError(AdaptiveTrackingError, OSError):
+    """An OnlineController checkpoint file cannot be written or read (read-only or missing
+    directory, full disk); also an OSError, so code catching OSError keeps working."""
+
+
 class PhysicallyInvalidModelError(RobotLoadError):
     """The URDF describes something no physical robot can be: a negative mass, an inertia that is
     not positive (semi)definite or breaks the triangle inequality, a lower joint limit above the

@@ -18,13 +18,16 @@ later than that, or one whose t does not increase, raises `ControllerTimingError
 state unchanged: after a pause, call `resume(t)` to restart the clock from the current state.
 
 Refusals. A measurement of the wrong size or with a non-finite entry raises
-`MeasurementError`; a non-finite torque or state rate (the estimated Jacobian became singular,
+`MeasurementError` (signals may be lists or tuples: they are converted once); a t that is not a
+finite number raises `ControllerTimingError`, on the first call too; a non-finite torque or state rate (the estimated Jacobian became singular,
 say) raises `ControllerOutputError`. In all three cases the state is left as it was, so the user's
 loop can hold the last torque or stop safely.
 
 Checkpoints. `state` is a copy of the controller state (settable); `checkpoint()` /
 `restore(checkpoint)` give and take a JSON-safe dict (controller name, sizes, time, state),
-and `save(path)` / `load(path)` write and read it as a JSON file.
+and `save(path)` / `load(path)` write and read it as a JSON file (a file that cannot be
+written raises `CheckpointError`, the library's error for it, also an OSError; one that
+cannot be read or parsed, ParameterError).
 
 Units: t in s, rate in Hz, tau in N m (N for prismatic joints).
 """
@@ -42,6 +45,7 @@ import numpy as np
 
 from adaptive_tracking.controllers.base import Controller, Measurement, Reference
 from adaptive_tracking.exceptions import (
+    CheckpointError,
     ControllerOutputError,
     ControllerTimingError,
     MeasurementError,
@@ -50,6 +54,41 @@ from adaptive_tracking.exceptions import (
 from adaptive_tracking.validation import positive_number
 
 CHECKPOINT_FORMAT = "adaptive_tracking.OnlineController/1"
+
+
+def _float_array(value, name: str) -> np.ndarray:
+    """A measurement signal as a float array (MeasurementError if it is not numbers)."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise MeasurementError(f"measurement {name} = {value!r} is not an array of numbers; "
+                               "the controller state is unchanged") from error
+
+
+def _as_reference(reference: Reference) -> Reference:
+    """The reference with float-array signals (converted only when given as sequences)."""
+    signals = (reference.x, reference.dx, reference.ddx)
+    if all(type(value) is np.ndarray for value in signals):
+        return reference
+    try:
+        x, dx, ddx = (np.asarray(value, dtype=float) for value in signals)
+    except (TypeError, ValueError) as error:
+        raise ParameterError(f"reference {reference!r} is not arrays of numbers") from error
+    rotation = None if reference.rotation is None else np.asarray(reference.rotation, dtype=float)
+    return Reference(x, dx, ddx, rotation)
+
+
+def _finite_time(t) -> bool:
+    """Whether t is a finite number (NaN and inf would refuse every later call)."""
+    try:
+        return math.isfinite(t)
+    except TypeError:
+        return False
+
+
+def _os_reason(error: OSError) -> str:
+    """An OSError's reason without its repeated path ("Read-only file system")."""
+    return error.strerror or str(error)
 
 
 class OnlineController:
@@ -100,6 +139,8 @@ class OnlineController:
     def resume(self, t: float | None = None) -> None:
         """Keep the state but restart the clock (after a pause): the next call is not checked
         against the previous one, and the state is not advanced over the gap."""
+        if t is not None and not _finite_time(t):
+            raise ControllerTimingError(f"resume at t={t!r}: t must be a finite number of seconds")
         self._last_t = None if t is None else float(t) - self.period
         self._last_rate = None
 
@@ -134,17 +175,28 @@ class OnlineController:
 
     # ------------------------------------------------------------------ the loop
 
-    def _check(self, measurement: Measurement) -> None:
+    def _check(self, measurement: Measurement) -> Measurement:
         """Shapes and finiteness; one dot-product sum flags any NaN or inf (the detailed check
-        then names the signal), so a good measurement costs a few hundred nanoseconds."""
+        then names the signal), so a good measurement costs a few hundred nanoseconds. Signals
+        given as sequences (lists, tuples) or integer arrays are converted to float arrays once,
+        into a new Measurement (the caller's is not modified), which is returned."""
         signals = (measurement.q, measurement.dq, measurement.x, measurement.dx)
+        rotation = measurement.rotation if self._orientation else None
+        if not all(type(value) is np.ndarray and value.dtype == np.float64
+                   for value in signals) or (self._orientation
+                                             and type(rotation) is not np.ndarray):
+            signals = tuple(_float_array(value, name) for value, name
+                            in zip(signals, ("q", "dq", "x", "dx")))
+            if self._orientation:
+                rotation = None if rotation is None else _float_array(rotation, "rotation")
+            measurement = Measurement(*signals, rotation=rotation if self._orientation
+                                      else measurement.rotation)
         for value, shape, name in zip(signals, self._shapes, ("q", "dq", "x", "dx")):
-            if getattr(value, "shape", None) != shape:
+            if value.shape != shape:
                 raise MeasurementError(
-                    f"measurement {name} has shape {np.shape(value)}, expected {shape}; "
+                    f"measurement {name} has shape {value.shape}, expected {shape}; "
                     "the controller state is unchanged")
         if self._orientation:
-            rotation = measurement.rotation
             if getattr(rotation, "shape", None) != (3, 3):
                 raise MeasurementError(
                     f"measurement rotation has shape {np.shape(rotation)}, expected (3, 3) on a "
@@ -159,10 +211,17 @@ class OnlineController:
                     raise MeasurementError(
                         f"measurement {name} = {np.asarray(value).tolist()} is not finite; "
                         "the controller state is unchanged")
+        return measurement
 
     def step(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
-        """tau (n,) at time t (s) for this measurement and reference; advances the state."""
-        self._check(measurement)
+        """tau (n,) at time t (s) for this measurement and reference; advances the state.
+        Measurement and reference signals may be sequences (converted once to float arrays)."""
+        measurement = self._check(measurement)
+        reference = _as_reference(reference)
+        if not _finite_time(t):
+            raise ControllerTimingError(
+                f"step at t={t!r}: t must be a finite number of seconds; the controller state "
+                "is unchanged")
         state = self._state
         last_t = self._last_t
         if last_t is not None:
@@ -232,17 +291,25 @@ class OnlineController:
         self.steps = int(checkpoint.get("steps") or 0)
 
     def save(self, path) -> Path:
-        """Write `checkpoint()` as JSON (atomically: a crash never leaves half a file)."""
+        """Write `checkpoint()` as JSON (atomically: a crash never leaves half a file). A file
+        that cannot be written (read-only or missing directory, full disk) raises
+        CheckpointError naming the path, and leaves no temporary file behind."""
         path = Path(path)
         text = json.dumps(self.checkpoint())
-        handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+        try:
+            handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+        except OSError as error:
+            raise CheckpointError(f"cannot write checkpoint {path}: {_os_reason(error)}") from error
         try:
             with os.fdopen(handle, "w") as stream:
                 stream.write(text)
             os.replace(temporary, path)
-        except BaseException:
+        except BaseException as error:
             with contextlib.suppress(OSError):
                 os.unlink(temporary)
+            if isinstance(error, OSError):
+                raise CheckpointError(
+                    f"cannot write checkpoint {path}: {_os_reason(error)}") from error
             raise
         return path
 
