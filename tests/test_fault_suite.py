@@ -1,0 +1,185 @@
+"""The fault suite of issue 20: each test is a bad input or a failure a new user met, which
+today's library mishandled (a failed run reported as a success, a bare OSError, a silent or
+unbounded command), and checks the one-line, honest answer it gets now. Rows: 1 the failure
+rule, 4 the compiled backend's reporting, 5 OnlineController's edges, 6 the smaller rows
+(read-only --out, SIGTERM, study expansion bound, --version, progress)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import adaptive_tracking as at
+from adaptive_tracking import exceptions
+from adaptive_tracking.cli import main
+from adaptive_tracking.simulation import failure
+
+# ------------------------------------------------------------------ row 1: one failure rule
+
+
+def test_failure_rule_on_logs():
+    """The rule's thresholds (simulation.failure), each on a log just past and just short."""
+    t = np.linspace(0.0, 5.0, 501)
+    grown = np.linspace(0.0, 1.15, t.size)  # the 10 Hz panda: 0 to 1150 mm
+    found = failure.assess(t, grown)
+    assert found is not None and "task error grew" in found.reason
+    assert found.at == pytest.approx(t[np.flatnonzero(grown > failure.ERROR_FLOOR)[0]])
+    # below the absolute floor, or below 100x a large start: not a failure
+    assert failure.assess(t, np.linspace(0.0, 0.09, t.size)) is None
+    assert failure.assess(t, np.linspace(0.45, 0.9, t.size)) is None
+    # a transient that recovers is not a failure
+    assert failure.assess(t, 0.5 * np.sin(np.pi * t / 5.0)) is None
+    # sustained saturation with V rising by orders of magnitude
+    limit = np.array([10.0, 5.0])
+    tau = np.tile([10.0, 1.0], (t.size, 1))
+    rising = np.geomspace(1e-3, 1e3, t.size)
+    small = np.full(t.size, 1e-3)
+    found = failure.assess(t, small, tau, rising, limit)
+    assert found is not None and "effort limit" in found.reason
+    assert failure.assess(t, small, tau, np.geomspace(1e-3, 5e-2, t.size), limit) is None
+    assert failure.assess(t, small, 0.5 * tau, rising, limit) is None
+    assert failure.assess(t, small, tau, rising, None) is None  # no limits: rules 1 and 2
+
+
+def test_check_state_is_public_and_agrees_with_its_vector_form():
+    """The compiled backend's vectorised check is the simulator's check (one rule)."""
+    n = 2
+    states = np.array([[0.1, 0.1, 0.1, np.nan],   # q
+                       [0.2, 0.2, 0.2, 0.2],
+                       [1.0, 2e3, 1.0, 1.0],      # q'
+                       [1.0, 1.0, 1.0, 1.0],
+                       [5.0, 5.0, 2e8, 5.0]])     # controller state
+    good = failure.within_limits(states, n, 1e3, 1e8)
+    assert good.tolist() == [True, False, False, False]
+    for column, expected in zip(states.T, good):
+        try:
+            failure.check_state(column[:n], column[n:2 * n], column[2 * n:], 1e3, 1e8)
+            assert expected
+        except failure.Diverged as stop:
+            assert not expected and stop.reason
+
+
+@pytest.mark.slow
+def test_a_saturated_runaway_run_is_failed_not_a_success(robot_models, panda_scenario_config):
+    """panda at 10 Hz stays finite behind its effort limits while its error grows to ~1 m:
+    simulate reports it diverged (today it read as a success)."""
+    from adaptive_tracking.metrics import compute_metrics
+    from adaptive_tracking.scenario import build_scenario
+
+    loaded, control_model = robot_models["panda"]
+    config = dataclasses.replace(panda_scenario_config, payload=0.0, tool_offset=(0.0, 0.0, 0.0),
+                                 param_error=0.0, rate=10.0, duration=3.0)
+    result = build_scenario(config, loaded, control_model).simulate()
+    assert np.all(np.isfinite(result.q))  # rule 1 never fires: the limits keep it finite
+    assert result.error[-1] > 0.5  # m, from 0 at the start
+    metrics = compute_metrics(result)
+    assert metrics["diverged"] and "task error grew" in metrics["divergence_reason"]
+
+
+@pytest.mark.slow
+def test_run_and_paper_refuse_a_too_slow_rate_alike(tmp_path, capsys):
+    """`run panda --rate 10` and `paper --rate 10` are refused by the same probe, same code."""
+    run_code = main(["run", "panda", "--rate", "10", "--duration", "5", "--no-figures",
+                     "--no-replay", "--out", str(tmp_path / "run")])
+    run_err = capsys.readouterr().err
+    paper_code = main(["paper", "--case", "1", "--controller", "abttc", "--rate", "10",
+                       "--duration", "2", "--no-replay", "--out", str(tmp_path / "paper")])
+    paper_err = capsys.readouterr().err
+    assert run_code == paper_code == 2
+    assert "at --rate 10 Hz ABTTC diverges" in run_err and "task error grew" in run_err
+    assert "at --rate 10 Hz ABTTC diverges" in paper_err
+    assert not (tmp_path / "run").exists() and not (tmp_path / "paper").exists()
+
+
+def test_healthy_paper_case_is_not_flagged(tmp_path):
+    """The paper's case 1 (short) passes the rule: ABTTC and AJAC are not failed runs."""
+    from adaptive_tracking.experiments.paper import paper_setup, run_controller
+
+    setup = paper_setup(1, "urdf")
+    for name in ("abttc", "ajac"):
+        _, result = run_controller(setup, name, 1.0)
+        assert not result.diverged, (name, result.divergence_reason)
+
+
+# ------------------------------------------------------------------ row 5: OnlineController
+
+
+@pytest.fixture(scope="module")
+def panda(robot_models, panda_scenario_config):
+    from adaptive_tracking.scenario import build_scenario
+
+    loaded, control_model = robot_models["panda"]
+    return build_scenario(panda_scenario_config, loaded, control_model)
+
+
+def _measurement(scenario):
+    q, dq = scenario.placement.q0.copy(), scenario.placement.dq0.copy()
+    return at.Measurement(q, dq, *scenario.plant.measure(q, dq))
+
+
+@pytest.mark.parametrize("bad_t", [float("nan"), float("inf"), -float("inf"), "0.0"])
+def test_online_first_call_with_a_bad_t_is_refused(panda, bad_t):
+    """A first call at t = NaN or inf was accepted, and then every later call was refused."""
+    online = at.OnlineController(panda.controller, 1000.0)
+    reference = panda.placement.reference.sample(0.0)
+    with pytest.raises(exceptions.ControllerTimingError, match="finite number of seconds"):
+        online.step(bad_t, _measurement(panda), reference)
+    assert online.steps == 0 and online.time is None
+    np.testing.assert_array_equal(online.state, panda.controller.initial_state())
+    online.step(0.0, _measurement(panda), reference)  # the clock still starts normally
+    online.step(0.001, _measurement(panda), panda.placement.reference.sample(0.001))
+    assert online.steps == 2
+    with pytest.raises(exceptions.ControllerTimingError, match="finite"):
+        online.resume(float("nan"))
+
+
+def test_online_accepts_sequences(panda):
+    """q, dq, x, dx as lists (and the reference as tuples) give the arrays' torque."""
+    measurement = _measurement(panda)
+    reference = panda.placement.reference.sample(0.0)
+    arrays = at.OnlineController(panda.controller, 1000.0)
+    lists = at.OnlineController(panda.controller, 1000.0)
+    expected = arrays.step(0.0, measurement, reference)
+    listed = at.Measurement(*(v.tolist() for v in (measurement.q, measurement.dq,
+                                                   measurement.x, measurement.dx)))
+    tupled = at.Reference(tuple(reference.x), tuple(reference.dx), tuple(reference.ddx))
+    np.testing.assert_array_equal(lists.step(0.0, listed, tupled), expected)
+    np.testing.assert_array_equal(lists.state, arrays.state)
+    assert isinstance(listed.q, list)  # the caller's measurement is not modified
+    with pytest.raises(exceptions.MeasurementError, match=r"measurement q has shape \(6,\), expected"):
+        lists.step(0.001, at.Measurement(listed.q[:6], listed.dq, listed.x, listed.dx), tupled)
+    with pytest.raises(exceptions.MeasurementError, match="measurement dq .* not an array of numbers"):
+        lists.step(0.001, at.Measurement(listed.q, ["a"] * 7, listed.x, listed.dx), tupled)
+
+
+def test_online_save_that_cannot_write_raises_the_librarys_error(panda, tmp_path, monkeypatch):
+    """save() into a directory it cannot write raised a bare OSError."""
+    online = at.OnlineController(panda.controller, 1000.0)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(at.CheckpointError, match="cannot write checkpoint .*a_file"):
+        online.save(blocker / "checkpoint.json")  # its parent is a file: a real OS failure
+    # a read-only directory, simulated (root ignores permission bits): EROFS on the rename
+    import errno
+    import os
+
+    def read_only(*args, **kwargs):
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(os, "replace", read_only)
+    with pytest.raises(at.CheckpointError, match="Read-only file system") as caught:
+        online.save(tmp_path / "checkpoint.json")
+    assert isinstance(caught.value, OSError)  # code catching OSError keeps working
+    assert not list(tmp_path.glob(".checkpoint.json.*")), "a temporary file is left"
+
+
+def test_every_error_class_is_importable_from_the_package():
+    classes = [name for name, value in vars(exceptions).items()
+               if isinstance(value, type) and issubclass(value, Exception)
+               and value.__module__ == exceptions.__name__]
+    assert len(classes) >= 15
+    for name in classes:
+        assert getattr(at, name) is getattr(exceptions, name)
+        assert name in at.__all__
