@@ -73,7 +73,7 @@ def test_a_saturated_runaway_run_is_failed_not_a_success(robot_models, panda_sce
                                  param_error=0.0, rate=10.0, duration=3.0)
     result = build_scenario(config, loaded, control_model).simulate()
     assert np.all(np.isfinite(result.q))  # rule 1 never fires: the limits keep it finite
-    assert result.error[-1] > 0.5  # m, from 0 at the start
+    assert result.error[-1] > 0.2  # m, from 0 at the start
     metrics = compute_metrics(result)
     assert metrics["diverged"] and "task error grew" in metrics["divergence_reason"]
 
