@@ -177,6 +177,12 @@ def grid(robots, controllers, scenarios, seeds: int, duration: float,
         raise ParameterError(f"--seeds must be >= 1, got {seeds}")
     if not np.isfinite(duration) or duration <= 0:
         raise ParameterError(f"--duration must be > 0 s, got {duration}")
+    from adaptive_tracking.study.cases import MAX_CASES
+
+    count = len(robots) * len(scenarios) * len(controllers) * seeds
+    if count > MAX_CASES:
+        raise ParameterError(f"the bench has {count:,} cases, more than the limit of "
+                             f"{MAX_CASES:,} (a study's): lower --seeds")
     settings = DEFAULT_PHYSICS if physics is None else tuple(sorted(physics.items()))
     pairs = [(r, None) if isinstance(r, str) else (str(r[0]), r[1]) for r in robots]
     return [BenchCase(r, c, s, seed, duration, settings, frame)

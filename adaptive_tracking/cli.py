@@ -32,6 +32,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="adaptive-tracking",
         description="Adaptive task-space trajectory tracking (ABTTC, AJAC) for robot arms.",
     )
+    from adaptive_tracking import __version__
+
+    # the package's own string: no numpy, no Pinocchio, no distribution metadata look-up
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, (module_name, help_text) in SUBCOMMANDS.items():
         module = importlib.import_module(f"adaptive_tracking.commands.{module_name}")

@@ -16,8 +16,10 @@ Directories.
             (directory.path / "metrics.json").write_text(...)   # directory.path: the staging dir
 
     Refusals come first and create nothing: the constructor refuses (OutputError, one line) a
-    target that another process is writing, is a file, lies under a file, has an unwritable
-    parent, or is a non-empty directory without `overwrite`. On entering, a lock
+    target that another process is writing, is a file, lies under a file, has a parent in
+    which nothing can really be created (`write_probe`: a real attempt, so a read-only file
+    system is caught for root too), is a mount point (a rename cannot replace it), or is a
+    non-empty directory without `overwrite`. On entering, a lock
     (`.<name>.lock` beside the target, flock) refuses a second concurrent writer that passed
     those checks at the same moment, and the work goes into a hidden sibling
     `.<name>.partial-<pid>`. On success that sibling is renamed into place; with `overwrite` the
@@ -52,6 +54,7 @@ import secrets
 import shutil
 import signal
 import sys
+import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -230,6 +233,21 @@ def _entries(directory: Path, what: str, shown: Path) -> list[str]:
         raise OutputError(f"{what} {shown} cannot be read ({error.strerror})") from None
 
 
+def write_probe(directory: Path) -> str | None:
+    """None if a directory can really be created (and removed) in `directory`, else why not
+    ("Read-only file system", "Permission denied"). A real attempt, not os.access: it also
+    catches what permission bits do not say (a read-only mount for root, a full disk)."""
+    if not os.access(directory, os.W_OK | os.X_OK):
+        return "read-only?"
+    try:
+        probe = tempfile.mkdtemp(prefix=".adaptive-tracking-write-probe-", dir=directory)
+    except OSError as error:
+        return error.strerror or type(error).__name__
+    with contextlib.suppress(OSError):
+        os.rmdir(probe)
+    return None
+
+
 def check_target(final, overwrite: bool = False, what: str = "--out",
                  existing_ok: bool = False, lock_held: bool = False) -> None:
     """Refuse, with one line naming the path and the fix, an output directory that cannot be
@@ -260,10 +278,20 @@ def check_target(final, overwrite: bool = False, what: str = "--out",
                 raise OutputError(f"{what} {shown} is the current or home directory or one of "
                                   f"their parents: --overwrite will not replace it; choose "
                                   f"another {what}")
+        if os.path.ismount(real) and (overwrite or not existing_ok):
+            # a transaction renames its staging directory (or the old one) over the target
+            raise OutputError(f"{what} {shown} is a mount point, which a rename cannot "
+                              f"replace: choose a directory inside it, e.g. {shown / 'run'}")
+        if existing_ok:  # a case store writes into the directory itself
+            problem = write_probe(real)
+            if problem is not None:
+                raise OutputError(f"{what} {shown} is not writable ({problem}): choose "
+                                  f"another {what}")
         parent = real.parent
-        if not os.access(parent, os.W_OK | os.X_OK):
+        problem = write_probe(parent)
+        if problem is not None:
             raise OutputError(f"{what} {shown}: its parent {parent} is not writable "
-                              f"(read-only?): choose another {what}")
+                              f"({problem}): choose another {what}")
         return
     # Not there yet: the nearest existing ancestor must be a writable directory.
     ancestor = target.parent
@@ -272,8 +300,9 @@ def check_target(final, overwrite: bool = False, what: str = "--out",
     if not ancestor.is_dir():
         raise OutputError(f"{what} {shown}: {ancestor} is a file, so no directory can be created "
                           f"under it; choose another {what}")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise OutputError(f"{what} {shown}: {ancestor} is not writable (read-only?): choose "
+    problem = write_probe(ancestor)
+    if problem is not None:
+        raise OutputError(f"{what} {shown}: {ancestor} is not writable ({problem}): choose "
                           f"another {what}")
 
 

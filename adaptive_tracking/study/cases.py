@@ -15,6 +15,12 @@ Content hash (`case_id`): sha256 of a canonical JSON of the case's whole Scenari
 library version, the schema version and, for a robot given as a URDF path, the file's own
 sha256. Nothing else (not the study's name, not the case's position), so a changed spec reruns
 exactly the cases whose runs changed.
+
+Size. `case_count(spec)` is robots x samples x grid points x controllers, computed without
+expanding; `expand` refuses (StudySpecError, one line) a study of more than MAX_CASES cases
+before building any: each case holds its whole ScenarioConfig (about 3 kB, 1-2 ms to build),
+so 100,000 cases already take a few hundred MB and minutes to expand (and, at a second or more
+per run, days to run); split a larger study into several specs.
 """
 
 from __future__ import annotations
@@ -120,11 +126,32 @@ def _base_fields(spec: StudySpec, entry: RobotEntry) -> dict:
             "rest_posture": entry.rest_posture, "duration": spec.duration}
 
 
+MAX_CASES = 100_000
+
+
+def case_count(spec: StudySpec) -> int:
+    """How many cases `expand(spec)` gives (robots x samples x grid points x controllers)."""
+    grid = 1
+    for factor in spec.factors:
+        if factor.crossed:
+            grid *= len(factor.values)
+    return len(spec.robots) * spec.samples * grid * len(spec.controllers)
+
+
 def expand(spec: StudySpec) -> list[StudyCase]:
     """Every case of `spec`, ordered robot, sample, grid point, controller (so a partial study
-    is paired)."""
+    is paired); more than MAX_CASES are refused before any is built (module docstring)."""
     from adaptive_tracking.controllers import registry
     from adaptive_tracking.scenario import ScenarioConfig
+
+    count = case_count(spec)
+    if count > MAX_CASES:
+        grid = count // max(1, len(spec.robots) * spec.samples * len(spec.controllers))
+        raise StudySpecError(
+            f"{spec.source or 'study spec'}: the study has {count:,} cases ({len(spec.robots)} "
+            f"robot(s) x {spec.samples:,} samples x {grid:,} grid point(s) x "
+            f"{len(spec.controllers)} controller(s)), more than the limit of {MAX_CASES:,}: "
+            "lower study.samples or split the study into several specs")
 
     gain_names = {c: tuple(registry.get(c).gain_names()) for c in spec.controllers}
     drawn = [f for f in spec.factors if not f.crossed]
