@@ -1,7 +1,5 @@
 """`python -m adaptive_tracking` runs the CLI."""
 
-import sys
+from adaptive_tracking.cli import entry
 
-from adaptive_tracking.cli import main
-
-sys.exit(main())
+entry()

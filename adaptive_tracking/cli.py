@@ -77,5 +77,26 @@ def main(argv: list[str] | None = None) -> int:
         return 141
 
 
+# exit codes of an interrupt (Ctrl-C, SIGTERM): 128 + the signal number
+INTERRUPT_EXIT_CODES = (130, 143)
+
+
+def entry() -> None:
+    """The program (`adaptive-tracking`, `python -m adaptive_tracking`): main(), then exit.
+
+    After an interrupt the process ends at once (os._exit, once stdout and stderr are flushed)
+    instead of through the interpreter's finalization: tearing down numpy, Pinocchio, matplotlib
+    and the run's objects takes 0.5-3 s on a loaded machine, which made a SIGTERM take seconds
+    although every command had already cleaned up (outputs kept, locks released, workers
+    stopped) in its own `finally` blocks. Other exits finalize normally."""
+    code = main()
+    if code in INTERRUPT_EXIT_CODES:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
