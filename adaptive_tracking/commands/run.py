@@ -377,6 +377,8 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
         "gain_rule": scenario.gain_details,
         "plant": scenario.plant.describe(),
         "true_robot_urdf": scenario.meta["true_robot_urdf"],
+        # the compiled backend's block (as `paper` writes it): cache hit, build and load times
+        **({"backend": result.meta["backend"]} if "backend" in result.meta else {}),
     }
     writer.add(name, result, entry)
     if figures:

@@ -32,7 +32,14 @@ write into a temporary directory next to it and rename it into place, so concurr
 never leave a half-written entry (the loser of the race uses the winner's).
 
 Without a C compiler (no $CC, cc or gcc on PATH, or $ADAPTIVE_TRACKING_COMPILER=none) the same
-functions run in CasADi's interpreter (one line says so; slower, same results).
+functions run in CasADi's interpreter (one line says so; slower, same results). A cold build
+prints one line naming what it builds and roughly how long it takes, and one with the time it
+took; `describe()` (the run's meta `backend` block) says how the loop was obtained: cache hit or
+built, the build, compile and load times, and whether this process had it in memory already.
+
+This module is long because the structure key, the symbolic loop (step, chunk, Lyapunov), the
+loop's record and its preparation (memory, disk cache or build) must agree on one structure;
+split, each part would need the others' private layout.
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ import os
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -325,6 +332,7 @@ class CompiledLoop:
     load_s: float = 0.0
     directory: str | None = None
     notes: list[str] = field(default_factory=list)
+    reused: bool = False  # taken from this process's memory; the times say how it was obtained
 
     def evaluators(self) -> tuple[Evaluator, Evaluator, Evaluator]:
         """(step, chunk, lyapunov) evaluators of this thread (a buffer holds one call's
@@ -339,16 +347,41 @@ class CompiledLoop:
         return {"backend": "compiled", "mechanism": self.mechanism, "cache_hit": self.cache_hit,
                 "cache_key": self.key, "cache_directory": self.directory,
                 "build_s": self.build_s, "compile_s": self.compile_s, "load_s": self.load_s,
-                "chunk_ticks": CHUNK, "backend_version": BACKEND_VERSION}
+                "reused_in_process": self.reused, "chunk_ticks": CHUNK, "backend_version": BACKEND_VERSION}
 
 
 _LOADED: dict[str, CompiledLoop] = {}  # per process: a library is loaded once
 
 
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def cold_build_estimate(n: int, compiled: bool) -> str:
+    """Roughly how long a cold build of an n-joint loop takes (README's measurements: the
+    2-joint space robot about a second, panda's 7 joints 5-11 s on a quiet 2-core machine and
+    minutes on a saturated one; the symbolic graph alone, for the interpreter, a fraction)."""
+    if not compiled:
+        return "a few seconds" if n > 3 else "about a second"
+    if n <= 3:
+        return "a few seconds"
+    if n <= 5:
+        return "10-30 s"
+    return "10 s to a few minutes, depending on the machine's load"
+
+
 def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledLoop:
     """The compiled loop of this structure: from this process's memory, the disk cache, or
-    built now (CompiledBackendUnsupported first, for anything not covered)."""
+    built now (CompiledBackendUnsupported first, for anything not covered).
+
+    A cold build says so first, in one line on stderr (`echo`), naming what is built and
+    roughly how long it takes, and once more when it is done with the time it took; running
+    in CasADi's interpreter (no C compiler, or $ADAPTIVE_TRACKING_COMPILER=none) is said once
+    per process. A loop found in this process's memory (loaded by the command's preflight or
+    an earlier run) keeps the `cache_hit`, `build_s` and `compile_s` of how it was obtained
+    then, with `reused` True."""
     global _interpreter_noted
+    echo = _say if echo is None else echo
     # refuse what is not covered first, also on a hit (the key is only the structure)
     check_plant_supported(plant)
     check_model_supported(controller.model)
@@ -359,8 +392,7 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
     memo = (key, compiler is not None)
     if memo in _LOADED:
         loop = _LOADED[memo]
-        again = CompiledLoop(loop.step, loop.chunk, loop.lyapunov, key, loop.mechanism, True,
-                             directory=loop.directory)
+        again = replace(loop, reused=True, notes=list(loop.notes))
         again._threads = loop.__dict__.setdefault("_threads", threading.local())
         return again
     root = cache_root()
@@ -372,14 +404,24 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
                             load_s=time.perf_counter() - clock, directory=str(directory))
         _LOADED[memo] = loop
         return loop
+    what = (f"the {type(controller).__name__} closed loop of {plant.n} joints ({mode}"
+            + (f", {substeps} plant sub-steps per tick" if mode == "sampled" else "") + ")")
+    if compiler is None:
+        if not _interpreter_noted:
+            why = ("ADAPTIVE_TRACKING_COMPILER=none"
+                   if os.environ.get(COMPILER_ENVIRONMENT, "").lower() == "none"
+                   else "no C compiler found ($CC, cc, gcc)")
+            echo(f"note: {why}: the compiled backend runs in CasADi's interpreter (slower, "
+                 "same results)")
+            _interpreter_noted = True
+    else:
+        echo(f"compiled backend: building {what} as C with {os.path.basename(compiler)}, once "
+             f"for this structure (cached in {root}); this takes "
+             f"{cold_build_estimate(plant.n, True)} ...")
     clock = time.perf_counter()
     functions = build_functions(plant, controller, mode, substeps)
     build_s = time.perf_counter() - clock
     if compiler is None:
-        if not _interpreter_noted and os.environ.get(COMPILER_ENVIRONMENT, "").lower() != "none":
-            print("note: no C compiler found ($CC, cc, gcc): the compiled backend runs in "
-                  "CasADi's interpreter (slower, same results)", file=sys.stderr)
-            _interpreter_noted = True
         loop = CompiledLoop(functions["at_step"], functions["at_chunk"], functions["at_lyapunov"],
                             key, "interpreted", False, build_s=build_s)
         _LOADED[memo] = loop
@@ -392,6 +434,8 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
     loop = CompiledLoop(step, chunk, lyapunov, key, "compiled", False, build_s=build_s,
                         compile_s=compile_s, load_s=time.perf_counter() - clock,
                         directory=str(directory))
+    echo(f"compiled backend: built in {build_s + compile_s:.1f} s (graph {build_s:.1f} s, "
+         f"compiler {compile_s:.1f} s)")
     _LOADED[memo] = loop
     return loop
 
