@@ -215,6 +215,16 @@ class ProgressBar:
         if self.done >= self.total:
             self.close()
 
+    def show(self, done: int, label: str = "") -> None:
+        """Redraw at `done` of the total (a caller that counts in its own units: `run`'s and
+        `paper`'s simulated time, `commands.progress`); nothing once closed."""
+        if self._closed:
+            return
+        self.done = min(max(int(done), 0), self.total)
+        self._draw(label)
+        if self.done >= self.total:
+            self.close()
+
     def close(self) -> None:
         """End the bar's line (once), e.g. before an interrupt's message."""
         if not self._closed:

@@ -61,6 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--view", action="store_true",
                         help="stream the simulation to a meshcat viewer on 127.0.0.1")
     parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress line on stderr (drawn only on a terminal anyway)")
     add_backend_argument(parser)
     parser.add_argument("--abttc-gains", type=gain_overrides("--abttc-gains"), default=None,
                         metavar="NAME=VALUE,...",
@@ -97,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
                               abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains,
                               shown_directory=(args.out if args.case is not None
                                                else args.out / f"case{case}"),
-                              backend=args.backend)
+                              backend=args.backend, progress=not args.no_progress)
             exit_code = max(exit_code, writer.exit_code())
             print()
     print(f"outputs in {directory.final.resolve()}")

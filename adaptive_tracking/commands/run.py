@@ -129,6 +129,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="stream the simulation to a meshcat viewer on 127.0.0.1")
     parser.add_argument("--no-replay", action="store_true", help="skip replay.html")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress line on stderr (drawn only on a terminal anyway)")
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory (metrics.json, log, figures, replay.html, "
                              "true_robot.urdf), written whole or not at all: an interrupted or "
@@ -308,11 +310,12 @@ def summary_lines(name: str, metrics: dict) -> list[str]:
 
 
 def execute(config, out: Path, view: bool = False, figures: bool = True, replay: bool = True,
-            echo=print, shown: Path | None = None) -> RunWriter:
+            echo=print, shown: Path | None = None, progress: bool = False) -> RunWriter:
     """Build the scenario, check it can run (memory of the log, controller rate), simulate,
     and write metrics.json, the log, figures and replay into `out` (through the shared
     RunWriter); returns the writer (its `metrics` {controller: {...}} and `exit_code()`).
-    `shown`: the directory's final name when `out` is a staging directory."""
+    `shown`: the directory's final name when `out` is a staging directory; `progress`: a
+    progress line on stderr while simulating, when stderr is a terminal (`commands.progress`)."""
     import numpy as np
 
     from adaptive_tracking.experiments.preflight import probe_sampling_rate
@@ -357,7 +360,13 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
             times = np.arange(0.0, config.duration, 0.02)
             desired = np.array([scenario.placement.reference.sample(float(t)).x for t in times])
             live = live_view_or_none(stack, drawn, desired)
-        result = scenario.simulate(observer=live.observer if live is not None else None)
+        from adaptive_tracking.commands.progress import simulation_progress
+
+        bar = simulation_progress(config.duration, name.upper(), progress)
+        if bar is not None:
+            stack.callback(bar.close)  # the line ends before any summary, error or interrupt
+        observer = live.observer if live is not None else None
+        result = scenario.simulate(observer=observer if bar is None else bar.chain(observer))
 
     entry = scenario.metrics(result)
     entry["meta"] = {
@@ -400,5 +409,6 @@ def run(args: argparse.Namespace) -> int:
     directory = OutputDirectory(args.out, args.overwrite)  # refused here, before any work
     with sigterm_as_interrupt(), directory:
         writer = execute(config, directory.path, view=args.view, figures=not args.no_figures,
-                         replay=not args.no_replay, shown=directory.final)
+                         replay=not args.no_replay, shown=directory.final,
+                         progress=not args.no_progress)
     return writer.exit_code()

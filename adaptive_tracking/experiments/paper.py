@@ -221,13 +221,15 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
              view: bool = False, figures: bool = True, replay: bool = True,
              rate: float | None = None, echo=print, abttc_gains: dict | None = None,
              ajac_gains: dict | None = None, shown_directory=None,
-             backend: str = "python") -> RunWriter:
+             backend: str = "python", progress: bool = False) -> RunWriter:
     """Run one case for `controllers` and write the outputs into `out_dir`; returns the
     RunWriter (its `metrics` dict, `results` and `exit_code()`). `abttc_gains` / `ajac_gains`
     override some of the paper's gains ({'eta': 400.0}); `shown_directory` is the name printed
     for `out_dir` (the final directory when the outputs are staged elsewhere); `backend`
     "compiled" runs the closed loop in generated C (adaptive_tracking.compiled), refusing what it
-    does not cover before anything is written."""
+    does not cover before anything is written; `progress`: a progress line on stderr while
+    each controller simulates, when stderr is a terminal (`commands.progress`)."""
+    from adaptive_tracking.commands.progress import simulation_progress
     from adaptive_tracking.experiments.preflight import probe_sampling_rate
     from adaptive_tracking.metrics import compute_metrics
     from adaptive_tracking.simulation.recording import check_run_fits
@@ -252,10 +254,16 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
         live = _open_live_view(stack, setup) if view else None
         for name in controllers:
             echo(f"case {case}, {name.upper()} ({model_path} model): simulating {duration:g} s ...")
-            controller, result = run_controller(
-                setup, name, duration, dt=dt, log_every=log_every, rate=rate,
-                observer=live.observer if live is not None else None, backend=backend,
-            )
+            observer = live.observer if live is not None else None
+            bar = simulation_progress(duration, f"case {case} {name.upper()}", progress)
+            try:
+                controller, result = run_controller(
+                    setup, name, duration, dt=dt, log_every=log_every, rate=rate,
+                    observer=observer if bar is None else bar.chain(observer), backend=backend,
+                )
+            finally:
+                if bar is not None:
+                    bar.close()
             entry = compute_metrics(result, controller)
             entry["meta"] = {
                 "case": case, "model": model_path, "duration": duration, "dt": dt,
