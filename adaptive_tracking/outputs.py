@@ -35,7 +35,9 @@ Signals.
     `Interrupted` is the KeyboardInterrupt that `sigterm_as_interrupt()` raises on SIGTERM; its
     `exit_code` is 128 + the signal number (143), and `interrupt_exit_code(error)` gives 130 for
     a plain Ctrl-C. `deferred_signals()` holds SIGINT/SIGTERM for a few milliseconds of renames
-    so an interrupt cannot fall between "old directory moved aside" and "new one moved in".
+    so an interrupt cannot fall between "old directory moved aside" and "new one moved in";
+    `import_guarded()` protects a slow import that swallows interrupts without making SIGTERM
+    wait for it.
     `forget_caught_interrupt()` works around a CPython quirk that turns a handled Ctrl-C into
     death by SIGINT under `python -m` (call it before returning 130).
 
@@ -126,7 +128,7 @@ def sigterm_as_interrupt() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def deferred_signals(reraise: bool = True) -> Iterator[None]:
+def deferred_signals(reraise: bool = True, signals=_HELD_SIGNALS) -> Iterator[None]:
     """Hold SIGINT and SIGTERM for the block (keep it to milliseconds: renames, a small write).
 
     A signal that arrives meanwhile is delivered to the previous handler when the block ends
@@ -141,7 +143,7 @@ def deferred_signals(reraise: bool = True) -> Iterator[None]:
     def hold(signum, frame):
         received.append(signum)
 
-    previous = {signum: signal.signal(signum, hold) for signum in _HELD_SIGNALS}
+    previous = {signum: signal.signal(signum, hold) for signum in signals}
     try:
         yield
     finally:
@@ -155,6 +157,39 @@ def deferred_signals(reraise: bool = True) -> Iterator[None]:
             elif handler == signal.SIG_DFL:
                 signal.raise_signal(signum)
             # SIG_IGN: the signal was to be ignored anyway
+
+
+@contextlib.contextmanager
+def import_guarded() -> Iterator[None]:
+    """For importing a module that swallows KeyboardInterrupt (trimesh, under yourdfpy, wraps
+    its optional imports in `except BaseException`), which takes a second or more: SIGINT is
+    held until the import ends (a Ctrl-C in a notebook must not leave the module half
+    imported), while a SIGTERM that `sigterm_as_interrupt` turns into an exception is raised at
+    once (the process is ending and must not wait for the import) and raised again when the
+    import returns if the import swallowed it. A SIGTERM left at its default ends the process
+    at once anyway."""
+    if not _in_main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+    if not callable(previous):
+        with deferred_signals(signals=(signal.SIGINT,)):
+            yield
+        return
+    received: list[int] = []
+
+    def on_sigterm(signum, frame):
+        received.append(signum)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        with deferred_signals(signals=(signal.SIGINT,)):
+            yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    if received:  # the import swallowed it: raise it now
+        previous(received[0], None)
 
 
 # --------------------------------------------------------------------------- files

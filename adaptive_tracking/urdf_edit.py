@@ -208,6 +208,19 @@ def _copy_unwritten_elements(source_path: Path, written) -> None:
 # --------------------------------------------------------------------------- public API
 
 
+def import_yourdfpy():
+    """yourdfpy, imported with interrupts guarded: its import (through trimesh) takes a second
+    or more and swallows a Ctrl-C that lands in it, and the run would go on; SIGINT is held for
+    the import, SIGTERM raised at once and again after it (`outputs.import_guarded`). `run`
+    calls this before it turns SIGTERM into an exception, while a SIGTERM still ends the
+    process at once, so that no SIGTERM has to wait for this import."""
+    from adaptive_tracking.outputs import import_guarded
+
+    with import_guarded():
+        import yourdfpy
+    return yourdfpy
+
+
 def write_true_robot_urdf(
     nominal_spec: RobotSpec,
     out_path: str | os.PathLike,
@@ -246,12 +259,7 @@ def write_true_robot_urdf(
         if not np.all(np.isfinite(factors)) or np.any(factors <= 0):
             raise ParameterError(f"length factors must be finite and > 0, got {factors}")
 
-    from adaptive_tracking.outputs import deferred_signals
-
-    # yourdfpy's import (through trimesh) swallows a Ctrl-C that lands in it, and the run would
-    # go on: hold SIGINT and SIGTERM for the import and deliver them right after.
-    with deferred_signals():
-        import yourdfpy
+    yourdfpy = import_yourdfpy()
 
     source = Path(nominal_spec.urdf_path)
     try:

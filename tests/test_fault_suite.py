@@ -7,9 +7,16 @@ rule, 4 the compiled backend's reporting, 5 OnlineController's edges, 6 the smal
 from __future__ import annotations
 
 import dataclasses
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+import time
 
 import numpy as np
 import pytest
+from process_helpers import cli_env, kill_session, read_only_prefix, start_cli
 
 import adaptive_tracking as at
 from adaptive_tracking import exceptions
@@ -183,3 +190,221 @@ def test_every_error_class_is_importable_from_the_package():
     for name in classes:
         assert getattr(at, name) is getattr(exceptions, name)
         assert name in at.__all__
+
+
+# ------------------------------------------------------------------ row 4: compiled reporting
+
+
+@pytest.fixture
+def interpreted(monkeypatch, tmp_path):
+    """CasADi's interpreter (ADAPTIVE_TRACKING_COMPILER=none), a private cache, an empty
+    in-process memory and the once-per-process note not yet printed."""
+    pytest.importorskip("casadi")
+    from adaptive_tracking.compiled import loop as compiled_loop
+
+    monkeypatch.setenv("ADAPTIVE_TRACKING_COMPILER", "none")
+    monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(compiled_loop, "_LOADED", {})
+    monkeypatch.setattr(compiled_loop, "_interpreter_noted", False)
+
+
+def test_run_on_the_interpreter_says_so_and_reports_its_backend_truthfully(interpreted,
+                                                                           tmp_path, capsys):
+    """The interpreter line under ADAPTIVE_TRACKING_COMPILER=none; run's metrics.json has the
+    backend block; the loop built by the preflight is not reported as a cache hit."""
+    out = tmp_path / "out"
+    assert main(["run", "space_robot_2link", "--duration", "0.2", "--no-replay", "--no-figures",
+                 "--backend", "compiled", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    notes = [line for line in err.splitlines() if "CasADi's interpreter" in line]
+    assert len(notes) == 1 and "ADAPTIVE_TRACKING_COMPILER=none" in notes[0]
+    backend = json.loads((out / "metrics.json").read_text())["abttc"]["meta"]["backend"]
+    assert backend["mechanism"] == "interpreted"
+    assert backend["cache_hit"] is False and backend["reused_in_process"] is True
+    assert backend["build_s"] > 0
+
+
+@pytest.mark.slow
+def test_a_cold_build_says_what_and_how_long_and_a_warm_one_is_a_hit(monkeypatch, tmp_path):
+    """With a C compiler: the cold build prints its line, and its meta says compiled, not a
+    hit; a second process finds it in the cache."""
+    pytest.importorskip("casadi")
+    from adaptive_tracking.compiled.cache import find_compiler
+
+    monkeypatch.delenv("ADAPTIVE_TRACKING_COMPILER", raising=False)
+    if find_compiler() is None:
+        pytest.skip("no C compiler")
+    env = cli_env()
+    env.pop("ADAPTIVE_TRACKING_COMPILER", None)
+    env["ADAPTIVE_TRACKING_CACHE_DIR"] = str(tmp_path / "cache")
+    backends, errors = [], []
+    for attempt in ("cold", "warm"):
+        out = tmp_path / attempt
+        done = subprocess.run([sys.executable, "-m", "adaptive_tracking", "run",
+                               "space_robot_2link", "--duration", "0.2", "--no-replay",
+                               "--no-figures", "--backend", "compiled", "--out", str(out)],
+                              capture_output=True, text=True, env=env, timeout=600)
+        assert done.returncode == 0, done.stderr
+        errors.append(done.stderr)
+        backends.append(json.loads((out / "metrics.json").read_text())["abttc"]["meta"]["backend"])
+    cold, warm = backends
+    assert "compiled backend: building the ABTTC closed loop" in errors[0]
+    assert "this takes" in errors[0] and "compiled backend: built in" in errors[0]
+    assert cold["cache_hit"] is False and cold["compile_s"] > 0
+    assert "building" not in errors[1]
+    assert warm["cache_hit"] is True and warm["compile_s"] == 0.0
+
+
+# ------------------------------------------------------------------ row 6: smaller rows
+
+
+def test_write_probe_catches_what_permission_bits_do_not_say(tmp_path, monkeypatch):
+    """A directory where nothing can be created (simulated EROFS: root ignores permission
+    bits) is refused as --out's parent, with the reason, before any work."""
+    import errno
+    import tempfile
+
+    from adaptive_tracking import outputs
+
+    def read_only(*args, **kwargs):
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
+    assert outputs.write_probe(tmp_path) == "Read-only file system"
+    with pytest.raises(exceptions.OutputError, match="not writable .Read-only file system"):
+        outputs.OutputDirectory(tmp_path / "run")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [
+    ["run", "space_robot_2link", "--duration", "0.3", "--no-figures", "--no-replay"],
+    ["bench", "--robots", "space_robot_2link", "--scenarios", "nominal", "--duration", "0.3"],
+])
+def test_a_read_only_mount_point_as_out_is_refused_before_any_work(tmp_path, command):
+    """An empty read-only mount point as --out: today `run` simulates, fails to move its
+    outputs and still says `outputs in`. Real when a private mount namespace is available
+    (`unshare -rm`, a read-only tmpfs), else skipped (the probe test above simulates it)."""
+    mount = tmp_path / "mnt"
+    mount.mkdir()
+    prefix = read_only_prefix(mount)
+    if prefix is None:
+        pytest.skip("no way to make a read-only mount point here (root without unshare)")
+    done = subprocess.run(prefix + [sys.executable, "-m", "adaptive_tracking", *command,
+                                    "--out", str(mount)],
+                          capture_output=True, text=True, env=cli_env(), timeout=120)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--out" in lines[0] and str(mount) in lines[0]
+    assert "mount point" in lines[0] or "not writable" in lines[0]
+    assert "simulating" not in done.stdout and "outputs in" not in done.stdout
+
+
+@pytest.mark.slow
+def test_sigterm_into_run_ends_it_within_a_second(tmp_path):
+    """SIGTERM while `run` simulates: the process is gone within a second, right after its
+    one line (today the interpreter's finalization took another 0.5-3 s)."""
+    child = start_cli(["run", "panda", "--duration", "30", "--no-figures", "--no-replay",
+                       "--out", str(tmp_path / "out")], tmp_path)
+    try:
+        assert child.wait_for_line("panda:", timeout=120), child.stderr()
+        time.sleep(0.3)
+        sent = time.monotonic()
+        child.process.send_signal(signal.SIGTERM)
+        said = None
+        while child.process.poll() is None and time.monotonic() - sent < 10:
+            if said is None and "interrupted (SIGTERM)" in child.stderr():
+                said = time.monotonic()
+            time.sleep(0.005)
+        ended = time.monotonic()
+        assert child.process.poll() == 143, child.stderr()
+        said = ended if said is None else said
+        assert ended - sent <= 1.0, f"{ended - sent:.2f} s after SIGTERM"
+        assert ended - said <= 0.2, f"{ended - said:.2f} s between its line and the exit"
+    finally:
+        kill_session(child.pid)
+
+
+def _spec(tmp_path, samples: int):
+    path = tmp_path / "study.toml"
+    path.write_text(textwrap.dedent(f"""
+        [study]
+        name = "bound"
+        duration = 1.0
+        samples = {samples}
+        [[study.robots]]
+        robot = "space_robot_2link"
+        [study.controllers]
+        names = ["abttc", "ajac"]
+        [study.factors]
+        payload = {{ uniform = [0.0, 1.0] }}
+        param_error = {{ grid = [0.0, 0.1, 0.2] }}
+    """))
+    return path
+
+
+def test_a_study_too_large_to_expand_is_refused_in_a_line(tmp_path):
+    """study --dry-run with samples = 100000000 grew to 1.25 GB; now one line, at once."""
+    path = _spec(tmp_path, 100_000_000)
+    done = subprocess.run([sys.executable, "-m", "adaptive_tracking", "study", str(path),
+                           "--dry-run", "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, env=cli_env(), timeout=60)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "600,000,000 cases" in lines[0] and "100,000" in lines[0], lines
+    from adaptive_tracking.study import load_spec
+    from adaptive_tracking.study.cases import MAX_CASES, case_count, expand
+
+    small = load_spec(_spec(tmp_path, 2))
+    assert case_count(small) == len(expand(small)) == 12 <= MAX_CASES
+
+
+def test_version_is_the_packages_and_cheap():
+    import tomllib
+
+    from process_helpers import REPO
+
+    done = subprocess.run([sys.executable, "-c",
+                           "import sys\nfrom adaptive_tracking.cli import main\n"
+                           "try:\n    main(['--version'])\nexcept SystemExit as e:\n"
+                           "    print('exit', e.code)\nprint('numpy', 'numpy' in sys.modules)"],
+                          capture_output=True, text=True, env=cli_env(), timeout=60)
+    version = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
+    assert at.__version__ == version
+    assert done.stdout.splitlines() == [f"adaptive-tracking {version}", "exit 0", "numpy False"]
+
+
+def _stderr_on_a_terminal(argv, workdir):
+    """Run the CLI with stderr on a pseudo-terminal; returns (exit code, what stderr got)."""
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    with (workdir / "stdout").open("wb") as out:
+        process = subprocess.Popen([sys.executable, "-m", "adaptive_tracking", *argv],
+                                   stdout=out, stderr=slave, stdin=subprocess.DEVNULL,
+                                   env=cli_env())
+    os.close(slave)
+    received = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not chunk:
+            break
+        received += chunk
+    os.close(master)
+    return process.wait(timeout=120), received.decode(errors="replace")
+
+
+@pytest.mark.slow
+def test_run_shows_progress_on_a_terminal_only(tmp_path):
+    argv = ["run", "space_robot_2link", "--duration", "1", "--no-figures", "--no-replay",
+            "--overwrite", "--out", str(tmp_path / "out")]
+    code, shown = _stderr_on_a_terminal(argv, tmp_path)
+    assert code == 0 and "ABTTC: " in shown and "of 1 s simulated" in shown, shown
+    code, shown = _stderr_on_a_terminal(argv + ["--no-progress"], tmp_path)
+    assert code == 0 and "simulated" not in shown, shown
+    done = subprocess.run([sys.executable, "-m", "adaptive_tracking", *argv],
+                          capture_output=True, text=True, env=cli_env(), timeout=120)
+    assert done.returncode == 0 and "simulated" not in done.stderr  # not a terminal

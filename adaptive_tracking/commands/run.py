@@ -407,6 +407,11 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     directory = OutputDirectory(args.out, args.overwrite)  # refused here, before any work
+    from adaptive_tracking.urdf_edit import import_yourdfpy
+
+    # the true robot's URDF writer: imported now, while a SIGTERM still ends the process at
+    # once (nothing is written yet), since an interrupt cannot cut its slow import short
+    import_yourdfpy()
     with sigterm_as_interrupt(), directory:
         writer = execute(config, directory.path, view=args.view, figures=not args.no_figures,
                          replay=not args.no_replay, shown=directory.final,
