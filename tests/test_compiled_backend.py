@@ -310,7 +310,9 @@ def test_second_build_is_a_cache_hit_and_gains_are_inputs(fresh_compiled_cache):
     built, reused = runs[1].meta["backend"], runs[3].meta["backend"]
     assert built["cache_key"] == reused["cache_key"]  # one compiled function, two gain sets
     assert not built["cache_hit"] and built["compile_s"] > 0
-    assert reused["cache_hit"]
+    # taken from this process's memory, saying how it was obtained (built, not a disk hit)
+    assert reused["reused_in_process"] and not reused["cache_hit"]
+    assert reused["compile_s"] == built["compile_s"]
     entry = compiled_cache / built["cache_key"]
     assert (entry / "loop.so").is_file() and (entry / "meta.json").is_file()
     # a fresh process finds it on disk; a deleted cache is rebuilt
