@@ -552,7 +552,7 @@ def test_tool_payload_and_rest_posture_are_inputs_not_structure(interpreted):
     assert key(one) == key(two)
     run_both(one)
     python, compiled = run_both(two)
-    assert compiled.meta["backend"]["cache_hit"]
+    assert compiled.meta["backend"]["reused_in_process"]  # the first scenario's loop
     assert_equivalent(python, compiled)
 
 
