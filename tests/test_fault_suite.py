@@ -399,10 +399,10 @@ def _stderr_on_a_terminal(argv, workdir):
 
 @pytest.mark.slow
 def test_run_shows_progress_on_a_terminal_only(tmp_path):
-    argv = ["run", "space_robot_2link", "--duration", "1", "--no-figures", "--no-replay",
+    argv = ["run", "space_robot_2link", "--duration", "0.5", "--no-figures", "--no-replay",
             "--overwrite", "--out", str(tmp_path / "out")]
     code, shown = _stderr_on_a_terminal(argv, tmp_path)
-    assert code == 0 and "ABTTC: " in shown and "of 1 s simulated" in shown, shown
+    assert code == 0 and "ABTTC: " in shown and "of 0.5 s simulated" in shown, shown
     code, shown = _stderr_on_a_terminal(argv + ["--no-progress"], tmp_path)
     assert code == 0 and "simulated" not in shown, shown
     done = subprocess.run([sys.executable, "-m", "adaptive_tracking", *argv],
