@@ -180,11 +180,11 @@ class OnlineController:
         then names the signal), so a good measurement costs a few hundred nanoseconds. Signals
         given as sequences (lists, tuples) or integer arrays are converted to float arrays once,
         into a new Measurement (the caller's is not modified), which is returned."""
-        signals = (measurement.q, measurement.dq, measurement.x, measurement.dx)
+        q, dq, x, dx = signals = (measurement.q, measurement.dq, measurement.x, measurement.dx)
         rotation = measurement.rotation if self._orientation else None
-        if not all(type(value) is np.ndarray and value.dtype == np.float64
-                   for value in signals) or (self._orientation
-                                             and type(rotation) is not np.ndarray):
+        if not (type(q) is np.ndarray and type(dq) is np.ndarray and type(x) is np.ndarray
+                and type(dx) is np.ndarray and q.dtype == dq.dtype == x.dtype == dx.dtype
+                == np.float64) or (self._orientation and type(rotation) is not np.ndarray):
             signals = tuple(_float_array(value, name) for value, name
                             in zip(signals, ("q", "dq", "x", "dx")))
             if self._orientation:
