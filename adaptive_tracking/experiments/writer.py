@@ -57,8 +57,11 @@ class RunWriter:
     def report_divergence(self, name: str, result, expected: bool) -> None:
         """The one divergence warning every command prints."""
         note = " (expected: the experiment reports it)" if expected else ""
+        # a run stopped by the state check ends there; one judged on its log runs to the end
+        kept = ("the run up to there" if result.simulated_until <= result.diverged_at + 1e-9
+                else "the whole run")
         warn(f"{name.upper()} diverged at {result.diverged_at:.3f} s "
-             f"({result.divergence_reason}){note}; its log and metrics hold the run up to there")
+             f"({result.divergence_reason}){note}; its log and metrics hold {kept}")
         if not expected:
             self.unexpected_divergence = True
 
