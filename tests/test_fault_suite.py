@@ -408,3 +408,32 @@ def test_run_shows_progress_on_a_terminal_only(tmp_path):
     done = subprocess.run([sys.executable, "-m", "adaptive_tracking", *argv],
                           capture_output=True, text=True, env=cli_env(), timeout=120)
     assert done.returncode == 0 and "simulated" not in done.stderr  # not a terminal
+
+
+@pytest.mark.slow
+def test_sigterm_into_a_dask_study_ends_it_within_a_second(tmp_path):
+    """A worker busy with a case cannot stop it, and its nanny waited 4 s before killing it:
+    now the interrupted study kills its local workers at once and leaves no process."""
+    pytest.importorskip("distributed")
+    from process_helpers import wait_session_empty
+
+    spec = _spec(tmp_path, 20)
+    out = tmp_path / "out"
+    child = start_cli(["study", str(spec), "--workers", "2", "--no-progress", "--out", str(out)],
+                      tmp_path)
+    try:
+        deadline = time.monotonic() + 120
+        while (child.process.poll() is None and time.monotonic() < deadline
+               and not [p for p in (out / "cases").glob("*.json") if not p.name.startswith(".")]):
+            time.sleep(0.02)
+        assert child.process.poll() is None, child.stderr()
+        sent = time.monotonic()
+        child.process.send_signal(signal.SIGTERM)
+        child.process.wait(timeout=30)
+        took = time.monotonic() - sent
+        assert child.process.returncode == 143, child.stderr()
+        assert took <= 1.0, f"{took:.2f} s after SIGTERM"
+        assert "Traceback" not in child.stderr() and "still alive" not in child.stderr()
+        assert not wait_session_empty(child.pid, timeout=2.0)
+    finally:
+        kill_session(child.pid)

@@ -23,7 +23,9 @@ A cluster user starts the scheduler and the workers, then points the study at th
 from __future__ import annotations
 
 import contextlib
+import os
 import re
+import signal
 import sys
 import time
 
@@ -59,6 +61,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None,
     from adaptive_tracking.outputs import deferred_signals
 
     cluster = client = None
+    interrupted = False
     try:
         if scheduler is not None:
             try:
@@ -74,15 +77,34 @@ def dask_client(workers: int | None = None, scheduler: str | None = None,
                 preload=["adaptive_tracking.study.worker_setup"])
             client = distributed.Client(cluster)
         yield client
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
         # A second Ctrl-C must not cut the shutdown short and leave workers running.
         with deferred_signals(reraise=False):
+            if interrupted and cluster is not None:
+                _stop_local_workers(cluster)
             if client is not None:
                 with contextlib.suppress(Exception):
                     client.close(timeout=10)
             if cluster is not None:
                 with contextlib.suppress(Exception):
                     cluster.close(timeout=20)
+
+
+def _stop_local_workers(cluster) -> None:
+    """After an interrupt: end this LocalCluster's worker processes at once (SIGKILL, their
+    nannies told not to restart them). A worker busy with a case cannot stop it, and its nanny
+    would wait 4 s before killing it anyway; the case is lost either way (only finished cases
+    are kept)."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        with contextlib.suppress(Exception):
+            nanny.auto_restart = False
+            process = getattr(getattr(nanny, "process", None), "process", None)
+            pid = getattr(process, "pid", None)
+            if pid:
+                os.kill(pid, signal.SIGKILL)
 
 
 def dashboard_link(client) -> str | None:
