@@ -93,11 +93,22 @@ def dask_client(workers: int | None = None, scheduler: str | None = None,
                     cluster.close(timeout=20)
 
 
+def quiet_cluster_logs() -> None:
+    """After an interrupt: the comms a stopping cluster breaks log tracebacks at INFO and ERROR
+    level (the scheduler's and nannies' loggers, in this process); the user gets the study's
+    one line instead."""
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 def _stop_local_workers(cluster) -> None:
     """After an interrupt: end this LocalCluster's worker processes at once (SIGKILL, their
     nannies told not to restart them). A worker busy with a case cannot stop it, and its nanny
     would wait 4 s before killing it anyway; the case is lost either way (only finished cases
     are kept)."""
+    quiet_cluster_logs()
     for nanny in list(getattr(cluster, "workers", {}).values()):
         with contextlib.suppress(Exception):
             nanny.auto_restart = False
@@ -157,6 +168,9 @@ def run_on_client(client, cases, on_result, on_failure, on_progress, retries: in
                 print(f"\nwarning: the scheduler has no workers (for {NO_WORKER_WARNING:g} s); "
                       f"start some with `dask worker {client.scheduler.address} --nthreads 1`",
                       file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        quiet_cluster_logs()
+        raise
     finally:
         if pending:
             with contextlib.suppress(Exception):
