@@ -16,7 +16,7 @@ A run failed ("diverged" in its result and metrics, with `divergence_reason` say
    recovers does not count.
 3. It sat at its effort limits while its Lyapunov function rose by orders of magnitude: in the
    second half of the log at least SATURATION_FRACTION (half) of the samples have some joint's
-   |tau| at its effort limit (within SATURATION_TOLERANCE), and V at the end is above
+   abs(tau) at its effort limit (within SATURATION_TOLERANCE), and V at the end is above
    LYAPUNOV_GROWTH (100) times V at the start. Saturation hides divergence: the torque stays
    finite, so rule 1 never fires, while the arm is no longer controlled. Runs without effort
    limits, or without the truth (no V), are judged by rules 1 and 2 only.
@@ -89,7 +89,7 @@ def _held_from(t: np.ndarray, condition: np.ndarray) -> float:
 
 
 def assess(t, error, tau=None, lyapunov=None, effort_limit=None) -> Failure | None:
-    """Rules 2 and 3 (module docstring) on a log: t (T,) s, error (T,) |x - x_d| in m, tau
+    """Rules 2 and 3 (module docstring) on a log: t (T,) s, error (T,) the task error norm in m, tau
     (T, n) applied torques in N m, lyapunov (T,) or None, effort_limit (n,) or None. Returns
     the Failure, or None when the run passes."""
     t = np.asarray(t, dtype=float)
