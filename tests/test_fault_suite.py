@@ -155,9 +155,9 @@ def test_online_accepts_sequences(panda):
     np.testing.assert_array_equal(lists.step(0.0, listed, tupled), expected)
     np.testing.assert_array_equal(lists.state, arrays.state)
     assert isinstance(listed.q, list)  # the caller's measurement is not modified
-    with pytest.raises(exceptions.MeasurementError, match=r"measurement q has shape \(6,\), expected"):
+    with pytest.raises(exceptions.MeasurementError, match=r"q has shape \(6,\), expected"):
         lists.step(0.001, at.Measurement(listed.q[:6], listed.dq, listed.x, listed.dx), tupled)
-    with pytest.raises(exceptions.MeasurementError, match="measurement dq .* not an array of numbers"):
+    with pytest.raises(exceptions.MeasurementError, match="measurement dq .* not an array of"):
         lists.step(0.001, at.Measurement(listed.q, ["a"] * 7, listed.x, listed.dx), tupled)
 
 

@@ -19,9 +19,10 @@ state unchanged: after a pause, call `resume(t)` to restart the clock from the c
 
 Refusals. A measurement of the wrong size or with a non-finite entry raises
 `MeasurementError` (signals may be lists or tuples: they are converted once); a t that is not a
-finite number raises `ControllerTimingError`, on the first call too; a non-finite torque or state rate (the estimated Jacobian became singular,
-say) raises `ControllerOutputError`. In all three cases the state is left as it was, so the user's
-loop can hold the last torque or stop safely.
+finite number raises `ControllerTimingError`, on the first call too; a non-finite torque or
+state rate (the estimated Jacobian became singular, say) raises `ControllerOutputError`. In all
+these cases the state is left as it was, so the user's loop can hold the last torque or stop
+safely.
 
 Checkpoints. `state` is a copy of the controller state (settable); `checkpoint()` /
 `restore(checkpoint)` give and take a JSON-safe dict (controller name, sizes, time, state),

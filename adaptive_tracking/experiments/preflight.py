@@ -26,9 +26,9 @@ PROBE_SAMPLES = 20
 
 def probe_sampling_rate(simulate_for: Callable[[float], object], rate: float | None,
                         duration: float, what: str = "the controller") -> None:
-    """Refuse (ParameterError) a sampled-data run that diverges within its first
-    probe window (module docstring); `simulate_for(seconds)` runs the same closed loop for that long and returns
-    its SimulationResult. Continuous runs (rate None) are not probed."""
+    """Refuse (ParameterError) a sampled-data run that fails within its probe window (module
+    docstring); `simulate_for(seconds)` runs the same closed loop for that long and returns its
+    SimulationResult. Continuous runs (rate None) are not probed."""
     if rate is None:
         return
     probe = min(max(PROBE_SECONDS, PROBE_SAMPLES / rate), duration)

@@ -110,7 +110,8 @@ def assess(t, error, tau=None, lyapunov=None, effort_limit=None) -> Failure | No
     limited = np.isfinite(limit) & (limit > 0)
     if not limited.any() or tau.shape[0] != t.size or lyapunov.size != t.size:
         return None
-    saturated = (np.abs(tau[:, limited]) >= (1.0 - SATURATION_TOLERANCE) * limit[limited]).any(axis=1)
+    at_limit = (1.0 - SATURATION_TOLERANCE) * limit[limited]
+    saturated = (np.abs(tau[:, limited]) >= at_limit).any(axis=1)
     tail = t >= 0.5 * t[-1]
     fraction = float(saturated[tail].mean())
     start, end = lyapunov[0], lyapunov[-1]
