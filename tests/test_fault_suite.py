@@ -1,5 +1,5 @@
 """The fault suite of issue 20: each test is a bad input or a failure a new user met, which
-today's library mishandled (a failed run reported as a success, a bare OSError, a silent or
+the library mishandled before that issue (a failed run reported as a success, a bare OSError, a silent or
 unbounded command), and checks the one-line, honest answer it gets now. Rows: 1 the failure
 rule, 4 the compiled backend's reporting, 5 OnlineController's edges, 6 the smaller rows
 (read-only --out, SIGTERM, study expansion bound, --version, progress)."""
@@ -359,7 +359,7 @@ def test_a_study_too_large_to_expand_is_refused_in_a_line(tmp_path):
 
 
 def test_version_is_the_packages_and_cheap():
-    import tomllib
+    import re
 
     from process_helpers import REPO
 
@@ -368,7 +368,8 @@ def test_version_is_the_packages_and_cheap():
                            "try:\n    main(['--version'])\nexcept SystemExit as e:\n"
                            "    print('exit', e.code)\nprint('numpy', 'numpy' in sys.modules)"],
                           capture_output=True, text=True, env=cli_env(), timeout=60)
-    version = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
+    version = re.search(r'^version = "([^"]+)"', (REPO / "pyproject.toml").read_text(),
+                        re.M).group(1)
     assert at.__version__ == version
     assert done.stdout.splitlines() == [f"adaptive-tracking {version}", "exit 0", "numpy False"]
 
