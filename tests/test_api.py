@@ -40,3 +40,17 @@ def test_help_builds_the_parser_without_numpy():
             "print(','.join(m for m in ('numpy', 'pinocchio', 'scipy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_every_error_class_is_importable_from_the_package():
+    """A user catches the library's errors as `at.<Name>`: every class exceptions.py defines."""
+    import inspect
+
+    import adaptive_tracking as at
+    from adaptive_tracking import exceptions
+
+    defined = sorted(name for name, value in vars(exceptions).items()
+                     if inspect.isclass(value) and issubclass(value, BaseException)
+                     and value.__module__ == exceptions.__name__)
+    assert defined and [name for name in defined if name not in at.__all__] == []
+    assert all(getattr(at, name) is getattr(exceptions, name) for name in defined)

@@ -57,6 +57,7 @@ import numpy as np
 from adaptive_tracking.io.choices import ARM_DEFAULTS, CONTROLLER_NAMES
 from adaptive_tracking.exceptions import AdaptiveTrackingError, ParameterError
 from adaptive_tracking.io.jsonsafe import json_safe
+from adaptive_tracking.io.progress import ProgressBar
 from adaptive_tracking.io.outputs import CaseFileStore
 
 SCENARIOS: dict[str, dict] = {
@@ -77,7 +78,7 @@ DEFAULT_PHYSICS: tuple[tuple[str, object], ...] = tuple(ARM_DEFAULTS.items())
 COLUMNS = (
     "robot", "controller", "scenario", "seed", "ise", "settle_time_1cm", "settle_time_1mm",
     "rms_error_tail", "max_error_tail", "max_torque", "max_torque_ratio", "diverged",
-    "diverged_at", "wall_time_s", "error",
+    "diverged_at", "divergence_reason", "wall_time_s", "error",
 )
 
 
@@ -176,44 +177,17 @@ def grid(robots, controllers, scenarios, seeds: int, duration: float,
         raise ParameterError(f"--seeds must be >= 1, got {seeds}")
     if not np.isfinite(duration) or duration <= 0:
         raise ParameterError(f"--duration must be > 0 s, got {duration}")
+    from adaptive_tracking.study.cases import MAX_CASES
+
+    count = len(robots) * len(scenarios) * len(controllers) * seeds
+    if count > MAX_CASES:
+        raise ParameterError(f"the bench has {count:,} cases, more than the limit of "
+                             f"{MAX_CASES:,} (a study's): lower --seeds")
     settings = DEFAULT_PHYSICS if physics is None else tuple(sorted(physics.items()))
     pairs = [(r, None) if isinstance(r, str) else (str(r[0]), r[1]) for r in robots]
     return [BenchCase(r, c, s, seed, duration, settings, frame)
             for r, frame in pairs for s in scenarios for c in controllers
             for seed in range(seeds)]
-
-
-class ProgressBar:
-    """A one-line text progress bar on a stream (stderr), redrawn in place."""
-
-    def __init__(self, total: int, stream=None, width: int = 30) -> None:
-        self.total = max(total, 1)
-        self.done = 0
-        self.stream = stream if stream is not None else sys.stderr  # looked up now: redirectable
-        self.width = width
-        self.start = time.perf_counter()
-        self._closed = False
-        self._draw("")
-
-    def _draw(self, label: str) -> None:
-        filled = int(self.width * self.done / self.total)
-        elapsed = time.perf_counter() - self.start
-        bar = "#" * filled + "-" * (self.width - filled)
-        self.stream.write(f"\r[{bar}] {self.done}/{self.total} {elapsed:5.0f} s {label[:40]:<40}")
-        self.stream.flush()
-
-    def advance(self, label: str = "") -> None:
-        self.done += 1
-        self._draw(label)
-        if self.done >= self.total:
-            self.close()
-
-    def close(self) -> None:
-        """End the bar's line (once), e.g. before an interrupt's message."""
-        if not self._closed:
-            self._closed = True
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 def run_bench(cases: list[BenchCase], jobs: int | None = None, stream=None,

@@ -16,8 +16,10 @@ Directories.
             (directory.path / "metrics.json").write_text(...)   # directory.path: the staging dir
 
     Refusals come first and create nothing: the constructor refuses (OutputError, one line) a
-    target that another process is writing, is a file, lies under a file, has an unwritable
-    parent, or is a non-empty directory without `overwrite`. On entering, a lock
+    target that another process is writing, is a file, lies under a file, has a parent in
+    which nothing can really be created (`write_probe`: a real attempt, so a read-only file
+    system is caught for root too), is a mount point (a rename cannot replace it), or is a
+    non-empty directory without `overwrite`. On entering, a lock
     (`.<name>.lock` beside the target, flock) refuses a second concurrent writer that passed
     those checks at the same moment, and the work goes into a hidden sibling
     `.<name>.partial-<pid>`. On success that sibling is renamed into place; with `overwrite` the
@@ -33,7 +35,9 @@ Signals.
     `Interrupted` is the KeyboardInterrupt that `sigterm_as_interrupt()` raises on SIGTERM; its
     `exit_code` is 128 + the signal number (143), and `interrupt_exit_code(error)` gives 130 for
     a plain Ctrl-C. `deferred_signals()` holds SIGINT/SIGTERM for a few milliseconds of renames
-    so an interrupt cannot fall between "old directory moved aside" and "new one moved in".
+    so an interrupt cannot fall between "old directory moved aside" and "new one moved in";
+    `import_guarded()` protects a slow import that swallows interrupts without making SIGTERM
+    wait for it.
     `forget_caught_interrupt()` works around a CPython quirk that turns a handled Ctrl-C into
     death by SIGINT under `python -m` (call it before returning 130).
 
@@ -52,6 +56,7 @@ import secrets
 import shutil
 import signal
 import sys
+import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -123,7 +128,7 @@ def sigterm_as_interrupt() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def deferred_signals(reraise: bool = True) -> Iterator[None]:
+def deferred_signals(reraise: bool = True, signals=_HELD_SIGNALS) -> Iterator[None]:
     """Hold SIGINT and SIGTERM for the block (keep it to milliseconds: renames, a small write).
 
     A signal that arrives meanwhile is delivered to the previous handler when the block ends
@@ -138,7 +143,7 @@ def deferred_signals(reraise: bool = True) -> Iterator[None]:
     def hold(signum, frame):
         received.append(signum)
 
-    previous = {signum: signal.signal(signum, hold) for signum in _HELD_SIGNALS}
+    previous = {signum: signal.signal(signum, hold) for signum in signals}
     try:
         yield
     finally:
@@ -152,6 +157,39 @@ def deferred_signals(reraise: bool = True) -> Iterator[None]:
             elif handler == signal.SIG_DFL:
                 signal.raise_signal(signum)
             # SIG_IGN: the signal was to be ignored anyway
+
+
+@contextlib.contextmanager
+def import_guarded() -> Iterator[None]:
+    """For importing a module that swallows KeyboardInterrupt (trimesh, under yourdfpy, wraps
+    its optional imports in `except BaseException`), which takes a second or more: SIGINT is
+    held until the import ends (a Ctrl-C in a notebook must not leave the module half
+    imported), while a SIGTERM that `sigterm_as_interrupt` turns into an exception is raised at
+    once (the process is ending and must not wait for the import) and raised again when the
+    import returns if the import swallowed it. A SIGTERM left at its default ends the process
+    at once anyway."""
+    if not _in_main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+    if not callable(previous):
+        with deferred_signals(signals=(signal.SIGINT,)):
+            yield
+        return
+    received: list[int] = []
+
+    def on_sigterm(signum, frame):
+        received.append(signum)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        with deferred_signals(signals=(signal.SIGINT,)):
+            yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    if received:  # the import swallowed it: raise it now
+        previous(received[0], None)
 
 
 # --------------------------------------------------------------------------- files
@@ -230,6 +268,21 @@ def _entries(directory: Path, what: str, shown: Path) -> list[str]:
         raise OutputError(f"{what} {shown} cannot be read ({error.strerror})") from None
 
 
+def write_probe(directory: Path) -> str | None:
+    """None if a directory can really be created (and removed) in `directory`, else why not
+    ("Read-only file system", "Permission denied"). A real attempt, not os.access: it also
+    catches what permission bits do not say (a read-only mount for root, a full disk)."""
+    if not os.access(directory, os.W_OK | os.X_OK):
+        return "read-only?"
+    try:
+        probe = tempfile.mkdtemp(prefix=".adaptive-tracking-write-probe-", dir=directory)
+    except OSError as error:
+        return error.strerror or type(error).__name__
+    with contextlib.suppress(OSError):
+        os.rmdir(probe)
+    return None
+
+
 def check_target(final, overwrite: bool = False, what: str = "--out",
                  existing_ok: bool = False, lock_held: bool = False) -> None:
     """Refuse, with one line naming the path and the fix, an output directory that cannot be
@@ -260,10 +313,20 @@ def check_target(final, overwrite: bool = False, what: str = "--out",
                 raise OutputError(f"{what} {shown} is the current or home directory or one of "
                                   f"their parents: --overwrite will not replace it; choose "
                                   f"another {what}")
+        if os.path.ismount(real) and (overwrite or not existing_ok):
+            # a transaction renames its staging directory (or the old one) over the target
+            raise OutputError(f"{what} {shown} is a mount point, which a rename cannot "
+                              f"replace: choose a directory inside it, e.g. {shown / 'run'}")
+        if existing_ok:  # a case store writes into the directory itself
+            problem = write_probe(real)
+            if problem is not None:
+                raise OutputError(f"{what} {shown} is not writable ({problem}): choose "
+                                  f"another {what}")
         parent = real.parent
-        if not os.access(parent, os.W_OK | os.X_OK):
+        problem = write_probe(parent)
+        if problem is not None:
             raise OutputError(f"{what} {shown}: its parent {parent} is not writable "
-                              f"(read-only?): choose another {what}")
+                              f"({problem}): choose another {what}")
         return
     # Not there yet: the nearest existing ancestor must be a writable directory.
     ancestor = target.parent
@@ -272,8 +335,9 @@ def check_target(final, overwrite: bool = False, what: str = "--out",
     if not ancestor.is_dir():
         raise OutputError(f"{what} {shown}: {ancestor} is a file, so no directory can be created "
                           f"under it; choose another {what}")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise OutputError(f"{what} {shown}: {ancestor} is not writable (read-only?): choose "
+    problem = write_probe(ancestor)
+    if problem is not None:
+        raise OutputError(f"{what} {shown}: {ancestor} is not writable ({problem}): choose "
                           f"another {what}")
 
 
