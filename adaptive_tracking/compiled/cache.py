@@ -68,9 +68,10 @@ def find_compiler() -> str | None:
     return None
 
 
-def load(directory: Path) -> tuple[ca.Function, ca.Function, ca.Function]:
+def load(directory: Path, names=FUNCTION_NAMES) -> tuple[ca.Function, ...]:
+    """The functions `names` of the entry's library (the loop's three by default)."""
     library = str(directory / "loop.so")
-    return tuple(ca.external(name, library) for name in FUNCTION_NAMES)
+    return tuple(ca.external(name, library) for name in names)
 
 
 def compile_into_cache(functions: dict[str, ca.Function], compiler: str, root: Path, key: str,

@@ -101,20 +101,17 @@ def _frame_structure(model, frame_id: int, with_offset: bool = True) -> list:
     return [int(frame.parentJoint), offset]
 
 
-def structure_of(plant, controller, mode: str, substeps: int) -> dict:
-    """Everything compiled into the loop (JSON-safe; floats exact through repr)."""
+def controller_structure(controller) -> dict:
+    """The controller's part of the structure (JSON-safe; floats exact through repr): what
+    the compiled loop and the compiled controller step (`step`) compile in."""
     control_model = controller.model
     kinematic, dynamic = control_model.kinematic, control_model.dynamic
     estimate, columns = kinematic.structure, dynamic.structure
     return {
         "backend_version": BACKEND_VERSION,
         "casadi": ca.__version__,
-        "chunk": CHUNK,
-        "lyapunov_block": LYAPUNOV_BLOCK,
         "compiler_flags": list(COMPILER_FLAGS),
         "cpu": cpu_fingerprint(),
-        "mode": mode,
-        "substeps": int(substeps),
         "controller": type(controller).__name__,
         "sizes": [controller.n, controller.m, controller.n_kinematic, controller.n_dynamic],
         "inverse_tolerance": float(controller.inverse.tolerance),
@@ -137,6 +134,17 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "base_extra": {kind: [np.asarray(d).tolist(), np.asarray(c).tolist()]
                        for kind, (d, c) in sorted(columns.joint_terms.items())},
         "model_coulomb_width": float(dynamic.coulomb_width),
+    }
+
+
+def structure_of(plant, controller, mode: str, substeps: int) -> dict:
+    """Everything compiled into the loop (JSON-safe; floats exact through repr)."""
+    return {
+        **controller_structure(controller),
+        "chunk": CHUNK,
+        "lyapunov_block": LYAPUNOV_BLOCK,
+        "mode": mode,
+        "substeps": int(substeps),
         "plant_model": _model_structure(plant.model),
         "plant_frame": _frame_structure(plant.model, plant.frame_id, with_offset=False),
         "plant_rows": np.asarray(plant.task_rows).tolist(),

@@ -26,12 +26,19 @@ Checkpoints. `state` is a copy of the controller state (settable); `checkpoint()
 `restore(checkpoint)` give and take a JSON-safe dict (controller name, sizes, time, state),
 and `save(path)` / `load(path)` write and read it as a JSON file.
 
+Backends. `backend="python"` (default) evaluates the readable laws; `backend="compiled"`
+evaluates the same laws as one compiled CasADi function (`adaptive_tracking.compiled.step`,
+built once here, cached on disk; CasADi's interpreter without a C compiler), with the same
+timing, refusals and checkpoints: only `controller.output` is replaced. What the compiled
+backend does not cover raises CompiledBackendUnsupported here, before the first call.
+
 Units: t in s, rate in Hz, tau in N m (N for prismatic joints).
 """
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import json
 import math
 import os
@@ -50,6 +57,21 @@ from adaptive_tracking.exceptions import (
 from adaptive_tracking.io.validation import positive_number
 
 CHECKPOINT_FORMAT = "adaptive_tracking.OnlineController/1"
+# backend -> "module:function" building the per-step evaluation (controller -> callable with
+# controller.output's signature), imported on first use as the controller registry imports its
+# default-gain rules: the compiled backend is a layer above the controllers
+STEP_BACKENDS = {"compiled": "adaptive_tracking.compiled.step:compiled_output"}
+
+
+def step_evaluation(controller: Controller, backend: str):
+    """controller.output for backend "python", else the backend's evaluation of the same laws."""
+    if backend == "python":
+        return controller.output
+    if backend not in STEP_BACKENDS:
+        raise ParameterError(f"backend={backend!r}: choose one of "
+                             f"{', '.join(['python', *STEP_BACKENDS])}")
+    module_name, function_name = STEP_BACKENDS[backend].split(":")
+    return getattr(importlib.import_module(module_name), function_name)(controller)
 
 
 class OnlineController:
@@ -58,11 +80,12 @@ class OnlineController:
     controller: ABTTC, AJAC or any Controller; rate: calls per second (Hz);
     max_late_periods: how many periods a call may come after the previous one and still be
     integrated (default 5); effort_limit: optional (n,) or scalar N m, ``|tau|`` is clipped to it
-    (the adaptation laws do not depend on tau, so clipping changes no estimate).
+    (the adaptation laws do not depend on tau, so clipping changes no estimate);
+    backend: "python" or "compiled" (module docstring).
     """
 
     def __init__(self, controller: Controller, rate: float, max_late_periods: float = 5.0,
-                 effort_limit=None) -> None:
+                 effort_limit=None, backend: str = "python") -> None:
         rate = positive_number("rate", rate, unit="Hz")
         if not (math.isfinite(max_late_periods) and max_late_periods >= 1):
             raise ParameterError(f"max_late_periods={max_late_periods!r} must be >= 1")
@@ -84,7 +107,8 @@ class OnlineController:
                 raise ParameterError(
                     f"effort_limit must be positive, one value or {self.n}, got {limit.tolist()}")
             self._limit = limit
-        self._output = controller.output
+        self.backend = backend
+        self._output = step_evaluation(controller, backend)
         self.reset()
 
     # ------------------------------------------------------------------ state

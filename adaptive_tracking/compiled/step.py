@@ -1,0 +1,193 @@
+"""One controller step as a CasADi function: the compiled `OnlineController` and the C export.
+
+    step(state, gains, q, dq, x, dx, reference, h) -> (tau, state_next, rate, flags)
+    initial_state(theta_k0, theta_d0, gains) -> state
+
+`step` is one tick of the sampled-data controller: the controller's own `output` evaluated on
+symbols (the same law methods the compiled loop evaluates, through `laws.symbolic_controller`:
+no second copy of the laws), tau unsaturated, the state rate, and the forward-Euler update
+state_next = state + h rate. reference is [x_d, x_d', x_d''] (3m); flags is [J_hat singular,
+tau or rate not finite] (1.0 where true). `initial_state` is the controller's own
+`initial_state` on symbolic initial estimates and gains (ABTTC's mu(0), nu(0) are gains).
+
+Gains are inputs in the order of `laws.gain_vector`, so one function serves every gain set of a
+structure; what is compiled in is the structure only (`step_structure`), which keys the disk
+cache (`cache`) exactly as the loop's structure keys the loop.
+
+`CompiledStep(controller)` is the per-step evaluation `OnlineController(..., backend="compiled")`
+uses in place of `controller.output`: it takes and returns the same numbers, refuses the same
+way (SingularJacobianError where the Python right inverse raises it), and costs a few
+microseconds per call on panda. What the compiled laws do not cover is refused with
+CompiledBackendUnsupported before any work (`laws.check_supported`, `models.check_model_supported`).
+
+Units: q rad (m for prismatic joints), dq rad/s, x m, dx m/s, x_d'' m/s^2, h s, tau N m (N).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import casadi as ca
+import numpy as np
+
+from adaptive_tracking.compiled.cache import (
+    COMPILER_ENVIRONMENT,
+    cache_root,
+    compile_into_cache,
+    find_compiler,
+    load,
+)
+from adaptive_tracking.compiled.laws import check_supported, gain_vector, symbolic_controller
+from adaptive_tracking.compiled.loop import controller_structure, structure_key
+from adaptive_tracking.compiled.models import SymbolicControlModel, check_model_supported
+from adaptive_tracking.compiled.symbolic import as_objects, as_sx
+from adaptive_tracking.controllers.base import Measurement, Reference
+from adaptive_tracking.exceptions import SingularJacobianError
+
+STEP_VERSION = 1
+STEP_INPUTS = ("state", "gains", "q", "dq", "x", "dx", "reference", "h")
+STEP_OUTPUTS = ("tau", "state_next", "rate", "flags")
+INITIAL_INPUTS = ("theta_k0", "theta_d0", "gains")
+SINGULAR_MESSAGE = ("J_hat is singular (J_hat J_hat^T not numerically positive definite); use "
+                    "DampedRightInverse or keep the trajectory away from singularities")
+
+_LOADED: dict[tuple[str, bool], tuple] = {}  # per process: a library is loaded once
+_interpreter_noted = False
+
+
+def check_step_supported(controller) -> None:
+    """CompiledBackendUnsupported for what the compiled laws do not cover (before any work)."""
+    check_model_supported(controller.model)
+    check_supported(controller)
+
+
+def step_structure(controller) -> dict:
+    """Everything compiled into the step (the controller's part of the loop's structure)."""
+    return {**controller_structure(controller), "kind": "controller_step",
+            "step_version": STEP_VERSION}
+
+
+def build_step_functions(controller, prefix: str = "at") -> dict[str, ca.Function]:
+    """{prefix_step, prefix_initial_state} (module docstring), uncompiled."""
+    check_step_supported(controller)
+    clone, gains, recorder = symbolic_controller(controller, SymbolicControlModel(controller.model))
+    n, m = controller.n, controller.m
+    ns = controller.initial_state().size
+    state = ca.SX.sym("state", ns)
+    q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
+    x, dx = ca.SX.sym("x", m), ca.SX.sym("dx", m)
+    reference = ca.SX.sym("reference", 3 * m)
+    h = ca.SX.sym("h")
+    values = as_objects(reference)
+    tau, rate = clone.output(0.0, Measurement(as_objects(q), as_objects(dq), as_objects(x),
+                                              as_objects(dx)),
+                             Reference(values[:m], values[m:2 * m], values[2 * m:]),
+                             as_objects(state))
+    singular = recorder.take()
+    tau, rate = as_sx(tau), as_sx(rate)
+    finite = ca.logic_and(ca.fabs(ca.dot(tau, tau)) < ca.inf, ca.fabs(ca.dot(rate, rate)) < ca.inf)
+    outputs = [ca.densify(tau), ca.densify(state + h * rate), ca.densify(rate),
+               ca.densify(ca.vertcat(singular, ca.logic_not(finite)))]
+    merged = ca.cse(ca.vertcat(*outputs))
+    sizes = np.cumsum([0] + [o.numel() for o in outputs])
+    outputs = [merged[sizes[i]:sizes[i + 1]] for i in range(len(outputs))]
+    step = ca.Function(f"{prefix}_step", [state, gains, q, dq, x, dx, reference, h], outputs,
+                       list(STEP_INPUTS), list(STEP_OUTPUTS))
+
+    # the initial state from symbolic estimates and gains, by the controller's own method
+    theta_k0 = ca.SX.sym("theta_k0", controller.n_kinematic)
+    theta_d0 = ca.SX.sym("theta_d0", controller.n_dynamic)
+    clone.theta_k0, clone.theta_d0 = as_objects(theta_k0), as_objects(theta_d0)
+    initial = ca.densify(as_sx(clone.initial_state()))
+    initial_state = ca.Function(f"{prefix}_initial_state", [theta_k0, theta_d0, gains], [initial],
+                                list(INITIAL_INPUTS), ["state"])
+    # the same expressions with the per-call inputs packed in one vector, for the Python
+    # caller: one copy in instead of six (OnlineController's compiled backend)
+    packed = ca.Function(f"{prefix}_packed_step",
+                         [ca.vertcat(state, q, dq, x, dx, reference), gains, h], outputs,
+                         ["packed", "gains", "h"], list(STEP_OUTPUTS))
+    return {step.name(): step, initial_state.name(): initial_state, packed.name(): packed}
+
+
+def prepare_step(controller) -> tuple[ca.Function, dict]:
+    """(the packed step function, how it was obtained) of this controller's structure: from this
+    process's memory, the disk cache, or built now; compiled with the system C compiler, or
+    CasADi's interpreter without one."""
+    global _interpreter_noted
+    check_step_supported(controller)
+    key = structure_key(step_structure(controller))
+    compiler = find_compiler()
+    memo = (key, compiler is not None)
+    if memo in _LOADED:
+        step, info = _LOADED[memo]
+        return step, {**info, "cache_hit": True, "build_s": 0.0, "compile_s": 0.0}
+    root = cache_root()
+    directory = root / key
+    info = {"backend": "compiled", "cache_key": key, "build_s": 0.0, "compile_s": 0.0}
+    if compiler is not None and (directory / "loop.so").is_file():
+        step = load(directory, ("at_packed_step",))[0]
+        info.update(mechanism="compiled", cache_hit=True, cache_directory=str(directory))
+    else:
+        clock = time.perf_counter()
+        functions = build_step_functions(controller)
+        info["build_s"] = time.perf_counter() - clock
+        if compiler is None:
+            if not _interpreter_noted and os.environ.get(COMPILER_ENVIRONMENT, "").lower() != "none":
+                print("note: no C compiler found ($CC, cc, gcc): the compiled controller step "
+                      "runs in CasADi's interpreter (slower, same results)", file=sys.stderr)
+                _interpreter_noted = True
+            step = step_of(functions)
+            info.update(mechanism="interpreted", cache_hit=False, cache_directory=None)
+        else:
+            clock = time.perf_counter()
+            # the packed step only: what this process calls (the export generates the rest)
+            directory = compile_into_cache({"at_packed_step": step_of(functions)}, compiler,
+                                           root, key, STEP_VERSION)
+            info["compile_s"] = time.perf_counter() - clock
+            step = load(directory, ("at_packed_step",))[0]
+            info.update(mechanism="compiled", cache_hit=False, cache_directory=str(directory))
+    _LOADED[memo] = (step, info)
+    return step, info
+
+
+def step_of(functions: dict[str, ca.Function]) -> ca.Function:
+    return functions["at_packed_step"]
+
+
+class CompiledStep:
+    """`controller.output` evaluated by the compiled step: `self(t, measurement, reference,
+    state) -> (tau, rate)`, new arrays each call, SingularJacobianError where the Python right
+    inverse raises it. The gains are read once, here (as the compiled loop reads them per run).
+
+    The evaluation buffer keeps pointers to this object's input arrays, so a call copies the
+    measurement into them and runs the function, with no CasADi object built per call."""
+
+    def __init__(self, controller) -> None:
+        self.function, self.info = prepare_step(controller)
+        n = controller.n
+        ns = controller.initial_state().size
+        self._buffer, self._evaluate = self.function.buffer()
+        self._packed = np.zeros(self.function.size1_in(0))
+        self._gains = np.ascontiguousarray(gain_vector(controller), dtype=float)
+        self._period = np.zeros(1)  # h: state_next is not read here (OnlineController's own)
+        for index, array in enumerate((self._packed, self._gains, self._period)):
+            self._buffer.set_arg(index, memoryview(array))
+        self._tau, self._next, self._rate, self._flags = (np.empty(n), np.empty(ns),
+                                                          np.empty(ns), np.empty(2))
+        for index, array in enumerate((self._tau, self._next, self._rate, self._flags)):
+            self._buffer.set_res(index, memoryview(array))
+
+    def __call__(self, t, measurement, reference, state):
+        np.concatenate((state, measurement.q, measurement.dq, measurement.x, measurement.dx,
+                        reference.x, reference.dx, reference.ddx), out=self._packed)
+        self._evaluate()
+        if self._flags[0]:
+            raise SingularJacobianError(SINGULAR_MESSAGE)
+        return self._tau.copy(), self._rate.copy()
+
+
+def compiled_output(controller) -> CompiledStep:
+    """The per-step evaluation `OnlineController` plugs in for backend="compiled"."""
+    return CompiledStep(controller)
