@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     "study": ("study", "Monte-Carlo study from a TOML spec, serial or on Dask, to results.parquet"),
     "study-report": ("study_report", "rewrite a study's report (study.md, analysis.json, plots) from its results"),
     "identify": ("identify", "identify a robot's dynamic parameters from a torque log (CSV, NPZ)"),
+    "export-c": ("export_c", "write one controller step as dependency-free C99 with a C example harness"),
     "check-model": ("check_model", "verify regressors and Jacobians of a robot against Pinocchio"),
     "serve": ("serve", "browse runs (index, replays, figures) over HTTP on loopback"),
 }
