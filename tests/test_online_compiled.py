@@ -1,0 +1,141 @@
+"""OnlineController(backend="compiled"): the controller's own laws as one compiled step give the
+Python step's torques and states, with the same refusals, timing and checkpoints."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import adaptive_tracking as at
+from adaptive_tracking.compiled import cache
+from adaptive_tracking.controllers.inverse import DampedRightInverse
+from adaptive_tracking.exceptions import (
+    CompiledBackendUnsupported,
+    MeasurementError,
+    ParameterError,
+    SingularJacobianError,
+)
+from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+RATE = 1000.0
+TOLERANCE = 1e-9
+
+
+@pytest.fixture(scope="module")
+def space_robot():
+    return build_scenario(ScenarioConfig(robot="space_robot_2link", payload=0.2, param_error=0.2,
+                                         rate=RATE, duration=1.0))
+
+
+@pytest.fixture
+def interpreted(monkeypatch, tmp_path):
+    """CasADi's interpreter: no compiler run, same expressions."""
+    monkeypatch.setenv("ADAPTIVE_TRACKING_COMPILER", "none")
+    monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(tmp_path / "cache"))
+
+
+def closed_loop(scenario, onlines, ticks, t0=0.0, q=None, dq=None):
+    """Drive the plant with the first controller's torque; every controller sees the same
+    measurements. Returns (torques per controller (ticks, n), q, dq)."""
+    plant = scenario.plant
+    stepper = at.PlantStepper(plant)
+    q = scenario.placement.q0.copy() if q is None else q
+    dq = scenario.placement.dq0.copy() if dq is None else dq
+    torques = [[] for _ in onlines]
+    for tick in range(ticks):
+        t = t0 + tick / RATE
+        x, dx = plant.measure(q, dq)
+        measurement = at.Measurement(q, dq, x, dx)
+        reference = scenario.placement.reference.sample(t)
+        for online, record in zip(onlines, torques):
+            record.append(online.step(t, measurement, reference))
+        q, dq = stepper.advance(t, q, dq, torques[0][-1], 1.0 / RATE)
+    return [np.array(record) for record in torques], q, dq
+
+
+def assert_same(python, compiled):
+    scale = np.maximum(1.0, np.abs(python))
+    assert np.max(np.abs(python - compiled) / scale) <= TOLERANCE
+
+
+@pytest.mark.slow
+def test_compiled_step_on_panda_gives_the_python_torques(robot_models, panda_scenario_config,
+                                                         monkeypatch, tmp_path):
+    """300 steps of panda's closed loop (payload, tool, 30 % error, null-space posture), the
+    step compiled with the system compiler into a fresh cache, then loaded from it."""
+    monkeypatch.delenv("ADAPTIVE_TRACKING_COMPILER", raising=False)
+    monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(tmp_path / "cache"))
+    if cache.find_compiler() is None:
+        pytest.skip("no C compiler")
+    loaded, control_model = robot_models["panda"]
+    panda = build_scenario(dataclasses.replace(panda_scenario_config, duration=1.0), loaded,
+                           control_model)
+    python = at.OnlineController(panda.controller, RATE)
+    compiled = at.OnlineController(panda.controller, RATE, backend="compiled")
+    assert compiled._output.info["mechanism"] == "compiled"
+    assert compiled._output.info["cache_hit"] is False
+    (tau_python, tau_compiled), _, _ = closed_loop(panda, [python, compiled], 300)
+    assert_same(tau_python, tau_compiled)
+    np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-9)
+    assert not np.allclose(python.state, panda.controller.initial_state())  # it adapted
+
+
+def test_interpreted_step_gives_the_python_torques_and_states(interpreted, space_robot):
+    python = at.OnlineController(space_robot.controller, RATE)
+    compiled = at.OnlineController(space_robot.controller, RATE, backend="compiled")
+    assert compiled.backend == "compiled" and compiled._output.info["mechanism"] == "interpreted"
+    (tau_python, tau_compiled), _, _ = closed_loop(space_robot, [python, compiled], 200)
+    assert_same(tau_python, tau_compiled)
+    np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-12)
+    assert np.max(np.abs(tau_python)) > 0.01  # a real torque, not two zeros
+
+
+def test_checkpoints_cross_backends(interpreted, space_robot, tmp_path):
+    """A compiled run's checkpoint continues in a Python controller and vice versa."""
+    compiled = at.OnlineController(space_robot.controller, RATE, backend="compiled")
+    _, q, dq = closed_loop(space_robot, [compiled], 100)
+    path = compiled.save(tmp_path / "compiled.json")
+    python = at.OnlineController(space_robot.controller, RATE)
+    python.load(path)
+    again = at.OnlineController(space_robot.controller, RATE, backend="compiled")
+    again.restore(python.checkpoint())
+    (tau_python, tau_compiled), _, _ = closed_loop(space_robot, [python, again], 50,
+                                                   t0=0.1, q=q, dq=dq)
+    assert_same(tau_python, tau_compiled)
+    assert python.steps == again.steps == 150
+
+
+def test_refusals_and_singular_jacobian_match_the_python_step(interpreted, space_robot):
+    python = at.OnlineController(space_robot.controller, RATE)
+    compiled = at.OnlineController(space_robot.controller, RATE, backend="compiled")
+    q = space_robot.placement.q0
+    x, dx = space_robot.plant.measure(q, np.zeros(3))
+    good = at.Measurement(q.copy(), np.zeros(3), x, dx)
+    reference = space_robot.placement.reference.sample(0.0)
+    messages = []
+    for online in (python, compiled):
+        online.step(0.0, good, reference)
+        before = online.state
+        with pytest.raises(MeasurementError) as refused:
+            online.step(0.001, dataclasses.replace(good, dq=np.array([0.0, np.nan, 0.0])),
+                        reference)
+        messages.append(str(refused.value))
+        # a stretched arm: J_hat is singular, the Python right inverse raises
+        stretched = np.zeros(3)
+        x0, dx0 = space_robot.plant.measure(stretched, np.zeros(3))
+        with pytest.raises(SingularJacobianError) as singular:
+            online.step(0.001, at.Measurement(stretched, np.zeros(3), x0, dx0), reference)
+        messages.append(str(singular.value))
+        np.testing.assert_array_equal(online.state, before)
+    assert messages[:2] == messages[2:]
+
+
+def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot):
+    damped = at.ABTTC(space_robot.control_model, space_robot.controller.gains,
+                      space_robot.theta_k0, space_robot.theta_d0, inverse=DampedRightInverse())
+    with pytest.raises(CompiledBackendUnsupported, match="inverse"):
+        at.OnlineController(damped, RATE, backend="compiled")
+    with pytest.raises(ParameterError, match="backend='fast': choose one of python, compiled"):
+        at.OnlineController(space_robot.controller, RATE, backend="fast")
