@@ -58,10 +58,17 @@ def execute(args: argparse.Namespace, out: Path, shown: Path | None = None, echo
     if not available():
         raise CompiledBackendUnsupported(
             "this installation: CasADi is missing (pip install 'adaptive_tracking[compiled]')")
-    from adaptive_tracking.compiled.export import export_c
+    from adaptive_tracking.compiled.export import check_prefix, export_c
     from adaptive_tracking.compiled.step import check_step_supported
 
     shown = out if shown is None else shown
+    if args.name is not None:
+        check_prefix(args.name)
+    if args.task is not None:  # refused before the scenario is built (placements take seconds)
+        from adaptive_tracking.model.robots import parse_task
+
+        if parse_task(args.task)[1]:
+            raise CompiledBackendUnsupported("pose tasks")
     config = config_from_args(args)
     scenario = build_scenario(config)
     controller = scenario.controller

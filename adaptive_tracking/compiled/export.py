@@ -316,6 +316,13 @@ The numbers of this export (gains, initial estimates, period {period:g} s) are i
 """
 
 
+def check_prefix(prefix: str) -> str:
+    """The C names' prefix, or ParameterError when it is not a C identifier."""
+    if not (prefix.isidentifier() and prefix.isascii()):
+        raise ParameterError(f"--name {prefix!r} is not a C identifier")
+    return prefix
+
+
 def export_c(controller, directory, prefix: str | None = None, period: float = 1e-3,
              joint_names=None, example=None) -> dict[str, Path]:
     """Write the C step, its header, the data header, example.c, layout.json and README.md
@@ -323,9 +330,7 @@ def export_c(controller, directory, prefix: str | None = None, period: float = 1
     (default the controller's name: abttc_step, abttc_initial_state in abttc.c); `example`:
     (q, dq, x, dx, reference (3m)) for the harness's timing run (default zeros, where J_hat
     may well be singular: pass a posture away from singularities)."""
-    prefix = prefix or controller.name
-    if not prefix.isidentifier() or not prefix.isascii():
-        raise ParameterError(f"--name {prefix!r} is not a C identifier")
+    prefix = check_prefix(prefix or controller.name)
     if not (np.isfinite(period) and period > 0):
         raise ParameterError(f"period={period!r} must be a positive number of seconds")
     functions = build_step_functions(controller, prefix)
