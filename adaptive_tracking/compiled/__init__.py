@@ -23,7 +23,9 @@ Jacobians, the paper's analytic model, other controllers.
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
 `loop` (the step, chunk and Lyapunov functions, the structure key), `cache` (code generation,
-the compiler, the disk cache), `runner` (the simulator's loops driving them).
+the compiler, the disk cache), `runner` (the simulator's loops driving them), `step` (one
+controller step alone: `OnlineController(..., backend="compiled")`), `export` (that step as
+C99 files, `adaptive-tracking export-c`).
 
 Cache: see `cache.cache_root()` ($ADAPTIVE_TRACKING_CACHE_DIR, else
 $XDG_CACHE_HOME/adaptive_tracking/compiled); safe to delete.

@@ -143,6 +143,9 @@ def _work(function: ca.Function) -> dict:
 
 def _c_array(name: str, values) -> str:
     values = np.asarray(values, dtype=float).ravel()
+    if not np.all(np.isfinite(values)):
+        raise ParameterError(f"{name} has a non-finite entry ({values.tolist()}); C99 has no "
+                             "literal for it")
     body = ", ".join(repr(float(v)) for v in values) if values.size else "0.0"
     return f"static const double {name}[{max(1, values.size)}] = {{{body}}};\n"
 
