@@ -88,7 +88,7 @@ def main() -> None:
     ticks = ticks_of(scenario, args.steps)
     clock = time.perf_counter()
     compiled = at.OnlineController(controller, rate, backend="compiled")
-    info = compiled._output.info
+    info = compiled.backend_info
     print(f"compiled step ready in {time.perf_counter() - clock:.2f} s ({info['mechanism']}, "
           f"cache hit {info['cache_hit']}, build {info['build_s']:.2f} s, compile "
           f"{info['compile_s']:.2f} s)")

@@ -74,22 +74,32 @@ def test_compiled_step_on_panda_gives_the_python_torques(robot_models, panda_sce
                            control_model)
     python = at.OnlineController(panda.controller, RATE)
     compiled = at.OnlineController(panda.controller, RATE, backend="compiled")
-    assert compiled._output.info["mechanism"] == "compiled"
-    assert compiled._output.info["cache_hit"] is False
+    assert compiled.backend_info["mechanism"] == "compiled"
+    assert compiled.backend_info["cache_hit"] is False
     (tau_python, tau_compiled), _, _ = closed_loop(panda, [python, compiled], 300)
     assert_same(tau_python, tau_compiled)
     np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-9)
     assert not np.allclose(python.state, panda.controller.initial_state())  # it adapted
 
 
-def test_interpreted_step_gives_the_python_torques_and_states(interpreted, space_robot):
-    python = at.OnlineController(space_robot.controller, RATE)
-    compiled = at.OnlineController(space_robot.controller, RATE, backend="compiled")
-    assert compiled.backend == "compiled" and compiled._output.info["mechanism"] == "interpreted"
-    (tau_python, tau_compiled), _, _ = closed_loop(space_robot, [python, compiled], 200)
+@pytest.mark.parametrize("name", ["abttc", "ajac"])
+def test_interpreted_step_gives_the_python_torques_and_states(interpreted, space_robot, name):
+    controller = at.controller_registry.get(name).build(
+        space_robot.control_model, None, space_robot.theta_k0, space_robot.theta_d0) \
+        if name == "ajac" else space_robot.controller
+    python = at.OnlineController(controller, RATE)
+    compiled = at.OnlineController(controller, RATE, backend="compiled")
+    assert compiled.backend == "compiled" and compiled.backend_info["mechanism"] == "interpreted"
+    assert python.backend_info == {"backend": "python"}
+    (tau_python, tau_compiled), q, dq = closed_loop(space_robot, [python, compiled], 200)
     assert_same(tau_python, tau_compiled)
     np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-12)
     assert np.max(np.abs(tau_python)) > 0.01  # a real torque, not two zeros
+    # a call three periods late is integrated over the time that really elapsed, alike
+    (late_python, late_compiled), _, _ = closed_loop(space_robot, [python, compiled], 1,
+                                                     t0=0.202, q=q, dq=dq)
+    assert_same(late_python, late_compiled)
+    np.testing.assert_allclose(compiled.last_state, python.last_state, rtol=0, atol=1e-12)
 
 
 def test_checkpoints_cross_backends(interpreted, space_robot, tmp_path):

@@ -109,6 +109,8 @@ class OnlineController:
             self._limit = limit
         self.backend = backend
         self._output = step_evaluation(controller, backend)
+        # how the step was obtained (compiled: mechanism, cache hit, build and compile times)
+        self.backend_info = dict(getattr(self._output, "info", {"backend": backend}))
         self.reset()
 
     # ------------------------------------------------------------------ state
