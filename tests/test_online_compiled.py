@@ -75,7 +75,8 @@ def test_compiled_step_on_panda_gives_the_python_torques(robot_models, panda_sce
     python = at.OnlineController(panda.controller, RATE)
     compiled = at.OnlineController(panda.controller, RATE, backend="compiled")
     assert compiled.backend_info["mechanism"] == "compiled"
-    assert compiled.backend_info["cache_hit"] is False
+    again = at.OnlineController(panda.controller, RATE, backend="compiled")
+    assert again.backend_info["cache_hit"] is True and again.backend_info["compile_s"] == 0.0
     (tau_python, tau_compiled), _, _ = closed_loop(panda, [python, compiled], 300)
     assert_same(tau_python, tau_compiled)
     np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-9)
