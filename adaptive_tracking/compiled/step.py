@@ -16,8 +16,9 @@ cache (`cache`) exactly as the loop's structure keys the loop.
 
 `CompiledStep(controller)` is the per-step evaluation `OnlineController(..., backend="compiled")`
 uses in place of `controller.output`: it takes and returns the same numbers, refuses the same
-way (SingularJacobianError where the Python right inverse raises it), and costs a few
-microseconds per call on panda. What the compiled laws do not cover is refused with
+way (SingularJacobianError where the Python right inverse raises it); on panda a call costs
+about 8 us on a loaded 2-core machine, of which the C code is about 2 us and copying the
+inputs into one vector about 2 us (benchmarks/bench_user_loop.py). What the compiled laws do not cover is refused with
 CompiledBackendUnsupported before any work (`laws.check_supported`, `models.check_model_supported`).
 
 Units: q rad (m for prismatic joints), dq rad/s, x m, dx m/s, x_d'' m/s^2, h s, tau N m (N).
@@ -138,22 +139,18 @@ def prepare_step(controller) -> tuple[ca.Function, dict]:
                 print("note: no C compiler found ($CC, cc, gcc): the compiled controller step "
                       "runs in CasADi's interpreter (slower, same results)", file=sys.stderr)
                 _interpreter_noted = True
-            step = step_of(functions)
+            step = functions["at_packed_step"]
             info.update(mechanism="interpreted", cache_hit=False, cache_directory=None)
         else:
             clock = time.perf_counter()
             # the packed step only: what this process calls (the export generates the rest)
-            directory = compile_into_cache({"at_packed_step": step_of(functions)}, compiler,
+            directory = compile_into_cache({"at_packed_step": functions["at_packed_step"]}, compiler,
                                            root, key, STEP_VERSION)
             info["compile_s"] = time.perf_counter() - clock
             step = load(directory, ("at_packed_step",))[0]
             info.update(mechanism="compiled", cache_hit=False, cache_directory=str(directory))
     _LOADED[memo] = (step, info)
     return step, info
-
-
-def step_of(functions: dict[str, ca.Function]) -> ca.Function:
-    return functions["at_packed_step"]
 
 
 class CompiledStep:
