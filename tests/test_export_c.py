@@ -77,7 +77,8 @@ def test_export_writes_the_files_and_a_layout_that_matches_the_controller(export
     assert step["inputs"][2]["entries"] == scenario.meta["joint_names"]
     assert layout["period"] == pytest.approx(1.0 / RATE)
     assert len(layout["values"]["gains"]) == sizes["gains"]
-    assert "cc -std=c99 -O2 -o example example.c abttc.c -lm" in (exported / "README.md").read_text()
+    readme = (exported / "README.md").read_text()
+    assert "cc -std=c99 -O2 -o example example.c abttc.c -lm" in readme
 
 
 def test_generated_code_needs_only_libm(exported, compiler):

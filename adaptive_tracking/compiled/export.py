@@ -80,9 +80,8 @@ def layout_of(controller, functions: dict[str, ca.Function], prefix: str,
     """The JSON description of the exported functions' inputs and outputs."""
     n, m = controller.n, controller.m
     joints = list(joint_names) if joint_names is not None else [f"joint{i}" for i in range(n)]
-    axes = [TASK_AXES[int(r)] if int(r) < 3 else f"axis{int(r)}"
-            for r in getattr(controller.model.kinematic, "task_rows", range(m))] \
-        if getattr(controller.model, "kinematic", None) is not None else [f"axis{i}" for i in range(m)]
+    rows = getattr(getattr(controller.model, "kinematic", None), "task_rows", range(m))
+    axes = [TASK_AXES[int(r)] if int(r) < 3 else f"axis{int(r)}" for r in rows]
     state = _state_entries(controller)
     gains = _gain_entries(controller)
     described = {

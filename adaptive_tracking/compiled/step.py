@@ -18,8 +18,9 @@ cache (`cache`) exactly as the loop's structure keys the loop.
 uses in place of `controller.output`: it takes and returns the same numbers, refuses the same
 way (SingularJacobianError where the Python right inverse raises it); on panda a call costs
 about 8 us on a loaded 2-core machine, of which the C code is about 2 us and copying the
-inputs into one vector about 2 us (benchmarks/bench_user_loop.py). What the compiled laws do not cover is refused with
-CompiledBackendUnsupported before any work (`laws.check_supported`, `models.check_model_supported`).
+inputs into one vector about 2 us (benchmarks/bench_user_loop.py). What the compiled laws do
+not cover is refused with CompiledBackendUnsupported before any work (`laws.check_supported`,
+`models.check_model_supported`).
 
 Units: q rad (m for prismatic joints), dq rad/s, x m, dx m/s, x_d'' m/s^2, h s, tau N m (N).
 """
@@ -135,7 +136,8 @@ def prepare_step(controller) -> tuple[ca.Function, dict]:
         functions = build_step_functions(controller)
         info["build_s"] = time.perf_counter() - clock
         if compiler is None:
-            if not _interpreter_noted and os.environ.get(COMPILER_ENVIRONMENT, "").lower() != "none":
+            quiet = os.environ.get(COMPILER_ENVIRONMENT, "").lower() == "none"
+            if not (_interpreter_noted or quiet):
                 print("note: no C compiler found ($CC, cc, gcc): the compiled controller step "
                       "runs in CasADi's interpreter (slower, same results)", file=sys.stderr)
                 _interpreter_noted = True
@@ -144,8 +146,8 @@ def prepare_step(controller) -> tuple[ca.Function, dict]:
         else:
             clock = time.perf_counter()
             # the packed step only: what this process calls (the export generates the rest)
-            directory = compile_into_cache({"at_packed_step": functions["at_packed_step"]}, compiler,
-                                           root, key, STEP_VERSION)
+            directory = compile_into_cache({"at_packed_step": functions["at_packed_step"]},
+                                           compiler, root, key, STEP_VERSION)
             info["compile_s"] = time.perf_counter() - clock
             step = load(directory, ("at_packed_step",))[0]
             info.update(mechanism="compiled", cache_hit=False, cache_directory=str(directory))
