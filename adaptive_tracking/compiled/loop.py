@@ -102,8 +102,7 @@ def _frame_structure(model, frame_id: int, with_offset: bool = True) -> list:
 
 
 def controller_structure(controller) -> dict:
-    """The controller's part of the structure (JSON-safe; floats exact through repr): what
-    the compiled loop and the compiled controller step (`step`) compile in."""
+    """The controller's part of `structure_of`, also what `step` compiles in (JSON-safe)."""
     control_model = controller.model
     kinematic, dynamic = control_model.kinematic, control_model.dynamic
     estimate, columns = kinematic.structure, dynamic.structure
@@ -141,10 +140,8 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
     """Everything compiled into the loop (JSON-safe; floats exact through repr)."""
     return {
         **controller_structure(controller),
-        "chunk": CHUNK,
-        "lyapunov_block": LYAPUNOV_BLOCK,
-        "mode": mode,
-        "substeps": int(substeps),
+        "chunk": CHUNK, "lyapunov_block": LYAPUNOV_BLOCK,
+        "mode": mode, "substeps": int(substeps),
         "plant_model": _model_structure(plant.model),
         "plant_frame": _frame_structure(plant.model, plant.frame_id, with_offset=False),
         "plant_rows": np.asarray(plant.task_rows).tolist(),
