@@ -150,3 +150,11 @@ def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot
         at.OnlineController(damped, RATE, backend="compiled")
     with pytest.raises(ParameterError, match="backend='fast': choose one of python, compiled"):
         at.OnlineController(space_robot.controller, RATE, backend="fast")
+
+
+def test_without_casadi_the_compiled_step_says_so(monkeypatch, space_robot):
+    from adaptive_tracking import compiled
+
+    monkeypatch.setattr(compiled, "available", lambda: False)
+    with pytest.raises(CompiledBackendUnsupported, match="CasADi is missing"):
+        at.OnlineController(space_robot.controller, RATE, backend="compiled")

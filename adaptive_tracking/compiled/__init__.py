@@ -49,6 +49,21 @@ def available() -> bool:
     return True
 
 
+def _require_casadi() -> None:
+    if not available():
+        raise CompiledBackendUnsupported(
+            "this installation: CasADi is missing (pip install 'adaptive_tracking[compiled]')")
+
+
+def online_output(controller):
+    """`OnlineController(..., backend="compiled")`'s per-step evaluation (`step.CompiledStep`),
+    or CompiledBackendUnsupported naming what is not covered (CasADi missing included)."""
+    _require_casadi()
+    from adaptive_tracking.compiled.step import CompiledStep
+
+    return CompiledStep(controller)
+
+
 class PreparedRun:
     """A CompiledLoop bound to one simulate() call: `run(...)` drives it, `describe()` says how
     it was obtained (cache hit, compile and load times)."""
@@ -75,9 +90,7 @@ class PreparedRun:
 def prepare_run(plant, controller, mode: str, substeps: int, measurement_model=None) -> PreparedRun:
     """The compiled loop for a simulate() call, or CompiledBackendUnsupported naming what is
     not covered (before any work)."""
-    if not available():
-        raise CompiledBackendUnsupported(
-            "this installation: CasADi is missing (pip install 'adaptive_tracking[compiled]')")
+    _require_casadi()
     if measurement_model is not None:
         raise CompiledBackendUnsupported("the camera model (measurement models)")
     from adaptive_tracking.compiled.loop import prepare

@@ -185,8 +185,3 @@ class CompiledStep:
         if self._flags[0]:
             raise SingularJacobianError(SINGULAR_MESSAGE)
         return self._tau.copy(), self._rate.copy()
-
-
-def compiled_output(controller) -> CompiledStep:
-    """The per-step evaluation `OnlineController` plugs in for backend="compiled"."""
-    return CompiledStep(controller)

@@ -60,7 +60,7 @@ CHECKPOINT_FORMAT = "adaptive_tracking.OnlineController/1"
 # backend -> "module:function" building the per-step evaluation (controller -> callable with
 # controller.output's signature), imported on first use as the controller registry imports its
 # default-gain rules: the compiled backend is a layer above the controllers
-STEP_BACKENDS = {"compiled": "adaptive_tracking.compiled.step:compiled_output"}
+STEP_BACKENDS = {"compiled": "adaptive_tracking.compiled:online_output"}
 
 
 def step_evaluation(controller: Controller, backend: str):
