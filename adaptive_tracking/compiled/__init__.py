@@ -23,7 +23,9 @@ Jacobians, the paper's analytic model, other controllers.
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
 `loop` (the step, chunk and Lyapunov functions, the structure key), `cache` (code generation,
-the compiler, the disk cache), `runner` (the simulator's loops driving them).
+the compiler, the disk cache), `runner` (the simulator's loops driving them), `step` (one
+controller step alone: `OnlineController(..., backend="compiled")`), `export` (that step as
+C99 files, `adaptive-tracking export-c`).
 
 Cache: see `cache.cache_root()` ($ADAPTIVE_TRACKING_CACHE_DIR, else
 $XDG_CACHE_HOME/adaptive_tracking/compiled); safe to delete.
@@ -45,6 +47,21 @@ def available() -> bool:
     except ImportError:
         return False
     return True
+
+
+def _require_casadi() -> None:
+    if not available():
+        raise CompiledBackendUnsupported(
+            "this installation: CasADi is missing (pip install 'adaptive_tracking[compiled]')")
+
+
+def online_output(controller):
+    """`OnlineController(..., backend="compiled")`'s per-step evaluation (`step.CompiledStep`),
+    or CompiledBackendUnsupported naming what is not covered (CasADi missing included)."""
+    _require_casadi()
+    from adaptive_tracking.compiled.step import CompiledStep
+
+    return CompiledStep(controller)
 
 
 class PreparedRun:
@@ -73,9 +90,7 @@ class PreparedRun:
 def prepare_run(plant, controller, mode: str, substeps: int, measurement_model=None) -> PreparedRun:
     """The compiled loop for a simulate() call, or CompiledBackendUnsupported naming what is
     not covered (before any work)."""
-    if not available():
-        raise CompiledBackendUnsupported(
-            "this installation: CasADi is missing (pip install 'adaptive_tracking[compiled]')")
+    _require_casadi()
     if measurement_model is not None:
         raise CompiledBackendUnsupported("the camera model (measurement models)")
     from adaptive_tracking.compiled.loop import prepare
