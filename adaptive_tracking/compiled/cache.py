@@ -23,7 +23,9 @@ from pathlib import Path
 
 import casadi as ca
 
-CACHE_ENVIRONMENT = "ADAPTIVE_TRACKING_CACHE_DIR"
+from adaptive_tracking.io.disk_cache import CACHE_ENVIRONMENT  # noqa: F401 (its name here)
+from adaptive_tracking.io.disk_cache import cache_root as _shared_cache_root
+
 COMPILER_ENVIRONMENT = "ADAPTIVE_TRACKING_COMPILER"
 # -march=native: 1.5-1.8x faster loops on this machine (the generated code is long straight
 # lines of scalar arithmetic the vector units take well); the CPU is part of the cache key.
@@ -32,12 +34,9 @@ FUNCTION_NAMES = ("at_step", "at_chunk", "at_lyapunov")
 
 
 def cache_root() -> Path:
-    """Where compiled loops are kept (module docstring)."""
-    override = os.environ.get(CACHE_ENVIRONMENT)
-    if override:
-        return Path(override)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "adaptive_tracking" / "compiled"
+    """Where compiled loops are kept (module docstring; the lookup is shared with the model
+    structure cache, `adaptive_tracking.io.disk_cache`)."""
+    return _shared_cache_root("compiled")
 
 
 def cpu_fingerprint() -> str:

@@ -77,6 +77,7 @@ import numpy as np
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.model.joint_coordinates import JointCoordinates
 from adaptive_tracking.io.validation import positive_number
+from adaptive_tracking.model.structure_cache import cached_base_columns, model_digest
 
 INERTIA_PARAMETER_SUFFIXES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
 DEFAULT_MODEL_COULOMB_WIDTH = 0.05  # rad/s: see JointTerms
@@ -270,13 +271,21 @@ class DynamicRegressor:
         # (kind, DoF) of every full column after the inertias
         self._extra_columns = [(kind, int(i)) for kind, dofs in self._extra for i in dofs]
 
-        rng = np.random.default_rng(seed)
-        configurations = self.coordinates.random_configurations(samples, seed=seed)
-        # one draw, the same stream as a velocity then an acceleration draw per sample
-        velocities, accelerations = rng.standard_normal((samples, 2, self.n)).transpose(1, 0, 2)
-        stacked = self._full_rnea_regressors(configurations, velocities, accelerations)
-        with single_blas_thread():
-            self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
+        def factor_sampled_regressor():
+            rng = np.random.default_rng(seed)
+            configurations = self.coordinates.random_configurations(samples, seed=seed)
+            # one draw, the same stream as a velocity then an acceleration draw per sample
+            velocities, accelerations = rng.standard_normal(
+                (samples, 2, self.n)).transpose(1, 0, 2)
+            stacked = self._full_rnea_regressors(configurations, velocities, accelerations)
+            with single_blas_thread():
+                return pivoted_qr_base_columns(stacked)
+
+        # the selection depends on the model and these settings only: kept on disk per machine
+        key = model_digest(model, "dynamic", samples, seed, terms.armature, terms.viscous,
+                           terms.coulomb, repr(terms.coulomb_width), self.n_full)
+        self.base_indices, self.dependent_indices, self.E = cached_base_columns(
+            key, self.n_full, factor_sampled_regressor)
         self.n_base = int(self.base_indices.size)
         self.parameter_names: list[str] = [names[i] for i in self.base_indices]
         # Base columns split by origin: inertia columns come from the torque regressor; the

@@ -58,6 +58,7 @@ from adaptive_tracking.model.dynamics import (
 )
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.model.joint_coordinates import JointCoordinates
+from adaptive_tracking.model.structure_cache import cached_base_columns, model_digest
 
 KINEMATIC_MODES = ("structured", "full")
 _AXIS_NAMES = ("x", "y", "z")
@@ -173,13 +174,21 @@ class KinematicRegressor:
 
         # Base (identifiable) set from seeded random states within the limits.
         if self.n_full:
-            rng = np.random.default_rng(seed)
-            configurations = self.coordinates.random_configurations(samples, seed=seed)
-            # one (samples, n) draw is the same stream as one (n,) draw per sample
-            velocities = rng.standard_normal((samples, self.n))
-            stacked = self._full_regressors(configurations, velocities).reshape(-1, self.n_full)
-            with single_blas_thread():
-                self.base_indices, self.dependent_indices, self.E = pivoted_qr_base_columns(stacked)
+            def factor_sampled_regressor():
+                rng = np.random.default_rng(seed)
+                configurations = self.coordinates.random_configurations(samples, seed=seed)
+                # one (samples, n) draw is the same stream as one (n,) draw per sample
+                velocities = rng.standard_normal((samples, self.n))
+                stacked = self._full_regressors(configurations, velocities).reshape(
+                    -1, self.n_full)
+                with single_blas_thread():
+                    return pivoted_qr_base_columns(stacked)
+
+            # the selection depends on the model and these settings only: kept on disk
+            key = model_digest(model, "kinematic", self.frame_id, self.task_rows.tolist(), mode,
+                               self.unknown_tool_offset, samples, seed, self.n_full)
+            self.base_indices, self.dependent_indices, self.E = cached_base_columns(
+                key, self.n_full, factor_sampled_regressor)
         else:
             self.base_indices = np.zeros(0, dtype=int)
             self.dependent_indices = np.zeros(0, dtype=int)
