@@ -26,14 +26,21 @@ d/dt(J^+ w) = (d/dt J^+) w + J^+ w', the derivative of the formula actually used
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
 
 from adaptive_tracking.exceptions import ParameterError, SingularJacobianError
 
-_potrf = lapack.dpotrf
-_potri = lapack.dpotri
-_getrf = lapack.dgetrf
-_getrs = lapack.dgetrs
+# LAPACK routines by name, fetched on first use: scipy.linalg costs 0.3-0.9 s to import, and
+# the position tasks that most runs track (m <= 3) never call it (closed forms below).
+_LAPACK: dict = {}
+
+
+def _lapack(name: str):
+    routine = _LAPACK.get(name)
+    if routine is None:
+        from scipy.linalg import lapack
+
+        routine = _LAPACK[name] = getattr(lapack, name)
+    return routine
 
 _SINGULAR = (
     "J_hat is singular (J_hat J_hat^T not numerically positive definite); use "
@@ -99,10 +106,10 @@ def spd_inverse(a: np.ndarray, tolerance: float, check=require_well_posed) -> np
     if m == 1:
         check(a[0, 0] > 0.0)
         return 1.0 / a
-    chol, info = _potrf(a)
+    chol, info = _lapack("dpotrf")(a)
     if info != 0 or np.diagonal(chol).min() ** 2 <= tolerance * np.trace(a):
         raise SingularJacobianError(_SINGULAR)
-    inverse, _ = _potri(chol)  # upper triangle of A^-1
+    inverse, _ = _lapack("dpotri")(chol)  # upper triangle of A^-1
     return np.triu(inverse) + np.triu(inverse, 1).T
 
 
@@ -197,7 +204,7 @@ class Factorization:
     def apply(self, w: np.ndarray) -> np.ndarray:
         """J^+ w, shape (n,)."""
         if self._lu is not None:
-            return _getrs(self._lu, self._piv, w)[0]
+            return _lapack("dgetrs")(self._lu, self._piv, w)[0]
         return self.a_inverse.dot(w).dot(self.J)  # J^T A^-1 w
 
     def apply_with_rate(self, w: np.ndarray, wdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,8 +212,8 @@ class Factorization:
         J, Jdot = self.J, self.Jdot
         if self._lu is not None:
             # Square: phi = J^-1 w, phi' = J^-1 (w' - J' phi).
-            phi = _getrs(self._lu, self._piv, w)[0]
-            return phi, _getrs(self._lu, self._piv, wdot - Jdot.dot(phi))[0]
+            phi = _lapack("dgetrs")(self._lu, self._piv, w)[0]
+            return phi, _lapack("dgetrs")(self._lu, self._piv, wdot - Jdot.dot(phi))[0]
         return _apply_with_rate(J, Jdot, self.a_inverse, w, wdot, self.damping_rate)
 
     def nullspace_with_rate(
@@ -250,7 +257,7 @@ class RightInverse:
             raise SingularJacobianError(
                 f"J_hat is {m}x{n}: the task has more axes than the robot has joints"
             )
-        lu, piv, info = _getrf(J)
+        lu, piv, info = _lapack("dgetrf")(J)
         diag = np.abs(np.diagonal(lu))
         if info != 0 or diag.min() <= self.tolerance * max(diag.max(), 1e-300):
             raise SingularJacobianError("J_hat is singular (square case)")

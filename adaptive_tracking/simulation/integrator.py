@@ -56,10 +56,13 @@ def damping_rate(plant, q: np.ndarray) -> tuple[float, int]:
         slope = slope + np.asarray(friction.coulomb, dtype=float) / friction.coulomb_width
     if not np.any(slope > 0):
         return 0.0, -1
-    import scipy.linalg
-
     mass = np.asarray(plant.mass_matrix(q), dtype=float)
-    rates, modes = scipy.linalg.eigh(np.diag(slope), 0.5 * (mass + mass.T))
+    # D x = lambda M x with M = L L^T is the symmetric L^-1 D L^-T y = lambda y, x = L^-T y
+    # (numpy only: scipy.linalg's import would cost a run 0.3-0.9 s for this one call)
+    lower = np.linalg.cholesky(0.5 * (mass + mass.T))
+    scaled = np.linalg.solve(lower, np.diag(slope))
+    rates, vectors = np.linalg.eigh(np.linalg.solve(lower, scaled.T))
+    modes = np.linalg.solve(lower.T, vectors)
     return float(rates[-1]), int(np.argmax(np.abs(modes[:, -1])))
 
 
