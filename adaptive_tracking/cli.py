@@ -1,7 +1,7 @@
 """The `adaptive-tracking` command: a thin dispatcher over `adaptive_tracking.commands.*`.
 
 Each subcommand module defines `add_arguments(parser)` and `run(args) -> int` and imports its
-heavy dependencies (pinocchio, meshcat, yourdfpy, matplotlib) inside `run`, so `--help` is fast.
+heavy dependencies (pinocchio, meshcat, matplotlib) inside `run`, so `--help` is fast.
 User errors (`AdaptiveTrackingError`) print as one line on stderr with exit code 2.
 """
 

@@ -1,4 +1,4 @@
-"""The true robot's URDF (adaptive_tracking.model.urdf_edit, written with yourdfpy) as an independent
+"""The true robot's URDF (adaptive_tracking.model.urdf_edit, written with lxml) as an independent
 cross-check of the Pinocchio edit that builds the true plant (scenario.build_true_plant): loaded
 back by robots.load_robot, it must give the same mass matrix, gravity, inverse dynamics, tool-tip
 placement and Jacobian on random configurations (panda, ur5, z1 and a random chain; payload,

@@ -13,7 +13,7 @@ tool and parameter error, end to end.
 Writes into DIR what `paper` writes: metrics.json ({"<controller>": {...}} with the same keys,
 plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html, and
 true_robot.urdf: the true robot (nominal URDF + `tool_tip` link + payload sphere + perturbed
-lengths, written with yourdfpy by `adaptive_tracking.model.urdf_edit`; its task frame is `tool_tip`),
+lengths, written with lxml by `adaptive_tracking.model.urdf_edit`; its task frame is `tool_tip`),
 which the replay draws with its tool and payload (the nominal robot if the export fails). The
 scenario
 (true plant, knowledge, placement) is `adaptive_tracking.scenario`; the gains are

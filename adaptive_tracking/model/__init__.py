@@ -3,7 +3,7 @@ and from it what a controller may know.
 
     robots             the registry of named robots and `load` (URDF + task frame + axes + gravity)
     urdf_checks        checks of a URDF's inertias and limits before it is used
-    urdf_edit          edited URDFs: payloads, tools, perturbed "true" robots (yourdfpy)
+    urdf_edit          edited URDFs: payloads, tools, perturbed "true" robots (lxml)
     joint_coordinates  continuous joints' (cos, sin) coordinates and the tangent space
     dynamics           the Slotine-Li dynamic regressor Y_d reduced to base parameters, joint terms
     kinematics         the kinematic regressor Y_k, the estimated Jacobian J_hat and its rate

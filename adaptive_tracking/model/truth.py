@@ -5,11 +5,11 @@ frame, optionally with seeded perturbations of the link lengths.
 
 The plant is edited through Pinocchio's model API (a deep copy of the nominal `pin.Model`:
 payload inertia added to the parent joint's inertia, a new frame for the tool tip, joint
-placements scaled), not by rewriting the URDF with yourdfpy: the nominal model already has its
+placements scaled), not by rewriting the URDF: the nominal model already has its
 fixed links merged and its locked joints removed, so editing it keeps the joint tree identical to
 the controller's model by construction (the base-parameter maps apply unchanged), is exact (no
 float formatting round trip), and costs microseconds. `adaptive_tracking.model.urdf_edit` writes the
-same truth as a URDF with yourdfpy, and tests/test_urdf_edit.py checks the two agree.
+same truth as a URDF (lxml), and tests/test_urdf_edit.py checks the two agree.
 
 Units: SI (m, kg, kg m^2).
 """

@@ -1,10 +1,11 @@
-"""URDF of the TRUE robot of a scenario, written with yourdfpy: the nominal URDF plus the tool and
+"""URDF of the TRUE robot of a scenario, written with lxml: the nominal URDF plus the tool and
 the payload (and the perturbed link lengths), for users to inspect and reuse, for replays that
 draw the tool and the payload, and as an independent cross-check of the Pinocchio edit that
 `adaptive_tracking.model.truth.build_true_plant` makes (the plant itself stays that edit).
 
 `write_true_robot_urdf(nominal_spec, out_path, payload_mass, tool_offset, ...)` loads the nominal
-URDF with yourdfpy (no scene graph, no meshes) and adds
+URDF's XML tree with lxml (every element kept as written: mimic, safety_controller, transmission,
+gazebo...) and adds
 
 - a link `tool_tip` (the new task frame), fixed to the URDF link that carries the nominal task
   frame (a link, a fixed joint's child, or a moving joint's child: resolved from the Pinocchio
@@ -29,19 +30,19 @@ place): tip origin = F^-1 F_scaled (I, offset), with F the task frame's placemen
 
 Mesh filenames are rewritten to absolute paths (resolved with the nominal spec's package dirs or
 relative to the nominal URDF), so the file is readable from anywhere by any tool; a mesh that
-cannot be found keeps its URI (the spec keeps the package dirs). Joint sub-elements yourdfpy does
-not write back (mimic, calibration, safety_controller) and top-level elements it does not parse
-(transmission, gazebo) are copied verbatim from the nominal file.
+cannot be found keeps its URI (the spec keeps the package dirs). A scaled joint's origin gets a
+new xyz (its rpy text is kept); new numbers are written as Python's repr (exact round trip).
 
-`yourdfpy` is imported lazily (about 1.3 s). Units: SI (kg, m, kg m^2).
+Why lxml and not yourdfpy (which wrote this file before): yourdfpy imports trimesh, 1-2 s of
+every `run` for a file the run itself never reads; lxml costs ~45 ms and edits the tree in place,
+so nothing the nominal file says is dropped. Units: SI (kg, m, kg m^2).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -53,9 +54,6 @@ PAYLOAD_LINK = "payload"
 TRUE_ROBOT_FILENAME = "true_robot.urdf"
 TOOL_RGBA = (0.25, 0.27, 0.30, 1.0)
 PAYLOAD_RGBA = (0.95, 0.55, 0.10, 0.55)  # see-through: the tool tip and paths show
-# Joint sub-elements and top-level elements yourdfpy 0.0.60 drops when writing.
-_JOINT_EXTRAS = ("mimic", "calibration", "safety_controller")
-_WRITTEN_TOP_LEVEL = ("link", "joint", "material")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -132,29 +130,8 @@ def _attachment_link(task_link: str, joints: list, joint_map: dict):
             raise ParameterError(
                 f"task link {task_link!r} shares its name with a joint and hangs from a moving "
                 "joint: the true-robot URDF export cannot attach the tool unambiguously")
-        origin = np.eye(4) if joint.origin is None else joint.origin
-        link, placement = joint.parent, _se3(origin) * placement
+        link, placement = joint.parent, _se3(joint.origin) * placement
     return link, placement
-
-
-def _tool_visual(start: np.ndarray, end: np.ndarray, yourdfpy) -> Any | None:
-    """A thin cylinder from `start` to `end` (m, in the tool tip's link), None for a null tool."""
-    vector = np.asarray(end, dtype=float) - np.asarray(start, dtype=float)
-    length = float(np.linalg.norm(vector))
-    if length < 1e-9:
-        return None
-    z = vector / length
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    rotation = np.column_stack([x, np.cross(z, x), z])
-    radius = float(np.clip(0.05 * length, 0.002, 0.008))
-    return yourdfpy.Visual(
-        name="tool",
-        origin=_homogeneous(rotation, (np.asarray(start) + np.asarray(end)) / 2.0),
-        geometry=yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=radius, length=length)),
-        material=yourdfpy.Material(name="tool_grey", color=yourdfpy.Color(np.array(TOOL_RGBA))),
-    )
 
 
 def _scaled_joint_origins(model, frame_id: int, factors: np.ndarray, joint_map: dict) -> dict:
@@ -175,8 +152,7 @@ def _scaled_joint_origins(model, frame_id: int, factors: np.ndarray, joint_map: 
         if name not in joint_map:
             raise ParameterError(f"joint {name!r} of the model is not in the URDF: cannot "
                                  "export its length perturbation")
-        origin = joint_map[name].origin
-        origin = np.eye(4) if origin is None else np.asarray(origin, dtype=float)
+        origin = np.asarray(joint_map[name].origin, dtype=float)
         placement = model.jointPlacements[joint]
         prefix = placement * _se3(origin).inverse()  # static path from the parent joint
         translation = prefix.rotation.T @ (factor * placement.translation - prefix.translation)
@@ -184,25 +160,110 @@ def _scaled_joint_origins(model, frame_id: int, factors: np.ndarray, joint_map: 
     return origins
 
 
-def _copy_unwritten_elements(source_path: Path, written) -> None:
-    """Copy from the nominal file what yourdfpy does not write back (see module docstring)."""
-    import copy
+def _numbers(text: str | None, count: int) -> np.ndarray:
+    values = np.zeros(count) if text is None else np.array(text.split(), dtype=float)
+    if values.shape != (count,):
+        raise ValueError(f"expected {count} numbers, got {text!r}")
+    return values
 
+
+def _text(values) -> str:
+    """Numbers as URDF attribute text, each as repr (exact round trip)."""
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def _origin_matrix(element) -> np.ndarray:
+    """The 4x4 of an element's <origin xyz rpy> (identity when absent)."""
+    import pinocchio as pin
+
+    origin = element.find("origin")
+    if origin is None:
+        return np.eye(4)
+    rpy = _numbers(origin.get("rpy"), 3)
+    return _homogeneous(pin.rpy.rpyToMatrix(*rpy), _numbers(origin.get("xyz"), 3))
+
+
+def _origin_element(matrix: np.ndarray):
+    import pinocchio as pin
     from lxml import etree
 
-    source = etree.parse(str(source_path), etree.XMLParser(remove_blank_text=True)).getroot()
-    root = written.getroot()
-    joints = {j.get("name"): j for j in root.findall("joint")}
-    for joint in source.findall("joint"):
-        target = joints.get(joint.get("name"))
-        if target is None:
-            continue
-        for tag in _JOINT_EXTRAS:
-            for element in joint.findall(tag):
-                target.append(copy.deepcopy(element))
-    for element in source:
-        if isinstance(element.tag, str) and element.tag not in _WRITTEN_TOP_LEVEL:
-            root.append(copy.deepcopy(element))
+    matrix = np.asarray(matrix, dtype=float)
+    return etree.Element("origin", xyz=_text(matrix[:3, 3]),
+                         rpy=_text(pin.rpy.matrixToRpy(matrix[:3, :3])))
+
+
+@dataclass(frozen=True)
+class _Joint:
+    """What the export reads of a URDF <joint>: name, type, parent and child links, origin."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    origin: np.ndarray
+
+
+def _read_joint(element) -> _Joint:
+    parent, child = element.find("parent"), element.find("child")
+    return _Joint(name=element.get("name"), type=element.get("type", ""),
+                  parent=None if parent is None else parent.get("link"),
+                  child=None if child is None else child.get("link"),
+                  origin=_origin_matrix(element))
+
+
+def _tool_visual(start: np.ndarray, end: np.ndarray):
+    """A <visual>: a thin cylinder from `start` to `end` (m, in the tool tip's link), None for
+    a null tool."""
+    from lxml import etree
+
+    vector = np.asarray(end, dtype=float) - np.asarray(start, dtype=float)
+    length = float(np.linalg.norm(vector))
+    if length < 1e-9:
+        return None
+    z = vector / length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    rotation = np.column_stack([x, np.cross(z, x), z])
+    radius = float(np.clip(0.05 * length, 0.002, 0.008))
+    visual = etree.Element("visual", name="tool")
+    visual.append(_origin_element(
+        _homogeneous(rotation, (np.asarray(start) + np.asarray(end)) / 2.0)))
+    geometry = etree.SubElement(visual, "geometry")
+    etree.SubElement(geometry, "cylinder", radius=repr(radius), length=repr(length))
+    material = etree.SubElement(visual, "material", name="tool_grey")
+    etree.SubElement(material, "color", rgba=_text(TOOL_RGBA))
+    return visual
+
+
+def _payload_link(mass: float, radius: float, inertia: np.ndarray):
+    """The <link> of the payload: a solid sphere's inertial at its origin, a sphere visual."""
+    from lxml import etree
+
+    link = etree.Element("link", name=PAYLOAD_LINK)
+    inertial = etree.SubElement(link, "inertial")
+    inertial.append(_origin_element(np.eye(4)))
+    etree.SubElement(inertial, "mass", value=repr(float(mass)))
+    etree.SubElement(inertial, "inertia", **{
+        name: repr(float(inertia[i, j])) for name, (i, j) in (
+            ("ixx", (0, 0)), ("ixy", (0, 1)), ("ixz", (0, 2)), ("iyy", (1, 1)),
+            ("iyz", (1, 2)), ("izz", (2, 2)))})
+    visual = etree.SubElement(link, "visual", name="payload")
+    visual.append(_origin_element(np.eye(4)))
+    etree.SubElement(etree.SubElement(visual, "geometry"), "sphere", radius=repr(float(radius)))
+    material = etree.SubElement(visual, "material", name="payload_orange")
+    etree.SubElement(material, "color", rgba=_text(PAYLOAD_RGBA))
+    return link
+
+
+def _fixed_joint(name: str, parent: str, child: str, origin: np.ndarray):
+    from lxml import etree
+
+    joint = etree.Element("joint", name=name, type="fixed")
+    joint.append(_origin_element(origin))
+    etree.SubElement(joint, "parent", link=parent)
+    etree.SubElement(joint, "child", link=child)
+    return joint
 
 
 # --------------------------------------------------------------------------- public API
@@ -228,6 +289,7 @@ def write_true_robot_urdf(
     RobotLoadError when the nominal URDF cannot be read.
     """
     import pinocchio as pin
+    from lxml import etree
 
     from adaptive_tracking.model import truth
     from adaptive_tracking.model import robots
@@ -247,88 +309,64 @@ def write_true_robot_urdf(
         if not np.all(np.isfinite(factors)) or np.any(factors <= 0):
             raise ParameterError(f"length factors must be finite and > 0, got {factors}")
 
-    from adaptive_tracking.io.outputs import deferred_signals
-
-    # yourdfpy's import (through trimesh) swallows a Ctrl-C that lands in it, and the run would
-    # go on: hold SIGINT and SIGTERM for the import and deliver them right after.
-    with deferred_signals():
-        import yourdfpy
-
     source = Path(nominal_spec.urdf_path)
     try:
-        urdf = yourdfpy.URDF.load(str(source), build_scene_graph=False, load_meshes=False,
-                                  build_collision_scene_graph=False,
-                                  load_collision_meshes=False)
-    except Exception as error:  # noqa: BLE001 - yourdfpy raises many kinds on bad files
-        raise RobotLoadError(f"{source}: yourdfpy cannot read it ({error})") from error
-    robot = urdf.robot
-    link_map = {link.name: link for link in robot.links}
-    joint_map = {joint.name: joint for joint in robot.joints}
+        document = etree.parse(str(source), etree.XMLParser(remove_blank_text=True))
+        root = document.getroot()
+        joint_elements = {j.get("name"): j for j in root.findall("joint")}
+        joints = [_read_joint(j) for j in joint_elements.values()]
+    except (OSError, etree.XMLSyntaxError, ValueError) as error:
+        raise RobotLoadError(f"{source}: cannot read it as a URDF ({error})") from error
+    link_map = {link.get("name"): link for link in root.findall("link")}
+    joint_map = {joint.name: joint for joint in joints}
     for taken in (TOOL_TIP_LINK, PAYLOAD_LINK, TOOL_TIP_LINK + "_joint", PAYLOAD_LINK + "_joint"):
         if taken in link_map or taken in joint_map:
             raise ParameterError(f"{source} already has a link or joint named {taken!r}: "
                                  "cannot add the true robot's tool and payload")
     task_link = _frame_link(model, frame_id, joint_map, link_map)
 
-    # Lengths: support joint origins, then the task frame's offset through the tool tip.
+    # Lengths: support joint origins (their rotation text kept), then the task frame's offset
+    # through the tool tip.
     frame_placement = model.frames[frame_id].placement
     tip_in_frame = pin.SE3(np.eye(3), offset)
     if factors is not None:
         for name, origin in _scaled_joint_origins(model, frame_id, factors, joint_map).items():
-            joint_map[name].origin = origin
+            element = joint_elements[name].find("origin")
+            if element is None:
+                element = etree.SubElement(joint_elements[name], "origin")
+            element.set("xyz", _text(origin[:3, 3]))
         scaled = pin.SE3(frame_placement.rotation, factors[-1] * frame_placement.translation)
         tip_in_link = frame_placement.inverse() * scaled * tip_in_frame
     else:
         tip_in_link = tip_in_frame
     task_point_in_tip = tip_in_frame.inverse().translation  # the (scaled) task frame
-    attach_link, link_in_attach = _attachment_link(task_link, robot.joints, joint_map)
+    attach_link, link_in_attach = _attachment_link(task_link, joints, joint_map)
 
     # Tool tip (carrying the tool's visual) and payload.
-    tool = _tool_visual(task_point_in_tip, np.zeros(3), yourdfpy)
-    robot.links.append(yourdfpy.Link(name=TOOL_TIP_LINK, visuals=[tool] if tool else []))
-    robot.joints.append(yourdfpy.Joint(
-        name=TOOL_TIP_LINK + "_joint", type="fixed", parent=attach_link, child=TOOL_TIP_LINK,
-        origin=(link_in_attach * tip_in_link).homogeneous))
+    tool_tip = etree.SubElement(root, "link", name=TOOL_TIP_LINK)
+    tool = _tool_visual(task_point_in_tip, np.zeros(3))
+    if tool is not None:
+        tool_tip.append(tool)
+    root.append(_fixed_joint(TOOL_TIP_LINK + "_joint", attach_link, TOOL_TIP_LINK,
+                             (link_in_attach * tip_in_link).homogeneous))
     if payload_mass > 0:
-        inertia = truth.payload_inertia(payload_mass, radius)
-        robot.links.append(yourdfpy.Link(
-            name=PAYLOAD_LINK,
-            inertial=yourdfpy.Inertial(origin=np.eye(4), mass=float(payload_mass),
-                                       inertia=np.array(inertia.inertia, dtype=float)),
-            visuals=[yourdfpy.Visual(
-                name="payload", origin=np.eye(4),
-                geometry=yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=radius)),
-                material=yourdfpy.Material(name="payload_orange",
-                                           color=yourdfpy.Color(np.array(PAYLOAD_RGBA))))],
-        ))
-        robot.joints.append(yourdfpy.Joint(
-            name=PAYLOAD_LINK + "_joint", type="fixed", parent=TOOL_TIP_LINK, child=PAYLOAD_LINK,
-            origin=np.eye(4)))
+        inertia = np.array(truth.payload_inertia(payload_mass, radius).inertia, dtype=float)
+        root.append(_payload_link(payload_mass, radius, inertia))
+        root.append(_fixed_joint(PAYLOAD_LINK + "_joint", TOOL_TIP_LINK, PAYLOAD_LINK,
+                                 np.eye(4)))
 
-    # yourdfpy gives every joint the default axis (1 0 0): meaningless on fixed joints.
-    for joint in robot.joints:
-        if joint.type == "fixed":
-            joint.axis = None
     # Meshes by absolute path.
-    for link in robot.links:
-        for element in list(link.visuals) + list(link.collisions):
-            mesh = element.geometry.mesh if element.geometry is not None else None
-            if mesh is not None and mesh.filename:
-                mesh.filename = resolve_mesh_filename(mesh.filename, source,
-                                                      nominal_spec.package_dirs)
-
-    writer = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False,
-                           filename_handler=yourdfpy.filename_handler_null)
-    document = writer.write_xml()
-    _copy_unwritten_elements(source, document)
-    from lxml import etree
+    for mesh in root.iterfind("link/*/geometry/mesh"):
+        if mesh.get("filename"):
+            mesh.set("filename", resolve_mesh_filename(mesh.get("filename"), source,
+                                                       nominal_spec.package_dirs))
 
     factors_text = "nominal" if factors is None else " ".join(f"{v:.6g}" for v in factors)
     note = (f" True robot written by adaptive_tracking.model.urdf_edit from {source}: payload "
             f"{payload_mass:g} kg (solid sphere, radius {radius:g} m) at tool offset "
             f"{' '.join(repr(float(v)) for v in offset)} m in {nominal_spec.task_frame!r}; "
             f"length factors {factors_text}; task frame {TOOL_TIP_LINK!r}. ")
-    document.getroot().addprevious(etree.Comment(note.replace("--", "- -")))
+    root.addprevious(etree.Comment(note.replace("--", "- -")))
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     document.write(str(out), xml_declaration=True, pretty_print=True, encoding="utf-8")

@@ -9,11 +9,11 @@ A scenario is the experiment a control engineer sets up on a real arm:
   only approximately a Lyapunov function). Its task point is the tool tip. The plant is edited
   through Pinocchio's model API (a deep copy of the nominal `pin.Model`: payload inertia added
   to the parent joint's inertia, a new frame for the tool tip, joint placements scaled), not by
-  rewriting the URDF with yourdfpy: the nominal model already has its fixed
+  rewriting the URDF: the nominal model already has its fixed
   links merged and its locked joints removed, so editing it keeps the joint tree identical to the
   controller's model by construction (the base-parameter maps apply unchanged), is exact (no
   float formatting round trip), and costs microseconds. `adaptive_tracking.model.urdf_edit` writes
-  the same truth as a URDF with yourdfpy (tool tip, payload, scaled lengths): `run` saves it as
+  the same truth as a URDF (tool tip, payload, scaled lengths): `run` saves it as
   DIR/true_robot.urdf and its replay draws it; tests/test_urdf_edit.py checks that this edit
   and that URDF give the same dynamics and tool tip.
 - **Knowledge** (`nominal_estimates`): the controller is built from the nominal `LoadedRobot`
