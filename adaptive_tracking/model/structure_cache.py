@@ -37,21 +37,30 @@ def enabled() -> bool:
     return os.environ.get(SWITCH_ENVIRONMENT, "on").strip().lower() not in ("off", "0", "no")
 
 
-def model_digest(model, *settings) -> str:
-    """The cache key of `model` with the caller's `settings` (module docstring)."""
+def model_digest(model, *settings, dynamics: bool = True) -> str:
+    """The cache key of `model` with the caller's `settings` (module docstring).
+    `dynamics=False`: the kinematics only (joint tree, placements, position limits, gravity's
+    direction, frames), for results that no inertia, armature or friction can change (the
+    placement of a path, `scenario.placement_cache`)."""
     import pinocchio as pin
 
     digest = hashlib.sha256()
-    digest.update(repr((FORMAT_VERSION, pin.__version__, np.__version__, settings)).encode())
+    digest.update(repr((FORMAT_VERSION, pin.__version__, np.__version__, dynamics,
+                        settings)).encode())
     for k in range(model.njoints):
         joint = model.joints[k]
         digest.update(repr((model.names[k], joint.shortname(), int(model.parents[k]),
                             int(joint.idx_q), int(joint.nq), int(joint.idx_v),
                             int(joint.nv))).encode())
         digest.update(np.asarray(model.jointPlacements[k].homogeneous, dtype=float).tobytes())
-        digest.update(np.asarray(model.inertias[k].toDynamicParameters(), dtype=float).tobytes())
-    for name in ("armature", "lowerPositionLimit", "upperPositionLimit", "velocityLimit",
-                 "effortLimit", "rotorInertia", "rotorGearRatio", "damping", "friction"):
+        if dynamics:
+            digest.update(np.asarray(model.inertias[k].toDynamicParameters(),
+                                     dtype=float).tobytes())
+    limits = ("lowerPositionLimit", "upperPositionLimit")
+    if dynamics:
+        limits += ("armature", "velocityLimit", "effortLimit", "rotorInertia", "rotorGearRatio",
+                   "damping", "friction")
+    for name in limits:
         digest.update(np.asarray(getattr(model, name), dtype=float).tobytes())
     digest.update(np.asarray(model.gravity.vector, dtype=float).tobytes())
     for frame in model.frames:

@@ -20,8 +20,8 @@ from adaptive_tracking.scenario.placement import (
     Placement,
     TaskKinematics,
     check_path_dynamics,
-    place_trajectory,
 )
+from adaptive_tracking.scenario.placement_cache import cached_placement
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
 from adaptive_tracking.model.truth import build_true_plant
 from adaptive_tracking.io.choices import ARM_DEFAULTS
@@ -214,7 +214,8 @@ def build_scenario(config: ScenarioConfig, loaded=None, control_model=None) -> S
     elif c.waypoints is not None:
         raise ParameterError(f"a waypoint file is only read with trajectory 'waypoints', "
                              f"not {c.trajectory!r}")
-    placement = place_trajectory(
+    # the same arm and path as a run before: its placement from the cache (placement_cache)
+    placement = cached_placement(
         kinematics, name, kind=c.trajectory, size=c.size, period=c.period, duration=c.duration,
         center=None if c.center is None else np.asarray(c.center, dtype=float), plane=plane,
         start_offset=c.start_offset, blend_time=c.blend_time, seed=c.seed,
