@@ -206,8 +206,8 @@ class JointCoordinates:
         """q with every bounded coordinate clipped to [lower, upper] and every continuous joint's
         (cos, sin) put back on the unit circle (a continuous joint has no limit). Fresh array."""
         q = np.asarray(q, dtype=float)
-        if self.flat:
-            return np.clip(q, self.lower, self.upper)
+        if self.flat:  # np.clip's definition, without its per-call overhead (IK calls it often)
+            return np.minimum(np.maximum(q, self.lower), self.upper)
         clipped = q.copy()
         clipped[..., self._flat_q] = np.clip(
             q[..., self._flat_q], self.lower[self._flat_v], self.upper[self._flat_v]

@@ -28,6 +28,7 @@ that fits) whose parts share the same kinematics and margins.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +42,11 @@ from adaptive_tracking.model.truth import support_joints
 # of the arm's reach (m/rad per m of reach): near there the damped inverse distorts tracking.
 SINGULARITY_FRACTION = 0.02
 IK_TOLERANCE = 1e-6  # m
+
+
+def _norm(vector: np.ndarray) -> float:
+    """np.linalg.norm of a real vector (the same sqrt(x . x)) without its per-call overhead."""
+    return math.sqrt(float(vector.dot(vector)))
 
 
 class OutOfReach(TrajectoryError):
@@ -76,6 +82,10 @@ class TaskKinematics:
         self.lower = np.array(self.coordinates.lower)
         self.upper = np.array(self.coordinates.upper)
         self.bounded = ~self.coordinates.continuous
+        # constants of the inverse kinematics' every step (np.eye costs more than the algebra)
+        self._eye_task = np.eye(self.rows.size)
+        self._eye_joints = np.eye(self.lower.size)
+        self._pinv_damping = 1e-12 * self._eye_task
 
     def position(self, q: np.ndarray) -> np.ndarray:
         """x (m) of the true task point at configuration q."""
@@ -185,7 +195,7 @@ class TaskKinematics:
         q = clip(np.array(q_start, dtype=float))
         n = self.lower.size
         error = target - self.position(q)
-        residual = float(np.linalg.norm(error))
+        residual = _norm(error)
         damping = 1e-4
         stalled = 0
         shrink = max(margin, 0.0) * (self.upper - self.lower)
@@ -196,7 +206,7 @@ class TaskKinematics:
                 break
             J = self.jacobian(q)
             JJt = J @ J.T
-            step = J.T @ np.linalg.solve(JJt + damping * np.eye(JJt.shape[0]), error)
+            step = J.T @ np.linalg.solve(JJt + damping * self._eye_task, error)
             if check_limits:
                 # joints held at a limit that the step pushes further out: solve without them
                 # (clipping their share of the step away leaves a poor step, and the solver
@@ -208,13 +218,13 @@ class TaskKinematics:
                     J = J.copy()
                     J[:, blocked] = 0.0
                     JJt = J @ J.T
-                    step = J.T @ np.linalg.solve(JJt + damping * np.eye(JJt.shape[0]), error)
+                    step = J.T @ np.linalg.solve(JJt + damping * self._eye_task, error)
             largest = np.max(np.abs(step))
             if largest > 0.5:  # keep steps local
                 step *= 0.5 / largest
             candidate = clip(coordinates.integrate(q, step))
             candidate_error = target - self.position(candidate)
-            candidate_residual = float(np.linalg.norm(candidate_error))
+            candidate_residual = _norm(candidate_error)
             if candidate_residual < residual:
                 # 20 accepted steps in a row that each gain < 0.1%: blocked at a joint limit
                 # (Levenberg-Marquardt converges far faster than that when it can converge)
@@ -229,23 +239,22 @@ class TaskKinematics:
                     break
         if q_rest is not None and n > self.rows.size and residual < tolerance:
             q = self._posture_steps(target, q, np.asarray(q_rest, dtype=float), tolerance, clip)
-            residual = float(np.linalg.norm(target - self.position(q)))
+            residual = _norm(target - self.position(q))
         return q, residual
 
     def _posture_steps(self, target, q, q_rest, tolerance, clip, steps: int = 5):
         """Move towards q_rest in the Jacobian's null space (along `difference(q, q_rest)`),
         re-projecting onto the target; a step that loses the target is undone."""
         coordinates = self.coordinates
-        n = self.lower.size
         for _ in range(steps):
             J = self.jacobian(q)
             JJt = J @ J.T
-            J_pinv = J.T @ np.linalg.solve(JJt + 1e-12 * np.eye(JJt.shape[0]), np.eye(J.shape[0]))
-            move = (np.eye(n) - J_pinv @ J) @ (0.2 * coordinates.difference(q, q_rest))
+            J_pinv = J.T @ np.linalg.solve(JJt + self._pinv_damping, self._eye_task)
+            move = (self._eye_joints - J_pinv @ J) @ (0.2 * coordinates.difference(q, q_rest))
             candidate = clip(coordinates.integrate(q, move))
             error = target - self.position(candidate)
             candidate = clip(coordinates.integrate(candidate, J_pinv @ error))
-            if np.linalg.norm(target - self.position(candidate)) < tolerance:
+            if _norm(target - self.position(candidate)) < tolerance:
                 q = candidate
             else:
                 break
