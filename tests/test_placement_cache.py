@@ -93,3 +93,14 @@ def test_a_corrupt_entry_is_rebuilt(cache_dir, monkeypatch):
     entry.write_bytes(b"garbage")
     monkeypatch.setattr(placement_cache, "_MEMORY", {})
     _assert_same_placement(cold.placement, build_scenario(_config()).placement)
+
+
+def test_a_ready_pose_placement_serves_every_seed(cache_dir, monkeypatch):
+    first = build_scenario(_config(seed=1))
+    assert first.placement.search["rest_posture"] == "ready pose"
+    calls = []
+    monkeypatch.setattr(placement_cache, "place_trajectory",
+                        lambda *args, **kwargs: calls.append(args))
+    other_draw = build_scenario(_config(seed=2, payload=1.2))
+    assert calls == [] and other_draw.placement.search["cached"] is True
+    _assert_same_placement(first.placement, other_draw.placement)

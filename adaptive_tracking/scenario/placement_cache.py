@@ -8,7 +8,10 @@ parameter error) skips the rest-posture search and the inverse kinematics along 
 Key: the TRUE arm's kinematics (`model.structure_cache.model_digest(..., dynamics=False)`:
 joint tree, placements, position limits, gravity, frames: the tool offset and the length
 perturbation enter here, the payload and inertias do not, since no inverse kinematics reads
-them), the task rows and every argument of `place_trajectory`. Kept per process and on disk
+them), the task rows and every argument of `place_trajectory`; without the seed when the
+placement is the ready pose or a given rest posture (the seed draws only the postures searched
+after those, so it cannot change such a result: one entry serves every draw of a study). Kept
+per process and on disk
 (`io.disk_cache.cache_root("placement")`, atomic .npz, safe to delete); an entry whose arrays do
 not fit the arm is rebuilt. Only successful placements are kept (a refusal is computed again
 and says the same). Not cached: paths read from a waypoint file (their content would have to
@@ -38,6 +41,8 @@ FORMAT_VERSION = 1
 STORE = ArrayStore("placement")
 _MEMORY: dict[str, dict] = {}
 _MEMORY_LIMIT = 256
+# rest postures that `place_trajectory` tries before (or instead of) any seeded sample
+SEED_FREE = ("ready pose", "given rest posture")
 _ARRAYS = ("q_rest", "q0", "dq0", "x0", "center", "t", "q", "scalars")
 
 
@@ -112,15 +117,21 @@ def cached_placement(kinematics, robot_name: str, **arguments) -> Placement:
     if arguments.get("trajectory") is not None or not structure_cache.enabled():
         return place_trajectory(kinematics, robot_name, **arguments)
     arguments = {name: value for name, value in arguments.items() if name != "trajectory"}
-    key = placement_key(kinematics, robot_name, arguments)
-    entry = _MEMORY.get(key)
-    if entry is None:
-        entry = STORE.load(key)
-    if _fits(entry, kinematics):
-        _MEMORY[key] = entry
-        return _placement(entry, kinematics, arguments)
+    unseeded = {name: value for name, value in arguments.items() if name != "seed"}
+    keys = (placement_key(kinematics, robot_name, unseeded),
+            placement_key(kinematics, robot_name, arguments))
+    for key in keys:
+        entry = _MEMORY.get(key)
+        if entry is None:
+            entry = STORE.load(key)
+        if _fits(entry, kinematics):
+            _MEMORY[key] = entry
+            return _placement(entry, kinematics, arguments)
     placement = place_trajectory(kinematics, robot_name, **arguments)
     entry = _entry(placement)
+    # The seed only draws the searched postures, tried after the ready pose or instead of a
+    # given one: a placement found without them holds for every seed.
+    key = keys[0] if placement.search.get("rest_posture") in SEED_FREE else keys[1]
     if len(_MEMORY) >= _MEMORY_LIMIT:
         _MEMORY.pop(next(iter(_MEMORY)))
     _MEMORY[key] = entry
