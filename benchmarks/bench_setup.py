@@ -19,8 +19,9 @@ simulation. Prints medians of
                                      [--source DIR] [--robot panda] [--builds 20] [--no-load]
                                      [--joint-terms]
 
-`--source DIR` measures another checkout of the package (e.g. a `git worktree` of an older
-commit, for before/after figures): the processes run with DIR first on sys.path. Every cache
+`--source DIR` measures another checkout of the package (e.g. `git archive COMMIT | tar -x -C
+DIR` of an older commit, for before/after figures): every part runs with DIR first on sys.path
+(default: this checkout, whatever `pip install -e` points at). Every cache
 used lives in a temporary directory removed at the end (the user's cache is never touched).
 Run it with `nice` on a shared machine; figures vary with the load (uptime is printed).
 """
@@ -272,7 +273,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="processes per median")
     parser.add_argument("--cases", type=int, default=8, help="cases per robot and controller")
     parser.add_argument("--source", type=Path, default=REPOSITORY,
-                        help="the package checkout to measure (process, imports, case)")
+                        help="the package checkout to measure")
     parser.add_argument("--robot", default="panda")
     parser.add_argument("--builds", type=int, default=20)
     parser.add_argument("--no-load", action="store_true", help="model: no busy process")
@@ -281,6 +282,7 @@ def main() -> None:
     args = parser.parse_args()
     parts = {p.strip() for p in args.only.split(",") if p.strip()}
     source = args.source.resolve()
+    sys.path.insert(0, str(source))  # the model part imports the package in this process
     print(f"source {source}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if "process" in parts:
         print(f"`run panda --duration 2` as a whole process, median of {args.repeats}:")
