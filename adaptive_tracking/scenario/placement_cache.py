@@ -64,10 +64,13 @@ def placement_key(kinematics, robot_name: str, arguments: dict) -> str:
 
 
 def _entry(placement: Placement) -> dict:
+    """The arrays of a placement, copied (the caller may change its placement's arrays)."""
     path = placement.path
+    copy = np.array
     return {
-        "q_rest": placement.q_rest, "q0": placement.q0, "dq0": placement.dq0,
-        "x0": placement.x0, "center": placement.center, "t": path.t, "q": path.q,
+        "q_rest": copy(placement.q_rest), "q0": copy(placement.q0), "dq0": copy(placement.dq0),
+        "x0": copy(placement.x0), "center": copy(placement.center), "t": copy(path.t),
+        "q": copy(path.q),
         "scalars": np.array([path.min_singular_value, path.min_singular_time,
                              path.singular_threshold]),
         "search": np.array(json.dumps(placement.search)),
