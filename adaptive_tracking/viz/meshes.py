@@ -70,17 +70,59 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, resolution: float | N
 
 
 _MESH_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+MESH_FORMAT_VERSION = 1
+
+
+def _disk_key(mesh_path: str, scale: tuple, resolution: float | None) -> str | None:
+    """The disk-cache key of a mesh's buffers: the file's content (sha256), the scale, the
+    resolution, this format and pinocchio's version (its coal loads the file); None when the
+    file cannot be read."""
+    import hashlib
+
+    import pinocchio as pin
+
+    try:
+        with open(mesh_path, "rb") as stream:
+            content = hashlib.sha256(stream.read()).hexdigest()
+    except OSError:
+        return None
+    settings = repr((MESH_FORMAT_VERSION, pin.__version__, content, scale, resolution))
+    return hashlib.sha256(settings.encode()).hexdigest()[:32]
+
+
+def _stored_buffers(key: str | None):
+    """(vertices, faces) of a valid disk entry, else None (a damaged entry is rebuilt)."""
+    from adaptive_tracking.io.disk_cache import ArrayStore
+
+    entry = None if key is None else ArrayStore("meshes").load(key)
+    if entry is None or set(entry) != {"vertices", "faces"}:
+        return None
+    vertices, faces = entry["vertices"], entry["faces"]
+    if (vertices.dtype != np.float32 or faces.dtype != np.uint32 or vertices.ndim != 2
+            or faces.ndim != 2 or vertices.shape[1:] != (3,) or faces.shape[1:] != (3,)
+            or not np.all(np.isfinite(vertices))
+            or (faces.size and int(faces.max()) >= len(vertices))):
+        return None
+    return vertices, faces
 
 
 def mesh_buffers(geometry_object, resolution: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (V,3) and faces (F,3) of a mesh geometry object (coal BVH, already scaled),
-    cached per mesh file, scale and resolution (panda draws finger.dae twice; bench and paper
-    write many replays of the same robot in one process)."""
-    key = None
+    cached per mesh file, scale and resolution: in this process (panda draws finger.dae twice;
+    bench and paper write many replays of the same robot in one process) and on disk
+    (`io.disk_cache.cache_root("meshes")`, keyed by the file's content: reading the triangles
+    out of coal and simplifying them costs a replay ~0.5 s of panda)."""
+    key = disk_key = None
     if geometry_object.meshPath:
-        key = (geometry_object.meshPath, tuple(np.round(geometry_object.meshScale, 9)), resolution)
+        scale = tuple(np.round(geometry_object.meshScale, 9))
+        key = (geometry_object.meshPath, scale, resolution)
         if key in _MESH_CACHE:
             return _MESH_CACHE[key]
+        disk_key = _disk_key(geometry_object.meshPath, scale, resolution)
+        stored = _stored_buffers(disk_key)
+        if stored is not None:
+            _MESH_CACHE[key] = stored
+            return stored
     geometry = geometry_object.geometry
     faces = np.array([[tri[0], tri[1], tri[2]] for tri in
                       (geometry.tri_indices(k) for k in range(geometry.num_tris))],
@@ -88,6 +130,10 @@ def mesh_buffers(geometry_object, resolution: float | None) -> tuple[np.ndarray,
     buffers = simplify_mesh(np.asarray(geometry.vertices()), faces, resolution)
     if key is not None:
         _MESH_CACHE[key] = buffers
+    if disk_key is not None:
+        from adaptive_tracking.io.disk_cache import ArrayStore
+
+        ArrayStore("meshes").store(disk_key, {"vertices": buffers[0], "faces": buffers[1]})
     return buffers
 
 
