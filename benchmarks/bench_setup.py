@@ -1,7 +1,8 @@
 """Set-up cost (issue 18, item 3): what a run or a study case pays before and around its
 simulation. Prints medians of
 
-  process   wall time of `adaptive-tracking run panda --duration 2` as a whole process, with a
+  process   wall time (and CPU time, user + system, steadier under load) of
+            `adaptive-tracking run panda --duration 2` as a whole process, with a
             cold cache (a fresh ADAPTIVE_TRACKING_CACHE_DIR per run) and a warm one (filled by
             a first run), with all outputs and with --no-figures --no-replay
   imports   which heavy modules such a run loads (yourdfpy, trimesh, scipy.linalg,
@@ -71,15 +72,21 @@ def run_process(source: Path, cache: str, out: str, outputs: bool) -> tuple[floa
     argv = ["run", "panda", "--duration", "2", "--out", out, "--overwrite"]
     if not outputs:
         argv += ["--no-figures", "--no-replay"]
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     completed = subprocess.run(
         [sys.executable, "-c", _RUN_AND_REPORT % (HEAVY_MODULES,), *argv], cwd=str(source),
         env=_environment(source, cache), capture_output=True, text=True, check=False)
     seconds = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     report = next((json.loads(line[6:]) for line in completed.stdout.splitlines()
                    if line.startswith("BENCH ")), None)
     if report is None or report["code"] != 0:
         raise RuntimeError(f"run failed: {completed.stderr[-800:]}")
+    # CPU seconds (user + system) of the process: less sensitive than wall time to other load
+    report["cpu"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return seconds, report
 
 
@@ -90,19 +97,23 @@ def process_medians(source: Path, repeats: int) -> dict:
         out = os.path.join(scratch, "out")
         for outputs in (True, False):
             label = "all outputs" if outputs else "--no-figures --no-replay"
-            cold = []
+            cold, cold_cpu = [], []
             for k in range(repeats):
-                cold.append(run_process(source, os.path.join(scratch, f"cold{outputs}{k}"),
-                                        out, outputs)[0])
+                seconds, report = run_process(source, os.path.join(scratch, f"cold{outputs}{k}"),
+                                              out, outputs)
+                cold.append(seconds)
+                cold_cpu.append(report["cpu"])
             warm_cache = os.path.join(scratch, f"warm{outputs}")
             run_process(source, warm_cache, out, outputs)  # fills the cache
-            warm, heavy = [], {}
+            warm, warm_cpu, heavy = [], [], {}
             for _ in range(repeats):
                 seconds, report = run_process(source, warm_cache, out, outputs)
                 warm.append(seconds)
+                warm_cpu.append(report["cpu"])
                 heavy = report["heavy"]
             results[label] = {"cold": statistics.median(cold), "warm": statistics.median(warm),
-                              "heavy": heavy}
+                              "cold_cpu": statistics.median(cold_cpu),
+                              "warm_cpu": statistics.median(warm_cpu), "heavy": heavy}
     return results
 
 
@@ -288,8 +299,10 @@ def main() -> None:
         print(f"`run panda --duration 2` as a whole process, median of {args.repeats}:")
         for label, result in process_medians(source, args.repeats).items():
             loaded = [name for name, present in result["heavy"].items() if present]
-            print(f"  {label:26s} cold cache {result['cold']:6.2f} s, warm {result['warm']:6.2f} s;"
-                  f" loads {', '.join(loaded) or 'none of ' + ', '.join(HEAVY_MODULES)}")
+            print(f"  {label:26s} cold cache {result['cold']:6.2f} s (CPU {result['cold_cpu']:.2f}"
+                  f" s), warm {result['warm']:6.2f} s (CPU {result['warm_cpu']:.2f} s)")
+            print(f"  {'':26s} loads "
+                  f"{', '.join(loaded) or 'none of ' + ', '.join(HEAVY_MODULES)}")
     if "imports" in parts:
         print(f"import time in a fresh process, median of {args.repeats}:")
         for module in ("adaptive_tracking.scenario", "pinocchio", "yourdfpy", "scipy.linalg",
