@@ -493,7 +493,11 @@ def test_commands_refuse_before_writing_anything(interpreted, tmp_path, capsys, 
     assert main([*argv, "--backend", "compiled", "--out", str(out)]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and feature in error[0] and "--backend python" in error[0]
-    assert list(tmp_path.iterdir()) == []
+    # no output and no compiled loop; the scenario built before the refusal may have kept its
+    # model structure and placement (io.disk_cache: sub-folders of the same root)
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["cache"])
+    model_caches = {"structure", "placement", "meshes"}
+    assert [p.name for p in tmp_path.glob("cache/*") if p.name not in model_caches] == []
 
 
 def test_run_command_on_the_compiled_backend(interpreted, tmp_path):
