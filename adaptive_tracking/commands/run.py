@@ -13,7 +13,7 @@ tool and parameter error, end to end.
 Writes into DIR what `paper` writes: metrics.json ({"<controller>": {...}} with the same keys,
 plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html, and
 true_robot.urdf: the true robot (nominal URDF + `tool_tip` link + payload sphere + perturbed
-lengths, written with yourdfpy by `adaptive_tracking.model.urdf_edit`; its task frame is `tool_tip`),
+lengths, written with lxml by `adaptive_tracking.model.urdf_edit`; its task frame is `tool_tip`),
 which the replay draws with its tool and payload (the nominal robot if the export fails). The
 scenario
 (true plant, knowledge, placement) is `adaptive_tracking.scenario`; the gains are
@@ -438,11 +438,6 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     directory = OutputDirectory(args.out, args.overwrite)  # refused here, before any work
-    from adaptive_tracking.model.urdf_edit import import_yourdfpy
-
-    # the true robot's URDF writer: imported now, while a SIGTERM still ends the process at
-    # once (nothing is written yet), since an interrupt cannot cut its slow import short
-    import_yourdfpy()
     with sigterm_as_interrupt(), directory:
         writer = execute(config, directory.path, view=args.view, figures=not args.no_figures,
                          replay=not args.no_replay, shown=directory.final,
