@@ -15,7 +15,8 @@ the symbols), so one compiled function serves every gain set of a structure.
 The null-space posture runs through the same one-solve path as in Python (its q_rest and k0
 are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
 the box compiled in). Refused (CompiledBackendUnsupported naming it): controllers other than
-ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU).
+ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU), the physically
+consistent adaptation (controllers.physical).
 """
 
 from __future__ import annotations
@@ -63,6 +64,9 @@ def check_supported(controller) -> None:
         raise CompiledBackendUnsupported("square task Jacobians (as many task axes as joints)")
     if controller.task.orientation:
         raise CompiledBackendUnsupported("pose tasks")
+    if getattr(controller, "physical", None) is not None:
+        raise CompiledBackendUnsupported(
+            "the physically consistent adaptation (--adaptation physical)")
 
 
 def _resolved(controller):

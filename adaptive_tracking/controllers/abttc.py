@@ -26,7 +26,14 @@ eqs. 17 and 30 become theta_hat' = Proj(theta_hat, their right-hand side), a smo
 onto a box in the Gamma^-1 metric, which keeps the estimates in the box and V2' at or below the
 bound above whenever the truth is inside the box's inner part (projection module docstring).
 
-State layout: [theta_k_hat (nk), mu (nk), theta_d_hat (nd), nu (nd)].
+Physically consistent adaptation (optional, `physical`, controllers.physical.PhysicalAdaptation):
+eq. 30 is replaced by the natural (log-det Bregman) law on the full per-link parameters pi_hat,
+theta_d_hat = E pi_hat; every link's estimate stays physical at every tick, and in V2 the term
+1/2 th_d~^T Gamma_d^-1 th_d~ + th_d^T diag(nu) th_d becomes the law's divergence V_d (its
+docstring gives the argument: V2' keeps the bound above, the same terms cancel).
+
+State layout: [theta_k_hat (nk), mu (nk), theta_d_hat (nd), nu (nd)]; with the physical law
+[theta_k_hat (nk), mu (nk), pi_hat (n_full)] (no nu: the law's leakage replaces it).
 """
 
 from __future__ import annotations
@@ -50,7 +57,9 @@ class ABTTC(Controller):
     estimates theta_k_hat(0) (m), theta_d_hat(0) (model's base parameters); inverse: how
     J_hat^+ is formed (RightInverse, or DampedRightInverse near singularities); posture: an
     optional NullSpacePosture for redundant arms; kinematic_bounds, dynamic_bounds: optional
-    projection boxes (controllers.projection.BoxBounds) of theta_k_hat, theta_d_hat.
+    projection boxes (controllers.projection.BoxBounds) of theta_k_hat, theta_d_hat;
+    physical: an optional PhysicalAdaptation replacing eq. 30 (then theta_d0 may be None: it is
+    E pi0, and dynamic_bounds must be None).
     """
 
     name = "abttc"
@@ -66,19 +75,23 @@ class ABTTC(Controller):
         posture: NullSpacePosture | None = None,
         kinematic_bounds=None,
         dynamic_bounds=None,
+        physical=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else ABTTCGains()
         self.set_resolved_gains(self.gains.resolve(model))
+        theta_d0 = self._set_up_physical_law(physical, theta_d0, dynamic_bounds)
         self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
         self._set_up_bounds(kinematic_bounds, dynamic_bounds)
-        # State slices: [theta_k_hat, mu, theta_d_hat, nu].
-        nk, nd = self.n_kinematic, self.n_dynamic
+        # State slices: [theta_k_hat, mu, theta_d_hat, nu] or [theta_k_hat, mu, pi_hat].
+        nk = self.n_kinematic
+        nd = self.n_dynamic if physical is None else physical.n_full
+        nn = self.n_dynamic if physical is None else 0
         self._k = slice(0, nk)
         self._mu = slice(nk, 2 * nk)
         self._d = slice(2 * nk, 2 * nk + nd)
-        self._nu = slice(2 * nk + nd, 2 * nk + 2 * nd)
-        self.state_size = 2 * nk + 2 * nd
+        self._nu = slice(2 * nk + nd, 2 * nk + nd + nn)
+        self.state_size = 2 * nk + nd + nn
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedABTTCGains) and the constants derived from them.
@@ -101,9 +114,18 @@ class ABTTC(Controller):
     # ------------------------------------------------------------------ state
 
     def initial_state(self) -> np.ndarray:
+        if self.physical is not None:
+            return np.concatenate([self.theta_k0, self.mu0, self.physical.pi0])
         return np.concatenate([self.theta_k0, self.mu0, self.theta_d0, self.nu0])
 
     def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        if self.physical is not None:
+            return {
+                "theta_k_hat": state[self._k],
+                "mu": state[self._mu],
+                "theta_d_hat": self.physical.base(state[self._d]),
+                "full_dynamic_hat": state[self._d],
+            }
         return {
             "theta_k_hat": state[self._k],
             "mu": state[self._mu],
@@ -115,6 +137,7 @@ class ABTTC(Controller):
         return {
             **self._describe_gains_inverse_and_posture(),
             **self._describe_bounds(),
+            **self._describe_physical(),
             "guaranteed_l2_gain_rho1": guaranteed_l2_gain(self.gains, 1.0),
         }
 
@@ -161,11 +184,19 @@ class ABTTC(Controller):
     def dynamic_update(self, Y_d, z2, theta_d_hat, nu):
         """Eq. 30: theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat, nu' = -Gamma_d^-1 nu;
         projected onto the dynamic bounds when set."""
+        if self.physical is not None:
+            return self.physical_dynamic_update(Y_d, z2, theta_d_hat)
         dtheta_d = self.minus_gamma_d * z2.dot(Y_d) - nu * theta_d_hat
         if self.dynamic_bounds is not None:
             dtheta_d = self.dynamic_bounds.project(theta_d_hat, dtheta_d)
         dnu = self.nu_decay * nu
         return dtheta_d, dnu
+
+    def physical_dynamic_update(self, Y_d, z2, pi_hat):
+        """Eq. 30 physically consistent (controllers.physical): pi_hat' = the natural law for the
+        gradient Y_d^T z2 (eq. 30's, without Gamma_d), theta_d_hat = E pi_hat. Returns
+        (pi_hat', the empty nu')."""
+        return self.physical.rate(pi_hat, z2.dot(Y_d)), self._no_leakage_state
 
     # ------------------------------------------------------------------ step
 
@@ -176,8 +207,12 @@ class ABTTC(Controller):
         q, dq = measurement.q, measurement.dq
         theta_k_hat = state[self._k]
         mu = state[self._mu]
-        theta_d_hat = state[self._d]
         nu = state[self._nu]
+        if self.physical is None:
+            theta_d_hat = adapted_d = state[self._d]
+        else:  # the full estimate is adapted, the base one drives the torque
+            adapted_d = state[self._d]
+            theta_d_hat = self.physical.base(adapted_d)
 
         z1, dz1, s, r, dr, aux = self.tracking_errors(measurement, reference)
         Y_k = model.kinematic_regressor(q, dq)
@@ -191,7 +226,7 @@ class ABTTC(Controller):
 
         Y_d = model.dynamic_regressor(q, dq, phi, dphi)
         tau = self.control_torque(J_hat, z1, s_hat, z2, Y_d, theta_d_hat)
-        dtheta_d, dnu = self.dynamic_update(Y_d, z2, theta_d_hat, nu)
+        dtheta_d, dnu = self.dynamic_update(Y_d, z2, adapted_d, nu)
         return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu))
 
     # ------------------------------------------------------------------ analysis
@@ -225,17 +260,14 @@ class ABTTC(Controller):
         signals = self.signals(measurement, reference, state)
         z1, z2 = signals["z1"], signals["z2"]
         tk = theta_k_true - state[self._k]
-        td = theta_d_true - state[self._d]
         mu = state[self._mu]
+        common = (0.5 * z1 @ z1 + 0.5 * tk @ (self.inv_gamma_k * tk)
+                  + theta_k_true @ (mu * theta_k_true) + 0.5 * z2 @ (mass_matrix @ z2))
+        if self.physical is not None:  # theta_d_true: the FULL truth (Truth.theta_d_full)
+            return common + self._physical_divergence(theta_d_true, state[self._d])
+        td = theta_d_true - state[self._d]
         nu = state[self._nu]
-        return (
-            0.5 * z1 @ z1
-            + 0.5 * tk @ (self.inv_gamma_k * tk)
-            + theta_k_true @ (mu * theta_k_true)
-            + 0.5 * z2 @ (mass_matrix @ z2)
-            + 0.5 * td @ (self.inv_gamma_d * td)
-            + theta_d_true @ (nu * theta_d_true)
-        )
+        return common + 0.5 * td @ (self.inv_gamma_d * td) + theta_d_true @ (nu * theta_d_true)
 
     def theorem1_bound(self, v2_initial: float) -> float:
         """Theorem 1 (ii): int |z1|^2 dt <= V2(0) / alpha, with the smallest alpha (m^2 s)."""

@@ -20,7 +20,13 @@ Drift protection (optional, `kinematic_bounds` / `dynamic_bounds`): both update 
 theta_hat' = Proj(theta_hat, right-hand side), the box projection of controllers.projection;
 V' stays at or below the rate above while the truth is in the boxes' inner part.
 
-State layout: [theta_k_hat (nk), theta_d_hat (nd)].
+Physically consistent adaptation (optional, `physical`, controllers.physical.PhysicalAdaptation):
+the theta_d law is replaced by the natural (log-det Bregman) law on the full per-link parameters
+pi_hat, theta_d_hat = E pi_hat, driven by the same gradient Y_d^T s; in V the term
+1/2 th_d~^T L_d^-1 th_d~ becomes the law's divergence V_d and V' is unchanged (its docstring).
+
+State layout: [theta_k_hat (nk), theta_d_hat (nd)]; with the physical law [theta_k_hat (nk),
+pi_hat (n_full)].
 """
 
 from __future__ import annotations
@@ -52,14 +58,17 @@ class AJAC(Controller):
         posture: NullSpacePosture | None = None,
         kinematic_bounds=None,
         dynamic_bounds=None,
+        physical=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else AJACGains()
         self.set_resolved_gains(self.gains.resolve(model))
+        theta_d0 = self._set_up_physical_law(physical, theta_d0, dynamic_bounds)
         self._set_up_estimates_and_inverse(theta_k0, theta_d0, inverse, posture)
         self._set_up_bounds(kinematic_bounds, dynamic_bounds)
-        # State slices: [theta_k_hat, theta_d_hat].
-        nk, nd = self.n_kinematic, self.n_dynamic
+        # State slices: [theta_k_hat, theta_d_hat] or [theta_k_hat, pi_hat].
+        nk = self.n_kinematic
+        nd = self.n_dynamic if physical is None else physical.n_full
         self._k = slice(0, nk)
         self._d = slice(nk, nk + nd)
         self.state_size = nk + nd
@@ -78,13 +87,20 @@ class AJAC(Controller):
         self.minus_l_d = -self.l_d
 
     def initial_state(self) -> np.ndarray:
+        if self.physical is not None:
+            return np.concatenate([self.theta_k0, self.physical.pi0])
         return np.concatenate([self.theta_k0, self.theta_d0])
 
     def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        if self.physical is not None:
+            return {"theta_k_hat": state[self._k],
+                    "theta_d_hat": self.physical.base(state[self._d]),
+                    "full_dynamic_hat": state[self._d]}
         return {"theta_k_hat": state[self._k], "theta_d_hat": state[self._d]}
 
     def describe(self) -> dict:
-        return {**self._describe_gains_inverse_and_posture(), **self._describe_bounds()}
+        return {**self._describe_gains_inverse_and_posture(), **self._describe_bounds(),
+                **self._describe_physical()}
 
     # ------------------------------------------------------------------ equation groups
 
@@ -116,11 +132,19 @@ class AJAC(Controller):
         return Y_d.dot(theta_d_hat) - feedback.dot(J_hat) - self.k * s
 
     def dynamic_update(self, Y_d, s, theta_d_hat=None):
-        """theta_d_hat' = -L_d Y_d^T s, projected onto the dynamic bounds when set."""
+        """theta_d_hat' = -L_d Y_d^T s, projected onto the dynamic bounds when set; with the
+        physical law, the rate of pi_hat (then theta_d_hat is pi_hat)."""
+        if self.physical is not None:
+            return self.physical_dynamic_update(Y_d, s, theta_d_hat)
         rate = self.minus_l_d * s.dot(Y_d)
         if self.dynamic_bounds is not None:
             rate = self.dynamic_bounds.project(theta_d_hat, rate)
         return rate
+
+    def physical_dynamic_update(self, Y_d, s, pi_hat):
+        """The theta_d law physically consistent (controllers.physical): pi_hat' = the natural
+        law for the gradient Y_d^T s, theta_d_hat = E pi_hat."""
+        return self.physical.rate(pi_hat, s.dot(Y_d))
 
     # ------------------------------------------------------------------ step
 
@@ -129,7 +153,11 @@ class AJAC(Controller):
         model = self.model
         q, dq = measurement.q, measurement.dq
         theta_k_hat = state[self._k]
-        theta_d_hat = state[self._d]
+        if self.physical is None:
+            theta_d_hat = adapted_d = state[self._d]
+        else:  # the full estimate is adapted, the base one drives the torque
+            adapted_d = state[self._d]
+            theta_d_hat = self.physical.base(adapted_d)
 
         dx, ddx, feedback, r, dr, aux = self.task_errors(measurement, reference)
         Y_k = model.kinematic_regressor(q, dq)
@@ -140,7 +168,7 @@ class AJAC(Controller):
         s = dq - qr_dot
         Y_d = model.dynamic_regressor(q, dq, qr_dot, qr_ddot)
         tau = self.control_torque(J_hat, feedback, s, Y_d, theta_d_hat)
-        dtheta_d = self.dynamic_update(Y_d, s, theta_d_hat)
+        dtheta_d = self.dynamic_update(Y_d, s, adapted_d)
         return tau, np.concatenate((dtheta_k, dtheta_d))
 
     # ------------------------------------------------------------------ analysis
@@ -167,10 +195,9 @@ class AJAC(Controller):
         signals = self.signals(measurement, reference, state)
         s, dx = signals["s"], signals["dx"]
         tk = theta_k_true - state[self._k]
+        common = (0.5 * s @ (mass_matrix @ s) + 0.5 * tk @ (self.inv_l_k * tk)
+                  + 0.5 * dx @ ((self.k_p + self.alpha * self.k_v) * dx))
+        if self.physical is not None:  # theta_d_true: the FULL truth (Truth.theta_d_full)
+            return common + self._physical_divergence(theta_d_true, state[self._d])
         td = theta_d_true - state[self._d]
-        return (
-            0.5 * s @ (mass_matrix @ s)
-            + 0.5 * td @ (self.inv_l_d * td)
-            + 0.5 * tk @ (self.inv_l_k * tk)
-            + 0.5 * dx @ ((self.k_p + self.alpha * self.k_v) * dx)
-        )
+        return common + 0.5 * td @ (self.inv_l_d * td)

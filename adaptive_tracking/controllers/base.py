@@ -210,6 +210,38 @@ class Controller(ABC):
         self.kinematic_bounds = kinematic_bounds
         self.dynamic_bounds = dynamic_bounds
 
+    def _set_up_physical_law(self, physical, theta_d0, dynamic_bounds):
+        """Check the optional physically consistent law (controllers.physical.PhysicalAdaptation)
+        against the model and return the initial base estimate: E pi0 (theta_d0, when given,
+        must equal it: the law starts from pi0)."""
+        self.physical = physical
+        self._no_leakage_state = np.zeros(0)
+        if physical is None:
+            return theta_d0
+        if not hasattr(physical, "rate") or getattr(physical, "n_base", None) != self.n_dynamic:
+            raise ParameterError(f"physical must be a PhysicalAdaptation of {self.n_dynamic} base "
+                                 "parameters")
+        if dynamic_bounds is not None:
+            raise ParameterError("the physical law keeps the dynamic estimate physical by itself: "
+                                 "give no dynamic bounds with it")
+        start = physical.base(physical.pi0)
+        if theta_d0 is not None:
+            given = parameter_vector("theta_d0", theta_d0, self.n_dynamic)
+            if not np.allclose(given, start, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(start).max())):
+                raise ParameterError("theta_d0 differs from E pi0 of the physical law: give the "
+                                     "full initial estimate to the law and theta_d0=None")
+        return start
+
+    def _physical_divergence(self, theta_d_full_true, pi_hat):
+        """The physical law's V_d (its Bregman divergence) against the full truth; NaN when the
+        full truth is not known (a Truth without theta_d_full)."""
+        if theta_d_full_true is None or np.size(theta_d_full_true) != self.physical.n_full:
+            return float("nan")
+        return self.physical.divergence(theta_d_full_true, pi_hat)
+
+    def _describe_physical(self) -> dict:
+        return {"physical_adaptation": None if self.physical is None else self.physical.describe()}
+
     def _describe_bounds(self) -> dict:
         def summary(bounds):
             if bounds is None:

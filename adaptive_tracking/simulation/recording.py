@@ -123,9 +123,12 @@ class Logger:
             self.estimates[key][i] = value
         if self.lyapunov is not None:
             try:
+                # the physically consistent law measures its estimate against the full truth
+                wants_full = getattr(self.controller, "physical", None) is not None
                 self.lyapunov[i] = self.controller.lyapunov(
                     state, measurement, reference, self.plant.mass_matrix(measurement.q),
-                    self.truth.theta_k, self.truth.theta_d,
+                    self.truth.theta_k,
+                    self.truth.theta_d_full if wants_full else self.truth.theta_d,
                 )
             except SimulationDiverged:
                 self.lyapunov[i] = np.nan

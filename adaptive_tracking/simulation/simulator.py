@@ -57,6 +57,9 @@ class Truth:
 
     theta_k: np.ndarray
     theta_d: np.ndarray
+    # the full per-link parameters (and joint terms) with E theta_d_full = theta_d: what the
+    # physically consistent law's Lyapunov function (a Bregman divergence) needs; None: not known
+    theta_d_full: np.ndarray | None = None
 
 
 class _Diverged(Exception):
@@ -125,7 +128,9 @@ def simulate(
         if sample.shape != (n,):
             raise ParameterError(f"disturbance gives shape {sample.shape}, the plant has {n} joints")
     if truth is not None:
-        truth = Truth(np.asarray(truth.theta_k, dtype=float), np.asarray(truth.theta_d, dtype=float))
+        full = getattr(truth, "theta_d_full", None)
+        truth = Truth(np.asarray(truth.theta_k, dtype=float), np.asarray(truth.theta_d, dtype=float),
+                      None if full is None else np.asarray(full, dtype=float))
         if truth.theta_k.size != controller.n_kinematic or truth.theta_d.size != controller.n_dynamic:
             raise ParameterError(
                 f"truth has {truth.theta_k.size} kinematic / {truth.theta_d.size} dynamic parameters, "

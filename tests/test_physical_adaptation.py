@@ -1,0 +1,194 @@
+"""Physically consistent adaptation (controllers.physical): the pseudo-inertia map and its
+gradient matrix against independent computations, the discrete update's positive definiteness
+for any step, and on closed loops of ABTTC and AJAC (a plant with friction and armature the model
+represents exactly) that V2 / V never increase with the Bregman term, that every logged
+estimate is physical, and that the estimated mass matrix stays positive definite."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from adaptive_tracking import robots
+from adaptive_tracking.controllers import ABTTC, AJAC
+from adaptive_tracking.controllers.physical import (
+    PhysicalAdaptation,
+    gradient_matrix,
+    is_positive_definite,
+    link_parameters,
+    log_det_divergence,
+    pseudo_inertia,
+)
+from adaptive_tracking.dynamics import JointTerms
+from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.gains import ABTTCGains, AJACGains
+from adaptive_tracking.pinocchio_model import PinocchioControlModel
+from adaptive_tracking.scenario.knowledge import perturbed_nominal_model
+from adaptive_tracking.simulation import PinocchioPlant, Truth, simulate
+from adaptive_tracking.simulation.friction import JointFriction
+from adaptive_tracking.space_robot import PAPER_EXPERIMENT
+from adaptive_tracking.trajectories import Circle
+
+WIDTH = 0.05
+GAMMA = 0.2  # per link: the natural law moves J by gamma J G J, fast on 5 kg links
+
+
+def _random_inertia(rng):
+    mass = rng.uniform(0.2, 3.0)
+    rotation = pin.exp3(rng.normal(size=3))
+    principal = rng.uniform(0.01, 0.1, 3)
+    principal[2] = rng.uniform(abs(principal[0] - principal[1]) + 1e-3, principal[0] + principal[1])
+    return pin.Inertia(mass, rng.normal(scale=0.1, size=3),
+                       rotation @ np.diag(principal) @ rotation.T)
+
+
+def test_pseudo_inertia_is_the_second_moment_and_round_trips():
+    """J = int [r; 1][r; 1]^T dm: for a point mass m at p it is m [p; 1][p; 1]^T, and sums
+    of point masses add; link_parameters inverts pseudo_inertia."""
+    rng = np.random.default_rng(0)
+    points = rng.normal(scale=0.2, size=(5, 3))
+    masses = rng.uniform(0.1, 1.0, 5)
+    total = pin.Inertia.Zero()
+    for m, p in zip(masses, points):
+        total = total + pin.Inertia(m, p, np.zeros((3, 3)))
+    J = pseudo_inertia(total.toDynamicParameters())
+    expected = sum(m * np.outer(np.append(p, 1), np.append(p, 1)) for m, p in zip(masses, points))
+    assert np.allclose(J, expected, atol=1e-12)
+    for _ in range(20):
+        p = _random_inertia(rng).toDynamicParameters()
+        assert np.allclose(link_parameters(pseudo_inertia(p)), p, atol=1e-14)
+        assert is_positive_definite(pseudo_inertia(p))
+
+
+def test_gradient_matrix_represents_the_gradient_and_a_bad_inertia_is_not_physical():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        g, p = rng.normal(size=(2, 10))
+        assert np.trace(gradient_matrix(g) @ pseudo_inertia(p)) == pytest.approx(g @ p, abs=1e-12)
+    # a rod's inertia that breaks the triangle inequality (I_zz > I_xx + I_yy)
+    assert not is_positive_definite(pseudo_inertia([1, 0, 0, 0, 0.01, 0, 0.01, 0, 0, 0.03]))
+
+
+def test_the_discrete_update_stays_positive_definite_for_any_step_and_matches_the_flow():
+    rng = np.random.default_rng(2)
+    p = _random_inertia(rng).toDynamicParameters()
+    E = np.eye(10)
+    for step in (1e-3, 1.0, 1e3):
+        law = PhysicalAdaptation(E, 1, p, gamma_links=50.0, step=step, leakage=2.0,
+                                 prior=1.2 * p)
+        for _ in range(50):
+            g = rng.normal(scale=100, size=10)
+            after = p + step * law.rate(p, g)
+            assert is_positive_definite(pseudo_inertia(after))
+    # for small steps it is the continuous law (first order in the step)
+    g = rng.normal(size=10)
+    continuous = PhysicalAdaptation(E, 1, p, gamma_links=1.0).rate(p, g)
+    discrete = PhysicalAdaptation(E, 1, p, gamma_links=1.0, step=1e-6).rate(p, g)
+    assert np.allclose(discrete, continuous, rtol=1e-4, atol=1e-12)
+    # the natural law's divergence rate is gamma g^T (pi* - pi) (module docstring)
+    truth = _random_inertia(rng).toDynamicParameters()
+    h = 1e-7
+    rate = continuous
+    d = (log_det_divergence(pseudo_inertia(truth), pseudo_inertia(p + h * rate))
+         - log_det_divergence(pseudo_inertia(truth), pseudo_inertia(p - h * rate))) / (2 * h)
+    assert d == pytest.approx(g @ (truth - p), rel=1e-5)
+
+
+def test_joint_terms_never_go_negative_and_bad_starts_are_refused():
+    E = np.eye(12)
+    p = np.concatenate([_random_inertia(np.random.default_rng(3)).toDynamicParameters(),
+                        [0.0, 0.5]])
+    law = PhysicalAdaptation(E, 1, p, gamma_links=1.0, gamma_terms=10.0, step=1e-3)
+    rate = law.rate(p, np.concatenate([np.zeros(10), [5.0, 1e4]]))
+    after = p + 1e-3 * rate
+    assert after[10] == 0.0 and after[11] == 0.0
+    with pytest.raises(ParameterError, match="negative"):
+        PhysicalAdaptation(E, 1, np.concatenate([p[:10], [-0.1, 0.0]]), gamma_links=1.0,
+                           gamma_terms=1.0)
+    with pytest.raises(ParameterError, match="dynamic bounds"):
+        from adaptive_tracking.controllers.projection import BoxBounds
+
+        loaded = robots.load("space_robot_2link")
+        model = PinocchioControlModel(loaded, samples=60)
+        pi = model.dynamic.full_parameters()
+        law = PhysicalAdaptation(model.dynamic.E, 3, pi, gamma_links=1.0)
+        ABTTC(model, ABTTCGains(), np.array(PAPER_EXPERIMENT.theta_k_hat0), None, physical=law,
+              dynamic_bounds=BoxBounds.around(law.base(pi), 1.0))
+
+
+# --------------------------------------------------------------------------- closed loops
+
+def _solid_space_robot():
+    """The paper's space robot with its links made solids: its URDF links are flat laminae
+    (I_zz = I_xx + I_yy), whose pseudo-inertia is singular (no log-det divergence; the law
+    freezes such links). Each gets a thickness: I_xx, I_yy raised by 10 % of I_zz."""
+    loaded = robots.load("space_robot_2link")
+    model = pin.Model(loaded.model)
+    for k in range(1, model.njoints):
+        inertia = model.inertias[k]
+        rotational = inertia.inertia.copy()
+        rotational[0, 0] += 0.1 * rotational[2, 2]
+        rotational[1, 1] += 0.1 * rotational[2, 2]
+        model.inertias[k] = pin.Inertia(max(inertia.mass, 0.5), inertia.lever, rotational)
+    return dataclasses.replace(loaded, model=model)
+
+
+def _physical_loop(controller_class, duration=1.5):
+    loaded = _solid_space_robot()
+    model = PinocchioControlModel(loaded, samples=120, joint_terms=JointTerms(coulomb_width=WIDTH))
+    friction = JointFriction(coulomb=(3.0, 2.0, 1.5), viscous=(2.0, 1.0, 0.5), armature=0.5,
+                             coulomb_model="tanh", coulomb_width=WIDTH)
+    plant = PinocchioPlant.from_loaded(loaded, friction=friction)
+    full_true = model.dynamic.full_parameters(loaded.model, plant.friction)
+    truth = Truth(model.true_kinematic_parameters(loaded.model, loaded.frame_id),
+                  model.dynamic.E @ full_true, full_true)
+    start = perturbed_nominal_model(loaded, 0.3, 0.0, 1)
+    pi0 = model.dynamic.full_parameters(
+        start, JointFriction(coulomb=1.0, viscous=0.3, armature=0.2).resolve(start))
+    law = PhysicalAdaptation(model.dynamic.E, loaded.model.njoints - 1, pi0, gamma_links=GAMMA,
+                             gamma_terms=2.0)
+    assert law.frozen.size == 0
+    gains = ABTTCGains(mu0=0.0, nu0=0.0) if controller_class is ABTTC else AJACGains(k=20.0)
+    controller = controller_class(model, gains, np.array(PAPER_EXPERIMENT.theta_k_hat0), None,
+                                  physical=law)
+    result = simulate(plant, controller, Circle(radius=1.8), duration, dt=1e-3,
+                      q0=PAPER_EXPERIMENT.q0, truth=truth, log_every=1e-3)
+    return result, law, model
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller_class", [ABTTC, AJAC])
+def test_lyapunov_never_increases_under_the_physical_law_and_estimates_stay_physical(
+        controller_class):
+    result, law, model = _physical_loop(controller_class)
+    assert not result.diverged
+    V = result.lyapunov
+    assert np.all(np.isfinite(V))
+    assert np.max(np.diff(V)) <= 1e-9 * V[0]
+    assert V[-1] < 0.9 * V[0]
+    full = result.extras["full_dynamic_hat"]
+    assert np.allclose(full @ law.E.T, result.theta_d_hat)
+    assert min(law.link_minimum_eigenvalues(p).min() for p in full) > 0
+    # the continuous-time projection of the joint terms is exact in continuous time only: an
+    # RK4 step may overshoot 0 by part of one step's move (here ~5e-5); the sampled law's
+    # max(x + T r, 0) is exact (the scenario test below)
+    assert full[:, 30:].min() > -1e-4
+    # and the estimates moved (the law acted)
+    assert np.max(np.abs(full[-1] - full[0])) > 1e-3
+
+
+def test_the_compiled_backend_refuses_the_physical_law():
+    from adaptive_tracking.compiled.laws import check_supported
+    from adaptive_tracking.exceptions import CompiledBackendUnsupported
+
+    loaded = robots.load("ur5")
+    model = PinocchioControlModel(loaded, samples=60)
+    pi = model.dynamic.full_parameters()
+    law = PhysicalAdaptation(model.dynamic.E, loaded.model.njoints - 1, pi, gamma_links=1.0)
+    controller = ABTTC(model, ABTTCGains(), model.nominal_kinematic_parameters(), None,
+                       physical=law)
+    with pytest.raises(CompiledBackendUnsupported, match="physically consistent"):
+        check_supported(controller)
