@@ -31,6 +31,10 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default 0.05)")
     parser.add_argument("--projection", action=argparse.BooleanOptionalAction, default=True,
                         help="keep every estimate inside its bounds (default on)")
+    parser.add_argument("--adaptation", choices=("physical", "box", "plain"), default=None,
+                        help="dynamic update law: physical (every link's estimate physically "
+                             "consistent, joint terms >= 0), box (projection onto bounds), plain "
+                             "(the paper's); default: box with --projection, plain without")
     parser.add_argument("--bounds", type=gain_overrides("--bounds"), default=None,
                         metavar="NAME=VALUE,...",
                         help="override the default bounds, e.g. length_fraction=0.2,tool_reach=0.5")
@@ -50,5 +54,5 @@ def physics_fields(args: argparse.Namespace) -> dict:
         model_friction=args.model_friction, coulomb_width=args.coulomb_width,
         projection=args.projection, bounds=tuple(sorted((args.bounds or {}).items())),
         camera_rate=args.camera_rate, camera_latency=args.camera_latency,
-        camera_noise=args.camera_noise,
+        camera_noise=args.camera_noise, adaptation=args.adaptation,
     )

@@ -82,6 +82,9 @@ class ScenarioConfig:
     model_friction: bool = False  # the model's armature, viscous and Coulomb columns
     coulomb_width: float = 0.05  # rad/s: the model's smooth sign of the reference velocity
     projection: bool = False  # drift protection on both update laws
+    # the dynamic update law: "physical" | "box" | "plain" (scenario.adaptation); None: "box"
+    # with the projection, "plain" without
+    adaptation: str | None = None
     bounds: tuple[tuple[str, float], ...] = ()  # BoundRule overrides (--bounds)
     camera_rate: float | None = None  # Hz; None: ideal x, x'
     camera_latency: float = 0.0  # s

@@ -43,6 +43,16 @@ def perturbed_nominal_model(
     return model
 
 
+def nominal_full_estimate(control_model, loaded, param_error: float, seed: int = 0,
+                          length_error: float | None = None) -> np.ndarray:
+    """The full per-link parameters (and joint terms) of the same perturbed nominal model whose
+    base parameters `nominal_estimates` returns: E times it is theta_d0 (the physical law's
+    start)."""
+    length_error = param_error / 3 if length_error is None else length_error
+    model = perturbed_nominal_model(loaded, param_error, length_error, seed)
+    return np.asarray(control_model.dynamic.full_parameters(model), float)
+
+
 def nominal_estimates(
     control_model,
     loaded,

@@ -45,6 +45,15 @@ class Physics:
     projection: bool = False
     bounds: BoundRule = DEFAULT_BOUND_RULE
     camera: Any = None
+    # the dynamic update law (scenario.adaptation): "physical", "box" or "plain"; None: "box"
+    # with the projection on, "plain" without
+    adaptation: str | None = None
+
+    @property
+    def law(self) -> str:
+        from adaptive_tracking.scenario.adaptation import adaptation_of
+
+        return adaptation_of(self)
 
     def describe(self) -> dict:
         return {
@@ -52,6 +61,7 @@ class Physics:
             "model_terms": None if self.model_terms is None else self.model_terms.describe(),
             "projection": dataclasses.asdict(self.bounds) if self.projection else None,
             "camera": None if self.camera is None else self.camera.describe(),
+            "adaptation": self.law,
         }
 
 
@@ -79,6 +89,7 @@ def physics_of(config, paper: bool = False) -> Physics:
         camera_rate: float | None = None      --camera-rate HZ
         camera_latency: float = 0.0           --camera-latency S
         camera_noise: float = 0.0             --camera-noise M
+        adaptation: str | None = None         --adaptation physical|box|plain
     """
     from adaptive_tracking.default_gains import BoundRule
     from adaptive_tracking.simulation.friction import JointFriction
@@ -121,6 +132,7 @@ def physics_of(config, paper: bool = False) -> Physics:
         bounds=rule,
         camera=camera_model(get("camera_rate", None), get("camera_latency", 0.0),
                             get("camera_noise", 0.0), seed=get("seed", 0)),
+        adaptation=get("adaptation", None),
     )
 
 
@@ -172,11 +184,13 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
     true_plant = scenario.true_plant
     limit = effort_limit_or_none(true_plant.effort_limit) if c.effort_limits else None
     plant = make_plant(physics.plant, loaded, true_plant, limit, friction=physics.friction)
+    full_truth = np.asarray(control_model.dynamic.full_parameters(true_plant.model,
+                                                                   plant.friction))
     truth = Truth(
         theta_k=np.asarray(control_model.true_kinematic_parameters(true_plant.model,
                                                                    true_plant.frame_id)),
-        theta_d=np.asarray(control_model.true_dynamic_parameters(true_plant.model,
-                                                                 plant.friction)),
+        theta_d=np.asarray(control_model.dynamic.E @ full_truth),
+        theta_d_full=full_truth,
     )
     theta_k0, theta_d0 = nominal_estimates(control_model, loaded, c.param_error, c.seed,
                                            c.length_error)
@@ -185,11 +199,27 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
     gains, posture, details = entry.default_gains(
         control_model, scenario.placement.q_rest, theta_k0, theta_d0, step)
     gains = registry.with_overrides(gains, dict(c.gains), "--gains")
+    law = physics.law
     bounds = {}
-    if physics.projection:
+    if physics.projection or law == "box":
         kinematic, dynamic = default_bounds(control_model, physics.bounds)
-        bounds = {"kinematic_bounds": kinematic, "dynamic_bounds": dynamic}
-    built = entry.build(control_model, gains, theta_k0, theta_d0, posture=posture, **bounds)
+        if physics.projection:
+            bounds["kinematic_bounds"] = kinematic
+        if law == "box":
+            bounds["dynamic_bounds"] = dynamic
+    if law == "physical":
+        from adaptive_tracking.scenario.adaptation import default_physical_law
+        from adaptive_tracking.scenario.knowledge import nominal_full_estimate
+
+        resolved = gains.resolve(control_model)
+        damping = resolved.eta if hasattr(resolved, "eta") else resolved.k
+        bounds["physical"] = default_physical_law(
+            control_model, nominal_full_estimate(control_model, loaded, c.param_error, c.seed,
+                                                 c.length_error),
+            damping, scenario.placement.q_rest, step=(1.0 / c.rate) if c.rate else 0.0)
+        theta_d0 = bounds["physical"].base(bounds["physical"].pi0)
+    built = entry.build(control_model, gains, theta_k0, None if law == "physical" else theta_d0,
+                        posture=posture, **bounds)
     meta = {
         **scenario.meta,
         "controller_name": entry.name,

@@ -1,0 +1,119 @@
+"""Long-run learning check (issue 17, items 1, 3 and 4): the MuJoCo panda with a 1 kg payload on a
+0.1 m tool, 30 % parameter error, Coulomb 1 N m, viscous 0.5 N m s/rad, armature 0.1 kg m^2, a
+1 kHz sampled controller, for `--duration` seconds; prints, per `--window` seconds, the RMS and
+peak task error, and at the end (and at `--checkpoints`) the estimates' physicality, the tool
+estimate's error, the joint-term estimates and the fraction of 1000 random configurations where
+the estimated mass matrix M_hat(q) is positive definite.
+
+    nice python benchmarks/long_run.py --duration 120 --adaptation physical
+    nice python benchmarks/long_run.py --duration 20 --adaptation box --controller ajac
+    nice python benchmarks/long_run.py --duration 20 --friction 0,0 --armature 0   # frictionless
+
+M_hat(q) e_i = Y_d(q, 0, 0, e_i) theta_hat - Y_d(q, 0, 0, 0) theta_hat (FACTS.md), with the
+joint terms' armature included (what the controller's model holds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+
+def mass_matrix_pd_fraction(control_model, theta_d, samples=1000, seed=7):
+    """(fraction of random configurations with M_hat(q) positive definite, lowest eigenvalue)."""
+    from adaptive_tracking.default_gains import estimated_mass_matrix
+
+    configurations = control_model.coordinates.random_configurations(samples, seed=seed)
+    lowest = np.array([np.linalg.eigvalsh(estimated_mass_matrix(control_model, q, theta_d))[0]
+                       for q in configurations])
+    return float(np.mean(lowest > 0)), float(lowest.min())
+
+
+def joint_terms(names, theta):
+    out = {}
+    for kind in ("armature", "viscous", "coulomb"):
+        values = [float(v) for n, v in zip(names, theta) if n.endswith("." + kind)]
+        if values:
+            out[kind] = [round(v, 4) for v in values]
+    return out
+
+
+def report_estimates(scenario, result, index, label):
+    control_model = scenario.control_model
+    theta_d = result.theta_d_hat[index]
+    theta_k = result.theta_k_hat[index]
+    fraction, lowest = mass_matrix_pd_fraction(control_model, theta_d)
+    names_k = control_model.kinematic_parameter_names
+    offsets = [j for j, n in enumerate(names_k) if ".offset_" in n]
+    tool_error = float(np.linalg.norm(theta_k[offsets] - scenario.truth.theta_k[offsets]))
+    physical = None
+    full = result.extras.get("full_dynamic_hat")
+    law = getattr(scenario.controller, "physical", None)
+    if full is not None and law is not None:
+        physical = bool(law.physical(full[index]))
+    terms = joint_terms(control_model.dynamic_parameter_names, theta_d)
+    error = float(np.linalg.norm(theta_d - scenario.truth.theta_d) / np.linalg.norm(scenario.truth.theta_d))
+    print(f"[{label} t={result.t[index]:.1f}s] M_hat PD on {fraction * 100:.1f} % of 1000 random "
+          f"configurations (lowest eigenvalue {lowest:.3g} kg m^2); tool-offset estimate error "
+          f"{tool_error * 1e3:.2f} mm; base-parameter error {error:.3f} of |theta|; "
+          f"physical (links PD, joint terms >= 0): {physical}")
+    print(f"    joint-term estimates (base names): {json.dumps(terms)}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=120.0)
+    parser.add_argument("--window", type=float, default=100.0)
+    parser.add_argument("--controller", default="abttc")
+    parser.add_argument("--adaptation", default="physical", choices=("physical", "box", "plain"))
+    parser.add_argument("--friction", default="1,0.5")
+    parser.add_argument("--armature", default="0.1")
+    parser.add_argument("--no-model-friction", action="store_true")
+    parser.add_argument("--plant", default="mujoco")
+    parser.add_argument("--trajectory", default="circle")
+    parser.add_argument("--checkpoints", default="20", help="times (s) to report estimates at")
+    parser.add_argument("--gains", default="", help="name=value,... gain overrides")
+    args = parser.parse_args(argv)
+
+    from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
+
+    gains = tuple((k, float(v)) for k, v in (p.split("=") for p in args.gains.split(",") if p))
+    config = ScenarioConfig(
+        robot="panda", controller=args.controller, trajectory=args.trajectory,
+        duration=args.duration, payload=1.0, tool_offset=(0.0, 0.0, 0.1), param_error=0.3,
+        rate=1000.0, plant=args.plant, friction=args.friction, armature=args.armature,
+        truth_friction="none", model_friction=not args.no_model_friction, projection=True,
+        adaptation=args.adaptation, log_every=0.01, gains=gains)
+    start = time.perf_counter()
+    scenario = build_scenario(config)
+    result = scenario.simulate()
+    wall = time.perf_counter() - start
+    error = np.linalg.norm(result.x - result.x_d, axis=1)
+    print(f"{args.controller} / {args.adaptation} / friction {args.friction} armature "
+          f"{args.armature}: {args.duration:g} s in {wall:.0f} s wall, diverged={result.diverged}")
+    t = result.t
+    rms_10_20 = float(np.sqrt(np.mean(error[(t >= 10) & (t <= 20)] ** 2))) if t[-1] >= 20 else None
+    if rms_10_20 is not None:
+        print(f"RMS (10-20 s): {rms_10_20 * 1e3:.3f} mm")
+    edges = np.arange(0.0, t[-1] + 1e-9, args.window)
+    if edges[-1] < t[-1] - 1e-9:
+        edges = np.append(edges, t[-1])
+    windows = [(0.0, 20.0), (20.0, min(100.0, t[-1]))] if t[-1] > 20 else []
+    windows += list(zip(edges[:-1], edges[1:]))
+    for a, b in windows:
+        mask = (t >= a) & (t <= b)
+        if mask.sum() < 2:
+            continue
+        print(f"  window {a:6.1f}-{b:6.1f} s: RMS {np.sqrt(np.mean(error[mask] ** 2)) * 1e3:.3f} mm, "
+              f"peak {error[mask].max() * 1e3:.3f} mm")
+    for checkpoint in [float(v) for v in args.checkpoints.split(",") if v]:
+        if checkpoint < t[-1]:
+            report_estimates(scenario, result, int(np.searchsorted(t, checkpoint)), "checkpoint")
+    report_estimates(scenario, result, -1, "end")
+
+
+if __name__ == "__main__":
+    main()
