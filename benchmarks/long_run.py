@@ -54,13 +54,16 @@ def report_estimates(scenario, result, index, label):
     law = getattr(scenario.controller, "physical", None)
     if full is not None and law is not None:
         physical = bool(law.physical(full[index]))
-    terms = joint_terms(control_model.dynamic_parameter_names, theta_d)
+    if full is not None:  # the full joint terms themselves (base ones may regroup inertias)
+        terms = joint_terms(control_model.dynamic.full_parameter_names, full[index])
+    else:
+        terms = joint_terms(control_model.dynamic_parameter_names, theta_d)
     error = float(np.linalg.norm(theta_d - scenario.truth.theta_d) / np.linalg.norm(scenario.truth.theta_d))
     print(f"[{label} t={result.t[index]:.1f}s] M_hat PD on {fraction * 100:.1f} % of 1000 random "
           f"configurations (lowest eigenvalue {lowest:.3g} kg m^2); tool-offset estimate error "
           f"{tool_error * 1e3:.2f} mm; base-parameter error {error:.3f} of |theta|; "
           f"physical (links PD, joint terms >= 0): {physical}")
-    print(f"    joint-term estimates (base names): {json.dumps(terms)}")
+    print(f"    joint-term estimates ({'full' if full is not None else 'base'}): {json.dumps(terms)}")
 
 
 def main(argv=None):

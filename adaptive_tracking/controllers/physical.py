@@ -140,11 +140,17 @@ def is_positive_definite(J: np.ndarray) -> np.ndarray:
 
 
 def log_det_divergence(J_true: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """D(J*||J) = log det J - log det J* + tr(J^-1 J*) - k per matrix of two (..., k, k) stacks."""
+    """D(J*||J) = log det J - log det J* + tr(J^-1 J*) - k per matrix of two (..., k, k) stacks;
+    NaN where either is not positive definite (the divergence is then not defined: a truth on
+    the boundary of the physical set, such as a flat lamina link, has D = infinity)."""
     k = J.shape[-1]
-    _, logdet = np.linalg.slogdet(J)
-    _, logdet_true = np.linalg.slogdet(J_true)
-    return logdet - logdet_true + np.trace(np.linalg.solve(J, J_true), axis1=-2, axis2=-1) - k
+    sign, logdet = np.linalg.slogdet(J)
+    sign_true, logdet_true = np.linalg.slogdet(J_true)
+    good = (sign > 0) & (sign_true > 0) & is_positive_definite(J) & is_positive_definite(J_true)
+    safe = np.where(good[..., None, None], J, np.eye(k))
+    trace = np.trace(np.linalg.solve(safe, J_true), axis1=-2, axis2=-1)
+    with np.errstate(invalid="ignore"):
+        return np.where(good, logdet - logdet_true + trace - k, np.nan)
 
 
 class PhysicalAdaptation:
@@ -198,6 +204,7 @@ class PhysicalAdaptation:
             raise ParameterError("the prior of the physical law is not physical on every adapted link")
         self._prior_inverse = np.linalg.inv(prior_J[self._adapted])
         self._use_leakage = bool(np.any(self.kappa > 0))
+        self._identity = np.eye(4)
         self._gamma_adapted = self.gamma_links[self._adapted, None, None]
         self._kappa_adapted = self.kappa[self._adapted, None, None]
         self._half_step = 0.5 * self.step
@@ -232,11 +239,11 @@ class PhysicalAdaptation:
         if self._adapted.size:
             adapted = self._adapted
             J = pseudo_inertia(self._link_rows(pi)[adapted])
-            H = self._gamma_adapted * gradient_matrix(
-                g[:split].reshape(self.links, LINK_PARAMETERS)[adapted])
+            # J H = gamma J G + kappa (J J0^-1 - 1): no inverse of J (which may be near singular)
+            JH = J @ (self._gamma_adapted * gradient_matrix(
+                g[:split].reshape(self.links, LINK_PARAMETERS)[adapted]))
             if self._use_leakage:
-                H = H + self._kappa_adapted * (self._prior_inverse - np.linalg.inv(J))
-            JH = J @ H
+                JH = JH + self._kappa_adapted * (J @ self._prior_inverse - self._identity)
             JHJ = JH @ J
             rate_J = -JHJ
             if self.step > 0:

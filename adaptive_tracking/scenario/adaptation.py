@@ -50,10 +50,15 @@ ADAPTATION_LAWS = ("physical", "box", "plain")
 class PhysicalLawRule:
     """Constants of the default physical law (module docstring); SI units."""
 
-    dynamic_rate: float = 50.0  # 1/s (default_gains.GainRule.dynamic_rate)
+    # 1/s. The same intent as default_gains.GainRule.dynamic_rate, but the natural law's
+    # effective gain is computed from the links only (the joint terms have their own rate), so
+    # the same number adapts more slowly: measured on the MuJoCo panda (benchmarks/long_run.py,
+    # 20 s), RMS (10-20 s) 0.44 mm at 50, 0.38 at 150, 0.21 at 300 (with joint_term_rate 50).
+    dynamic_rate: float = 300.0
     prior_inertial_error: float = 0.3
     prior_payload_mass: float = 1.0  # kg
-    joint_term_rate: float = 5.0  # 1/s
+    # 1/s; on the same run 5 -> 0.44 mm, 20 -> 0.36 mm, 1 -> 0.49 mm (dynamic_rate 50)
+    joint_term_rate: float = 50.0
     typical_joint_speed: float = 0.5  # rad/s
     typical_joint_acceleration: float = 1.0  # rad/s^2
     leakage: float = 0.02  # 1/s
