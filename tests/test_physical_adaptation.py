@@ -192,3 +192,84 @@ def test_the_compiled_backend_refuses_the_physical_law():
                        physical=law)
     with pytest.raises(CompiledBackendUnsupported, match="physically consistent"):
         check_supported(controller)
+
+
+# --------------------------------------------------------------------------- on a scenario
+
+def _mass_matrix_lowest_eigenvalues(control_model, theta_d, samples=1000):
+    from adaptive_tracking.default_gains import estimated_mass_matrix
+
+    configurations = control_model.coordinates.random_configurations(samples, seed=11)
+    return np.array([np.linalg.eigvalsh(estimated_mass_matrix(control_model, q, theta_d))[0]
+                     for q in configurations])
+
+
+def _panda_scenario(law, duration=1.5):
+    from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
+
+    return build_scenario(ScenarioConfig(
+        robot="panda", duration=duration, payload=1.0, tool_offset=(0.0, 0.0, 0.1),
+        param_error=0.3, rate=1000.0, friction="1,0.5", armature="0.1", truth_friction="none",
+        model_friction=True, projection=True, adaptation=law, log_every=0.01))
+
+
+@pytest.mark.slow
+def test_mass_matrix_stays_positive_definite_where_todays_law_makes_it_indefinite():
+    """The panda (1 kg on 0.1 m, 30 % error, Coulomb 1, viscous 0.5, armature 0.1, 1 kHz) with
+    adaptation 30x faster than the default (to see in 1.5 s what the default law shows after
+    20-120 s): the base-parameter law leaves M_hat(q) indefinite on most random
+    configurations; the physical law with its default rates (which adapt the panda's torque
+    error faster than today's) keeps it positive definite on all 1000, and every logged
+    estimate physical (sampled law: joint terms exactly >= 0)."""
+    plain = _panda_scenario("plain")
+    c = plain.controller
+    fast = dataclasses.replace(c.gains, gamma_d=tuple(30 * np.asarray(c.gains.gamma_d)))
+    plain = dataclasses.replace(plain, controller=ABTTC(
+        c.model, fast, c.theta_k0, c.theta_d0, posture=c.posture,
+        kinematic_bounds=c.kinematic_bounds))
+    result = plain.simulate()
+    assert not result.diverged
+    assert np.mean(_mass_matrix_lowest_eigenvalues(plain.control_model,
+                                                   result.theta_d_hat[-1]) <= 0) > 0.5
+
+    physical = _panda_scenario("physical")
+    law = physical.controller.physical
+    assert law.step == pytest.approx(1e-3)
+    result = physical.simulate()
+    assert not result.diverged
+    full = result.extras["full_dynamic_hat"]
+    assert all(law.physical(p) for p in full)
+    assert full[:, 70:].min() >= 0.0
+    assert np.max(np.abs(full[-1] - full[0])) > 1e-3  # it adapted
+    assert np.all(_mass_matrix_lowest_eigenvalues(physical.control_model,
+                                                  result.theta_d_hat[-1]) > 0)
+
+
+def test_adaptation_choice_reaches_the_controller_and_the_command_line():
+    from adaptive_tracking.commands.physics import add_physics_arguments, physics_fields
+    from adaptive_tracking.scenario.adaptation import adaptation_of
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_physics_arguments(parser)
+    assert physics_fields(parser.parse_args(["--adaptation", "physical"]))["adaptation"] == "physical"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--adaptation", "lmi"])
+
+    class Config:
+        projection = True
+        adaptation = None
+
+    assert adaptation_of(Config()) == "box"
+    Config.adaptation = "bregman"
+    with pytest.raises(ParameterError, match="adaptation"):
+        adaptation_of(Config())
+    scenario = _panda_scenario("physical", duration=0.05)
+    assert scenario.controller.physical is not None
+    assert scenario.controller.dynamic_bounds is None
+    assert scenario.controller.kinematic_bounds is not None
+    assert scenario.meta["physics"]["adaptation"] == "physical"
+    assert np.allclose(scenario.controller.theta_d0, scenario.theta_d0)
+    assert scenario.truth.theta_d_full is not None
+    result = scenario.simulate()
+    assert np.all(np.isfinite(result.lyapunov))

@@ -62,6 +62,14 @@ agrees with the exponential map J^1/2 exp(-B) J^1/2 to second order and needs no
 eigen-decomposition), and x_{k+1} = max(x + T r, 0), the exact projection. With T = 0 the rate
 is the continuous law itself (what the Lyapunov tests integrate with RK4).
 
+Step limit (T > 0 only). The natural law is relative: a large gradient grows J geometrically
+(1 - b + b^2 / 2 is 61 at b = -10), and an estimate that gets heavier adapts faster. Where one
+step would change J by more than `max_step_change` (||B||_F > 0.5 by default: J's eigenvalues
+move by a factor within [0.625, 1.625]), H is scaled down to that size for that link and step.
+This is a positive scaling of the rate (the estimate still descends the same divergence), it is
+inactive whenever the sampling resolves the law, and it keeps the start-up transient (the
+first ticks, when z2 is largest) from throwing a light link's estimate far out.
+
 Links whose nominal pseudo-inertia is not positive definite (a massless link) cannot start on
 the physical set: they are frozen (gamma_i = 0, not adapted) and listed by `describe()`.
 
@@ -165,7 +173,8 @@ class PhysicalAdaptation:
     parameter names (messages)."""
 
     def __init__(self, regrouping, links: int, pi0, gamma_links, gamma_terms=(), prior=None,
-                 leakage=0.0, leakage_terms=0.0, step: float = 0.0, names=None) -> None:
+                 leakage=0.0, leakage_terms=0.0, step: float = 0.0, names=None,
+                 max_step_change: float = 0.5) -> None:
         self.E = np.asarray(regrouping, dtype=float)
         self.n_base, self.n_full = self.E.shape
         self.links = int(links)
@@ -187,6 +196,9 @@ class PhysicalAdaptation:
         if not (np.isfinite(step) and step >= 0):
             raise ParameterError(f"step must be a period >= 0 s, got {step!r}")
         self.step = float(step)
+        if not (np.isfinite(max_step_change) and max_step_change > 0):
+            raise ParameterError(f"max_step_change must be > 0, got {max_step_change!r}")
+        self.max_step_change = float(max_step_change)
         terms0 = self.pi0[LINK_PARAMETERS * self.links:]
         if np.any(terms0 < 0):
             bad = [self.names[LINK_PARAMETERS * self.links + i] for i in np.flatnonzero(terms0 < 0)]
@@ -244,6 +256,11 @@ class PhysicalAdaptation:
                 g[:split].reshape(self.links, LINK_PARAMETERS)[adapted]))
             if self._use_leakage:
                 JH = JH + self._kappa_adapted * (J @ self._prior_inverse - self._identity)
+            if self.step > 0:
+                # the step limit: ||B||_F = T sqrt(tr(J H J H)) at most `max_step_change`
+                size = self.step * np.sqrt(np.abs(np.einsum("kij,kji->k", JH, JH)))
+                scale = np.minimum(1.0, self.max_step_change / np.maximum(size, 1e-300))
+                JH = JH * scale[:, None, None]
             JHJ = JH @ J
             rate_J = -JHJ
             if self.step > 0:
@@ -292,6 +309,7 @@ class PhysicalAdaptation:
             "leakage_links": self.kappa.tolist(),
             "leakage_terms": self.kappa_terms.tolist(),
             "step_s": self.step,
+            "max_step_change": self.max_step_change,
             "frozen_links": [int(i) for i in self.frozen],
         }
 

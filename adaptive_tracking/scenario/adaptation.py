@@ -13,7 +13,8 @@ Default physical law (`default_physical_law`), by the same intent as default_gai
 (a torque error adapted away at about `dynamic_rate` 1/s on the fastest joint):
 
 - links: gamma_i = c s_i^2 with s_i the prior RELATIVE uncertainty of link i
-  (`prior_inertial_error`, plus `prior_payload_mass` / m_i on the link holding the task frame):
+  (`prior_inertial_error`, plus `prior_payload_mass` / (m_i + `prior_payload_mass`) on the link
+  holding the task frame):
   the natural law moves J by gamma J G J, so gamma is a relative (per unit of J) gain. c is
   chosen as in default_gains.dynamic_adaptation_gains, with the law's effective base-parameter
   gain at the start, Gamma_eff = E diag(gamma_i P_i) E^T (P_i the linear map g -> -pi' of link
@@ -52,15 +53,19 @@ class PhysicalLawRule:
 
     # 1/s. The same intent as default_gains.GainRule.dynamic_rate, but the natural law's
     # effective gain is computed from the links only (the joint terms have their own rate), so
-    # the same number adapts more slowly: measured on the MuJoCo panda (benchmarks/long_run.py,
-    # 20 s), RMS (10-20 s) 0.44 mm at 50, 0.38 at 150, 0.21 at 300 (with joint_term_rate 50).
-    dynamic_rate: float = 300.0
+    # the same number adapts more slowly. Measured (benchmarks/long_run.py, MuJoCo panda 20 s,
+    # RMS 10-20 s; box law 0.310 mm): 50 -> 0.44 mm, 150 -> 0.30, 200 -> 0.28, 300 -> 0.21
+    # (joint_term_rate 50); but at 300 the ur5 diverges (Pinocchio plant, 5 s): the natural
+    # law's gain grows with J, so a link whose estimate gets heavier adapts faster. 200 keeps
+    # the ur5 at 0.24 mm (box 0.28).
+    dynamic_rate: float = 200.0
     prior_inertial_error: float = 0.3
     prior_payload_mass: float = 1.0  # kg
-    # 1/s; on the same run 5 -> 0.44 mm, 20 -> 0.36 mm, 1 -> 0.49 mm (dynamic_rate 50)
-    joint_term_rate: float = 50.0
+    # 1/s; at 50 (with armature's typical acceleration 1 rad/s^2) the ur5's armature estimates
+    # ran away to 65 kg m^2 within 3 s; 20 with 2 rad/s^2 is stable on the four arms tried
+    joint_term_rate: float = 20.0
     typical_joint_speed: float = 0.5  # rad/s
-    typical_joint_acceleration: float = 1.0  # rad/s^2
+    typical_joint_acceleration: float = 2.0  # rad/s^2
     leakage: float = 0.02  # 1/s
     thickening: float = 1e-3  # of trace(Sigma)
 
@@ -133,7 +138,9 @@ def default_physical_law(control_model, pi0, eta, q_rest, step: float = 0.0,
     relative = np.full(links, rule.prior_inertial_error)
     holder = int(model.frames[loaded.frame_id].parentJoint) - 1
     if rule.prior_payload_mass > 0 and pi0[10 * holder] > 0:
-        relative[holder] += rule.prior_payload_mass / pi0[10 * holder]
+        # relative to the link WITH the payload: the natural law's gain grows with J, so a
+        # light wrist that picks up 1 kg must not start with a gain for 1 / m_i times its mass
+        relative[holder] += rule.prior_payload_mass / (pi0[10 * holder] + rule.prior_payload_mass)
     column = {"coulomb": 1.0, "viscous": rule.typical_joint_speed,
               "armature": rule.typical_joint_acceleration}
     gamma_terms = np.array([rule.joint_term_rate * eta[dof] / column[kind] ** 2
