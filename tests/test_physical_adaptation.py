@@ -273,3 +273,73 @@ def test_adaptation_choice_reaches_the_controller_and_the_command_line():
     assert scenario.truth.theta_d_full is not None
     result = scenario.simulate()
     assert np.all(np.isfinite(result.lyapunov))
+
+
+# --------------------------------------------------------------------------- composite adaptation
+
+def test_momentum_regressors_give_the_momentum_and_the_rest_of_the_torque():
+    """Y_p theta = (M + A) q' and Y_r theta = g - C^T q' + F_v q' + F_c tanh(q'/w) against
+    Pinocchio's crba, computeCoriolisMatrix and gravity (M' = C + C^T)."""
+    loaded = robots.load("panda")
+    model = PinocchioControlModel(loaded, samples=100, joint_terms=JointTerms(coulomb_width=WIDTH))
+    rng = np.random.default_rng(4)
+    q = model.coordinates.random_configurations(1, seed=4)[0]
+    dq = rng.normal(size=7)
+    full = model.dynamic.full_parameters()
+    full[70:77], full[77:84], full[84:91] = 0.1, 0.5, 1.0
+    theta = model.dynamic.E @ full
+    Y_p, Y_r = model.dynamic.momentum_regressors(q, dq)
+    data = loaded.model.createData()
+    M = pin.crba(loaded.model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    C = pin.computeCoriolisMatrix(loaded.model, loaded.model.createData(), q, dq)
+    g = pin.computeGeneralizedGravity(loaded.model, loaded.model.createData(), q)
+    assert np.allclose(Y_p @ theta, (M + 0.1 * np.eye(7)) @ dq, atol=1e-12)
+    assert np.allclose(Y_r @ theta, g - C.T @ dq + 0.5 * dq + np.tanh(dq / WIDTH), atol=1e-8)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["plain", "physical"])
+def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law):
+    """ABTTC with composite adaptation on the exact-structure loop: V2 never increases (the
+    filters are outside V2; the new term adds -|W th_d~|^2 to V2'), and (base law) ends lower
+    than without the prediction error, with a smaller base-parameter error."""
+    from adaptive_tracking.controllers.composite import CompositeAdaptation
+
+    loaded = _solid_space_robot()
+    model = PinocchioControlModel(loaded, samples=120, joint_terms=JointTerms(coulomb_width=WIDTH))
+    friction = JointFriction(coulomb=(3.0, 2.0, 1.5), viscous=(2.0, 1.0, 0.5), armature=0.5,
+                             coulomb_model="tanh", coulomb_width=WIDTH)
+    plant = PinocchioPlant.from_loaded(loaded, friction=friction)
+    full_true = model.dynamic.full_parameters(loaded.model, plant.friction)
+    truth = Truth(model.true_kinematic_parameters(loaded.model, loaded.frame_id),
+                  model.dynamic.E @ full_true, full_true)
+    start = perturbed_nominal_model(loaded, 0.3, 0.0, 1)
+    pi0 = model.dynamic.full_parameters(
+        start, JointFriction(coulomb=1.0, viscous=0.3, armature=0.2).resolve(start))
+    composite = CompositeAdaptation(bandwidth=10.0, weight=1.0)
+    theta_k0 = np.array(PAPER_EXPERIMENT.theta_k_hat0)
+    if law == "physical":
+        physical = PhysicalAdaptation(model.dynamic.E, loaded.model.njoints - 1, pi0,
+                                      gamma_links=GAMMA, gamma_terms=2.0)
+        controller = ABTTC(model, ABTTCGains(mu0=0.0, nu0=0.0), theta_k0, None,
+                           physical=physical, composite=composite)
+    else:
+        controller = ABTTC(model, ABTTCGains(mu0=0.0, nu0=0.0), theta_k0,
+                           model.dynamic.E @ pi0, composite=composite)
+    result = simulate(plant, controller, Circle(radius=1.8), 1.5, dt=1e-3,
+                      q0=PAPER_EXPERIMENT.q0, truth=truth, log_every=1e-3)
+    assert not result.diverged
+    V = result.lyapunov
+    assert np.max(np.diff(V)) <= 1e-9 * V[0]
+    assert V[-1] < 0.9 * V[0]
+    if law == "plain":
+        without = simulate(plant, ABTTC(model, ABTTCGains(mu0=0.0, nu0=0.0), theta_k0,
+                                        model.dynamic.E @ pi0),
+                           Circle(radius=1.8), 1.5, dt=1e-3, q0=PAPER_EXPERIMENT.q0, truth=truth,
+                           log_every=1e-3)
+        assert V[-1] < without.lyapunov[-1]
+        error = np.linalg.norm(result.theta_d_hat[-1] - truth.theta_d)
+        assert error < np.linalg.norm(without.theta_d_hat[-1] - truth.theta_d)
+    with pytest.raises(ParameterError, match="bandwidth"):
+        CompositeAdaptation(bandwidth=0.0)

@@ -32,6 +32,11 @@ theta_d_hat = E pi_hat; every link's estimate stays physical at every tick, and 
 1/2 th_d~^T Gamma_d^-1 th_d~ + th_d^T diag(nu) th_d becomes the law's divergence V_d (its
 docstring gives the argument: V2' keeps the bound above, the same terms cancel).
 
+Composite adaptation (optional, `composite`, controllers.composite.CompositeAdaptation): eq. 30's
+gradient Y_d^T z2 gains W^T R epsilon, the filtered regressor times the filtered torque
+prediction error, which adds -|W th_d~|_R^2 to V2' (its docstring); its filter states follow the
+state below.
+
 State layout: [theta_k_hat (nk), mu (nk), theta_d_hat (nd), nu (nd)]; with the physical law
 [theta_k_hat (nk), mu (nk), pi_hat (n_full)] (no nu: the law's leakage replaces it).
 """
@@ -59,7 +64,8 @@ class ABTTC(Controller):
     optional NullSpacePosture for redundant arms; kinematic_bounds, dynamic_bounds: optional
     projection boxes (controllers.projection.BoxBounds) of theta_k_hat, theta_d_hat;
     physical: an optional PhysicalAdaptation replacing eq. 30 (then theta_d0 may be None: it is
-    E pi0, and dynamic_bounds must be None).
+    E pi0, and dynamic_bounds must be None); composite: an optional CompositeAdaptation
+    (controllers.composite) adding the torque prediction error to eq. 30.
     """
 
     name = "abttc"
@@ -76,6 +82,7 @@ class ABTTC(Controller):
         kinematic_bounds=None,
         dynamic_bounds=None,
         physical=None,
+        composite=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else ABTTCGains()
@@ -92,6 +99,7 @@ class ABTTC(Controller):
         self._d = slice(2 * nk, 2 * nk + nd)
         self._nu = slice(2 * nk + nd, 2 * nk + nd + nn)
         self.state_size = 2 * nk + nd + nn
+        self._set_up_composite(composite, self.eta)
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedABTTCGains) and the constants derived from them.
@@ -115,8 +123,10 @@ class ABTTC(Controller):
 
     def initial_state(self) -> np.ndarray:
         if self.physical is not None:
-            return np.concatenate([self.theta_k0, self.mu0, self.physical.pi0])
-        return np.concatenate([self.theta_k0, self.mu0, self.theta_d0, self.nu0])
+            start = [self.theta_k0, self.mu0, self.physical.pi0]
+        else:
+            start = [self.theta_k0, self.mu0, self.theta_d0, self.nu0]
+        return np.concatenate(start + [self._composite_start])
 
     def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
         if self.physical is not None:
@@ -181,22 +191,29 @@ class ABTTC(Controller):
         """Eq. 27: tau = -J_hat^T z1 - beta J_hat^T s_hat - eta z2 + Y_d(q, q', phi, phi') theta_d_hat."""
         return Y_d.dot(theta_d_hat) - (z1 + self.beta * s_hat).dot(J_hat) - self.eta * z2
 
-    def dynamic_update(self, Y_d, z2, theta_d_hat, nu):
+    def dynamic_update(self, Y_d, z2, theta_d_hat, nu, prediction_gradient=None):
         """Eq. 30: theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat, nu' = -Gamma_d^-1 nu;
-        projected onto the dynamic bounds when set."""
+        projected onto the dynamic bounds when set. Composite adaptation adds W^T R epsilon
+        (`prediction_gradient`) to Y_d^T z2."""
         if self.physical is not None:
-            return self.physical_dynamic_update(Y_d, z2, theta_d_hat)
-        dtheta_d = self.minus_gamma_d * z2.dot(Y_d) - nu * theta_d_hat
+            return self.physical_dynamic_update(Y_d, z2, theta_d_hat, prediction_gradient)
+        gradient = z2.dot(Y_d)
+        if prediction_gradient is not None:
+            gradient = gradient + prediction_gradient
+        dtheta_d = self.minus_gamma_d * gradient - nu * theta_d_hat
         if self.dynamic_bounds is not None:
             dtheta_d = self.dynamic_bounds.project(theta_d_hat, dtheta_d)
         dnu = self.nu_decay * nu
         return dtheta_d, dnu
 
-    def physical_dynamic_update(self, Y_d, z2, pi_hat):
+    def physical_dynamic_update(self, Y_d, z2, pi_hat, prediction_gradient=None):
         """Eq. 30 physically consistent (controllers.physical): pi_hat' = the natural law for the
-        gradient Y_d^T z2 (eq. 30's, without Gamma_d), theta_d_hat = E pi_hat. Returns
-        (pi_hat', the empty nu')."""
-        return self.physical.rate(pi_hat, z2.dot(Y_d)), self._no_leakage_state
+        gradient Y_d^T z2 (eq. 30's, without Gamma_d; plus W^T R epsilon with composite
+        adaptation), theta_d_hat = E pi_hat. Returns (pi_hat', the empty nu')."""
+        gradient = z2.dot(Y_d)
+        if prediction_gradient is not None:
+            gradient = gradient + prediction_gradient
+        return self.physical.rate(pi_hat, gradient), self._no_leakage_state
 
     # ------------------------------------------------------------------ step
 
@@ -226,8 +243,12 @@ class ABTTC(Controller):
 
         Y_d = model.dynamic_regressor(q, dq, phi, dphi)
         tau = self.control_torque(J_hat, z1, s_hat, z2, Y_d, theta_d_hat)
-        dtheta_d, dnu = self.dynamic_update(Y_d, z2, adapted_d, nu)
-        return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu))
+        if self.composite is None:
+            dtheta_d, dnu = self.dynamic_update(Y_d, z2, adapted_d, nu)
+            return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu))
+        prediction_gradient, dfilters = self.composite_prediction(q, dq, tau, theta_d_hat, state)
+        dtheta_d, dnu = self.dynamic_update(Y_d, z2, adapted_d, nu, prediction_gradient)
+        return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu, dfilters))
 
     # ------------------------------------------------------------------ analysis
 

@@ -25,6 +25,10 @@ the theta_d law is replaced by the natural (log-det Bregman) law on the full per
 pi_hat, theta_d_hat = E pi_hat, driven by the same gradient Y_d^T s; in V the term
 1/2 th_d~^T L_d^-1 th_d~ becomes the law's divergence V_d and V' is unchanged (its docstring).
 
+Composite adaptation (optional, `composite`, controllers.composite): the gradient Y_d^T s gains
+W^T R epsilon (filtered regressor, filtered torque prediction error), adding -|W th_d~|_R^2 to V';
+its filter states follow the state below.
+
 State layout: [theta_k_hat (nk), theta_d_hat (nd)]; with the physical law [theta_k_hat (nk),
 pi_hat (n_full)].
 """
@@ -59,6 +63,7 @@ class AJAC(Controller):
         kinematic_bounds=None,
         dynamic_bounds=None,
         physical=None,
+        composite=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else AJACGains()
@@ -72,6 +77,7 @@ class AJAC(Controller):
         self._k = slice(0, nk)
         self._d = slice(nk, nk + nd)
         self.state_size = nk + nd
+        self._set_up_composite(composite, self.k)
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedAJACGains) and the constants derived from them;
@@ -87,9 +93,8 @@ class AJAC(Controller):
         self.minus_l_d = -self.l_d
 
     def initial_state(self) -> np.ndarray:
-        if self.physical is not None:
-            return np.concatenate([self.theta_k0, self.physical.pi0])
-        return np.concatenate([self.theta_k0, self.theta_d0])
+        start = self.physical.pi0 if self.physical is not None else self.theta_d0
+        return np.concatenate([self.theta_k0, start, self._composite_start])
 
     def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
         if self.physical is not None:
@@ -131,20 +136,28 @@ class AJAC(Controller):
         """tau = -J_hat^T (K_v dx' + K_p dx) - K s + Y_d(q, q', q_r', q_r'') theta_d_hat."""
         return Y_d.dot(theta_d_hat) - feedback.dot(J_hat) - self.k * s
 
-    def dynamic_update(self, Y_d, s, theta_d_hat=None):
+    def dynamic_update(self, Y_d, s, theta_d_hat=None, prediction_gradient=None):
         """theta_d_hat' = -L_d Y_d^T s, projected onto the dynamic bounds when set; with the
-        physical law, the rate of pi_hat (then theta_d_hat is pi_hat)."""
+        physical law, the rate of pi_hat (then theta_d_hat is pi_hat). Composite adaptation
+        adds W^T R epsilon (`prediction_gradient`) to Y_d^T s."""
         if self.physical is not None:
-            return self.physical_dynamic_update(Y_d, s, theta_d_hat)
-        rate = self.minus_l_d * s.dot(Y_d)
+            return self.physical_dynamic_update(Y_d, s, theta_d_hat, prediction_gradient)
+        gradient = s.dot(Y_d)
+        if prediction_gradient is not None:
+            gradient = gradient + prediction_gradient
+        rate = self.minus_l_d * gradient
         if self.dynamic_bounds is not None:
             rate = self.dynamic_bounds.project(theta_d_hat, rate)
         return rate
 
-    def physical_dynamic_update(self, Y_d, s, pi_hat):
+    def physical_dynamic_update(self, Y_d, s, pi_hat, prediction_gradient=None):
         """The theta_d law physically consistent (controllers.physical): pi_hat' = the natural
-        law for the gradient Y_d^T s, theta_d_hat = E pi_hat."""
-        return self.physical.rate(pi_hat, s.dot(Y_d))
+        law for the gradient Y_d^T s (plus W^T R epsilon with composite adaptation),
+        theta_d_hat = E pi_hat."""
+        gradient = s.dot(Y_d)
+        if prediction_gradient is not None:
+            gradient = gradient + prediction_gradient
+        return self.physical.rate(pi_hat, gradient)
 
     # ------------------------------------------------------------------ step
 
@@ -168,8 +181,12 @@ class AJAC(Controller):
         s = dq - qr_dot
         Y_d = model.dynamic_regressor(q, dq, qr_dot, qr_ddot)
         tau = self.control_torque(J_hat, feedback, s, Y_d, theta_d_hat)
-        dtheta_d = self.dynamic_update(Y_d, s, adapted_d)
-        return tau, np.concatenate((dtheta_k, dtheta_d))
+        if self.composite is None:
+            dtheta_d = self.dynamic_update(Y_d, s, adapted_d)
+            return tau, np.concatenate((dtheta_k, dtheta_d))
+        prediction_gradient, dfilters = self.composite_prediction(q, dq, tau, theta_d_hat, state)
+        dtheta_d = self.dynamic_update(Y_d, s, adapted_d, prediction_gradient)
+        return tau, np.concatenate((dtheta_k, dtheta_d, dfilters))
 
     # ------------------------------------------------------------------ analysis
 

@@ -232,6 +232,25 @@ class Controller(ABC):
                                      "full initial estimate to the law and theta_d0=None")
         return start
 
+    def _set_up_composite(self, composite, damping) -> None:
+        """The optional composite adaptation (controllers.composite.CompositeAdaptation): its
+        filter states go after the controller's own (`state_size` grows by its size)."""
+        self.composite = composite
+        self._composite_start = np.zeros(0)
+        if composite is None:
+            return
+        if not hasattr(composite, "gradient_and_rates"):
+            raise ParameterError("composite must be a CompositeAdaptation")
+        composite.set_up(self.model, damping)
+        self._f = slice(self.state_size, self.state_size + composite.size)
+        self.state_size += composite.size
+        self._composite_start = composite.initial_state()
+
+    def composite_prediction(self, q, dq, tau, theta_d_hat, state):
+        """Composite adaptation (controllers.composite): the prediction-error gradient
+        W^T R epsilon, epsilon = W theta_d_hat - f[tau], and the filters' rates."""
+        return self.composite.gradient_and_rates(q, dq, tau, theta_d_hat, state[self._f])
+
     def _physical_divergence(self, theta_d_full_true, pi_hat):
         """The physical law's V_d (its Bregman divergence) against the full truth; NaN when the
         full truth is not known (a Truth without theta_d_full)."""
@@ -240,7 +259,9 @@ class Controller(ABC):
         return self.physical.divergence(theta_d_full_true, pi_hat)
 
     def _describe_physical(self) -> dict:
-        return {"physical_adaptation": None if self.physical is None else self.physical.describe()}
+        return {"physical_adaptation": None if self.physical is None else self.physical.describe(),
+                "composite_adaptation": None if getattr(self, "composite", None) is None
+                else self.composite.describe()}
 
     def _describe_bounds(self) -> dict:
         def summary(bounds):
