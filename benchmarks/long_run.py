@@ -79,6 +79,9 @@ def main(argv=None):
     parser.add_argument("--trajectory", default="circle")
     parser.add_argument("--checkpoints", default="20", help="times (s) to report estimates at")
     parser.add_argument("--gains", default="", help="name=value,... gain overrides")
+    parser.add_argument("--composite", type=float, default=None, metavar="LAMBDA",
+                        help="composite adaptation with this filter bandwidth (1/s)")
+    parser.add_argument("--size", type=float, default=0.1, help="path size, m")
     args = parser.parse_args(argv)
 
     from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
@@ -89,7 +92,8 @@ def main(argv=None):
         duration=args.duration, payload=1.0, tool_offset=(0.0, 0.0, 0.1), param_error=0.3,
         rate=1000.0, plant=args.plant, friction=args.friction, armature=args.armature,
         truth_friction="none", model_friction=not args.no_model_friction, projection=True,
-        adaptation=args.adaptation, log_every=0.01, gains=gains)
+        adaptation=args.adaptation, log_every=0.01, gains=gains, composite=args.composite,
+        size=args.size)
     start = time.perf_counter()
     scenario = build_scenario(config)
     result = scenario.simulate()
@@ -116,6 +120,19 @@ def main(argv=None):
         if checkpoint < t[-1]:
             report_estimates(scenario, result, int(np.searchsorted(t, checkpoint)), "checkpoint")
     report_estimates(scenario, result, -1, "end")
+    learning = scenario.metrics(result)["learning"]
+    error = learning["base_parameter_error"]
+    print(f"base-parameter error |theta_hat - theta|: start {error['start']:.3f}, end "
+          f"{error['end']:.3f} (relative {error['relative_start']:.3f} -> "
+          f"{error['relative_end']:.3f}, falls {error['fall_factor']:.2f}x)")
+    print("    relative over time: " + ", ".join(
+        f"{t:.0f}s {e:.3f}" for t, e in error["relative_over_time"]))
+    prediction = learning["torque_prediction_rms_n_m"]
+    print("torque prediction RMS per joint (N m, filtered, last quarter): final "
+          + str([round(v, 3) for v in prediction["final_estimate"]]) + ", initial "
+          + str([round(v, 3) for v in prediction["initial_estimate"]]))
+    print(f"payload estimate {learning['payload_estimate_kg']} kg (true "
+          f"{learning['payload_true_kg']} kg; {learning['payload_assumption']})")
 
 
 if __name__ == "__main__":

@@ -85,6 +85,8 @@ class ScenarioConfig:
     # the dynamic update law: "physical" | "box" | "plain" (scenario.adaptation); None: "box"
     # with the projection, "plain" without
     adaptation: str | None = None
+    # composite adaptation (controllers.composite): its filter bandwidth, 1/s; None: off
+    composite: float | None = None
     bounds: tuple[tuple[str, float], ...] = ()  # BoundRule overrides (--bounds)
     camera_rate: float | None = None  # Hz; None: ideal x, x'
     camera_latency: float = 0.0  # s

@@ -48,6 +48,8 @@ class Physics:
     # the dynamic update law (scenario.adaptation): "physical", "box" or "plain"; None: "box"
     # with the projection on, "plain" without
     adaptation: str | None = None
+    # composite adaptation (controllers.composite): the filter bandwidth in 1/s, None: off
+    composite: float | None = None
 
     @property
     def law(self) -> str:
@@ -62,6 +64,7 @@ class Physics:
             "projection": dataclasses.asdict(self.bounds) if self.projection else None,
             "camera": None if self.camera is None else self.camera.describe(),
             "adaptation": self.law,
+            "composite_bandwidth_1_s": self.composite,
         }
 
 
@@ -90,6 +93,7 @@ def physics_of(config, paper: bool = False) -> Physics:
         camera_latency: float = 0.0           --camera-latency S
         camera_noise: float = 0.0             --camera-noise M
         adaptation: str | None = None         --adaptation physical|box|plain
+        composite: float | None = None        --composite [HZ]  (filter bandwidth, 1/s)
     """
     from adaptive_tracking.default_gains import BoundRule
     from adaptive_tracking.simulation.friction import JointFriction
@@ -133,6 +137,7 @@ def physics_of(config, paper: bool = False) -> Physics:
         camera=camera_model(get("camera_rate", None), get("camera_latency", 0.0),
                             get("camera_noise", 0.0), seed=get("seed", 0)),
         adaptation=get("adaptation", None),
+        composite=get("composite", None),
     )
 
 
@@ -218,6 +223,10 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
                                                  c.length_error),
             damping, scenario.placement.q_rest, step=(1.0 / c.rate) if c.rate else 0.0)
         theta_d0 = bounds["physical"].base(bounds["physical"].pi0)
+    if physics.composite is not None:
+        from adaptive_tracking.controllers.composite import CompositeAdaptation
+
+        bounds["composite"] = CompositeAdaptation(bandwidth=physics.composite)
     built = entry.build(control_model, gains, theta_k0, None if law == "physical" else theta_d0,
                         posture=posture, **bounds)
     meta = {

@@ -75,6 +75,10 @@ class Scenario:
                 "within_effort_limits": None if ratio is None else bool(ratio < 1.0 - 1e-9),
             }
         )
+        if getattr(self.control_model, "dynamic", None) is not None and len(result.t) > 1:
+            from adaptive_tracking.scenario.learning import learning_metrics
+
+            metrics["learning"] = learning_metrics(self, result)
         return metrics
 
 
