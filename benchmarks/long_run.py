@@ -82,10 +82,14 @@ def main(argv=None):
     parser.add_argument("--composite", type=float, default=None, metavar="LAMBDA",
                         help="composite adaptation with this filter bandwidth (1/s)")
     parser.add_argument("--size", type=float, default=0.1, help="path size, m")
+    parser.add_argument("--waypoints", default=None, metavar="CSV",
+                        help="track this path (t,x,y,z; trajectory 'waypoints')")
     args = parser.parse_args(argv)
 
     from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
 
+    if args.waypoints:
+        args.trajectory = "waypoints"
     gains = tuple((k, float(v)) for k, v in (p.split("=") for p in args.gains.split(",") if p))
     config = ScenarioConfig(
         robot="panda", controller=args.controller, trajectory=args.trajectory,
@@ -93,7 +97,7 @@ def main(argv=None):
         rate=1000.0, plant=args.plant, friction=args.friction, armature=args.armature,
         truth_friction="none", model_friction=not args.no_model_friction, projection=True,
         adaptation=args.adaptation, log_every=0.01, gains=gains, composite=args.composite,
-        size=args.size)
+        size=args.size, waypoints=args.waypoints)
     start = time.perf_counter()
     scenario = build_scenario(config)
     result = scenario.simulate()

@@ -231,6 +231,7 @@ def test_mass_matrix_stays_positive_definite_where_todays_law_makes_it_indefinit
     assert not result.diverged
     assert np.mean(_mass_matrix_lowest_eigenvalues(plain.control_model,
                                                    result.theta_d_hat[-1]) <= 0) > 0.5
+    assert plain.metrics(result)["learning"]["payload_estimate_kg"] is None
 
     physical = _panda_scenario("physical")
     law = physical.controller.physical
@@ -243,6 +244,15 @@ def test_mass_matrix_stays_positive_definite_where_todays_law_makes_it_indefinit
     assert np.max(np.abs(full[-1] - full[0])) > 1e-3  # it adapted
     assert np.all(_mass_matrix_lowest_eigenvalues(physical.control_model,
                                                   result.theta_d_hat[-1]) > 0)
+    # what metrics.json reports of it
+    learning = physical.metrics(result)["learning"]
+    assert learning["estimates_physical_every_logged_tick"] is True
+    error = learning["base_parameter_error"]
+    assert error["end"] < error["start"] and error["fall_factor"] > 1
+    prediction = learning["torque_prediction_rms_n_m"]
+    assert np.mean(prediction["final_estimate"]) < 0.5 * np.mean(prediction["initial_estimate"])
+    assert np.isfinite(learning["payload_estimate_kg"]) and learning["payload_true_kg"] == 1.0
+    assert "payload" in learning["not_identifiable"]
 
 
 def test_adaptation_choice_reaches_the_controller_and_the_command_line():
