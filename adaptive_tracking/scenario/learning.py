@@ -104,7 +104,9 @@ def learning_metrics(scenario, result) -> dict:
         "base_parameter_error": {
             "start": float(errors[0]), "end": float(errors[-1]),
             "relative_start": float(errors[0] / norm), "relative_end": float(errors[-1] / norm),
-            "fall_factor": float(errors[0] / max(errors[-1], 1e-300)),
+            # start / end; None when either is 0 (nothing to learn, or learned exactly)
+            "fall_factor": (float(errors[0] / errors[-1]) if errors[-1] > 0 and errors[0] > 0
+                            else None),
             "relative_over_time": _relative_series(result.t, errors, norm),
         },
         "torque_prediction_rms_n_m": {
