@@ -309,8 +309,10 @@ def test_momentum_regressors_give_the_momentum_and_the_rest_of_the_torque():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("law", ["plain", "physical"])
-def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law):
+@pytest.mark.parametrize("law, controller_class",
+                         [("plain", ABTTC), ("physical", ABTTC), ("plain", AJAC)])
+def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law,
+                                                                             controller_class):
     """ABTTC with composite adaptation on the exact-structure loop: V2 never increases (the
     filters are outside V2; the new term adds -|W th_d~|^2 to V2'), and (base law) ends lower
     than without the prediction error, with a smaller base-parameter error."""
@@ -329,14 +331,15 @@ def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law)
         start, JointFriction(coulomb=1.0, viscous=0.3, armature=0.2).resolve(start))
     composite = CompositeAdaptation(bandwidth=10.0, weight=1.0)
     theta_k0 = np.array(PAPER_EXPERIMENT.theta_k_hat0)
+    gains = ABTTCGains(mu0=0.0, nu0=0.0) if controller_class is ABTTC else AJACGains(k=20.0)
     if law == "physical":
         physical = PhysicalAdaptation(model.dynamic.E, loaded.model.njoints - 1, pi0,
                                       gamma_links=GAMMA, gamma_terms=2.0)
-        controller = ABTTC(model, ABTTCGains(mu0=0.0, nu0=0.0), theta_k0, None,
-                           physical=physical, composite=composite)
+        controller = controller_class(model, gains, theta_k0, None, physical=physical,
+                                      composite=composite)
     else:
-        controller = ABTTC(model, ABTTCGains(mu0=0.0, nu0=0.0), theta_k0,
-                           model.dynamic.E @ pi0, composite=composite)
+        controller = controller_class(model, gains, theta_k0, model.dynamic.E @ pi0,
+                                      composite=composite)
     result = simulate(plant, controller, Circle(radius=1.8), 1.5, dt=1e-3,
                       q0=PAPER_EXPERIMENT.q0, truth=truth, log_every=1e-3)
     assert not result.diverged
@@ -344,8 +347,8 @@ def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law)
     assert np.max(np.diff(V)) <= 1e-9 * V[0]
     assert V[-1] < 0.9 * V[0]
     if law == "plain":
-        without = simulate(plant, ABTTC(model, ABTTCGains(mu0=0.0, nu0=0.0), theta_k0,
-                                        model.dynamic.E @ pi0),
+        without = simulate(plant, controller_class(model, gains, theta_k0,
+                                                   model.dynamic.E @ pi0),
                            Circle(radius=1.8), 1.5, dt=1e-3, q0=PAPER_EXPERIMENT.q0, truth=truth,
                            log_every=1e-3)
         assert V[-1] < without.lyapunov[-1]
