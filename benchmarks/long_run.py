@@ -81,6 +81,7 @@ def main(argv=None):
     parser.add_argument("--gains", default="", help="name=value,... gain overrides")
     parser.add_argument("--composite", type=float, default=None, metavar="LAMBDA",
                         help="composite adaptation with this filter bandwidth (1/s)")
+    parser.add_argument("--composite-weight", type=float, default=1.0)
     parser.add_argument("--size", type=float, default=0.1, help="path size, m")
     parser.add_argument("--waypoints", default=None, metavar="CSV",
                         help="track this path (t,x,y,z; trajectory 'waypoints')")
@@ -97,7 +98,7 @@ def main(argv=None):
         rate=1000.0, plant=args.plant, friction=args.friction, armature=args.armature,
         truth_friction="none", model_friction=not args.no_model_friction, projection=True,
         adaptation=args.adaptation, log_every=0.01, gains=gains, composite=args.composite,
-        size=args.size, waypoints=args.waypoints)
+        composite_weight=args.composite_weight, size=args.size, waypoints=args.waypoints)
     start = time.perf_counter()
     scenario = build_scenario(config)
     result = scenario.simulate()

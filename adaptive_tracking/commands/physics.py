@@ -35,10 +35,13 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dynamic update law: physical (every link's estimate physically "
                              "consistent, joint terms >= 0), box (projection onto bounds), plain "
                              "(the paper's); default: box with --projection, plain without")
-    parser.add_argument("--composite", type=positive("--composite"), nargs="?", const=10.0,
+    parser.add_argument("--composite", type=positive("--composite"), nargs="?", const=5.0,
                         default=None, metavar="LAMBDA",
                         help="composite adaptation: also adapt on the filtered torque prediction "
-                             "error (filter bandwidth LAMBDA 1/s, default 10)")
+                             "error (filter bandwidth LAMBDA 1/s, default 5)")
+    parser.add_argument("--composite-weight", type=positive("--composite-weight"), default=1.0,
+                        metavar="W", help="weight of the prediction error, W / eta per joint "
+                                          "(default 1)")
     parser.add_argument("--bounds", type=gain_overrides("--bounds"), default=None,
                         metavar="NAME=VALUE,...",
                         help="override the default bounds, e.g. length_fraction=0.2,tool_reach=0.5")
@@ -59,4 +62,5 @@ def physics_fields(args: argparse.Namespace) -> dict:
         projection=args.projection, bounds=tuple(sorted((args.bounds or {}).items())),
         camera_rate=args.camera_rate, camera_latency=args.camera_latency,
         camera_noise=args.camera_noise, adaptation=args.adaptation, composite=args.composite,
+        composite_weight=args.composite_weight,
     )

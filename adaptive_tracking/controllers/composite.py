@@ -50,7 +50,7 @@ class CompositeAdaptation:
     bandwidth: lambda (1/s) of the filter; weight: the dimensionless scale of R = weight /
     eta_i; damping: eta (ABTTC) or K (AJAC), per joint, given by the controller."""
 
-    def __init__(self, bandwidth: float = 10.0, weight: float = 1.0) -> None:
+    def __init__(self, bandwidth: float = 5.0, weight: float = 1.0) -> None:
         for name, value in (("bandwidth", bandwidth), ("weight", weight)):
             if not (np.isfinite(value) and value > 0):
                 raise ParameterError(f"composite adaptation {name} must be > 0, got {value!r}")

@@ -87,6 +87,7 @@ class ScenarioConfig:
     adaptation: str | None = None
     # composite adaptation (controllers.composite): its filter bandwidth, 1/s; None: off
     composite: float | None = None
+    composite_weight: float = 1.0  # R = weight / eta per joint
     bounds: tuple[tuple[str, float], ...] = ()  # BoundRule overrides (--bounds)
     camera_rate: float | None = None  # Hz; None: ideal x, x'
     camera_latency: float = 0.0  # s

@@ -50,6 +50,7 @@ class Physics:
     adaptation: str | None = None
     # composite adaptation (controllers.composite): the filter bandwidth in 1/s, None: off
     composite: float | None = None
+    composite_weight: float = 1.0  # R = weight / eta (controllers.composite)
 
     @property
     def law(self) -> str:
@@ -65,6 +66,7 @@ class Physics:
             "camera": None if self.camera is None else self.camera.describe(),
             "adaptation": self.law,
             "composite_bandwidth_1_s": self.composite,
+            "composite_weight": self.composite_weight if self.composite is not None else None,
         }
 
 
@@ -93,7 +95,8 @@ def physics_of(config, paper: bool = False) -> Physics:
         camera_latency: float = 0.0           --camera-latency S
         camera_noise: float = 0.0             --camera-noise M
         adaptation: str | None = None         --adaptation physical|box|plain
-        composite: float | None = None        --composite [HZ]  (filter bandwidth, 1/s)
+        composite: float | None = None        --composite [LAMBDA]  (filter bandwidth, 1/s)
+        composite_weight: float = 1.0         --composite-weight W
     """
     from adaptive_tracking.default_gains import BoundRule
     from adaptive_tracking.simulation.friction import JointFriction
@@ -138,6 +141,7 @@ def physics_of(config, paper: bool = False) -> Physics:
                             get("camera_noise", 0.0), seed=get("seed", 0)),
         adaptation=get("adaptation", None),
         composite=get("composite", None),
+        composite_weight=get("composite_weight", 1.0),
     )
 
 
@@ -226,7 +230,8 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
     if physics.composite is not None:
         from adaptive_tracking.controllers.composite import CompositeAdaptation
 
-        bounds["composite"] = CompositeAdaptation(bandwidth=physics.composite)
+        bounds["composite"] = CompositeAdaptation(bandwidth=physics.composite,
+                                                  weight=physics.composite_weight)
     built = entry.build(control_model, gains, theta_k0, None if law == "physical" else theta_d0,
                         posture=posture, **bounds)
     meta = {
