@@ -356,24 +356,3 @@ def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law,
         assert error < np.linalg.norm(without.theta_d_hat[-1] - truth.theta_d)
     with pytest.raises(ParameterError, match="bandwidth"):
         CompositeAdaptation(bandwidth=0.0)
-
-
-def test_kinematic_dead_zone_stops_eq_17_inside_and_scales_it_outside():
-    loaded = robots.load("ur5")
-    model = PinocchioControlModel(loaded, samples=60, unknown_tool_offset=True)
-    theta_k0 = model.nominal_kinematic_parameters()
-    plain = ABTTC(model, ABTTCGains(mu0=0.0), theta_k0, model.nominal_dynamic_parameters())
-    zoned = ABTTC(model, ABTTCGains(mu0=0.0), theta_k0, model.nominal_dynamic_parameters(),
-                  kinematic_dead_zone=1e-3)
-    rng = np.random.default_rng(5)
-    Y_k = rng.normal(size=(3, model.n_kinematic))
-    s = rng.normal(size=3) * 1e-3
-    mu = np.zeros(model.n_kinematic)
-    inside = np.array([4e-4, 0.0, -3e-4])
-    assert np.all(zoned.kinematic_update(Y_k, inside, s, theta_k0, mu)[0] == 0.0)
-    outside = np.array([4e-3, 0.0, 0.0])
-    full = plain.kinematic_update(Y_k, outside, s, theta_k0, mu)[0]
-    assert np.allclose(zoned.kinematic_update(Y_k, outside, s, theta_k0, mu)[0], 0.75 * full)
-    with pytest.raises(ParameterError, match="dead_zone"):
-        ABTTC(model, ABTTCGains(), theta_k0, model.nominal_dynamic_parameters(),
-              kinematic_dead_zone=-1.0)

@@ -64,8 +64,6 @@ def check_supported(controller) -> None:
         raise CompiledBackendUnsupported("square task Jacobians (as many task axes as joints)")
     if controller.task.orientation:
         raise CompiledBackendUnsupported("pose tasks")
-    if getattr(controller, "kinematic_dead_zone", 0.0) > 0:
-        raise CompiledBackendUnsupported("the kinematic dead zone")
     if getattr(controller, "composite", None) is not None:
         raise CompiledBackendUnsupported("composite adaptation (--composite)")
     if getattr(controller, "physical", None) is not None:

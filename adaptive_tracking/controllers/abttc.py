@@ -52,7 +52,6 @@ from adaptive_tracking.controllers.base import (
     NullSpacePosture,
     Reference,
 )
-from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.gains import ABTTCGains, guaranteed_l2_gain
 
 
@@ -66,11 +65,7 @@ class ABTTC(Controller):
     projection boxes (controllers.projection.BoxBounds) of theta_k_hat, theta_d_hat;
     physical: an optional PhysicalAdaptation replacing eq. 30 (then theta_d0 may be None: it is
     E pi0, and dynamic_bounds must be None); composite: an optional CompositeAdaptation
-    (controllers.composite) adding the torque prediction error to eq. 30; kinematic_dead_zone
-    (m, default 0: off): eq. 17 scaled by max(0, 1 - delta / |z1|), so that the kinematic
-    estimate stops integrating once the task error is within delta (robust adaptive control's
-    dead zone, Ioannou and Sun sec. 8.5.2; V2' then keeps its bound only outside the zone, and
-    the estimates stay bounded under bounded disturbances).
+    (controllers.composite) adding the torque prediction error to eq. 30.
     """
 
     name = "abttc"
@@ -88,7 +83,6 @@ class ABTTC(Controller):
         dynamic_bounds=None,
         physical=None,
         composite=None,
-        kinematic_dead_zone: float = 0.0,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else ABTTCGains()
@@ -106,9 +100,6 @@ class ABTTC(Controller):
         self._nu = slice(2 * nk + nd, 2 * nk + nd + nn)
         self.state_size = 2 * nk + nd + nn
         self._set_up_composite(composite, self.eta)
-        if not (np.isfinite(kinematic_dead_zone) and kinematic_dead_zone >= 0):
-            raise ParameterError(f"kinematic_dead_zone={kinematic_dead_zone!r} must be >= 0 m")
-        self.kinematic_dead_zone = float(kinematic_dead_zone)
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedABTTCGains) and the constants derived from them.
@@ -175,9 +166,6 @@ class ABTTC(Controller):
         mu' = -Gamma_k^-1 mu; projected onto the kinematic bounds when set."""
         # e.dot(Y) is Y^T e without the transpose view (here and below)
         dtheta_k = self.gamma_k * (z1 + self.two_beta * s).dot(Y_k) - mu * theta_k_hat
-        if self.kinematic_dead_zone > 0:  # off by default (and in the compiled backend)
-            size = float(np.sqrt(z1 @ z1))
-            dtheta_k = dtheta_k * max(0.0, 1.0 - self.kinematic_dead_zone / max(size, 1e-300))
         if self.kinematic_bounds is not None:
             dtheta_k = self.kinematic_bounds.project(theta_k_hat, dtheta_k)
         dmu = self.mu_decay * mu
