@@ -8,6 +8,8 @@ the estimated mass matrix M_hat(q) is positive definite.
     nice python benchmarks/long_run.py --duration 120 --adaptation physical
     nice python benchmarks/long_run.py --duration 20 --adaptation box --controller ajac
     nice python benchmarks/long_run.py --duration 20 --friction 0,0 --armature 0   # frictionless
+    nice python benchmarks/long_run.py --duration 60 --sines --composite 5 --plant pinocchio \
+        --coulomb-model tanh                       # composite adaptation, exact structure
 
 M_hat(q) e_i = Y_d(q, 0, 0, e_i) theta_hat - Y_d(q, 0, 0, 0) theta_hat (FACTS.md), with the
 joint terms' armature included (what the controller's model holds).
@@ -66,6 +68,27 @@ def report_estimates(scenario, result, index, label):
     print(f"    joint-term estimates ({'full' if full is not None else 'base'}): {json.dumps(terms)}")
 
 
+def sines_path(duration: float) -> str:
+    """A waypoint file (t, x, y, z every 50 ms) of a sum of sines around the panda's rest tool
+    point: x 6 cm at 1 rad/s + 3 cm at 2.3, y 6 cm at 1.3 + 3 cm at 3.1, z 5 cm at 0.7 + 2 cm at
+    1.9 (a path that excites all three axes); returns its path (a temporary file)."""
+    import tempfile
+
+    from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
+
+    center = build_scenario(ScenarioConfig(robot="panda", duration=0.01, payload=1.0,
+                                           tool_offset=(0.0, 0.0, 0.1))).placement.center
+    t = np.arange(0.0, duration + 1e-9, 0.05)
+    x = center[0] + 0.06 * np.sin(1.0 * t) + 0.03 * np.sin(2.3 * t + 0.5)
+    y = center[1] + 0.06 * np.sin(1.3 * t + 1.0) + 0.03 * np.sin(3.1 * t)
+    z = center[2] + 0.05 * np.sin(0.7 * t + 2.0) + 0.02 * np.sin(1.9 * t + 1.0)
+    handle = tempfile.NamedTemporaryFile("w", suffix=".csv", delete=False)
+    with handle:
+        np.savetxt(handle, np.column_stack([t, x, y, z]), delimiter=",", header="t,x,y,z",
+                   comments="")
+    return handle.name
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=120.0)
@@ -85,10 +108,19 @@ def main(argv=None):
     parser.add_argument("--size", type=float, default=0.1, help="path size, m")
     parser.add_argument("--waypoints", default=None, metavar="CSV",
                         help="track this path (t,x,y,z; trajectory 'waypoints')")
+    parser.add_argument("--sines", action="store_true",
+                        help="track a sum of sines in all three axes around the rest tool point "
+                             "(an exciting path; written as a waypoint file, see sines_path)")
+    parser.add_argument("--coulomb-model", choices=("soft", "tanh"), default="soft",
+                        help="the truth's Coulomb friction: MuJoCo's frictionloss (soft, the "
+                             "MuJoCo plant) or the model's own tanh(q'/0.05) (exact structure; "
+                             "Pinocchio plant)")
     args = parser.parse_args(argv)
 
     from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
 
+    if args.sines:
+        args.waypoints = sines_path(args.duration + 10.0)
     if args.waypoints:
         args.trajectory = "waypoints"
     gains = tuple((k, float(v)) for k, v in (p.split("=") for p in args.gains.split(",") if p))
@@ -101,6 +133,16 @@ def main(argv=None):
         composite_weight=args.composite_weight, size=args.size, waypoints=args.waypoints)
     start = time.perf_counter()
     scenario = build_scenario(config)
+    if args.coulomb_model == "tanh":  # the truth's friction as the model writes it
+        from adaptive_tracking.scenario.physics import apply_physics, physics_of
+        from adaptive_tracking.simulation.friction import JointFriction
+        import dataclasses
+
+        given = JointFriction.from_text(args.friction, args.armature)
+        physics = dataclasses.replace(physics_of(config), friction=JointFriction(
+            coulomb=given.coulomb, viscous=given.viscous, armature=given.armature,
+            coulomb_model="tanh", coulomb_width=0.05))
+        scenario = apply_physics(scenario, physics)
     result = scenario.simulate()
     wall = time.perf_counter() - start
     error = np.linalg.norm(result.x - result.x_d, axis=1)
