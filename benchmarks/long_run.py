@@ -178,6 +178,8 @@ def main(argv=None):
     print("torque prediction RMS per joint (N m, filtered, last quarter): final "
           + str([round(v, 3) for v in prediction["final_estimate"]]) + ", initial "
           + str([round(v, 3) for v in prediction["initial_estimate"]]))
+    print("every logged estimate physical: "
+          f"{learning['estimates_physical_every_logged_tick']}")
     print(f"payload estimate {learning['payload_estimate_kg']} kg (true "
           f"{learning['payload_true_kg']} kg; {learning['payload_assumption']})")
 
