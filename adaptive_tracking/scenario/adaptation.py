@@ -67,6 +67,8 @@ class PhysicalLawRule:
     typical_joint_speed: float = 0.5  # rad/s
     typical_joint_acceleration: float = 2.0  # rad/s^2
     leakage: float = 0.02  # 1/s
+    # 1/s, toward the joint terms' prior (the URDF's values); 0: none (the bound 0 only)
+    joint_term_leakage: float = 0.0
     thickening: float = 1e-3  # of trace(Sigma)
 
 
@@ -163,7 +165,8 @@ def default_physical_law(control_model, pi0, eta, q_rest, step: float = 0.0,
     c = rule.dynamic_rate * float(np.min(eta / np.maximum(stiffness, 1e-12)))
     return PhysicalAdaptation(dynamic.E, links, pi0, gamma_links=c * relative**2,
                               gamma_terms=gamma_terms if gamma_terms.size else (),
-                              leakage=rule.leakage, step=step,
+                              leakage=rule.leakage, leakage_terms=rule.joint_term_leakage,
+                              step=step,
                               names=dynamic.full_parameter_names)
 
 
