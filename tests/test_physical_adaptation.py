@@ -104,7 +104,8 @@ def test_joint_terms_never_go_negative_and_bad_starts_are_refused():
     law = PhysicalAdaptation(E, 1, p, gamma_links=1.0, gamma_terms=10.0, step=1e-3)
     rate = law.rate(p, np.concatenate([np.zeros(10), [5.0, 1e4]]))
     after = p + 1e-3 * rate
-    assert after[10] == 0.0 and after[11] == 0.0
+    # clipped at the bound (a few ulps above it, so that rounding never goes below)
+    assert after[10] == 0.0 and 0.0 <= after[11] <= 1e-14
     with pytest.raises(ParameterError, match="negative"):
         PhysicalAdaptation(E, 1, np.concatenate([p[:10], [-0.1, 0.0]]), gamma_links=1.0,
                            gamma_terms=1.0)

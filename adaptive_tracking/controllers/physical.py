@@ -220,6 +220,8 @@ class PhysicalAdaptation:
         self._gamma_adapted = self.gamma_links[self._adapted, None, None]
         self._kappa_adapted = self.kappa[self._adapted, None, None]
         self._half_step = 0.5 * self.step
+        self._inverse_step = 1.0 / self.step if self.step > 0 else 0.0
+        self._floor_shrink = 1.0 - 8.0 * np.finfo(float).eps
         self._split = LINK_PARAMETERS * self.links
 
     def _vector(self, name, value, size, broadcast=False):
@@ -271,7 +273,9 @@ class PhysicalAdaptation:
             x = pi[split:]
             r = -self.gamma_terms * g[split:] + self.kappa_terms * (self.prior[split:] - x)
             if self.step > 0:
-                r = np.maximum(r, -x / self.step)  # x + T r = max(x + T r, 0)
+                # x + T r = max(x + T r, 0); the floor is shrunk by a few ulps so that the
+                # state's own x + T * (-x / T) cannot round to a negative number
+                r = np.maximum(r, -(x * self._inverse_step) * self._floor_shrink)
             else:
                 r = np.where((x <= 0.0) & (r < 0.0), 0.0, r)
             out[split:] = r
