@@ -12,6 +12,10 @@ q is the model's configuration (nq entries: a continuous joint is (cos, sin)); q
 n entries.
 
 Units: q in rad (or m), q' in rad/s, x in m, x' in m/s, x'' in m/s^2, tau in N m (or N).
+
+This module is long because the pieces both controllers share live together: the measurement
+and reference types, the null-space posture with its joint-limit term, the right-inverse paths,
+and the physical and composite options' plumbing that both laws call.
 """
 
 from __future__ import annotations
@@ -315,6 +319,59 @@ class Controller(ABC):
             bounds.check(f"the initial {what} estimate", start)
         self.kinematic_bounds = kinematic_bounds
         self.dynamic_bounds = dynamic_bounds
+
+    def _set_up_physical_law(self, physical, theta_d0, dynamic_bounds):
+        """Check the optional physically consistent law (controllers.physical.PhysicalAdaptation)
+        against the model and return the initial base estimate: E pi0 (theta_d0, when given,
+        must equal it: the law starts from pi0)."""
+        self.physical = physical
+        self._no_leakage_state = np.zeros(0)
+        if physical is None:
+            return theta_d0
+        if not hasattr(physical, "rate") or getattr(physical, "n_base", None) != self.n_dynamic:
+            raise ParameterError(f"physical must be a PhysicalAdaptation of {self.n_dynamic} base "
+                                 "parameters")
+        if dynamic_bounds is not None:
+            raise ParameterError("the physical law keeps the dynamic estimate physical by itself: "
+                                 "give no dynamic bounds with it")
+        start = physical.base(physical.pi0)
+        if theta_d0 is not None:
+            given = parameter_vector("theta_d0", theta_d0, self.n_dynamic)
+            if not np.allclose(given, start, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(start).max())):
+                raise ParameterError("theta_d0 differs from E pi0 of the physical law: give the "
+                                     "full initial estimate to the law and theta_d0=None")
+        return start
+
+    def _set_up_composite(self, composite, damping) -> None:
+        """The optional composite adaptation (controllers.composite.CompositeAdaptation): its
+        filter states go after the controller's own (`state_size` grows by its size)."""
+        self.composite = composite
+        self._composite_start = np.zeros(0)
+        if composite is None:
+            return
+        if not hasattr(composite, "gradient_and_rates"):
+            raise ParameterError("composite must be a CompositeAdaptation")
+        composite.set_up(self.model, damping)
+        self._f = slice(self.state_size, self.state_size + composite.size)
+        self.state_size += composite.size
+        self._composite_start = composite.initial_state()
+
+    def composite_prediction(self, q, dq, tau, theta_d_hat, state):
+        """Composite adaptation (controllers.composite): the prediction-error gradient
+        W^T R epsilon, epsilon = W theta_d_hat - f[tau], and the filters' rates."""
+        return self.composite.gradient_and_rates(q, dq, tau, theta_d_hat, state[self._f])
+
+    def _physical_divergence(self, theta_d_full_true, pi_hat):
+        """The physical law's V_d (its Bregman divergence) against the full truth; NaN when the
+        full truth is not known (a Truth without theta_d_full)."""
+        if theta_d_full_true is None or np.size(theta_d_full_true) != self.physical.n_full:
+            return float("nan")
+        return self.physical.divergence(theta_d_full_true, pi_hat)
+
+    def _describe_physical(self) -> dict:
+        return {"physical_adaptation": None if self.physical is None else self.physical.describe(),
+                "composite_adaptation": None if getattr(self, "composite", None) is None
+                else self.composite.describe()}
 
     def _describe_bounds(self) -> dict:
         def summary(bounds):
