@@ -73,12 +73,15 @@ def test_serial_study_writes_the_results_table(tmp_path):
             assert row["rms_error_tail"] is None
         else:
             assert row["status"] == "ok" and row["error"] is None
-    # every metric key of a case, as build_scenario + simulate + metrics give it
+    # every metric key of a case, as build_scenario + simulate + metrics give it (nested
+    # blocks such as "learning" as the table stores them: flattened with ".")
     from adaptive_tracking.scenario import build_scenario
+    from adaptive_tracking.study.execution import flatten
 
     reachable = next(c for c in cases if c.config.size == 0.1)
     scenario = build_scenario(reachable.config)
-    metrics = scenario.metrics(scenario.simulate())
+    metrics = flatten(scenario.metrics(scenario.simulate()))
+    assert any(key.startswith("learning.") for key in metrics)
     row = rows[reachable.case_id]
     for key, value in metrics.items():
         if key == "wall_time_s":
