@@ -99,7 +99,12 @@ def quiet_cluster_logs() -> None:
     one line instead."""
     import logging
 
-    for name in ("distributed", "tornado", "asyncio"):
+    # distributed's logging config gives some children levels of their own (tornado.application:
+    # error), so the parents' level alone would not reach them: every logger under each prefix
+    prefixes = ("distributed", "tornado", "asyncio")
+    names = [name for name in list(logging.root.manager.loggerDict)
+             if any(name == p or name.startswith(p + ".") for p in prefixes)]
+    for name in {*prefixes, *names}:
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
