@@ -195,24 +195,21 @@ class ABTTC(Controller):
         """Eq. 30: theta_d_hat' = -Gamma_d Y_d^T z2 - diag(nu) theta_d_hat, nu' = -Gamma_d^-1 nu;
         projected onto the dynamic bounds when set. Composite adaptation adds W^T R epsilon
         (`prediction_gradient`) to Y_d^T z2."""
-        if self.physical is not None:
-            return self.physical_dynamic_update(Y_d, z2, theta_d_hat, prediction_gradient)
         gradient = z2.dot(Y_d)
         if prediction_gradient is not None:
             gradient = gradient + prediction_gradient
+        if self.physical is not None:
+            return self.physical_dynamic_update(gradient, theta_d_hat)
         dtheta_d = self.minus_gamma_d * gradient - nu * theta_d_hat
         if self.dynamic_bounds is not None:
             dtheta_d = self.dynamic_bounds.project(theta_d_hat, dtheta_d)
         dnu = self.nu_decay * nu
         return dtheta_d, dnu
 
-    def physical_dynamic_update(self, Y_d, z2, pi_hat, prediction_gradient=None):
+    def physical_dynamic_update(self, gradient, pi_hat):
         """Eq. 30 physically consistent (controllers.physical): pi_hat' = the natural law for the
         gradient Y_d^T z2 (eq. 30's, without Gamma_d; plus W^T R epsilon with composite
         adaptation), theta_d_hat = E pi_hat. Returns (pi_hat', the empty nu')."""
-        gradient = z2.dot(Y_d)
-        if prediction_gradient is not None:
-            gradient = gradient + prediction_gradient
         return self.physical.rate(pi_hat, gradient), self._no_leakage_state
 
     # ------------------------------------------------------------------ step

@@ -140,23 +140,20 @@ class AJAC(Controller):
         """theta_d_hat' = -L_d Y_d^T s, projected onto the dynamic bounds when set; with the
         physical law, the rate of pi_hat (then theta_d_hat is pi_hat). Composite adaptation
         adds W^T R epsilon (`prediction_gradient`) to Y_d^T s."""
-        if self.physical is not None:
-            return self.physical_dynamic_update(Y_d, s, theta_d_hat, prediction_gradient)
         gradient = s.dot(Y_d)
         if prediction_gradient is not None:
             gradient = gradient + prediction_gradient
+        if self.physical is not None:
+            return self.physical_dynamic_update(gradient, theta_d_hat)
         rate = self.minus_l_d * gradient
         if self.dynamic_bounds is not None:
             rate = self.dynamic_bounds.project(theta_d_hat, rate)
         return rate
 
-    def physical_dynamic_update(self, Y_d, s, pi_hat, prediction_gradient=None):
+    def physical_dynamic_update(self, gradient, pi_hat):
         """The theta_d law physically consistent (controllers.physical): pi_hat' = the natural
         law for the gradient Y_d^T s (plus W^T R epsilon with composite adaptation),
         theta_d_hat = E pi_hat."""
-        gradient = s.dot(Y_d)
-        if prediction_gradient is not None:
-            gradient = gradient + prediction_gradient
         return self.physical.rate(pi_hat, gradient)
 
     # ------------------------------------------------------------------ step

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.references.trajectories import defining_class
 
 
 def _vector(name: str, value, n: int | None = None) -> np.ndarray:
@@ -44,8 +45,8 @@ class Disturbance:
         time (so a subclass that redefines `__call__` is never given a formula it does not match)."""
         t = np.atleast_1d(np.asarray(times, dtype=float))
         kind = type(self)
-        vectorized = next((k for k in kind.__mro__ if "_sample_times" in vars(k)), None)
-        if vectorized is not None and vectorized is next(k for k in kind.__mro__ if "__call__" in vars(k)):
+        vectorized = defining_class(kind, "_sample_times")
+        if vectorized is not None and vectorized is defining_class(kind, "__call__"):
             return self._sample_times(t)
         return np.array([self(float(time)) for time in t], dtype=float).reshape(t.size, self.n)
 

@@ -53,7 +53,7 @@ def _finite(name: str, value) -> float:
     return number
 
 
-def _defining_class(kind: type, attribute: str) -> type | None:
+def defining_class(kind: type, attribute: str) -> type | None:
     """The class in kind's method resolution order whose body defines `attribute`."""
     return next((klass for klass in kind.__mro__ if attribute in vars(klass)), None)
 
@@ -104,8 +104,8 @@ class Trajectory:
         """
         t = np.atleast_1d(np.asarray(times, dtype=float))
         kind = type(self)
-        vectorized = _defining_class(kind, "_sample_times")
-        if vectorized is not None and vectorized is _defining_class(kind, "sample"):
+        vectorized = defining_class(kind, "_sample_times")
+        if vectorized is not None and vectorized is defining_class(kind, "sample"):
             return self._sample_times(t)
         samples = [self.sample(float(time)) for time in t]
         if not samples:
