@@ -3,7 +3,15 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+
+# The suite runs the Python reference by default: the default backend, auto, would compile a
+# loop per structure (10 s to minutes each, cold); tests/test_auto_backend.py checks auto and
+# the compiled tests ask for their backend. Set here, before any test, so the commands run in
+# subprocesses and Dask workers inherit it.
+os.environ["ADAPTIVE_TRACKING_BACKEND"] = "python"
 
 from adaptive_tracking.model import robots
 from adaptive_tracking.model.pinocchio_model import PinocchioControlModel

@@ -111,10 +111,11 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
                              "'adaptive_tracking[dask]'")
     robots = robots_and_frames(args.robots, args.frame)
     scenarios = args.scenarios or list(bench.SCENARIOS)
-    # the backend rides with the physics fields into every case's ScenarioConfig (and its key:
-    # a compiled bench does not resume a Python one's store)
+    # --backend compiled rides with the physics fields into every case's ScenarioConfig (and
+    # its key: a compiled bench does not resume a Python one's store); python and the default,
+    # auto (the Python path's numbers to 1e-6), share the key
     fields = physics.physics_fields(args)
-    if args.backend != "python":
+    if args.backend not in (None, "python"):
         fields["backend"] = args.backend
     cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration, fields)
     # Every refusal of --out comes before any case runs, and creates nothing.

@@ -2,7 +2,7 @@
 
     adaptive-tracking paper [--case {1,2}] [--controller abttc|ajac|both] [--model urdf|analytic]
                             [--duration 40] [--dt 0.001] [--rate HZ] [--out DIR] [--view]
-                            [--backend python|compiled]
+                            [--backend auto|python|compiled]
 
 Without --case both cases run, into DIR/case1 and DIR/case2. Each case directory gets
 metrics.json, log_<controller>.npz, PNG figures (cf. Figs. 3-9) and replay.html. DIR is written
@@ -26,12 +26,14 @@ from adaptive_tracking.exceptions import ParameterError
 
 
 def add_backend_argument(parser: argparse.ArgumentParser) -> None:
-    """--backend python|compiled (paper and run share it)."""
+    """--backend python|compiled|auto (paper, run and bench share it)."""
     parser.add_argument(
-        "--backend", choices=BACKEND_NAMES, default="python",
-        help="python: the readable reference loop (default); compiled: the same closed loop "
-             "generated as C by CasADi, compiled and cached (adaptive_tracking.compiled; needs "
-             "the 'compiled' extra, refuses what it does not cover, naming it)")
+        "--backend", choices=BACKEND_NAMES, default=None,
+        help="auto (default): compiled where CasADi and a C compiler are present and the run "
+             "is covered, else python, said in one line; python: the readable reference loop; "
+             "compiled: the same closed loop generated as C by CasADi, compiled and cached "
+             "(adaptive_tracking.compiled; needs the 'compiled' extra, refuses what it does "
+             "not cover, naming it). $ADAPTIVE_TRACKING_BACKEND sets the default")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

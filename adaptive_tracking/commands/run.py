@@ -8,7 +8,7 @@ tool and parameter error, end to end.
         [--duration S] [--payload KG] [--tool-offset X,Y,Z] [--param-error FRACTION]
         [--length-error FRACTION] [--length-perturbation FRACTION]
         [--disturbance none|paper|constant|sine] [--rate HZ] [--dt S] [--seed N] [--view]
-        [--backend python|compiled] --out DIR
+        [--backend auto|python|compiled] --out DIR
 
 Writes into DIR what `paper` writes: metrics.json ({"<controller>": {...}} with the same keys,
 plus the effort-limit check), log_<controller>.npz, PNG figures and replay.html, and
@@ -220,7 +220,7 @@ def config_from_args(args: argparse.Namespace):
         orientation_axis=tuple(args.rotation_axis),
         log_every=0.01 if args.log_stride is None else args.log_stride * (
             args.dt if args.rate is None else 1.0 / args.rate),
-        backend=getattr(args, "backend", "python"),
+        backend=getattr(args, "backend", None),
         initial_estimates=None if getattr(args, "initial_estimates", None) is None
         else str(args.initial_estimates),
     )
@@ -343,7 +343,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     progress line on stderr while simulating, when stderr is a terminal (`io.progress`)."""
     import numpy as np
 
-    from adaptive_tracking.experiments.preflight import probe_sampling_rate
+    from adaptive_tracking.experiments.preflight import backend_preflight, probe_sampling_rate
     from adaptive_tracking.experiments.writer import RunWriter
     from adaptive_tracking.scenario import build_scenario
     from adaptive_tracking.simulation.recording import check_run_fits
@@ -356,17 +356,17 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
 
     # refuses (one line) a damping too stiff for RK4 at any affordable sub-step, before writing
     stiff = stiff_notice(scenario.plant, scenario.placement.q0, config.dt)
-    if getattr(config, "backend", "python") == "compiled":  # refusals before anything is written
-        from adaptive_tracking.compiled import preflight
-
-        preflight(scenario.plant, scenario.controller, config.dt, config.rate,
-                  getattr(scenario, "measurement_model", None))
+    backend_line = backend_preflight(config.backend, scenario.plant, scenario.controller,
+                                     config.dt, config.rate,
+                                     getattr(scenario, "measurement_model", None))
     probe_sampling_rate(lambda seconds: scenario.simulate(duration=seconds), config.rate,
                         config.duration, what=config.controller.upper())
     writer = RunWriter(out, echo)
     name = config.controller
     spec = scenario.loaded.spec
     announce_model(scenario, echo)
+    if backend_line:
+        echo(backend_line)
     if stiff:
         echo(stiff)
     echo(f"{spec.name}: {name.upper()} on a {config.trajectory} of size {config.size:g} m around "

@@ -5,6 +5,10 @@ cached on disk, with the readable Python path as the reference it must match.
     simulate(plant, controller, trajectory, duration, backend="compiled")   # any simulate() call
     ScenarioConfig(..., backend="compiled");   adaptive-tracking paper|run --backend compiled
 
+`backend="auto"` (the default of the commands and of `simulate`, unless
+$ADAPTIVE_TRACKING_BACKEND says otherwise) uses this backend when CasADi and a C compiler are
+present and the run is covered, and the Python path otherwise, saying why (`choose_for_run`).
+
 How it keeps one source of truth: the controllers' equation groups (ABTTC's and AJAC's methods
 and the right inverse of `adaptive_tracking.controllers.inverse`) are evaluated on numpy object arrays of
 CasADi SX scalars with symbolic gains (`laws`), on symbolic versions of the same robot models
@@ -98,12 +102,56 @@ def prepare_run(plant, controller, mode: str, substeps: int, measurement_model=N
     return PreparedRun(prepare(plant, controller, mode, substeps), mode)
 
 
+def choose_for_run(plant, controller, mode: str, substeps: int,
+                   measurement_model=None) -> tuple[PreparedRun | None, str]:
+    """What `backend="auto"` runs: (the prepared compiled loop, "") where CasADi and a C
+    compiler are present and the run is covered, else (None, why the Python path runs: the
+    missing piece, or the feature not covered). CasADi's interpreter does not count: it is
+    slower than the Python path on arms, so auto prefers Python then. A failed C build also
+    falls back (its message is the reason), so a broken toolchain never stops a run."""
+    if not available():
+        return None, "CasADi is not installed (pip install 'adaptive_tracking[compiled]')"
+    from adaptive_tracking.compiled.cache import COMPILER_ENVIRONMENT, find_compiler
+
+    if find_compiler() is None:
+        import os
+
+        if os.environ.get(COMPILER_ENVIRONMENT, "").lower() == "none":
+            return None, f"{COMPILER_ENVIRONMENT}=none (no C compilation)"
+        return None, "no C compiler found ($CC, cc, gcc)"
+    try:
+        return prepare_run(plant, controller, mode, substeps, measurement_model), ""
+    except CompiledBackendUnsupported as refusal:
+        return None, f"the compiled backend does not cover {refusal.feature} yet"
+    except RuntimeError as failure:  # the C compiler failed (cache.compile_into_cache)
+        return None, f"the C build failed ({str(failure)[:200]})"
+
+
+def substeps_for(dt: float, rate: float | None) -> int:
+    """The plant sub-steps per controller tick simulate() uses at dt for a controller at
+    `rate` Hz (1 when continuous), before any stiff-damping refinement."""
+    import math
+
+    return 1 if rate is None else max(1, math.ceil((1.0 / rate) / dt - 1e-9))
+
+
+def preflight_auto(plant, controller, dt: float = 1e-3, rate: float | None = None,
+                   measurement_model=None) -> str:
+    """`choose_for_run` for the loop `simulate(..., dt=dt, rate=rate, backend="auto")` will
+    run, before a command writes anything; returns the one line that says which backend runs
+    and why."""
+    prepared, why = choose_for_run(plant, controller,
+                                   "continuous" if rate is None else "sampled",
+                                   substeps_for(dt, rate), measurement_model)
+    if prepared is None:
+        return f"backend: python (auto: {why})"
+    return ("backend: compiled (auto: CasADi and a C compiler found; --backend python runs "
+            "the readable reference)")
+
+
 def preflight(plant, controller, dt: float = 1e-3, rate: float | None = None,
               measurement_model=None) -> PreparedRun:
     """`prepare_run` for the loop `simulate(..., dt=dt, rate=rate)` will run: the refusals
     (and the build or cache load) a command makes before it writes anything."""
-    import math
-
-    substeps = 1 if rate is None else max(1, math.ceil((1.0 / rate) / dt - 1e-9))
-    return prepare_run(plant, controller, "continuous" if rate is None else "sampled", substeps,
-                       measurement_model)
+    return prepare_run(plant, controller, "continuous" if rate is None else "sampled",
+                       substeps_for(dt, rate), measurement_model)

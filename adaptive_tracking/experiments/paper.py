@@ -153,7 +153,7 @@ def paper_setup(case: int, model_path: str = "urdf") -> PaperSetup:
 
 def run_controller(setup: PaperSetup, name: str, duration: float, dt: float = 1e-3,
                    log_every: float = 0.01, observer=None, rate: float | None = None,
-                   backend: str = "python"):
+                   backend: str | None = None):
     """Simulate one controller on the setup (continuous, or sampled at `rate` Hz) on the
     "python" or "compiled" backend; returns (controller, SimulationResult)."""
     from adaptive_tracking.simulation import simulate
@@ -221,16 +221,16 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
              view: bool = False, figures: bool = True, replay: bool = True,
              rate: float | None = None, echo=print, abttc_gains: dict | None = None,
              ajac_gains: dict | None = None, shown_directory=None,
-             backend: str = "python", progress: bool = False) -> RunWriter:
+             backend: str | None = None, progress: bool = False) -> RunWriter:
     """Run one case for `controllers` and write the outputs into `out_dir`; returns the
     RunWriter (its `metrics` dict, `results` and `exit_code()`). `abttc_gains` / `ajac_gains`
     override some of the paper's gains ({'eta': 400.0}); `shown_directory` is the name printed
     for `out_dir` (the final directory when the outputs are staged elsewhere); `backend`
     "compiled" runs the closed loop in generated C (adaptive_tracking.compiled), refusing what it
-    does not cover before anything is written; `progress`: a progress line on stderr while
+    does not cover before anything is written, "auto" (None: the default) where it can; `progress`: a progress line on stderr while
     each controller simulates, when stderr is a terminal (`io.progress`)."""
     from adaptive_tracking.io.progress import simulation_progress
-    from adaptive_tracking.experiments.preflight import probe_sampling_rate
+    from adaptive_tracking.experiments.preflight import backend_preflight, probe_sampling_rate
     from adaptive_tracking.simulation.metrics import compute_metrics
     from adaptive_tracking.simulation.recording import check_run_fits
     from adaptive_tracking.viz.replay import ReplayRun, side_by_side
@@ -239,17 +239,19 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
     setup = paper_setup(case, model_path)
     setup.abttc_gains = registry.with_overrides(setup.abttc_gains, abttc_gains, "--abttc-gains")
     setup.ajac_gains = registry.with_overrides(setup.ajac_gains, ajac_gains, "--ajac-gains")
+    backend_lines = []
     for name in controllers:  # before anything is written
         check_run_fits(setup.plant, setup.controller(name), duration, dt, rate, log_every)
-        if backend == "compiled":  # refusals (and the build) before anything is written
-            from adaptive_tracking.compiled import preflight
-
-            preflight(setup.plant, setup.controller(name), dt, rate)
+        # refusals, or auto's choice (and the build), before anything is written
+        backend_lines.append(backend_preflight(backend, setup.plant, setup.controller(name),
+                                               dt, rate))
         probe_sampling_rate(
             lambda seconds, name=name: run_controller(setup, name, seconds, dt=dt, rate=rate,
                                                       backend=backend)[1],
             rate, duration, what=name.upper())
     writer = RunWriter(out_dir, echo)
+    for line in dict.fromkeys(line for line in backend_lines if line):  # each choice once
+        echo(f"case {case}: {line}")
     with contextlib.ExitStack() as stack:
         live = _open_live_view(stack, setup) if view else None
         for name in controllers:

@@ -12,6 +12,10 @@ few hundred controller steps) and exactly the run's own behaviour, judged by the
 rule (`simulation.failure`: a non-finite state, an error grown far beyond its start, sustained
 saturation with a rising Lyapunov function), not only by finiteness. `run` and `paper` both
 call it, so both refuse the same way (ParameterError: exit code 2).
+
+`backend_preflight`: the compiled backend's refusals (`--backend compiled`) or its choice
+(`--backend auto`, the default) made before anything is written, the loop built or loaded then,
+so the run finds it in memory and its wall time is the simulation's.
 """
 
 from __future__ import annotations
@@ -38,3 +42,21 @@ def probe_sampling_rate(simulate_for: Callable[[float], object], rate: float | N
             f"at --rate {rate:g} Hz {what} diverges within {result.diverged_at:.3g} s "
             f"({result.divergence_reason}): its gains need a faster digital controller; raise "
             "--rate (1000 Hz is the default of the examples) or soften the gains")
+
+
+def backend_preflight(backend: str | None, plant, controller, dt: float, rate: float | None,
+                      measurement_model=None) -> str | None:
+    """Before a command writes anything: refuse what --backend compiled does not cover
+    (CompiledBackendUnsupported), or make auto's choice; returns the one line that says what
+    auto chose and why (None for an explicit backend)."""
+    from adaptive_tracking.simulation.simulator import resolve_backend
+
+    backend = resolve_backend(backend)
+    if backend == "python":
+        return None
+    from adaptive_tracking.compiled import preflight, preflight_auto
+
+    if backend == "compiled":
+        preflight(plant, controller, dt, rate, measurement_model)
+        return None
+    return preflight_auto(plant, controller, dt, rate, measurement_model)

@@ -9,7 +9,7 @@ checks the two agree).
 CONTROLLER_NAMES = ("abttc", "ajac")
 TRAJECTORY_KINDS = ("circle", "figure8", "ptp", "waypoints")
 DISTURBANCE_KINDS = ("none", "paper", "constant", "sine")
-BACKEND_NAMES = ("python", "compiled")  # simulation.simulator.BACKENDS
+BACKEND_NAMES = ("python", "compiled", "auto")  # simulation.simulator.BACKENDS
 # What `run`, `bench` and a study set on top of ScenarioConfig's defaults for arms (issue 10's
 # defaults; `ScenarioConfig.for_arm`): the URDF's <dynamics> friction and damping in the truth,
 # the model's per-joint armature, viscous and Coulomb columns, drift protection on both laws.

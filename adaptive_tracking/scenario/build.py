@@ -103,9 +103,11 @@ class ScenarioConfig:
     camera_rate: float | None = None  # Hz; None: ideal x, x'
     camera_latency: float = 0.0  # s
     camera_noise: float = 0.0  # m, per axis
-    # "python" (the readable reference) or "compiled" (adaptive_tracking.compiled: the same
-    # loop generated as C; what it does not cover is refused, naming the feature)
-    backend: str = "python"
+    # "python" (the readable reference), "compiled" (adaptive_tracking.compiled: the same
+    # loop generated as C; what it does not cover is refused, naming the feature), "auto"
+    # (compiled where it can, else Python) or None: the default backend (simulation's
+    # default_backend: auto unless $ADAPTIVE_TRACKING_BACKEND says otherwise)
+    backend: str | None = None
     # identification.json of `adaptive-tracking identify`: the initial dynamic estimates
     # theta_d_hat(0) come from it (identification.initial) instead of the perturbed nominal
     # values; the kinematic ones keep their length error

@@ -165,7 +165,7 @@ class PhysicalScenario(Scenario):
             disturbance=self.disturbance, truth=self.truth, q0=self.placement.q0,
             dq0=self.placement.dq0, log_every=c.log_every, observer=observer, meta=self.meta,
             measurement_model=self.measurement_model,
-            backend=getattr(c, "backend", "python"),
+            backend=c.backend,
         )
 
 

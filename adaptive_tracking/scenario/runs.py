@@ -54,7 +54,7 @@ class Scenario:
             log_every=c.log_every,
             observer=observer,
             meta=self.meta,
-            backend=getattr(c, "backend", "python"),
+            backend=c.backend,
         )
 
     def metrics(self, result) -> dict:
