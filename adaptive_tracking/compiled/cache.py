@@ -29,7 +29,10 @@ from adaptive_tracking.io.disk_cache import cache_root as _shared_cache_root
 COMPILER_ENVIRONMENT = "ADAPTIVE_TRACKING_COMPILER"
 # -march=native: 1.5-1.8x faster loops on this machine (the generated code is long straight
 # lines of scalar arithmetic the vector units take well); the CPU is part of the cache key.
-COMPILER_FLAGS = ("-O2", "-march=native", "-shared", "-fPIC")
+# -O1, not -O2: the panda loop (one 46,000-line function) compiles in 5.8 s of CPU instead of
+# 10.7 s and runs 8 % slower (run panda --duration 10: 0.354 vs 0.328 s, medians of 3 under
+# load); a cold build is what a user of the default backend waits for, once per structure.
+COMPILER_FLAGS = ("-O1", "-march=native", "-shared", "-fPIC")
 FUNCTION_NAMES = ("at_step", "at_chunk", "at_lyapunov")
 
 
