@@ -158,3 +158,39 @@ def test_without_casadi_the_compiled_step_says_so(monkeypatch, space_robot):
     monkeypatch.setattr(compiled, "available", lambda: False)
     with pytest.raises(CompiledBackendUnsupported, match="CasADi is missing"):
         at.OnlineController(space_robot.controller, RATE, backend="compiled")
+
+
+def test_the_whole_tick_call_refuses_and_clips_as_the_python_step(interpreted, space_robot):
+    """The compiled backend's whole-tick path (float arrays on a position task) and its general
+    path (signals given as lists) against the Python step: the same torque under an effort
+    limit, the same refusal in the same order (a bad measurement is named before a timing
+    error), a non-finite reference refused as a non-finite torque, the state unchanged."""
+    from adaptive_tracking.exceptions import ControllerOutputError, ControllerTimingError
+
+    limit = 0.05
+    python = at.OnlineController(space_robot.controller, RATE, effort_limit=limit)
+    compiled = at.OnlineController(space_robot.controller, RATE, effort_limit=limit,
+                                   backend="compiled")
+    assert compiled._advance is not None and python._advance is None
+    (tau_python, tau_compiled), q, dq = closed_loop(space_robot, [python, compiled], 50)
+    assert_same(tau_python, tau_compiled)
+    assert np.max(np.abs(tau_python)) == pytest.approx(limit)  # the limit was reached
+    x, dx = space_robot.plant.measure(q, dq)
+    reference = space_robot.placement.reference.sample(0.05)
+    as_lists = at.Measurement(q.tolist(), dq.tolist(), x.tolist(), dx.tolist())
+    assert_same(python.step(0.05, at.Measurement(q, dq, x, dx), reference),
+                compiled.step(0.05, as_lists, reference))  # the general path, same numbers
+    outcomes = []
+    for online in (python, compiled):
+        before = online.state
+        bad = at.Measurement(q, dq, np.array([np.inf, 0.0]), dx)
+        with pytest.raises(MeasurementError) as first:  # bad AND earlier than the last call
+            online.step(0.01, bad, reference)
+        with pytest.raises(ControllerTimingError) as timing:
+            online.step(0.01, at.Measurement(q, dq, x, dx), reference)
+        nan_reference = dataclasses.replace(reference, ddx=np.array([np.nan, 0.0]))
+        with pytest.raises(ControllerOutputError) as output:
+            online.step(0.051, at.Measurement(q, dq, x, dx), nan_reference)
+        np.testing.assert_array_equal(online.state, before)
+        outcomes.append((str(first.value), str(timing.value), str(output.value)))
+    assert outcomes[0] == outcomes[1]

@@ -17,8 +17,9 @@ cache (`cache`) exactly as the loop's structure keys the loop.
 `CompiledStep(controller)` is the per-step evaluation `OnlineController(..., backend="compiled")`
 uses in place of `controller.output`: it takes and returns the same numbers, refuses the same
 way (SingularJacobianError where the Python right inverse raises it); on panda a call costs
-about 8 us on a loaded 2-core machine, of which the C code is about 2 us and copying the
-inputs into one vector about 2 us (benchmarks/bench_user_loop.py). What the compiled laws do
+about 5 us on a loaded 2-core machine, of which the C code is about 2 us and copying the
+inputs into one vector about 2 us (benchmarks/bench_user_loop.py). Its `advance` is the whole
+tick (law, Euler update, finiteness flags) that OnlineController's compiled path calls. What the compiled laws do
 not cover is refused with CompiledBackendUnsupported before any work (`laws.check_supported`,
 `models.check_model_supported`).
 
@@ -48,7 +49,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import SingularJacobianError
 
-STEP_VERSION = 1
+STEP_VERSION = 2  # 2: the packed step's third flag (an input not finite)
 STEP_INPUTS = ("state", "gains", "q", "dq", "x", "dx", "reference", "h")
 STEP_OUTPUTS = ("tau", "state_next", "rate", "flags")
 INITIAL_INPUTS = ("theta_k0", "theta_d0", "gains")
@@ -106,9 +107,12 @@ def build_step_functions(controller, prefix: str = "at") -> dict[str, ca.Functio
     initial_state = ca.Function(f"{prefix}_initial_state", [theta_k0, theta_d0, gains], [initial],
                                 list(INITIAL_INPUTS), ["state"])
     # the same expressions with the per-call inputs packed in one vector, for the Python
-    # caller: one copy in instead of six (OnlineController's compiled backend)
-    packed = ca.Function(f"{prefix}_packed_step",
-                         [ca.vertcat(state, q, dq, x, dx, reference), gains, h], outputs,
+    # caller: one copy in instead of six (OnlineController's compiled backend); its flags gain
+    # a third entry, "an input is not finite", so the caller checks finiteness once, here
+    inputs = ca.vertcat(state, q, dq, x, dx, reference)
+    packed_outputs = outputs[:3] + [ca.vertcat(
+        outputs[3], ca.logic_not(ca.fabs(ca.dot(inputs, inputs)) < ca.inf))]
+    packed = ca.Function(f"{prefix}_packed_step", [inputs, gains, h], packed_outputs,
                          ["packed", "gains", "h"], list(STEP_OUTPUTS))
     return {step.name(): step, initial_state.name(): initial_state, packed.name(): packed}
 
@@ -170,11 +174,11 @@ class CompiledStep:
         self._buffer, self._evaluate = self.function.buffer()
         self._packed = np.zeros(self.function.size1_in(0))
         self._gains = np.ascontiguousarray(gain_vector(controller), dtype=float)
-        self._period = np.zeros(1)  # h: state_next is not read here (OnlineController's own)
+        self._period = np.zeros(1)  # h: state_next is read by `advance` only
         for index, array in enumerate((self._packed, self._gains, self._period)):
             self._buffer.set_arg(index, memoryview(array))
         self._tau, self._next, self._rate, self._flags = (np.empty(n), np.empty(ns),
-                                                          np.empty(ns), np.empty(2))
+                                                          np.empty(ns), np.empty(3))
         for index, array in enumerate((self._tau, self._next, self._rate, self._flags)):
             self._buffer.set_res(index, memoryview(array))
 
@@ -185,3 +189,14 @@ class CompiledStep:
         if self._flags[0]:
             raise SingularJacobianError(SINGULAR_MESSAGE)
         return self._tau.copy(), self._rate.copy()
+
+    def advance(self, measurement, reference, state, period: float):
+        """One whole tick for OnlineController's compiled path: (tau, state_next, rate, flags)
+        with state_next = state + period rate computed in C, flags [J_hat singular, tau or rate
+        not finite, an input not finite]. The arrays are this object's buffers, overwritten by
+        the next call (the caller copies what it keeps); nothing is raised here."""
+        np.concatenate((state, measurement.q, measurement.dq, measurement.x, measurement.dx,
+                        reference.x, reference.dx, reference.ddx), out=self._packed)
+        self._period[0] = period
+        self._evaluate()
+        return self._tau, self._next, self._rate, self._flags

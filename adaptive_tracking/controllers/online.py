@@ -33,8 +33,11 @@ cannot be read or parsed, ParameterError).
 Backends. `backend="python"` (default) evaluates the readable laws; `backend="compiled"`
 evaluates the same laws as one compiled CasADi function (`adaptive_tracking.compiled.step`,
 built once here, cached on disk; CasADi's interpreter without a C compiler), with the same
-timing, refusals and checkpoints: only `controller.output` is replaced. What the compiled
-backend does not cover raises CompiledBackendUnsupported here, before the first call.
+timing, refusals and checkpoints. On position tasks whose signals are already float64 arrays of
+the right shapes, one compiled call does the whole tick (the law, the Euler update and the
+finiteness checks; the error messages come from the general checks, run only when a flag is
+raised): about 6 us less per call on panda than replacing `controller.output` alone. What the
+compiled backend does not cover raises CompiledBackendUnsupported here, before the first call.
 
 Units: t in s, rate in Hz, tau in N m (N for prismatic joints).
 """
@@ -149,6 +152,10 @@ class OnlineController:
             self._limit = limit
         self.backend = backend
         self._output = step_evaluation(controller, backend)
+        # the compiled backend's whole-tick call (checks, law and Euler update in C) on
+        # position tasks; pose tasks and the Python backend take the general path
+        self._advance = None if task.orientation else getattr(self._output, "advance", None)
+        self._reference_shape = (self.m,)
         # how the step was obtained (compiled: mechanism, cache hit, build and compile times)
         self.backend_info = dict(getattr(self._output, "info", {"backend": backend}))
         self.reset()
@@ -240,11 +247,9 @@ class OnlineController:
                         "the controller state is unchanged")
         return measurement
 
-    def step(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
-        """tau (n,) at time t (s) for this measurement and reference; advances the state.
-        Measurement and reference signals may be sequences (converted once to float arrays)."""
-        measurement = self._check(measurement)
-        reference = _as_reference(reference)
+    def _state_at(self, t) -> np.ndarray:
+        """The state a call at t starts from (ControllerTimingError for a t that is not finite,
+        not after the previous call, or too late)."""
         if not _finite_time(t):
             raise ControllerTimingError(
                 f"step at t={t!r}: t must be a finite number of seconds; the controller state "
@@ -267,6 +272,56 @@ class OnlineController:
                 # the previous call advanced the state by one period; account for the rest of
                 # the time that really elapsed, at the rate held from that call
                 state = state + (elapsed - period) * self._last_rate
+        return state
+
+    def _plain(self, measurement: Measurement, reference: Reference) -> bool:
+        """Whether every signal is already a float64 array of its shape (then nothing needs
+        converting and only finiteness is left to check, which the compiled tick does)."""
+        shapes = self._shapes
+        r = self._reference_shape
+        for value, shape in ((measurement.q, shapes[0]), (measurement.dq, shapes[1]),
+                             (measurement.x, shapes[2]), (measurement.dx, shapes[3]),
+                             (reference.x, r), (reference.dx, r), (reference.ddx, r)):
+            if type(value) is not np.ndarray or value.dtype != np.float64 or value.shape != shape:
+                return False
+        return True
+
+    def _compiled_tick(self, t: float, measurement: Measurement, reference: Reference):
+        """`step` on the compiled backend's whole-tick call: the same checks in the same order
+        and the same refusals as the general path (a bad measurement is named before a timing
+        error, as there), with finiteness judged in C."""
+        try:
+            state = self._state_at(t)
+        except ControllerTimingError:
+            self._check(measurement)  # a bad measurement is reported first, as in `step`
+            raise
+        tau, state_next, rate, flags = self._advance(measurement, reference, state, self.period)
+        if flags[2]:  # an input is not finite: the general check names a bad measurement
+            self._check(measurement)
+        if flags[0]:  # the evaluation's own refusal (SingularJacobianError), by calling it
+            self._output(t, measurement, reference, state)
+        if flags[1]:
+            raise ControllerOutputError(
+                f"the controller produced a non-finite torque or state rate at t={t:.6g} s; "
+                "the controller state is unchanged")
+        tau = tau.copy()
+        if self._limit is not None:
+            np.minimum(np.maximum(tau, -self._limit, out=tau), self._limit, out=tau)
+        self.last_state = state
+        self._state = state_next.copy()
+        self._last_t = t
+        self._last_rate = rate.copy()
+        self.steps += 1
+        return tau
+
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
+        """tau (n,) at time t (s) for this measurement and reference; advances the state.
+        Measurement and reference signals may be sequences (converted once to float arrays)."""
+        if self._advance is not None and self._plain(measurement, reference):
+            return self._compiled_tick(t, measurement, reference)
+        measurement = self._check(measurement)
+        reference = _as_reference(reference)
+        state = self._state_at(t)
         tau, rate = self._output(t, measurement, reference, state)
         if not (math.isfinite(tau.dot(tau)) and math.isfinite(rate.dot(rate))):
             raise ControllerOutputError(
