@@ -1,7 +1,7 @@
 """Identification on a synthetic log of a known truth (docs/guide/identification.md's numbers).
 
     python benchmarks/identification.py [--plant mujoco] [--duration 20] [--coulomb-model tanh]
-        [--window 0.041] [--out /tmp/identification_bench]
+        [--window auto|0.041] [--out /tmp/identification_bench]
 
 Simulates the panda (1 kg payload at the flange, Coulomb 1 N m, viscous 0.5 N m s/rad, armature
 0.1 kg m^2) on an exciting trajectory (`identification.synthetic.generate_log`), writes it as a
@@ -32,7 +32,8 @@ def main() -> None:
     parser.add_argument("--coulomb-model", default="tanh", choices=("tanh", "soft"),
                         help="the truth's Coulomb friction: tanh (width 0.05 rad/s, in the "
                              "model's class) or soft (MuJoCo's frictionloss: stiction)")
-    parser.add_argument("--window", type=float, default=0.041)
+    parser.add_argument("--window", default="auto",
+                        help="s, or auto (identify's default: chosen by cross-validation)")
     parser.add_argument("--payload", type=float, default=1.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("/tmp/identification_bench"))
@@ -65,7 +66,8 @@ def main() -> None:
         raise SystemExit(code)
     record = json.loads((out / "identification.json").read_text())
 
-    settings = Preprocessing(window=args.window)
+    window = float(record["settings"]["preprocessing"]["window_s"])  # the one identify used
+    settings = Preprocessing(window=window)
     repeated = noisy.description["repeated_samples"]
     clean = dataclasses.replace(noisy, tau=np.concatenate([exact.tau[:repeated], exact.tau]))
     from adaptive_tracking.identification.least_squares import identify_base_parameters
@@ -84,7 +86,7 @@ def main() -> None:
     names = [name.replace("panda_", "") for name in record["joint_names"]]
     print(f"panda on {args.plant}, truth Coulomb {args.coulomb_model}, payload {args.payload} kg, "
           f"{args.duration:g} s simulated in {simulated:.1f} s, identified in "
-          f"{identified_in:.1f} s, window {args.window * 1e3:.0f} ms")
+          f"{identified_in:.1f} s, window {window * 1e3:.0f} ms ({args.window})")
     print(f"{'joint':>8} {'floor':>7} {'truth':>7} {'LS':>7} {'LS/flr':>7} {'feas.':>7} "
           f"{'URDF':>7}")
     for j, name in enumerate(names):

@@ -370,3 +370,42 @@ def test_initial_estimates_round_trip(identified, panda, tmp_path):
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(ParameterError, match="not an identification.json"):
         initial_dynamic_estimates(tmp_path / "bad.json", model)
+
+
+# --------------------------------------------------------------------------- window choice
+
+
+def test_the_window_is_chosen_without_looking_at_the_validation_part(panda, noisy_log):
+    """`--window auto`: cross-validation on the training part only. Changing the held-out
+    torques changes no score; the noisiest window (21 ms: q'' carries the differentiated
+    encoder noise) scores worse than the chosen one; a window shorter than twice the log's
+    largest gap is skipped with the reason."""
+    import dataclasses
+
+    from adaptive_tracking.identification.window_choice import choose_window
+
+    noisy = noisy_log["noisy"]
+    log = logs.RobotLog("noisy", noisy.t, noisy.q, noisy.dq, noisy.tau, noisy.joint_names)
+    choice = choose_window(panda, log, 0.25)
+    assert choice.scores[choice.window] == min(choice.scores.values())
+    assert choice.scores[0.021] > 1.1 * choice.scores[choice.window]
+    held_out = log.t > log.t[0] + 0.75 * (log.t[-1] - log.t[0])
+    scrambled = dataclasses.replace(log, tau=np.where(held_out[:, None], 100.0, log.tau))
+    assert choose_window(panda, scrambled, 0.25).scores == choice.scores
+    # a 25 ms hole in the log: windows of 21 and 41 ms cannot bridge it
+    hole = (log.t > 1.0) & (log.t < 1.025)
+    gapped = dataclasses.replace(log, t=log.t[~hole], q=log.q[~hole], dq=log.dq[~hole],
+                                 tau=log.tau[~hole])
+    skipped = choose_window(panda, gapped, 0.25).skipped
+    assert set(skipped) == {0.021, 0.041} and "gap" in skipped[0.041]
+
+
+def test_identify_records_the_window_it_chose(identified):
+    record, _ = identified
+    preprocessing = record["settings"]["preprocessing"]
+    choice = preprocessing["window_choice"]
+    assert preprocessing["window_s"] == choice["chosen_s"]
+    scored = {c["window_s"]: c["score_rms_n_m"] for c in choice["candidates"]
+              if c["score_rms_n_m"] is not None}
+    assert min(scored, key=scored.get) == choice["chosen_s"]
+    assert record["log"]["window_s"] == pytest.approx(choice["chosen_s"], abs=1.5e-3)

@@ -2,7 +2,7 @@
 
     adaptive-tracking identify ROBOT LOG --out DIR [--frame F] [--keep-joints NAMES|all]
         [--validation F] [--feasible] [--regularization R] [--coulomb-width W]
-        [--window S] [--rate HZ] [--overwrite]
+        [--window S|auto] [--rate HZ] [--overwrite]
 
 ROBOT as for `run` (a registered name, or a URDF path with --frame); LOG a CSV or NPZ log
 (`adaptive_tracking.identification.logs`). Fits the project's base regressor with its joint
@@ -19,6 +19,11 @@ import argparse
 from pathlib import Path
 
 from adaptive_tracking.commands.arguments import fraction, non_negative, positive
+
+
+def window_argument(text: str):
+    """argparse type of --window: "auto" or a positive number of seconds."""
+    return "auto" if text.strip().lower() == "auto" else positive("--window")(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,8 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--coulomb-width", type=positive("--coulomb-width"), default=0.05,
                         help="rad/s: width of the Coulomb columns' tanh(q'/width) (default 0.05, "
                              "the control model's)")
-    parser.add_argument("--window", type=positive("--window"), default=0.041,
-                        help="Savitzky-Golay window, s (default 0.041)")
+    parser.add_argument("--window", type=window_argument, default="auto", metavar="S|auto",
+                        help="Savitzky-Golay window, s, or auto (default): chosen among "
+                             "21-161 ms by cross-validation on the training part "
+                             "(identification.window_choice)")
     parser.add_argument("--rate", type=positive("--rate"), default=None,
                         help="resampling rate, Hz (default: the log's median rate)")
     parser.add_argument("--overwrite", action="store_true",
@@ -84,11 +91,22 @@ def execute(args: argparse.Namespace, out: Path, shown: Path | None = None, echo
     if loaded.notice:
         echo(loaded.notice)
     names = loaded.coordinates.joint_names
-    settings = logs.Preprocessing(rate=args.rate, window=args.window)
-    filtered = logs.preprocess(logs.read_log(args.log, names), settings,
-                               continuous=loaded.coordinates.continuous)
-    logs.check_excitation(filtered)
+    raw = logs.read_log(args.log, names)
     terms = JointTerms(coulomb_width=args.coulomb_width)
+    continuous = loaded.coordinates.continuous
+    choice = None
+    if args.window == "auto":
+        from adaptive_tracking.identification.window_choice import choose_window
+
+        choice = choose_window(loaded, raw, args.validation, terms,
+                               logs.Preprocessing(rate=args.rate), continuous)
+        echo(f"filter window {choice.window * 1e3:.0f} ms, chosen by cross-validation on the "
+             "training part (mean RMS, N m: " + ", ".join(
+                 f"{w * 1e3:.0f} ms {v:.4f}" for w, v in sorted(choice.scores.items())) + ")")
+    settings = logs.Preprocessing(rate=args.rate,
+                                  window=choice.window if choice is not None else args.window)
+    filtered = logs.preprocess(raw, settings, continuous=continuous)
+    logs.check_excitation(filtered)
     echo(f"{loaded.spec.name}: identifying {len(names)} joints from {args.log} "
          f"({filtered.t[-1] - filtered.t[0]:.1f} s at {filtered.facts['rate_hz']:.0f} Hz, "
          f"{filtered.facts['repeated_time_stamps_dropped']} repeated stamps dropped, largest "
@@ -101,6 +119,8 @@ def execute(args: argparse.Namespace, out: Path, shown: Path | None = None, echo
             fit = feasible.feasible_fit(result, regularization=args.regularization)
     run_settings = {"validation_fraction": args.validation, "preprocessing": settings.describe(),
                     "joint_terms": terms.describe(), "feasible": bool(args.feasible)}
+    if choice is not None:
+        run_settings["preprocessing"]["window_choice"] = choice.describe()
     record = report.identification_record(loaded, result, run_settings, consistency, fit)
     report.write_identification_json(out, record)
     report.write_torque_plot(result, out / report.PLOT_NAME,

@@ -10,6 +10,7 @@
 The modules, each importing only those before it:
     logs           reading CSV / NPZ logs, refusals, resampling, Savitzky-Golay filtering
     least_squares  the project's base regressor with joint terms, fitted by least squares
+    window_choice  the filter window chosen by cross-validation on the training part
     feasible       physically consistent link parameters (LMI / SDP fit, optional cvxpy)
     report         identification.json, identified.urdf, the torque plot
     initial        identification.json -> initial estimates theta_d_hat(0) of a control model
