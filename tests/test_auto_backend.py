@@ -56,11 +56,15 @@ def test_auto_without_a_compiler_runs_python_and_says_why(monkeypatch):
 def test_auto_falls_back_on_what_the_compiled_backend_does_not_cover(monkeypatch, tmp_path):
     if compiled_loop.find_compiler() is None:
         pytest.skip("no C compiler")
+    from adaptive_tracking.experiments.paper import paper_setup
+
     monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(tmp_path / "cache"))
-    # a camera (measurement model): refused by --backend compiled, so auto runs python
-    _, auto = _space_robot_run("auto", rate=500.0, camera_rate=100.0)
+    # the paper's analytic model: no compiled form of its controller, so auto runs python
+    analytic = paper_setup(1, "analytic")
+    auto = simulate(analytic.plant, analytic.controller("abttc"), analytic.trajectory, 0.05,
+                    q0=analytic.q0, backend="auto")
     assert auto.meta["backend"]["backend"] == "python"
-    assert "camera" in auto.meta["backend"]["python_because"]
+    assert "SpaceRobotAnalyticModel" in auto.meta["backend"]["python_because"]
     cache = tmp_path / "cache"  # the compiled loops sit directly under it: none was built
     assert not any(path.name == "loop.so" for path in cache.rglob("*"))
 

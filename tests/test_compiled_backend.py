@@ -371,8 +371,6 @@ def test_refusals_name_the_feature(interpreted):
     from adaptive_tracking.experiments.paper import paper_setup
     from adaptive_tracking.controllers.inverse import DampedRightInverse
     from adaptive_tracking.scenario import ScenarioConfig, build_scenario
-    from adaptive_tracking.simulation.sensors import camera_model
-
     setup = paper_setup(1)
 
     def run(controller, plant=setup.plant, **extra):
@@ -387,29 +385,10 @@ def test_refusals_name_the_feature(interpreted):
     assert "SpaceRobotAnalyticModel" in refused(
         lambda: simulate(analytic.plant, analytic.controller("abttc"), analytic.trajectory, 0.01,
                          q0=analytic.q0, backend="compiled"))
-    camera = camera_model(100.0, 0.0, 0.0, seed=0)
-    assert "camera" in refused(run(setup.controller("abttc"), mode="sampled", rate=500.0,
-                                   measurement_model=camera))
     pose = build_scenario(ScenarioConfig(robot="panda", task="pose", duration=0.1))
     assert "pose tasks" in refused(lambda: simulate(
         pose.plant, pose.controller, pose.placement.reference, 0.01, q0=pose.placement.q0,
         backend="compiled"))
-
-
-def test_soft_coulomb_truth_and_mujoco_are_refused(interpreted):
-    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
-
-    soft = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
-                                         friction="0.5"))
-    assert "soft frictionloss" in refused(lambda: simulate(
-        soft.plant, soft.controller, soft.placement.reference, 0.01, q0=soft.placement.q0,
-        backend="compiled"))
-    pytest.importorskip("mujoco")
-    engine = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
-                                           plant="mujoco"))
-    assert "mujoco plant" in refused(lambda: simulate(
-        engine.plant, engine.controller, engine.placement.reference, 0.01,
-        q0=engine.placement.q0, backend="compiled"))
 
 
 def test_unknown_backend_is_refused():
@@ -485,8 +464,6 @@ def test_vectorized_sampling_matches_sample():
     (["paper", "--case", "1", "--model", "analytic", "--duration", "0.5"],
      "SpaceRobotAnalyticModel"),
     (["run", "panda", "--task", "pose", "--duration", "0.5"], "pose tasks"),
-    (["run", "space_robot_2link", "--duration", "0.5", "--rate", "500", "--camera-rate", "100"],
-     "camera"),
 ])
 def test_commands_refuse_before_writing_anything(interpreted, tmp_path, capsys, argv, feature):
     from adaptive_tracking.cli import main

@@ -102,6 +102,40 @@ def prepare_run(plant, controller, mode: str, substeps: int, measurement_model=N
     return PreparedRun(prepare(plant, controller, mode, substeps), mode)
 
 
+class ControllerStepRun:
+    """The controller alone compiled, for a simulate() call whose loop the backend does not
+    cover (the MuJoCo plant, the camera model, a plant it cannot write symbolically): the
+    Python loop runs with the controller's per-tick evaluation replaced by the compiled step
+    (`step.CompiledStep`, the same laws), so the plant, the measurement model and the
+    bookkeeping are the Python path's own. `loop_refusal` says why the whole loop is not
+    compiled."""
+
+    mode = "controller step"
+
+    def __init__(self, step, loop_refusal: str) -> None:
+        self.step = step
+        self.loop_refusal = loop_refusal
+
+    def describe(self) -> dict:
+        return {**self.step.info, "loop": "python, the controller step compiled",
+                "loop_not_compiled_because": f"the compiled loop does not cover "
+                                             f"{self.loop_refusal} yet"}
+
+
+def prepare_for_simulate(plant, controller, mode: str, substeps: int, measurement_model=None):
+    """What `simulate(..., backend="compiled")` runs: the whole loop compiled (`PreparedRun`)
+    where the backend covers it, else the Python loop around the compiled controller step
+    (`ControllerStepRun`) where it covers the controller; CompiledBackendUnsupported naming
+    what is not covered otherwise."""
+    try:
+        return prepare_run(plant, controller, mode, substeps, measurement_model)
+    except CompiledBackendUnsupported as loop_refusal:
+        if not available():
+            raise
+        step = online_output(controller)  # its own refusal names what the laws do not cover
+        return ControllerStepRun(step, loop_refusal.feature)
+
+
 def choose_for_run(plant, controller, mode: str, substeps: int,
                    measurement_model=None) -> tuple[PreparedRun | None, str]:
     """What `backend="auto"` runs: (the prepared compiled loop, "") where CasADi and a C
@@ -120,7 +154,7 @@ def choose_for_run(plant, controller, mode: str, substeps: int,
             return None, f"{COMPILER_ENVIRONMENT}=none (no C compilation)"
         return None, "no C compiler found ($CC, cc, gcc)"
     try:
-        return prepare_run(plant, controller, mode, substeps, measurement_model), ""
+        return prepare_for_simulate(plant, controller, mode, substeps, measurement_model), ""
     except CompiledBackendUnsupported as refusal:
         return None, f"the compiled backend does not cover {refusal.feature} yet"
     except RuntimeError as failure:  # the C compiler failed (cache.compile_into_cache)
@@ -145,6 +179,9 @@ def preflight_auto(plant, controller, dt: float = 1e-3, rate: float | None = Non
                                    substeps_for(dt, rate), measurement_model)
     if prepared is None:
         return f"backend: python (auto: {why})"
+    if isinstance(prepared, ControllerStepRun):
+        return (f"backend: compiled controller step in the Python loop (auto: the compiled "
+                f"loop does not cover {prepared.loop_refusal} yet)")
     return ("backend: compiled (auto: CasADi and a C compiler found; --backend python runs "
             "the readable reference)")
 
@@ -153,5 +190,5 @@ def preflight(plant, controller, dt: float = 1e-3, rate: float | None = None,
               measurement_model=None) -> PreparedRun:
     """`prepare_run` for the loop `simulate(..., dt=dt, rate=rate)` will run: the refusals
     (and the build or cache load) a command makes before it writes anything."""
-    return prepare_run(plant, controller, "continuous" if rate is None else "sampled",
-                       substeps_for(dt, rate), measurement_model)
+    return prepare_for_simulate(plant, controller, "continuous" if rate is None else "sampled",
+                                substeps_for(dt, rate), measurement_model)
