@@ -357,3 +357,28 @@ def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law,
         assert error < np.linalg.norm(without.theta_d_hat[-1] - truth.theta_d)
     with pytest.raises(ParameterError, match="bandwidth"):
         CompositeAdaptation(bandwidth=0.0)
+
+
+def test_torque_prediction_filter_warm_up_is_the_whole_log_filter(monkeypatch, robot_models):
+    """learning's prediction error starts its filter 20 time constants before the scored
+    quarter: the same numbers as filtering the whole log, to exp(-20). A 12 s log of smooth
+    joint motion and torques on panda (only t, q, q', tau are read)."""
+    import types
+
+    from adaptive_tracking.scenario import learning
+
+    control_model = robot_models["panda"][1]
+    t = np.arange(0.0, 12.0 + 1e-9, 0.01)
+    phase = np.arange(1, 8)
+    q = 0.3 * np.sin(np.outer(t, 0.5 * phase) + phase)
+    dq = 0.3 * 0.5 * phase * np.cos(np.outer(t, 0.5 * phase) + phase)
+    tau = 2.0 * np.cos(np.outer(t, 0.3 * phase))
+    log = types.SimpleNamespace(t=t, q=q, dq=dq, tau=tau)
+    rng = np.random.default_rng(0)
+    estimates = [rng.normal(size=control_model.n_dynamic) for _ in range(2)]
+    warm = learning.torque_prediction_rms_of(control_model, log, estimates)
+    monkeypatch.setattr(learning, "FILTER_WARM_UP", 1e9)  # from the log's first sample
+    whole = learning.torque_prediction_rms_of(control_model, log, estimates)
+    for a, b in zip(warm, whole):
+        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-12)
+    assert warm != whole  # the shortcut was taken (the numbers differ in their last digits)

@@ -8,6 +8,9 @@ f = lambda / (s + lambda) (lambda = 10 1/s), f[tau] = W theta with the filtered 
 from q and q' only (dynamics.DynamicRegressor.momentum_regressors), applied to the logged q, q'
 and applied (saturated) torque; the filter is discretized exactly for inputs held over each log
 period. epsilon = W theta_hat - f[tau] (N m), RMS per joint over the last quarter of the run.
+The filter starts FILTER_WARM_UP time constants before that quarter from a zero state: what it
+leaves out weighs at most exp(-FILTER_WARM_UP) ~ 2e-9 of the filtered values, and a long run
+pays for the scored quarter only, not for its whole log (the regressors are the cost).
 
 Payload (physical law only: it logs the full per-link estimates). Assumption: the payload is a
 point mass at the tool point (the task frame's nominal placement plus the estimated tool offset
@@ -22,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 FILTER_BANDWIDTH = 10.0  # 1/s
+FILTER_WARM_UP = 20.0  # time constants of the filter run before the scored window (2 s)
 
 NOT_IDENTIFIABLE = (
     "Only the base parameters (regrouped combinations of link parameters, joint terms) are "
@@ -40,30 +44,40 @@ def _relative_series(t, errors, norm, points=21):
 def torque_prediction_rms(control_model, result, theta_d, bandwidth=FILTER_BANDWIDTH):
     """Per joint, the RMS (N m) of the filtered prediction error of `theta_d` (module docstring)
     over the last quarter of the log."""
+    return torque_prediction_rms_of(control_model, result, [theta_d], bandwidth)[0]
+
+
+def torque_prediction_rms_of(control_model, result, estimates, bandwidth=FILTER_BANDWIDTH):
+    """`torque_prediction_rms` of each estimate in `estimates`, the filtered regressor built
+    once (the prediction error is linear in the estimate: epsilon = W theta - f[tau]); a list
+    of per-joint lists, or of None when the log is too short."""
     t = np.asarray(result.t)
     if t.size < 4:
-        return None
+        return [None for _ in estimates]
     coordinates = control_model.coordinates
     nb = int(control_model.n_dynamic)
     n = int(control_model.n)
     F_p = np.zeros((n, nb))
     F_r = np.zeros((n, nb))
     F_tau = np.zeros(n)
-    errors = []
     start = int(0.75 * (t.size - 1))
-    for k in range(t.size):
+    first = int(np.searchsorted(t, t[start] - FILTER_WARM_UP / bandwidth))
+    W = np.empty((t.size - start, n, nb))
+    filtered_tau = np.empty((t.size - start, n))
+    for k in range(first, t.size):
         q = coordinates.configuration(result.q[k])
         Y_p, Y_r = control_model.dynamic.momentum_regressors(q, result.dq[k])
-        if k:
+        if k > first:
             decay = np.exp(-bandwidth * (t[k] - t[k - 1]))
             F_p = decay * F_p + (1 - decay) * previous[0]
             F_r = decay * F_r + (1 - decay) * previous[1]
             F_tau = decay * F_tau + (1 - decay) * previous[2]
         previous = (Y_p, Y_r, result.tau[k])
         if k >= start:
-            W = bandwidth * (Y_p - F_p) + F_r
-            errors.append(W @ theta_d - F_tau)
-    return np.sqrt(np.mean(np.square(errors), axis=0)).tolist()
+            W[k - start] = bandwidth * (Y_p - F_p) + F_r
+            filtered_tau[k - start] = F_tau
+    return [np.sqrt(np.mean(np.square(W @ np.asarray(theta, dtype=float) - filtered_tau),
+                            axis=0)).tolist() for theta in estimates]
 
 
 def payload_estimate(scenario, result):
@@ -100,6 +114,8 @@ def learning_metrics(scenario, result) -> dict:
     physical_every_tick = None
     if full is not None and law is not None:
         physical_every_tick = bool(all(law.physical(p) for p in full))
+    final_rms, initial_rms = torque_prediction_rms_of(scenario.control_model, result,
+                                                      [estimates[-1], estimates[0]])
     return {
         "base_parameter_error": {
             "start": float(errors[0]), "end": float(errors[-1]),
@@ -110,8 +126,8 @@ def learning_metrics(scenario, result) -> dict:
             "relative_over_time": _relative_series(result.t, errors, norm),
         },
         "torque_prediction_rms_n_m": {
-            "final_estimate": torque_prediction_rms(scenario.control_model, result, estimates[-1]),
-            "initial_estimate": torque_prediction_rms(scenario.control_model, result, estimates[0]),
+            "final_estimate": final_rms,
+            "initial_estimate": initial_rms,
             "filter_bandwidth_1_s": FILTER_BANDWIDTH,
             "window": "last quarter of the run",
         },
@@ -123,4 +139,5 @@ def learning_metrics(scenario, result) -> dict:
     }
 
 
-__all__ = ["NOT_IDENTIFIABLE", "learning_metrics", "payload_estimate", "torque_prediction_rms"]
+__all__ = ["NOT_IDENTIFIABLE", "learning_metrics", "payload_estimate", "torque_prediction_rms",
+           "torque_prediction_rms_of"]

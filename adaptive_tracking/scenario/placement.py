@@ -37,6 +37,7 @@ import numpy as np
 from adaptive_tracking.io.choices import TRAJECTORY_KINDS
 from adaptive_tracking.exceptions import TrajectoryError
 from adaptive_tracking.model.truth import support_joints
+from adaptive_tracking.references.trajectories import Trajectory
 
 # Refuse paths where the task Jacobian's smallest singular value falls below this fraction
 # of the arm's reach (m/rad per m of reach): near there the damped inverse distorts tracking.
@@ -724,34 +725,67 @@ def check_path_dynamics(kinematics: TaskKinematics, reference, path: PathCheck,
     worst = {"velocity_ratio": 0.0, "effort_ratio": 0.0}
     frame_type = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
-    def check(kind: str, values: np.ndarray, t: float) -> None:
+    def ratios(kind: str, values: np.ndarray) -> np.ndarray | None:
+        """|values| / limit per sample and joint (T, n), None when no limit applies."""
         limit = limits[kind]
         checked = np.isfinite(limit) & (limit > 0)
         if not checked.any():
-            return
-        ratio = np.abs(values[checked]) / limit[checked]
-        worst[f"{kind}_ratio"] = max(worst[f"{kind}_ratio"], float(ratio.max()))
-        if ratio.max() > 1.0 and (kind != "effort" or effort_limits):
-            joint = int(np.flatnonzero(checked)[np.argmax(ratio)])
-            raise TrajectoryError(
-                f"the path is too demanding for {robot_name} at t={t:.2f} s: joint "
-                f"{_joint_name(model, joint)} would need {abs(values[joint]):.3g} {needs[kind]}, "
-                f"above its {kind} limit {limit[joint]:.3g}; slow it down (--period) or make it "
-                "smaller (--size)" + (", or run without saturation (--no-effort-limits)"
-                                      if kind == "effort" else ""))
+            return None
+        ratio = np.zeros(values.shape)
+        ratio[:, checked] = np.abs(values[:, checked]) / limit[checked]
+        return ratio
 
-    for t, q in zip(path.t, path.q):
-        sample = reference.sample(float(t))
+    def refuse(kind: str, values: np.ndarray, ratio: np.ndarray, t: float):
+        joint = int(np.argmax(ratio))
+        limit = limits[kind]
+        raise TrajectoryError(
+            f"the path is too demanding for {robot_name} at t={t:.2f} s: joint "
+            f"{_joint_name(model, joint)} would need {abs(values[joint]):.3g} {needs[kind]}, "
+            f"above its {kind} limit {limit[joint]:.3g}; slow it down (--period) or make it "
+            "smaller (--size)" + (", or run without saturation (--no-effort-limits)"
+                                  if kind == "effort" else ""))
+
+    # The algebra batched over the samples (one stacked pseudo-inverse, the reference sampled
+    # at once); Pinocchio's calls stay per sample. Refused at the first sample, in time order,
+    # whose velocity (checked first) or effort exceeds its limit, as a per-sample loop would.
+    times = np.asarray(path.t, dtype=float)
+    count, m = times.size, rows.size
+    if count == 0:
+        return worst
+    if isinstance(reference, Trajectory):
+        _, dx, ddx = reference.sample_many(times)
+    else:
+        samples = [reference.sample(float(t)) for t in times]
+        dx = np.array([np.asarray(r.dx, dtype=float) for r in samples])
+        ddx = np.array([np.asarray(r.ddx, dtype=float) for r in samples])
+    dx, ddx = dx[:, :m], ddx[:, :m]
+    jacobians = np.empty((count, m, model.nv))
+    for k, q in enumerate(path.q):
         pin.computeJointJacobians(model, data, q)  # joint placements and Jacobians
         pin.updateFramePlacement(model, data, frame)
-        J = pin.getFrameJacobian(model, data, frame, frame_type)[rows]
-        J_pinv = np.linalg.pinv(J)
-        dq = J_pinv @ np.asarray(sample.dx, dtype=float)[: rows.size]
-        check("velocity", dq, t)
-        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        J_rate = pin.getFrameJacobianTimeVariation(model, data, frame, frame_type)[rows]
-        ddq = J_pinv @ (np.asarray(sample.ddx, dtype=float)[: rows.size] - J_rate @ dq)
-        check("effort", pin.rnea(model, data, q, dq, ddq), t)
+        jacobians[k] = pin.getFrameJacobian(model, data, frame, frame_type)[rows]
+    inverses = np.linalg.pinv(jacobians)
+    dq = np.einsum("kij,kj->ki", inverses, dx)
+    rates = np.empty((count, m))
+    for k, q in enumerate(path.q):
+        pin.computeJointJacobiansTimeVariation(model, data, q, dq[k])
+        rates[k] = pin.getFrameJacobianTimeVariation(model, data, frame, frame_type)[rows] @ dq[k]
+    ddq = np.einsum("kij,kj->ki", inverses, ddx - rates)
+    torques = np.array([pin.rnea(model, data, q, dq[k], ddq[k]) for k, q in enumerate(path.q)])
+    speed, effort = ratios("velocity", dq), ratios("effort", torques)
+    over = np.zeros(count, dtype=bool)
+    if speed is not None:
+        worst["velocity_ratio"] = float(speed.max())
+        over |= speed.max(axis=1) > 1.0
+    if effort is not None:
+        worst["effort_ratio"] = float(effort.max())
+        if effort_limits:
+            over |= effort.max(axis=1) > 1.0
+    if over.any():
+        k = int(np.argmax(over))
+        if speed is not None and speed[k].max() > 1.0:
+            refuse("velocity", dq[k], speed[k], times[k])
+        refuse("effort", torques[k], effort[k], times[k])
     return worst
 
 
