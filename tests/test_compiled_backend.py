@@ -212,6 +212,93 @@ def test_null_space_posture_agrees(interpreted, controller, mode_rate):
     assert_equivalent(python, compiled)
 
 
+def _with_inverse(scenario, inverse):
+    built = registry.get(scenario.config.controller).build(
+        scenario.control_model, scenario.controller.gains, scenario.theta_k0, scenario.theta_d0,
+        inverse=inverse, posture=scenario.controller.posture)
+    return dataclasses.replace(scenario, controller=built)
+
+
+@pytest.mark.parametrize("robot, controller, mode_rate, w0", [
+    ("ur5", "abttc", None, 0.2), ("space_robot_2link", "ajac", 1000.0, 1.5)])
+def test_damped_inverse_agrees_inside_and_outside_its_zone(interpreted, robot, controller,
+                                                           mode_rate, w0):
+    """The damped inverse with w0 chosen so that det(J_hat J_hat^T) crosses w0^2 during the run
+    (ur5 from 0.029 to 0.043 against 0.04, with the default null-space posture; the space robot
+    from 1.8 to 4.5 against 2.25): damped ticks, undamped ticks and the ramp's rate."""
+    from adaptive_tracking.controllers.inverse import DampedRightInverse
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig(
+        robot=robot, controller=controller, duration=0.33, rate=mode_rate, payload=0.3,
+        param_error=0.2, disturbance="paper"))
+    scenario = _with_inverse(scenario, DampedRightInverse(w0=w0, lambda_max=0.1))
+    python, compiled = run_both(scenario)
+    model = scenario.control_model
+    d = [np.linalg.det(J @ J.T) for J in (model.jacobian(q, theta) for q, theta in
+                                          zip(python.q, python.theta_k_hat))]
+    assert min(d) < w0**2 < max(d)
+    assert_equivalent(python, compiled)
+
+
+@pytest.mark.parametrize("mode_rate", [None, 1000.0], ids=["continuous", "sampled"])
+def test_square_task_jacobian_agrees(interpreted, tmp_path, mode_rate):
+    """A 3-joint arm on a 3-axis position task: J_hat is square, the right inverse its LU
+    (partial pivoting written in SX on the compiled side)."""
+    from random_chains import TOOL_FRAME, write_random_chain
+
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    path = write_random_chain(tmp_path, 2, joints=3, prismatic_probability=0.0)
+    scenario = build_scenario(ScenarioConfig(
+        robot=str(path), frame=TOOL_FRAME, controller="ajac" if mode_rate else "abttc",
+        duration=0.33, rate=mode_rate, payload=0.3, param_error=0.2, disturbance="paper",
+        size=0.03))
+    assert scenario.controller.m == scenario.controller.n == 3
+    python, compiled = run_both(scenario)
+    assert not python.diverged
+    assert_equivalent(python, compiled)
+
+
+def test_symbolic_lu_is_lapacks_with_its_singularity_test():
+    """`symbolic.lu_solver` against `controllers.inverse.lu_solver`: the same solution and the
+    same refusal, on random, badly scaled, permuted-triangular (ties and zero pivots) and
+    rank-deficient matrices of 1 to 7 rows."""
+    from adaptive_tracking.compiled.laws import SingularityRecorder
+    from adaptive_tracking.compiled.symbolic import as_objects, as_sx, lu_solver
+    from adaptive_tracking.controllers.inverse import lu_solver as lapack_solver
+    from adaptive_tracking.exceptions import SingularJacobianError
+
+    rng = np.random.default_rng(8)
+    refusals = 0
+    for n in range(1, 8):
+        J, b = casadi.SX.sym("J", n, n), casadi.SX.sym("b", n)
+        recorder = SingularityRecorder()
+        entries = np.empty((n, n), dtype=object)  # as_objects makes a 1 x 1 matrix 1-D
+        for i in range(n):
+            for j in range(n):
+                entries[i, j] = J[i, j]
+        solution = as_sx(lu_solver(entries, 1e-12, recorder)(as_objects(b)))
+        solve = casadi.Function("solve", [J, b], [solution, recorder.take()])
+        for kind in range(4):
+            A = rng.standard_normal((n, n)) * np.exp(rng.uniform(-3, 3, (n, 1)))
+            if kind == 1:
+                A = np.triu(np.round(A))[rng.permutation(n)]
+            elif kind == 2 and n > 1:
+                A[:, -1] = A[:, :-1] @ rng.standard_normal(n - 1)
+            rhs = rng.standard_normal(n)
+            got, singular = (np.array(v).ravel() for v in solve(A, rhs))
+            try:
+                expected = lapack_solver(A, 1e-12)(rhs)
+            except SingularJacobianError:
+                assert singular[0] == 1.0
+                refusals += 1
+                continue
+            assert singular[0] == 0.0
+            assert np.abs(got - expected).max() <= 1e-10 * max(1.0, np.abs(expected).max())
+    assert refusals >= 6
+
+
 def test_projection_formula_for_symbols_is_the_numeric_one():
     from adaptive_tracking.controllers.projection import BoxBounds
 
@@ -369,7 +456,7 @@ def refused(scenario_or_arguments) -> str:
 
 def test_refusals_name_the_feature(interpreted):
     from adaptive_tracking.experiments.paper import paper_setup
-    from adaptive_tracking.controllers.inverse import DampedRightInverse
+    from adaptive_tracking.controllers.inverse import RightInverse
     from adaptive_tracking.scenario import ScenarioConfig, build_scenario
     from adaptive_tracking.simulation.sensors import camera_model
 
@@ -379,10 +466,13 @@ def test_refusals_name_the_feature(interpreted):
         return lambda: simulate(plant, controller, setup.trajectory, 0.01, q0=setup.q0,
                                 backend="compiled", **extra)
 
+    class TruncatedInverse(RightInverse):
+        """An inverse the compiled laws do not know."""
+
     build = registry.get("abttc").build
-    assert "DampedRightInverse" in refused(run(build(
+    assert "TruncatedInverse" in refused(run(build(
         setup.control_model, setup.abttc_gains, setup.theta_k0, setup.theta_d0,
-        inverse=DampedRightInverse())))
+        inverse=TruncatedInverse())))
     analytic = paper_setup(1, "analytic")
     assert "SpaceRobotAnalyticModel" in refused(
         lambda: simulate(analytic.plant, analytic.controller("abttc"), analytic.trajectory, 0.01,

@@ -14,9 +14,12 @@ the symbols), so one compiled function serves every gain set of a structure.
 
 The null-space posture runs through the same one-solve path as in Python (its q_rest and k0
 are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
-the box compiled in). Refused (CompiledBackendUnsupported naming it): controllers other than
-ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU), the physically
-consistent adaptation (controllers.physical).
+the box compiled in). The damped inverse runs its own formula with its zone test and
+max(d, 0) as if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with
+LAPACK's partial pivoting written in SX (`symbolic.lu_solver`), its pivot test recorded like
+the right inverse's. Refused (CompiledBackendUnsupported naming it): controllers other than
+ABTTC and AJAC, inverses other than these two, the damped inverse beyond three task axes, the
+physically consistent adaptation (controllers.physical), composite adaptation.
 """
 
 from __future__ import annotations
@@ -27,10 +30,10 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from adaptive_tracking.compiled.symbolic import as_objects
+from adaptive_tracking.compiled.symbolic import as_objects, lu_solver
 from adaptive_tracking.controllers.base import jacobian_and_rate_of
+from adaptive_tracking.controllers.inverse import DampedRightInverse, RightInverse
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
-from adaptive_tracking.controllers.inverse import RightInverse
 
 
 class SingularityRecorder:
@@ -58,10 +61,12 @@ def check_supported(controller) -> None:
 
     if type(controller) not in (ABTTC, AJAC):
         raise CompiledBackendUnsupported(f"the controller {type(controller).__name__}")
-    if type(controller.inverse) is not RightInverse:
-        raise CompiledBackendUnsupported(f"the inverse {controller.inverse!r} (only RightInverse)")
-    if controller.m >= controller.n:
-        raise CompiledBackendUnsupported("square task Jacobians (as many task axes as joints)")
+    if type(controller.inverse) not in (RightInverse, DampedRightInverse):
+        raise CompiledBackendUnsupported(
+            f"the inverse {controller.inverse!r} (only RightInverse and DampedRightInverse)")
+    if type(controller.inverse) is DampedRightInverse and controller.m > 3:
+        raise CompiledBackendUnsupported(
+            f"the damped inverse on {controller.m} task axes (its adjugate is written for 3)")
     if controller.task.orientation:
         raise CompiledBackendUnsupported("pose tasks")
     if getattr(controller, "composite", None) is not None:
@@ -116,6 +121,10 @@ def symbolic_controller(controller, model):
     recorder = SingularityRecorder()
     inverse = copy.copy(controller.inverse)
     inverse.check = recorder
+    if isinstance(inverse, RightInverse):  # square J_hat: LU, its pivots chosen by if_else
+        inverse.square_solver = lambda J, tolerance: lu_solver(J, tolerance, recorder)
+    else:  # the damped inverse's zone test and max(d, 0) select both ways
+        inverse.choose = choose_symbolically
     clone.inverse = inverse
     clone._jacobian_and_rate = jacobian_and_rate_of(model)
     for attribute in ("kinematic_bounds", "dynamic_bounds"):
@@ -124,6 +133,25 @@ def symbolic_controller(controller, model):
             setattr(clone, attribute, SymbolicBoxBounds(bounds))
     clone.choose_inverse_path()
     return clone, ca.vertcat(*symbols), recorder
+
+
+def choose_symbolically(condition, value, otherwise):
+    """`controllers.inverse.choose` on symbols: if_else(condition, value, otherwise()) for a
+    value or a tuple of them, each as a one-entry object array (so it broadcasts as a number
+    does through the formulas that follow)."""
+    other = otherwise()
+    if isinstance(value, tuple):
+        return tuple(_select(condition, a, b) for a, b in zip(value, other))
+    return _select(condition, value, other)
+
+
+def _select(condition, a, b):
+    return _one(ca.if_else(condition, _scalar(a), _scalar(b)))
+
+
+def _scalar(value):
+    return ca.SX(np.asarray(value, dtype=object).ravel()[0] if isinstance(value, np.ndarray)
+                 else value)
 
 
 def _elementwise(function, *arrays) -> np.ndarray:

@@ -79,7 +79,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 8
+BACKEND_VERSION = 9
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
@@ -120,7 +120,7 @@ def controller_structure(controller) -> dict:
         "cpu": cpu_fingerprint(),
         "controller": type(controller).__name__,
         "sizes": [controller.n, controller.m, controller.n_kinematic, controller.n_dynamic],
-        "inverse_tolerance": float(controller.inverse.tolerance),
+        "inverse": controller.inverse.describe(),  # its tolerance, or w0 and lambda_max
         "bounds": [None if bounds is None else [bounds.lower.tolist(), bounds.upper.tolist(),
                                                 bounds.layer.tolist()]
                    for bounds in (controller.kinematic_bounds, controller.dynamic_bounds)],

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptive_tracking.controllers.inverse import SQUARE_SINGULAR, RightInverse
 from adaptive_tracking.simulation.failure import Diverged, check_state, within_limits
 
 # the Python path's reasons (simulate's `f"{type(error).__name__}: {error}"` and _run_sampled's)
@@ -24,6 +25,18 @@ SINGULAR_REASON = ("SingularJacobianError: J_hat is singular (J_hat J_hat^T not 
                    "positive definite); use DampedRightInverse or keep the trajectory away from "
                    "singularities")
 NONFINITE_REASON = "non-finite torque or controller rate"
+
+
+def singular_message(controller) -> str:
+    """What the controller's inverse raises at a singular J_hat (the square LU's own message
+    for an undamped square task)."""
+    if isinstance(controller.inverse, RightInverse) and controller.m == controller.n:
+        return SQUARE_SINGULAR
+    return SINGULAR_REASON.split(": ", 1)[1]
+
+
+def singular_reason(controller) -> str:
+    return f"SingularJacobianError: {singular_message(controller)}"
 
 
 def _reference_rows(trajectory, times) -> np.ndarray:
@@ -210,7 +223,7 @@ def run_continuous(loop, plant, controller, trajectory, disturbance, q, dq, stat
                        disturbance_halves, disturbances[1:]))
         states, out = run.advance(y, w, h, count)
         starts = np.hstack((y[:, None], states[:, :-1]))
-        stop = run.first_stop([(out[any_row], SINGULAR_REASON)], states)
+        stop = run.first_stop([(out[any_row], singular_reason(controller))], states)
         if stop is None:
             run.book_ticks(tick, h, starts, references, disturbances, out, count)
             y = states[:, -1].copy()
@@ -228,7 +241,7 @@ def run_continuous(loop, plant, controller, trajectory, disturbance, q, dq, stat
                         tick_disturbances[-1], tick_disturbances[-1]))
     _, out = run.advance(y, w[None, :], h, 1)
     if out[first_row, 0] != 0.0:
-        book.stop(SINGULAR_REASON)
+        book.stop(singular_reason(controller))
         return
     run.book_ticks(ticks, h, y[:, None], tick_rows[-1:], tick_disturbances[-1:], out, 1)
 
@@ -261,7 +274,7 @@ def run_sampled(loop, plant, controller, trajectory, disturbance, q, dq, ticks, 
         logged_disturbances = disturbances[::3 * substeps]
         final = tick + count - 1 == ticks
         # the final tick's new state is never formed on the Python path: not checked
-        stop = run.first_stop([(out[any_row], SINGULAR_REASON), (out[nonfinite_row], NONFINITE_REASON)],
+        stop = run.first_stop([(out[any_row], singular_reason(controller)), (out[nonfinite_row], NONFINITE_REASON)],
                               states[:, :-1] if final else states)
         if stop is None:
             run.book_ticks(tick, period, starts, references, logged_disturbances, out, count)

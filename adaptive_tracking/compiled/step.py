@@ -44,6 +44,7 @@ from adaptive_tracking.compiled.cache import (
 from adaptive_tracking.compiled.laws import check_supported, gain_vector, symbolic_controller
 from adaptive_tracking.compiled.loop import controller_structure, structure_key
 from adaptive_tracking.compiled.models import SymbolicControlModel, check_model_supported
+from adaptive_tracking.compiled.runner import singular_message
 from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import SingularJacobianError
@@ -52,8 +53,6 @@ STEP_VERSION = 1
 STEP_INPUTS = ("state", "gains", "q", "dq", "x", "dx", "reference", "h")
 STEP_OUTPUTS = ("tau", "state_next", "rate", "flags")
 INITIAL_INPUTS = ("theta_k0", "theta_d0", "gains")
-SINGULAR_MESSAGE = ("J_hat is singular (J_hat J_hat^T not numerically positive definite); use "
-                    "DampedRightInverse or keep the trajectory away from singularities")
 
 _LOADED: dict[tuple[str, bool], tuple] = {}  # per process: a library is loaded once
 _interpreter_noted = False
@@ -165,6 +164,7 @@ class CompiledStep:
 
     def __init__(self, controller) -> None:
         self.function, self.info = prepare_step(controller)
+        self._singular = singular_message(controller)
         n = controller.n
         ns = controller.initial_state().size
         self._buffer, self._evaluate = self.function.buffer()
@@ -183,5 +183,5 @@ class CompiledStep:
                         reference.x, reference.dx, reference.ddx), out=self._packed)
         self._evaluate()
         if self._flags[0]:
-            raise SingularJacobianError(SINGULAR_MESSAGE)
+            raise SingularJacobianError(self._singular)
         return self._tau.copy(), self._rate.copy()

@@ -46,6 +46,7 @@ _SINGULAR = (
     "J_hat is singular (J_hat J_hat^T not numerically positive definite); use "
     "DampedRightInverse or keep the trajectory away from singularities"
 )
+SQUARE_SINGULAR = "J_hat is singular (square case)"
 
 
 def require_well_posed(well_posed) -> None:
@@ -56,6 +57,27 @@ def require_well_posed(well_posed) -> None:
     records the comparison as an output instead of branching on it."""
     if not well_posed:
         raise SingularJacobianError(_SINGULAR)
+
+
+def choose(condition, value, otherwise):
+    """`value` where the comparison `condition` holds, else `otherwise()` (called only then):
+    the damped inverse's branches. Like `require_well_posed`, an argument of the formulas, so
+    that the compiled backend evaluates them on symbolic entries with a choice that selects
+    between both values instead of branching."""
+    return value if condition else otherwise()
+
+
+def lu_solver(J: np.ndarray, tolerance: float):
+    """b -> J^-1 b for a square J by LAPACK's LU with partial pivoting (getrf here, getrs per
+    solve), or SingularJacobianError when a pivot |u_kk| is at most `tolerance` times the
+    largest. The compiled backend gives its copy of the inverse its own solver of this
+    signature (the same pivoting, on symbolic entries)."""
+    lu, piv, info = _lapack("dgetrf")(J)
+    diag = np.abs(np.diagonal(lu))
+    if info != 0 or diag.min() <= tolerance * max(diag.max(), 1e-300):
+        raise SingularJacobianError(SQUARE_SINGULAR)
+    getrs = _lapack("dgetrs")
+    return lambda b: getrs(lu, piv, b)[0]
 
 
 def _adjugate_symmetric(a: np.ndarray) -> np.ndarray:
@@ -121,7 +143,7 @@ def _apply_with_rate(J, Jdot, a_inverse, w, wdot, damping_rate):
     phi = u.dot(J)
     r = u.dot(Jdot)
     rhs = wdot - Jdot.dot(phi) - J.dot(r)
-    if damping_rate != 0.0:
+    if not (isinstance(damping_rate, float) and damping_rate == 0.0):  # symbols: always
         rhs -= damping_rate * u
     return phi, r + a_inverse.dot(rhs).dot(J)
 
@@ -190,30 +212,29 @@ class Factorization:
     Holds A^-1 (m x m, A = J J^T + lambda^2 I), so each application is a few small
     matrix-vector products: J^+ w = J^T (A^-1 w)."""
 
-    __slots__ = ("J", "Jdot", "a_inverse", "damping", "damping_rate", "_lu", "_piv")
+    __slots__ = ("J", "Jdot", "a_inverse", "damping", "damping_rate", "_square")
 
-    def __init__(self, J, Jdot, a_inverse=None, damping=0.0, damping_rate=0.0, lu=None, piv=None):
+    def __init__(self, J, Jdot, a_inverse=None, damping=0.0, damping_rate=0.0, square=None):
         self.J = J
         self.Jdot = Jdot
         self.a_inverse = a_inverse
         self.damping = damping  # lambda^2
         self.damping_rate = damping_rate  # d/dt lambda^2
-        self._lu = lu
-        self._piv = piv
+        self._square = square  # b -> J^-1 b (`lu_solver`) for the undamped square case
 
     def apply(self, w: np.ndarray) -> np.ndarray:
         """J^+ w, shape (n,)."""
-        if self._lu is not None:
-            return _lapack("dgetrs")(self._lu, self._piv, w)[0]
+        if self._square is not None:
+            return self._square(w)
         return self.a_inverse.dot(w).dot(self.J)  # J^T A^-1 w
 
     def apply_with_rate(self, w: np.ndarray, wdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J^+ w, d/dt(J^+ w)) for w with rate wdot; needs the J' given to `factor`."""
         J, Jdot = self.J, self.Jdot
-        if self._lu is not None:
+        if self._square is not None:
             # Square: phi = J^-1 w, phi' = J^-1 (w' - J' phi).
-            phi = _lapack("dgetrs")(self._lu, self._piv, w)[0]
-            return phi, _lapack("dgetrs")(self._lu, self._piv, wdot - Jdot.dot(phi))[0]
+            phi = self._square(w)
+            return phi, self._square(wdot - Jdot.dot(phi))
         return _apply_with_rate(J, Jdot, self.a_inverse, w, wdot, self.damping_rate)
 
     def nullspace_with_rate(
@@ -229,7 +250,7 @@ class Factorization:
 
     def matrix(self) -> np.ndarray:
         """J^+ as an explicit (n, m) matrix."""
-        if self._lu is not None:
+        if self._square is not None:
             m = self.J.shape[0]
             return np.column_stack([self.apply(e) for e in np.eye(m)])
         return self.J.T.dot(self.a_inverse)
@@ -242,9 +263,11 @@ class RightInverse:
 
     def __init__(self, tolerance: float = 1e-12) -> None:
         self.tolerance = float(tolerance)
-        # the singularity test's handler (`require_well_posed`: raise); the compiled backend
-        # gives a copy one that records the symbolic comparison instead
+        # the singularity test's handler (`require_well_posed`: raise) and the square solver
+        # (`lu_solver`); the compiled backend gives a copy ones that record the symbolic
+        # comparison instead
         self.check = require_well_posed
+        self.square_solver = lu_solver
 
     def describe(self) -> dict:
         return {"inverse": "right", "tolerance": self.tolerance}
@@ -257,11 +280,7 @@ class RightInverse:
             raise SingularJacobianError(
                 f"J_hat is {m}x{n}: the task has more axes than the robot has joints"
             )
-        lu, piv, info = _lapack("dgetrf")(J)
-        diag = np.abs(np.diagonal(lu))
-        if info != 0 or diag.min() <= self.tolerance * max(diag.max(), 1e-300):
-            raise SingularJacobianError("J_hat is singular (square case)")
-        return Factorization(J, Jdot, lu=lu, piv=piv)
+        return Factorization(J, Jdot, square=self.square_solver(J, self.tolerance))
 
     def solve_with_rate(
         self, J: np.ndarray, Jdot: np.ndarray, w: np.ndarray, wdot: np.ndarray
@@ -296,6 +315,10 @@ class DampedRightInverse:
         self.w0 = float(w0)
         self.lambda_max = float(lambda_max)
         self._d0 = self.w0**2
+        # the branches and the singularity test (`choose`, `require_well_posed`); the compiled
+        # backend gives a copy symbolic ones (adaptive_tracking.compiled.laws)
+        self.choose = choose
+        self.check = require_well_posed
 
     def describe(self) -> dict:
         return {"inverse": "damped", "w0": self.w0, "lambda_max": self.lambda_max}
@@ -304,16 +327,19 @@ class DampedRightInverse:
         """(lambda^2, d/dt lambda^2) at J (and J')."""
         a = J @ J.T
         adjugate = _adjugate_symmetric(a)
-        d = float(a[0] @ adjugate[0])  # det by cofactors along row 0 (adj is symmetric)
-        if d >= self._d0:
-            return 0.0, 0.0
-        ramp = 1.0 - max(d, 0.0) / self._d0
+        d = a[0] @ adjugate[0]  # det by cofactors along row 0 (adj is symmetric)
+        return self.choose(d >= self._d0, (0.0, 0.0),
+                           lambda: self._damping_in_zone(d, J, Jdot, adjugate))
+
+    def _damping_in_zone(self, d, J, Jdot, adjugate):
+        """(lambda^2, its rate) where d = det(J J^T) < d0: the ramp of the class docstring."""
+        ramp = 1.0 - self.choose(d < 0.0, 0.0, lambda: d) / self._d0  # max(d, 0)
         lam2 = self.lambda_max**2 * ramp * ramp
         if Jdot is None:
             return lam2, 0.0
         adot = Jdot @ J.T
         adot = adot + adot.T
-        ddot = float(np.sum(adjugate * adot))
+        ddot = np.sum(adjugate * adot)
         return lam2, -2.0 * self.lambda_max**2 * ramp * ddot / self._d0
 
     def factor(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> Factorization:
@@ -324,9 +350,10 @@ class DampedRightInverse:
             )
         a = J @ J.T
         lam2, lam2_rate = self.damping(J, Jdot)
-        if lam2 > 0.0:
-            a.flat[:: m + 1] += lam2
-        return Factorization(J, Jdot, spd_inverse(a, 1e-300), damping=lam2, damping_rate=lam2_rate)
+        # outside the damped zone lam2 is 0.0: the diagonal (sums of squares, >= +0) is unchanged
+        a.flat[:: m + 1] += lam2
+        return Factorization(J, Jdot, spd_inverse(a, 1e-300, self.check), damping=lam2,
+                             damping_rate=lam2_rate)
 
     def solve_with_rate(
         self, J: np.ndarray, Jdot: np.ndarray, w: np.ndarray, wdot: np.ndarray
