@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,12 @@ from adaptive_tracking.exceptions import CompiledBackendUnsupported
 from adaptive_tracking.simulation import simulate
 
 ROBOTS = tuple(robots.registered_robots())
+# the 5-DOF fixture: a continuous elbow ((cos, sin), nq = n + 1), a prismatic forearm
+CONTINUOUS_ARM = str(Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf")
+
+
+def load_robot(robot):
+    return robots.load(robot, frame="tool") if robot == CONTINUOUS_ARM else robots.load(robot)
 TOLERANCE = 1e-9
 COMPARED = ("t", "q", "dq", "x", "dx", "x_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov")
 
@@ -111,7 +118,7 @@ def run_both(scenario, **overrides):
 # ------------------------------------------------------------------ the symbolic rebuild
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("robot", ROBOTS + (CONTINUOUS_ARM,))
 def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
     import pinocchio as pin
 
@@ -121,11 +128,11 @@ def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
         dynamic_parameters,
     )
 
-    loaded = robots.load(robot)
+    loaded = load_robot(robot)
     model, data = loaded.model, loaded.model.createData()
     chain = JointChain(model)
     n = model.nv
-    q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
+    q, v, a = casadi.SX.sym("q", model.nq), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
     parameters = casadi.SX.sym("pi", 10 * (model.njoints - 1))
     gravity = np.array(model.gravity.linear)
     regressor = casadi.Function("Y", [q, v, a], [casadi.jacobian(
@@ -152,19 +159,57 @@ def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
         assert np.abs(position.ravel() - data.oMf[loaded.frame_id].translation).max() <= 1e-14
 
 
+def test_configuration_maps_of_a_continuous_joint_are_pinocchios():
+    """JointChain's configuration_rate, integrate and difference against Pinocchio on the
+    continuous fixture, with (cos, sin) pairs off the unit circle (as RK4 stages leave them):
+    the rotation uses the pair as it is, as Pinocchio's does."""
+    import pinocchio as pin
+
+    from adaptive_tracking.compiled.symbolic import JointChain
+
+    loaded = load_robot(CONTINUOUS_ARM)
+    model, data = loaded.model, loaded.model.createData()
+    assert model.nq == model.nv + 1
+    chain = JointChain(model)
+    q, q1 = casadi.SX.sym("q", model.nq), casadi.SX.sym("q1", model.nq)
+    v = casadi.SX.sym("v", model.nv)
+    maps = casadi.Function("maps", [q, v, q1], [
+        chain.frame_position(q, loaded.frame_id), chain.configuration_rate(q, v),
+        chain.integrate(q, v), chain.difference(q, q1)])
+    rng = np.random.default_rng(4)
+    elbow = int(model.joints[model.getJointId("elbow")].idx_q)
+    for q0, target in zip(loaded_configurations(loaded, rng), loaded_configurations(loaded, rng)):
+        q0[elbow:elbow + 2] *= 1.0 + 1e-3 * rng.standard_normal()
+        velocity = rng.standard_normal(model.nv)
+        position, _, moved, _ = (np.array(x).ravel() for x in maps(q0, velocity, target))
+        pin.framesForwardKinematics(model, data, q0)
+        assert np.abs(position - data.oMf[loaded.frame_id].translation).max() <= 1e-15
+        assert np.abs(moved - pin.integrate(model, q0, velocity)).max() <= 1e-15
+        # on the circle (where the state lives): the rate is d/dh integrate(q, h v) at h = 0,
+        # and the difference Pinocchio's
+        unit = pin.integrate(model, pin.neutral(model), pin.difference(
+            model, pin.neutral(model), q0))
+        _, rate, _, difference = (np.array(x).ravel() for x in maps(unit, velocity, target))
+        h = 1e-6
+        expected_rate = (pin.integrate(model, unit, h * velocity)
+                         - pin.integrate(model, unit, -h * velocity)) / (2 * h)
+        assert np.abs(rate - expected_rate).max() <= 1e-9
+        assert np.abs(difference - pin.difference(model, unit, target)).max() <= 1e-10
+
+
 def loaded_configurations(loaded, rng, count=3):
     from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
     return JointCoordinates(loaded.model).random_configurations(count, seed=int(rng.integers(100)))
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("robot", ROBOTS + (CONTINUOUS_ARM,))
 def test_symbolic_control_model_matches_the_urdf_model(robot):
     from adaptive_tracking.compiled.models import SymbolicControlModel
     from adaptive_tracking.model.dynamics import JointTerms
     from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
-    loaded = robots.load(robot)
+    loaded = load_robot(robot)
     model = PinocchioControlModel(loaded, unknown_tool_offset=True, joint_terms=JointTerms())
     symbolic = SymbolicControlModel(model)
     rng = np.random.default_rng(5)
@@ -209,6 +254,23 @@ def test_null_space_posture_agrees(interpreted, controller, mode_rate):
                                              duration=0.25, rate=mode_rate, payload=0.3))
     assert scenario.controller.posture is not None
     python, compiled = run_both(scenario)
+    assert_equivalent(python, compiled)
+
+
+@pytest.mark.parametrize("controller, mode_rate", [("abttc", None), ("ajac", 1000.0)],
+                         ids=["abttc-continuous", "ajac-sampled"])
+def test_continuous_joints_agree(interpreted, controller, mode_rate):
+    """The continuous fixture as `run` sets it up (null-space posture pulling the elbow the
+    short way, joint-limit term): the loop integrates (cos, sin) on the circle and logs
+    readable angles, as the Python path does."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig.for_arm(
+        CONTINUOUS_ARM, frame="tool", controller=controller, duration=0.33, rate=mode_rate,
+        payload=0.3, param_error=0.2, disturbance="paper"))
+    assert scenario.plant.nq == scenario.plant.n + 1 and scenario.controller.posture is not None
+    python, compiled = run_both(scenario)
+    assert not python.diverged and python.q.shape[1] == scenario.plant.n
     assert_equivalent(python, compiled)
 
 

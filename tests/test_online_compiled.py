@@ -143,11 +143,26 @@ def test_refusals_and_singular_jacobian_match_the_python_step(interpreted, space
     assert messages[:2] == messages[2:]
 
 
-def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot):
+def test_interpreted_damped_step_gives_the_python_torques(interpreted, space_robot):
+    """The damped inverse with its zone reaching the start (det(J J^T) = 1.8 < w0^2 = 2.25)."""
     damped = at.ABTTC(space_robot.control_model, space_robot.controller.gains,
-                      space_robot.theta_k0, space_robot.theta_d0, inverse=DampedRightInverse())
-    with pytest.raises(CompiledBackendUnsupported, match="inverse"):
-        at.OnlineController(damped, RATE, backend="compiled")
+                      space_robot.theta_k0, space_robot.theta_d0,
+                      inverse=DampedRightInverse(w0=1.5, lambda_max=0.1))
+    python = at.OnlineController(damped, RATE)
+    compiled = at.OnlineController(damped, RATE, backend="compiled")
+    (tau_python, tau_compiled), _, _ = closed_loop(space_robot, [python, compiled], 100)
+    assert_same(tau_python, tau_compiled)
+    np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-12)
+
+
+def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot):
+    class TruncatedInverse(at.RightInverse):
+        """An inverse the compiled laws do not know."""
+
+    unknown = at.ABTTC(space_robot.control_model, space_robot.controller.gains,
+                       space_robot.theta_k0, space_robot.theta_d0, inverse=TruncatedInverse())
+    with pytest.raises(CompiledBackendUnsupported, match="the inverse TruncatedInverse"):
+        at.OnlineController(unknown, RATE, backend="compiled")
     with pytest.raises(ParameterError, match="backend='fast': choose one of python, compiled"):
         at.OnlineController(space_robot.controller, RATE, backend="fast")
 

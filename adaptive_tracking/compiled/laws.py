@@ -63,7 +63,8 @@ def check_supported(controller) -> None:
         raise CompiledBackendUnsupported(f"the controller {type(controller).__name__}")
     if type(controller.inverse) not in (RightInverse, DampedRightInverse):
         raise CompiledBackendUnsupported(
-            f"the inverse {controller.inverse!r} (only RightInverse and DampedRightInverse)")
+            f"the inverse {type(controller.inverse).__name__} (only RightInverse and "
+            "DampedRightInverse)")
     if type(controller.inverse) is DampedRightInverse and controller.m > 3:
         raise CompiledBackendUnsupported(
             f"the damped inverse on {controller.m} task axes (its adjugate is written for 3)")
@@ -127,6 +128,8 @@ def symbolic_controller(controller, model):
         inverse.choose = choose_symbolically
     clone.inverse = inverse
     clone._jacobian_and_rate = jacobian_and_rate_of(model)
+    # the posture's pull on continuous joints: the symbolic model's difference, not the numeric
+    clone._difference = model.difference if clone.nq != clone.n else None
     for attribute in ("kinematic_bounds", "dynamic_bounds"):
         bounds = getattr(controller, attribute)
         if bounds is not None:

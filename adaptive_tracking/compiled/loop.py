@@ -189,13 +189,20 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
     splant = SymbolicPlant(plant)
     smodel = SymbolicControlModel(controller.model)
     clone, gains, recorder = symbolic_controller(controller, smodel)
-    n, m = splant.n, splant.m
+    n, m, nq = splant.n, splant.m, splant.nq
     ns = controller.initial_state().size
-    ny = 2 * n + ns
+    ny = nq + n + ns
     y = ca.SX.sym("y", ny)
     parameters = ca.SX.sym("plant", splant.size)
     h = ca.SX.sym("h")
-    q, dq, c = y[:n], y[n:2 * n], y[2 * n:]
+    q, dq, c = y[:nq], y[nq:nq + n], y[nq + n:]
+
+    def advance(state, tangent):
+        """state (+) tangent (integrator.RK4._advance): the configuration by the plant's
+        integrate, the rest by addition (all of it by addition without continuous joints)."""
+        if nq == n:
+            return state + tangent
+        return ca.vertcat(splant.integrate(state[:nq], tangent[:n]), state[nq:] + tangent[n:])
     r = 3 * m
     if mode == "continuous":
         w = ca.SX.sym("w", 3 * r + 3 * n)
@@ -209,19 +216,19 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         half = 0.5 * h
         for index, (reference, disturbance) in enumerate(stage_inputs):
             x, dx, tau, rate, singular, _ = _evaluate(
-                clone, recorder, splant, state[:n], state[n:2 * n], state[2 * n:], reference,
-                parameters)
-            acceleration = splant.acceleration(state[:n], state[n:2 * n], tau + disturbance,
+                clone, recorder, splant, state[:nq], state[nq:nq + n], state[nq + n:],
+                reference, parameters)
+            acceleration = splant.acceleration(state[:nq], state[nq:nq + n], tau + disturbance,
                                                parameters)
-            slopes.append(ca.vertcat(state[n:2 * n], acceleration, rate))
+            slopes.append(ca.vertcat(state[nq:nq + n], acceleration, rate))
             flags.append(singular)
             if index == 0:
                 first = (x, dx, tau)
             if index < 3:
-                state = y + (half if index < 2 else h) * slopes[-1]
+                state = advance(y, (half if index < 2 else h) * slopes[-1])
         combined = sum((weight * slope for weight, slope in zip(_RK4_WEIGHTS, slopes)),
-                       ca.SX.zeros(ny))
-        y_next = y + h * combined
+                       ca.SX.zeros(n + n + ns))
+        y_next = advance(y, h * combined)
         x, dx, tau = first
         error = x - ca.vertcat(*[ca.SX(v) for v in refs[0].x.tolist()])
         any_singular = flags[0]
@@ -243,15 +250,16 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
             held = [tau + w[base + i * n:base + (i + 1) * n] for i in range(3)]
 
             def slope(s, torque):
-                return ca.vertcat(s[n:], splant.acceleration(s[:n], s[n:], torque, parameters))
+                return ca.vertcat(s[nq:], splant.acceleration(s[:nq], s[nq:], torque,
+                                                               parameters))
 
             k1 = slope(plant_state, held[0])
-            k2 = slope(plant_state + half * k1, held[1])
-            k3 = slope(plant_state + half * k2, held[1])
-            k4 = slope(plant_state + step * k3, held[2])
+            k2 = slope(advance(plant_state, half * k1), held[1])
+            k3 = slope(advance(plant_state, half * k2), held[1])
+            k4 = slope(advance(plant_state, step * k3), held[2])
             combined = (_RK4_WEIGHTS[0] * k1 + _RK4_WEIGHTS[1] * k2 + _RK4_WEIGHTS[2] * k3
                         + _RK4_WEIGHTS[3] * k4)
-            plant_state = plant_state + step * combined
+            plant_state = advance(plant_state, step * combined)
         y_next = ca.vertcat(plant_state, c_next)
         error = x - ca.vertcat(*[ca.SX(v) for v in reference.x.tolist()])
         out = ca.vertcat(tau, x, dx, ca.dot(error, error), singular, singular,

@@ -9,7 +9,11 @@ controllers' own laws run on it unchanged. `SymbolicPlant` gives the measurement
 the forward dynamics and M(q) with the truth's inertial parameters, armature, viscous and tanh
 Coulomb friction and effort limits as INPUTS (one compiled function serves every payload).
 
-Refused here (CompiledBackendUnsupported naming it): pose tasks, continuous joints, the MuJoCo
+Continuous joints: q is the robot's configuration ((cos, sin) for each), the Jacobians are
+with respect to q' through `JointChain.configuration_rate`, and the plant moves q with its own
+`integrate` (Pinocchio's, rebuilt in `JointChain`).
+
+Refused here (CompiledBackendUnsupported naming it): pose tasks, the MuJoCo
 plant, the soft (stiction) Coulomb model of the truth, control models other than the
 URDF-generic one (the paper's analytic model).
 
@@ -39,15 +43,13 @@ def _jacobian_rate(matrix: ca.SX, variables: ca.SX, rates: ca.SX) -> ca.SX:
 
 def check_model_supported(control_model) -> None:
     """CompiledBackendUnsupported unless the control model is the URDF-generic one on a
-    position task without continuous joints."""
+    position task."""
     if getattr(control_model, "kinematic", None) is None or getattr(
             control_model, "dynamic", None) is None:
         raise CompiledBackendUnsupported(
             f"the control model {type(control_model).__name__} (only the URDF model)")
     if getattr(control_model, "orientation", False):
         raise CompiledBackendUnsupported("pose tasks")
-    if control_model.nq != control_model.n:
-        raise CompiledBackendUnsupported("continuous joints")
 
 
 class SymbolicControlModel:
@@ -58,13 +60,19 @@ class SymbolicControlModel:
     def __init__(self, control_model) -> None:
         check_model_supported(control_model)
         kinematic, dynamic = control_model.kinematic, control_model.dynamic
-        self.n = self.nq = int(control_model.n)
+        self.n = int(control_model.n)
+        self.nq = int(getattr(control_model, "nq", self.n))
         self.m = int(control_model.m)
         self.n_kinematic = int(control_model.n_kinematic)
         self.n_dynamic = int(control_model.n_dynamic)
         n, nk = self.n, self.n_kinematic
-        q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
+        q, dq = ca.SX.sym("q", self.nq), ca.SX.sym("dq", n)
         theta, dtheta = ca.SX.sym("theta_k", nk), ca.SX.sym("dtheta_k", nk)
+        # q is a configuration of the robot's own model (continuous joints as (cos, sin)):
+        # its rate along q' and the tangent map give the Jacobians with respect to q'
+        robot = JointChain(dynamic.structure.model)
+        self._robot = robot
+        q_rate = robot.configuration_rate(q, dq)
 
         # Kinematics: the frame position of the estimate model at [q, theta] (kinematics.py).
         structure = kinematic.structure
@@ -79,10 +87,12 @@ class SymbolicControlModel:
         rows = [int(r) for r in structure.task_rows]
         position = chain.frame_position(configuration, structure.estimate_frame)[rows]
         J = ca.jacobian(position, q)
+        if not robot.flat:  # d position / d q times dq / d q' (constant in q')
+            J = J @ ca.jacobian(q_rate, dq)
         # Y_k: the rate of d position / d theta along q' (virtual prismatic columns depend on
         # q only), as the virtual columns of Pinocchio's Jacobian time variation
-        Y_k = _jacobian_rate(ca.jacobian(position, theta), q, dq)
-        J_rate = _jacobian_rate(J, ca.vertcat(q, theta), ca.vertcat(dq, dtheta))
+        Y_k = _jacobian_rate(ca.jacobian(position, theta), q, q_rate)
+        J_rate = _jacobian_rate(J, ca.vertcat(q, theta), ca.vertcat(q_rate, dtheta))
         self._Y_k = ca.Function("Y_k", [q, dq], [Y_k])
         self._J = ca.Function("J", [q, theta], [J])
         self._J_and_rate = ca.Function("J_and_rate", [q, dq, theta, dtheta], [J, J_rate])
@@ -123,6 +133,11 @@ class SymbolicControlModel:
     def dynamic_regressor(self, q, dq, v, a):
         return as_objects(self._Y_d(as_sx(q), as_sx(dq), as_sx(v), as_sx(a)))
 
+    def difference(self, q0, q1):
+        """The tangent vector from configuration q0 to q1 (the model's `difference`: the
+        null-space posture's pull on continuous joints goes the short way round)."""
+        return as_objects(self._robot.difference(as_sx(q0), as_sx(q1)))
+
 
 def check_plant_supported(plant) -> None:
     """CompiledBackendUnsupported unless the plant is a PinocchioPlant the backend covers."""
@@ -131,8 +146,6 @@ def check_plant_supported(plant) -> None:
             f"the {getattr(plant, 'engine', type(plant).__name__)} plant (only Pinocchio's)")
     if plant.orientation:
         raise CompiledBackendUnsupported("pose tasks")
-    if plant.nq != plant.n:
-        raise CompiledBackendUnsupported("continuous joints")
     friction = plant.friction
     if friction.has_coulomb and friction.coulomb_model == "soft":
         raise CompiledBackendUnsupported(
@@ -152,6 +165,7 @@ class SymbolicPlant:
         friction = plant.friction
         model = plant.model
         self.n = n = int(plant.n)
+        self.nq = int(plant.nq)  # a continuous joint's configuration is (cos, sin)
         self.m = int(plant.m)
         self.nb = int(model.njoints - 1)
         self.size = 10 * self.nb + 4 * n + 3
@@ -186,11 +200,11 @@ class SymbolicPlant:
         """Functions of fresh symbols (CasADi differentiates only with respect to symbols), called
         on expressions by the methods below."""
         n = self.n
-        q, dq, tau = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
+        q, dq, tau = ca.SX.sym("q", self.nq), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
         parameters = ca.SX.sym("plant", self.size)
         offset = self.split(parameters)[5]
         position = self.chain.frame_position(q, self.frame_id, offset)
-        velocity = ca.jtimes(position, q, dq)
+        velocity = ca.jtimes(position, q, self.chain.configuration_rate(q, dq))
         self._measure = ca.Function("measure", [q, dq, parameters],
                                     [position[self.rows], velocity[self.rows]])
         inertias, armature, viscous, coulomb = self.split(parameters)[:4]
@@ -202,6 +216,10 @@ class SymbolicPlant:
         bias = self.chain.rnea(q, dq, ca.SX.zeros(n), inertias, self.gravity)
         self._acceleration = ca.Function("acceleration", [q, dq, tau, parameters],
                                          [cholesky_solve(M, torque - bias)])
+
+    def integrate(self, q, v):
+        """The configuration reached from q along the tangent v (the plant's `integrate`)."""
+        return self.chain.integrate(q, v)
 
     def measure(self, q, dq, parameters):
         """(x, x') of the true task frame, SX columns."""

@@ -67,6 +67,8 @@ class _Run:
         self.book = book
         self.controller = controller
         self.n, self.m = plant.n, plant.m
+        self.nq = plant.nq  # the configuration's entries (a continuous joint's (cos, sin))
+        self.joint_angles = plant.joint_angles  # logs hold readable angles, as the Python path's
         self.velocity_limit, self.state_limit = velocity_limit, state_limit
 
     def advance(self, y, w, h, count):
@@ -115,20 +117,20 @@ class _Run:
         evaluation_stops: [(flags per tick, reason)] of the controller's evaluations (the tick
         is not booked); states: the state after each checked tick (columns; the tick is booked,
         then the run stops)."""
-        n = self.n
+        n, nq = self.n, self.nq
         candidates = []
         for order, (flags, reason) in enumerate(evaluation_stops):
             hits = np.flatnonzero(flags != 0.0)
             if hits.size:
                 candidates.append((int(hits[0]), order, reason, False))
         if states.shape[1]:
-            good = within_limits(states, n, self.velocity_limit, self.state_limit)
+            good = within_limits(states, n, self.velocity_limit, self.state_limit, nq)
             bad = np.flatnonzero(~good)
             if bad.size:
                 index = int(bad[0])
                 try:
-                    check_state(states[:n, index], states[n:2 * n, index], states[2 * n:, index],
-                                self.velocity_limit, self.state_limit)
+                    check_state(states[:nq, index], states[nq:nq + n, index],
+                                states[nq + n:, index], self.velocity_limit, self.state_limit)
                     reason = "non-finite state"  # pragma: no cover - check_state agrees
                 except Diverged as error:
                     reason = error.reason
@@ -168,7 +170,7 @@ class _Run:
                 if book.observer is None:
                     break
                 book.observer = call_observer(book.observer, float(ticks[j] * period),
-                                               starts[:n, j], x[:, j], references[j, :m])
+                                               starts[:self.nq, j], x[:, j], references[j, :m])
 
     def _log(self, times, states, references, disturbances, tau, x, dx):
         logger = self.book.logger
@@ -177,10 +179,14 @@ class _Run:
         if rows <= 0:
             return
         stop = start + rows
-        n, m = self.n, self.m
+        n, m, nq = self.n, self.m, self.nq
         logger.t[start:stop] = times[:rows]
-        logger.q[start:stop] = states[:n, :rows].T
-        logger.dq[start:stop] = states[n:2 * n, :rows].T
+        if nq == n:
+            logger.q[start:stop] = states[:n, :rows].T
+        else:
+            for row in range(rows):
+                logger.q[start + row] = self.joint_angles(states[:nq, row])
+        logger.dq[start:stop] = states[nq:nq + n, :rows].T
         logger.x[start:stop] = x[:, :rows].T
         logger.dx[start:stop] = dx[:, :rows].T
         logger.x_d[start:stop] = references[:rows, :m]
@@ -189,7 +195,7 @@ class _Run:
         logger.tau[start:stop] = tau[:, :rows].T
         if logger.tau_d is not None:
             logger.tau_d[start:stop] = disturbances[:rows]
-        controller_states = states[2 * n:, :rows]
+        controller_states = states[nq + n:, :rows]
         for key, value in self.controller.unpack(controller_states).items():
             logger.estimates[key][start:stop] = np.asarray(value).T
         if logger.lyapunov is not None:

@@ -8,8 +8,12 @@ each against Pinocchio's own `framesForwardKinematics`, `computeJointTorqueRegre
 Conventions are Pinocchio's: a spatial motion is (linear, angular), a force (force, torque); the
 ten dynamic parameters of a body are [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]
 (inertia about the joint frame's origin), the order of `toDynamicParameters()`. Only the joint
-types the registered arms use are rebuilt (revolute and prismatic about x, y, z or an unaligned
-axis); any other raises CompiledBackendUnsupported naming the joint.
+types the arms use are rebuilt (revolute, continuous and prismatic about x, y, z or an unaligned
+axis); any other raises CompiledBackendUnsupported naming the joint. A continuous joint (Pinocchio's
+unbounded revolute) takes two configuration entries (cos, sin), used as they are in its rotation
+as Pinocchio does; `JointChain.configuration_rate`, `integrate` and `difference` are the maps
+between configurations and velocities (Pinocchio's integrate, with its first-order
+renormalization, and the SO(2) logarithm).
 
 Numpy object arrays of SX scalars (`as_objects`) carry the symbolic values through the
 controllers' own laws, which are written with `*`, `+`, `.dot` and `@` only.
@@ -54,10 +58,15 @@ def as_sx(values) -> ca.SX:
 
 
 def joint_kind(model, joint_id: int) -> tuple[str, np.ndarray]:
-    """('revolute' | 'prismatic', unit axis) of a joint, or CompiledBackendUnsupported."""
+    """('revolute' | 'continuous' | 'prismatic', unit axis) of a joint, or
+    CompiledBackendUnsupported."""
     joint = model.joints[joint_id]
     short = joint.shortname()
     name = model.names[joint_id]
+    if short == "JointModelRevoluteUnboundedUnaligned":
+        return "continuous", np.array(joint.extract().axis, dtype=float).ravel()
+    if short.startswith("JointModelRUB") and short[len("JointModelRUB"):] in _AXES:
+        return "continuous", np.array(_AXES[short[len("JointModelRUB"):]])
     for prefix, kind in (("JointModelR", "revolute"), ("JointModelP", "prismatic")):
         if short.startswith(prefix):
             rest = short[len(prefix):]
@@ -65,11 +74,7 @@ def joint_kind(model, joint_id: int) -> tuple[str, np.ndarray]:
                 return kind, np.array(_AXES[rest])
             if rest in ("evoluteUnaligned", "rismaticUnaligned"):
                 return kind, np.array(joint.extract().axis, dtype=float).ravel()
-    if short.startswith("JointModelRUB") or "Unbounded" in short:
-        feature = f"continuous joints (joint {name!r})"
-    else:
-        feature = f"joints of type {short} (joint {name!r})"
-    raise CompiledBackendUnsupported(feature)
+    raise CompiledBackendUnsupported(f"joints of type {short} (joint {name!r})")
 
 
 def _skew(v):
@@ -77,9 +82,10 @@ def _skew(v):
                       ca.horzcat(-v[1], v[0], 0))
 
 
-def _axis_rotation(axis: np.ndarray, angle) -> ca.SX:
-    """Rotation by `angle` about the unit `axis` (Rodrigues; exact zeros for a coordinate axis)."""
-    c, s = ca.cos(angle), ca.sin(angle)
+def _axis_rotation(axis: np.ndarray, angle=None, cos_sin=None) -> ca.SX:
+    """Rotation by `angle` about the unit `axis` (Rodrigues; exact zeros for a coordinate axis),
+    or by the (cos, sin) pair `cos_sin` of a continuous joint, used as it is."""
+    c, s = (ca.cos(angle), ca.sin(angle)) if cos_sin is None else cos_sin
     x, y, z = (float(a) for a in axis)
     if (x, y, z) == (1.0, 0.0, 0.0):
         return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
@@ -93,7 +99,10 @@ def _axis_rotation(axis: np.ndarray, angle) -> ca.SX:
 
 class JointChain:
     """The constant structure of a pin.Model: per joint its parent, placement (R, p), kind and
-    axis, and velocity index; `transforms(q)` gives each joint's placement in its parent."""
+    axis, and velocity index; `transforms(q)` gives each joint's placement in its parent.
+
+    `kinds` says 'revolute' for continuous joints too (the dynamics see one rotation rate);
+    `continuous` marks those whose configuration is (cos, sin)."""
 
     def __init__(self, model) -> None:
         self.model = model
@@ -101,12 +110,15 @@ class JointChain:
         self.nq, self.nv = int(model.nq), int(model.nv)
         self.parents = [int(model.parents[j]) for j in range(self.njoints)]
         self.kinds, self.axes, self.idx_q, self.idx_v = [None], [None], [0], [0]
+        self.continuous = [False]
         self.rotations, self.translations = [None], [None]
         for j in range(1, self.njoints):
             kind, axis = joint_kind(model, j)
             joint = model.joints[j]
-            if joint.nq != 1 or joint.nv != 1:
+            if joint.nq != (2 if kind == "continuous" else 1) or joint.nv != 1:
                 raise CompiledBackendUnsupported(f"multi-DoF joints (joint {model.names[j]!r})")
+            self.continuous.append(kind == "continuous")
+            kind = "revolute" if kind == "continuous" else kind
             self.kinds.append(kind)
             self.axes.append(axis)
             self.idx_q.append(int(joint.idx_q))
@@ -119,9 +131,65 @@ class JointChain:
         """(R, p): joint j's frame in its parent's at configuration q (SX column)."""
         angle = q[self.idx_q[j]]
         R0, p0 = self.rotations[j], self.translations[j]
+        if self.continuous[j]:
+            cos_sin = (angle, q[self.idx_q[j] + 1])
+            return R0 @ _axis_rotation(self.axes[j], cos_sin=cos_sin), ca.SX(p0)
         if self.kinds[j] == "revolute":
             return R0 @ _axis_rotation(self.axes[j], angle), ca.SX(p0)
         return ca.SX(R0), p0 + R0 @ (ca.DM(self.axes[j]) * angle)
+
+    @property
+    def flat(self) -> bool:
+        """No continuous joint: configurations and velocities are the same vector space."""
+        return not any(self.continuous)
+
+    def configuration_rate(self, q, dq) -> ca.SX:
+        """q-dot (nq,) of the configuration moving at velocity dq (nv,): (-sin, cos) times the
+        rate for a continuous joint, the rate itself for the others."""
+        if self.flat:
+            return dq
+        rate = [None] * self.nq
+        for j in range(1, self.njoints):
+            i, v = self.idx_q[j], dq[self.idx_v[j]]
+            if self.continuous[j]:
+                rate[i], rate[i + 1] = -q[i + 1] * v, q[i] * v
+            else:
+                rate[i] = v
+        return ca.vertcat(*rate)
+
+    def integrate(self, q, v) -> ca.SX:
+        """pin.integrate(model, q, v): q + v, a continuous joint's (cos, sin) turned by its
+        angle and renormalized to first order as Pinocchio does (out * (3 - |out|^2) / 2)."""
+        if self.flat:
+            return q + v
+        out = [None] * self.nq
+        for j in range(1, self.njoints):
+            i, angle = self.idx_q[j], v[self.idx_v[j]]
+            if self.continuous[j]:
+                c, s = q[i], q[i + 1]
+                cos, sin = ca.cos(angle), ca.sin(angle)
+                turned_c, turned_s = cos * c - sin * s, sin * c + cos * s
+                scale = (3.0 - (turned_c * turned_c + turned_s * turned_s)) / 2.0
+                out[i], out[i + 1] = turned_c * scale, turned_s * scale
+            else:
+                out[i] = q[i] + angle
+        return ca.vertcat(*out)
+
+    def difference(self, q0, q1) -> ca.SX:
+        """The tangent vector (nv,) from q0 to q1 (pin.difference): q1 - q0, for a continuous
+        joint the angle of R0^T R1 in (-pi, pi] by atan2 (Pinocchio's acos/asin branches give
+        the same angle to 3e-11 on unit pairs)."""
+        if self.flat:
+            return q1 - q0
+        out = [None] * self.nv
+        for j in range(1, self.njoints):
+            i = self.idx_q[j]
+            if self.continuous[j]:
+                c0, s0, c1, s1 = q0[i], q0[i + 1], q1[i], q1[i + 1]
+                out[self.idx_v[j]] = ca.atan2(c0 * s1 - s0 * c1, c0 * c1 + s0 * s1)
+            else:
+                out[self.idx_v[j]] = q1[i] - q0[i]
+        return ca.vertcat(*out)
 
     def world_placements(self, q) -> list[tuple[ca.SX, ca.SX]]:
         """(R, p) of every joint frame in the world (index 0: the universe)."""

@@ -62,10 +62,12 @@ def check_state(q, dq, state, velocity_limit: float, state_limit: float) -> None
 
 
 def within_limits(states: np.ndarray, n: int, velocity_limit: float,
-                  state_limit: float) -> np.ndarray:
+                  state_limit: float, nq: int | None = None) -> np.ndarray:
     """`check_state` on many states at once: states are columns [q; q'; controller state]
-    (q of n entries); returns a boolean per column, False where check_state would raise."""
-    dq, c = states[n:2 * n], states[2 * n:]
+    (q of nq entries, n by default; q' of n); returns a boolean per column, False where
+    check_state would raise."""
+    nq = n if nq is None else nq
+    dq, c = states[nq:nq + n], states[nq + n:]
     with np.errstate(invalid="ignore", over="ignore"):
         size = np.abs(c).max(axis=0) if c.shape[0] else np.zeros(states.shape[1])
         return (np.isfinite(states).all(axis=0)
