@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -141,3 +142,8 @@ def test_refusals_are_one_line(tmp_path, capsys):
                  "--out", str(tmp_path / "name")]) == 2
     assert "is not a C identifier" in capsys.readouterr().err
     assert not (tmp_path / "name").exists()
+    continuous = Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf"
+    assert main(["export-c", str(continuous), "--frame", "tool",
+                 "--out", str(tmp_path / "continuous")]) == 2
+    assert "continuous joints in the C export" in capsys.readouterr().err
+    assert not (tmp_path / "continuous").exists()

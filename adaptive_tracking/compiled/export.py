@@ -37,7 +37,7 @@ from adaptive_tracking.compiled.step import (
     STEP_OUTPUTS,
     build_step_functions,
 )
-from adaptive_tracking.exceptions import ParameterError
+from adaptive_tracking.exceptions import CompiledBackendUnsupported, ParameterError
 
 LAYOUT_FORMAT = "adaptive_tracking.export_c/1"
 CODEGEN_OPTIONS = {"with_header": True, "casadi_real": "double", "casadi_int": "int"}
@@ -333,6 +333,9 @@ def export_c(controller, directory, prefix: str | None = None, period: float = 1
     (q, dq, x, dx, reference (3m)) for the harness's timing run (default zeros, where J_hat
     may well be singular: pass a posture away from singularities)."""
     prefix = check_prefix(prefix or controller.name)
+    if controller.nq != controller.n:
+        # the harness and the layout read q as N joint coordinates
+        raise CompiledBackendUnsupported("continuous joints in the C export")
     if not (np.isfinite(period) and period > 0):
         raise ParameterError(f"period={period!r} must be a positive number of seconds")
     functions = build_step_functions(controller, prefix)
