@@ -17,8 +17,10 @@ are inputs too, after the gains), and so does the projection (`BoxBounds.project
 the box compiled in). The damped inverse runs its own formula with its zone test and
 max(d, 0) as if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with
 LAPACK's partial pivoting written in SX (`symbolic.lu_solver`), its pivot test recorded like
-the right inverse's. Refused (CompiledBackendUnsupported naming it): controllers other than
-ABTTC and AJAC, inverses other than these two, the damped inverse beyond three task axes, the
+the right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
+factorization in SX with LAPACK's test (`symbolic.spd_inverse`). Pose tasks run the tasks' own
+error formulas (controllers.task) on symbols too. Refused (CompiledBackendUnsupported naming
+it): pose tasks on one rotation axis (its twist angle), controllers other than ABTTC and AJAC, inverses other than these two, the damped inverse beyond three task axes, the
 physically consistent adaptation (controllers.physical), composite adaptation.
 """
 
@@ -30,7 +32,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from adaptive_tracking.compiled.symbolic import as_objects, lu_solver
+from adaptive_tracking.compiled.symbolic import as_objects, lu_solver, spd_inverse
 from adaptive_tracking.controllers.base import jacobian_and_rate_of
 from adaptive_tracking.controllers.inverse import DampedRightInverse, RightInverse
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
@@ -68,8 +70,9 @@ def check_supported(controller) -> None:
     if type(controller.inverse) is DampedRightInverse and controller.m > 3:
         raise CompiledBackendUnsupported(
             f"the damped inverse on {controller.m} task axes (its adjugate is written for 3)")
-    if controller.task.orientation:
-        raise CompiledBackendUnsupported("pose tasks")
+    if controller.task.orientation and len(controller.task.rotation_axes) == 1:
+        raise CompiledBackendUnsupported(
+            f"pose tasks on one rotation axis (the twist angle about {controller.task.rotation_axes!r})")
     if getattr(controller, "composite", None) is not None:
         raise CompiledBackendUnsupported("composite adaptation (--composite)")
     if getattr(controller, "physical", None) is not None:
@@ -124,6 +127,7 @@ def symbolic_controller(controller, model):
     inverse.check = recorder
     if isinstance(inverse, RightInverse):  # square J_hat: LU, its pivots chosen by if_else
         inverse.square_solver = lambda J, tolerance: lu_solver(J, tolerance, recorder)
+        inverse.spd_inverse = spd_inverse  # J J^T beyond 3 rows: Cholesky in SX
     else:  # the damped inverse's zone test and max(d, 0) select both ways
         inverse.choose = choose_symbolically
     clone.inverse = inverse

@@ -105,7 +105,8 @@ def _model_structure(model) -> list:
 def _frame_structure(model, frame_id: int, with_offset: bool = True) -> list:
     frame = model.frames[frame_id]
     offset = np.asarray(frame.placement.translation).tolist() if with_offset else None
-    return [int(frame.parentJoint), offset]
+    # the rotation: a pose task's measured orientation
+    return [int(frame.parentJoint), offset, np.asarray(frame.placement.rotation).tolist()]
 
 
 def controller_structure(controller) -> dict:
@@ -135,6 +136,8 @@ def controller_structure(controller) -> dict:
         "real_q": np.asarray(estimate.real_q).tolist(),
         "virtual_q": np.asarray(estimate.virtual_q).tolist(),
         "task_rows": np.asarray(kinematic.task_rows).tolist(),
+        "task": [type(controller.task).__name__, controller.task.rotation_axes,
+                 getattr(controller.task, "scale", None)],
         "dynamic_model": _model_structure(dynamic.model),
         "base_inertia": np.asarray(columns.base_inertia).tolist(),
         "base_extra": {kind: [np.asarray(d).tolist(), np.asarray(c).tolist()]
@@ -168,20 +171,49 @@ def _objects(column) -> np.ndarray:
     return as_objects(column)
 
 
-def _reference(block, m: int) -> Reference:
+def reference_layout(plant) -> tuple[int, int, bool]:
+    """(m_position, m, pose) of the plant's task: a reference block is [x_d (m_position),
+    x_d' (m), x_d'' (m)], then on a pose task R_d row by row (9)."""
+    pose = bool(plant.orientation)
+    return int(plant.m_position if pose else plant.m), int(plant.m), pose
+
+
+def reference_width(plant) -> int:
+    m_position, m, pose = reference_layout(plant)
+    return m_position + 2 * m + (9 if pose else 0)
+
+
+def _reference(block, layout) -> Reference:
+    m_position, m, pose = layout
     values = _objects(block)
-    return Reference(values[:m], values[m:2 * m], values[2 * m:3 * m])
+    end = m_position + 2 * m
+    rotation = values[end:end + 9].reshape(3, 3) if pose else None
+    return Reference(values[:m_position], values[m_position:m_position + m],
+                     values[m_position + m:end], rotation)
+
+
+def _measurement(splant, q, dq, parameters):
+    """(Measurement on symbols, x, x', R row by row or None): the plant's measurement, on a
+    pose task with the frame's angular velocity ending x' and its rotation."""
+    x, dx = splant.measure(q, dq, parameters)
+    rotation_rows, rotation = None, None
+    if splant.orientation:
+        omega, rotation_rows = splant.measure_pose(q, dq)
+        dx = ca.vertcat(dx, omega)
+        rotation = _objects(rotation_rows).reshape(3, 3)
+    return (Measurement(_objects(q), _objects(dq), _objects(x), _objects(dx), rotation), x, dx,
+            rotation_rows)
 
 
 def _evaluate(clone, recorder, splant, q, dq, c, reference, parameters):
     """One controller evaluation on the symbolic plant: (measurement (x, dx), tau saturated,
-    state rate, singular flag)."""
-    x, dx = splant.measure(q, dq, parameters)
-    measurement = Measurement(_objects(q), _objects(dq), _objects(x), _objects(dx))
+    state rate, singular flag, tau, R row by row or None)."""
+    measurement, x, dx, rotation_rows = _measurement(splant, q, dq, parameters)
     tau, rate = clone.output(0.0, measurement, reference, _objects(c))
     singular = recorder.take()
     tau = as_sx(tau)
-    return x, dx, splant.saturate(tau, parameters), as_sx(rate), singular, tau
+    return (x, dx, splant.saturate(tau, parameters), as_sx(rate), singular, tau,
+            rotation_rows)
 
 
 def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca.Function]:
@@ -196,6 +228,8 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
     parameters = ca.SX.sym("plant", splant.size)
     h = ca.SX.sym("h")
     q, dq, c = y[:nq], y[nq:nq + n], y[nq + n:]
+    layout = reference_layout(plant)
+    pose_rows = ca.SX(0, 1)  # the frame's rotation of the logged evaluation (pose tasks)
 
     def advance(state, tangent):
         """state (+) tangent (integrator.RK4._advance): the configuration by the plant's
@@ -203,10 +237,10 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         if nq == n:
             return state + tangent
         return ca.vertcat(splant.integrate(state[:nq], tangent[:n]), state[nq:] + tangent[n:])
-    r = 3 * m
+    r = reference_width(plant)
     if mode == "continuous":
         w = ca.SX.sym("w", 3 * r + 3 * n)
-        refs = [_reference(w[i * r:(i + 1) * r], m) for i in range(3)]
+        refs = [_reference(w[i * r:(i + 1) * r], layout) for i in range(3)]
         dists = [w[3 * r + i * n:3 * r + (i + 1) * n] for i in range(3)]
         stage_inputs = ((refs[0], dists[0]), (refs[1], dists[1]), (refs[1], dists[1]),
                         (refs[2], dists[2]))
@@ -215,7 +249,7 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         state = y
         half = 0.5 * h
         for index, (reference, disturbance) in enumerate(stage_inputs):
-            x, dx, tau, rate, singular, _ = _evaluate(
+            x, dx, tau, rate, singular, _, rotation_rows = _evaluate(
                 clone, recorder, splant, state[:nq], state[nq:nq + n], state[nq + n:],
                 reference, parameters)
             acceleration = splant.acceleration(state[:nq], state[nq:nq + n], tau + disturbance,
@@ -224,6 +258,8 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
             flags.append(singular)
             if index == 0:
                 first = (x, dx, tau)
+                if rotation_rows is not None:
+                    pose_rows = rotation_rows
             if index < 3:
                 state = advance(y, (half if index < 2 else h) * slopes[-1])
         combined = sum((weight * slope for weight, slope in zip(_RK4_WEIGHTS, slopes)),
@@ -234,12 +270,14 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         any_singular = flags[0]
         for flag in flags[1:]:
             any_singular = ca.logic_or(any_singular, flag)
-        out = ca.vertcat(tau, x, dx, ca.dot(error, error), flags[0], any_singular, 0)
+        out = ca.vertcat(tau, x, dx, ca.dot(error, error), flags[0], any_singular, 0, pose_rows)
     elif mode == "sampled":
         w = ca.SX.sym("w", r + 3 * n * substeps)
-        reference = _reference(w[:r], m)
-        x, dx, tau, rate, singular, raw = _evaluate(clone, recorder, splant, q, dq, c, reference,
-                                                    parameters)
+        reference = _reference(w[:r], layout)
+        x, dx, tau, rate, singular, raw, rotation_rows = _evaluate(
+            clone, recorder, splant, q, dq, c, reference, parameters)
+        if rotation_rows is not None:
+            pose_rows = rotation_rows
         finite = ca.logic_and(ca.fabs(ca.dot(raw, raw)) < ca.inf, ca.fabs(ca.dot(rate, rate)) < ca.inf)
         c_next = c + h * rate  # h is the controller period here
         step = h / substeps
@@ -263,7 +301,7 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         y_next = ca.vertcat(plant_state, c_next)
         error = x - ca.vertcat(*[ca.SX(v) for v in reference.x.tolist()])
         out = ca.vertcat(tau, x, dx, ca.dot(error, error), singular, singular,
-                         ca.logic_not(finite))
+                         ca.logic_not(finite), pose_rows)
     else:
         raise CompiledBackendUnsupported(f"the loop mode {mode!r}")
     # dense outputs: the evaluation buffers below write them as plain arrays; common
@@ -282,12 +320,11 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
     # The Lyapunov function of the log, with the true M(q) and parameters.
     reference_block = ca.SX.sym("reference", r)
     truth = ca.SX.sym("truth", controller.n_kinematic + controller.n_dynamic)
-    x, dx = splant.measure(q, dq, parameters)
-    measurement = Measurement(_objects(q), _objects(dq), _objects(x), _objects(dx))
+    measurement = _measurement(splant, q, dq, parameters)[0]
     mass = as_objects(splant.mass_matrix(q, parameters))
     truth_objects = _objects(truth)
     value = clone.lyapunov_expression(
-        _objects(c), measurement, _reference(reference_block, m), mass,
+        _objects(c), measurement, _reference(reference_block, layout), mass,
         truth_objects[:controller.n_kinematic], truth_objects[controller.n_kinematic:])
     singular = recorder.take()
     value = ca.densify(ca.if_else(singular, np.nan, ca.SX(value)))

@@ -13,7 +13,11 @@ Continuous joints: q is the robot's configuration ((cos, sin) for each), the Jac
 with respect to q' through `JointChain.configuration_rate`, and the plant moves q with its own
 `integrate` (Pinocchio's, rebuilt in `JointChain`).
 
-Refused here (CompiledBackendUnsupported naming it): pose tasks, the MuJoCo
+Pose tasks: the control model's angular rows are the estimate frame's world angular velocity
+(`symbolic.angular_velocity`), the plant measures the true frame's rotation and angular
+velocity as well (`SymbolicPlant.measure_pose`).
+
+Refused here (CompiledBackendUnsupported naming it): the MuJoCo
 plant, the soft (stiction) Coulomb model of the truth, control models other than the
 URDF-generic one (the paper's analytic model).
 
@@ -27,6 +31,7 @@ import numpy as np
 
 from adaptive_tracking.compiled.symbolic import (
     JointChain,
+    angular_velocity,
     as_objects,
     as_sx,
     cholesky_solve,
@@ -42,25 +47,23 @@ def _jacobian_rate(matrix: ca.SX, variables: ca.SX, rates: ca.SX) -> ca.SX:
 
 
 def check_model_supported(control_model) -> None:
-    """CompiledBackendUnsupported unless the control model is the URDF-generic one on a
-    position task."""
+    """CompiledBackendUnsupported unless the control model is the URDF-generic one."""
     if getattr(control_model, "kinematic", None) is None or getattr(
             control_model, "dynamic", None) is None:
         raise CompiledBackendUnsupported(
             f"the control model {type(control_model).__name__} (only the URDF model)")
-    if getattr(control_model, "orientation", False):
-        raise CompiledBackendUnsupported("pose tasks")
 
 
 class SymbolicControlModel:
     """The ControlModel members a controller calls, on object arrays of SX (module docstring)."""
 
-    orientation = False
-
     def __init__(self, control_model) -> None:
         check_model_supported(control_model)
         kinematic, dynamic = control_model.kinematic, control_model.dynamic
+        self.orientation = bool(getattr(control_model, "orientation", False))
+        self.rotation_axes = getattr(control_model, "rotation_axes", "")
         self.n = int(control_model.n)
+        self.m_task = int(getattr(control_model, "m_task", control_model.m))
         self.nq = int(getattr(control_model, "nq", self.n))
         self.m = int(control_model.m)
         self.n_kinematic = int(control_model.n_kinematic)
@@ -85,13 +88,26 @@ class SymbolicControlModel:
             entries[int(index)] = theta[i]
         configuration = ca.vertcat(*entries)
         rows = [int(r) for r in structure.task_rows]
-        position = chain.frame_position(configuration, structure.estimate_frame)[rows]
-        J = ca.jacobian(position, q)
-        if not robot.flat:  # d position / d q times dq / d q' (constant in q')
-            J = J @ ca.jacobian(q_rate, dq)
-        # Y_k: the rate of d position / d theta along q' (virtual prismatic columns depend on
-        # q only), as the virtual columns of Pinocchio's Jacobian time variation
-        Y_k = _jacobian_rate(ca.jacobian(position, theta), q, q_rate)
+        R_frame, p_frame = chain.frame_placement(configuration, structure.estimate_frame)
+        # pose tasks: the angular rows (3, 4, 5) are the frame's world angular velocity, which
+        # no length moves (the virtual joints are prismatic)
+        omega = angular_velocity(R_frame, q, q_rate) if any(r >= 3 for r in rows) else None
+        J_rows, Y_k_rows = [], []
+        for r in rows:
+            if r < 3:
+                position = p_frame[r]
+                row = ca.jacobian(position, q)
+                if not robot.flat:  # d position / d q times dq / d q' (constant in q')
+                    row = row @ ca.jacobian(q_rate, dq)
+                J_rows.append(row)
+                # Y_k: the rate of d position / d theta along q' (virtual prismatic columns
+                # depend on q only), as the virtual columns of Pinocchio's Jacobian time
+                # variation
+                Y_k_rows.append(_jacobian_rate(ca.jacobian(position, theta), q, q_rate))
+            else:
+                J_rows.append(ca.jacobian(omega[r - 3], dq))
+                Y_k_rows.append(ca.SX.zeros(1, nk))
+        J, Y_k = ca.vertcat(*J_rows), ca.vertcat(*Y_k_rows)
         J_rate = _jacobian_rate(J, ca.vertcat(q, theta), ca.vertcat(q_rate, dtheta))
         self._Y_k = ca.Function("Y_k", [q, dq], [Y_k])
         self._J = ca.Function("J", [q, theta], [J])
@@ -144,8 +160,6 @@ def check_plant_supported(plant) -> None:
     if getattr(plant, "engine", None) != "pinocchio" or not hasattr(plant, "model"):
         raise CompiledBackendUnsupported(
             f"the {getattr(plant, 'engine', type(plant).__name__)} plant (only Pinocchio's)")
-    if plant.orientation:
-        raise CompiledBackendUnsupported("pose tasks")
     friction = plant.friction
     if friction.has_coulomb and friction.coulomb_model == "soft":
         raise CompiledBackendUnsupported(
@@ -172,9 +186,12 @@ class SymbolicPlant:
         self.chain = JointChain(model)
         self.gravity = np.array(model.gravity.linear, dtype=float)
         self.frame_id = int(plant.frame_id)
-        self.rows = [int(r) for r in plant.task_rows]
+        self.rows = [int(r) for r in plant.position_rows]  # all task rows on a position task
         self.inverse_width = float(1.0 / friction.coulomb_width)
         self._build()
+        self.orientation = bool(plant.orientation)
+        if self.orientation:
+            self._build_pose()
 
     @staticmethod
     def parameter_vector(plant) -> np.ndarray:
@@ -216,6 +233,19 @@ class SymbolicPlant:
         bias = self.chain.rnea(q, dq, ca.SX.zeros(n), inertias, self.gravity)
         self._acceleration = ca.Function("acceleration", [q, dq, tau, parameters],
                                          [cholesky_solve(M, torque - bias)])
+
+    def _build_pose(self) -> None:
+        """A pose task's extra measurement: the true frame's world angular velocity and
+        rotation (row by row), which the tool offset (a translation) does not change."""
+        q, dq = ca.SX.sym("q", self.nq), ca.SX.sym("dq", self.n)
+        rotation = self.chain.frame_placement(q, self.frame_id)[0]
+        self._measure_pose = ca.Function(
+            "measure_pose", [q, dq], [self.chain.frame_angular_velocity(q, dq, self.frame_id),
+                                      ca.vec(rotation.T)])
+
+    def measure_pose(self, q, dq):
+        """(omega (3,), R row by row (9,)) of the true task frame, SX columns."""
+        return self._measure_pose(q, dq)
 
     def integrate(self, q, v):
         """The configuration reached from q along the tangent v (the plant's `integrate`)."""

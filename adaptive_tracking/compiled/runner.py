@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from adaptive_tracking.controllers.inverse import SQUARE_SINGULAR, RightInverse
+from adaptive_tracking.controllers.task import orientation_error_angle
 from adaptive_tracking.simulation.failure import Diverged, check_state, within_limits
 
 # the Python path's reasons (simulate's `f"{type(error).__name__}: {error}"` and _run_sampled's)
@@ -67,6 +68,9 @@ class _Run:
         self.book = book
         self.controller = controller
         self.n, self.m = plant.n, plant.m
+        # a pose task: x and x_d hold the position rows, x' the velocity rows (m)
+        self.m_position = plant.m_position if plant.orientation else plant.m
+        self.orientation = bool(plant.orientation)
         self.nq = plant.nq  # the configuration's entries (a continuous joint's (cos, sin))
         self.joint_angles = plant.joint_angles  # logs hold readable angles, as the Python path's
         self.velocity_limit, self.state_limit = velocity_limit, state_limit
@@ -108,7 +112,7 @@ class _Run:
 
     def rows(self) -> tuple[int, int, int, int]:
         """Rows of `out`: |x - x_d|^2, singular at the first evaluation, at any, non-finite."""
-        base = self.n + 2 * self.m
+        base = self.n + self.m_position + self.m
         return base, base + 1, base + 2, base + 3
 
     def first_stop(self, evaluation_stops, states: np.ndarray):
@@ -145,14 +149,16 @@ class _Run:
         if count <= 0:
             return
         book = self.book
-        n, m = self.n, self.m
+        n, m, mp = self.n, self.m, self.m_position
         tau = out[:n, :count]
-        x = out[n:n + m, :count]
-        dx = out[n + m:n + 2 * m, :count]
+        x = out[n:n + mp, :count]
+        dx = out[n + mp:n + mp + m, :count]
+        # a pose task's frame rotations, row by row, after the flags
+        rotations = out[n + mp + m + 4:n + mp + m + 13, :count] if self.orientation else None
         half = book.half_period
         previous = book.previous_error2
         ise = book.ise
-        for error2 in out[n + 2 * m, :count].tolist():
+        for error2 in out[n + mp + m, :count].tolist():
             if previous is not None:
                 ise += half * (previous + error2)
             previous = error2
@@ -162,7 +168,8 @@ class _Run:
         logged = np.flatnonzero(ticks % book.log_stride == 0)
         if logged.size:
             self._log(ticks[logged] * period, starts[:, logged], references[logged],
-                      disturbances[logged], tau[:, logged], x[:, logged], dx[:, logged])
+                      disturbances[logged], tau[:, logged], x[:, logged], dx[:, logged],
+                      None if rotations is None else rotations[:, logged])
         if book.observer_stride and book.observer is not None:
             from adaptive_tracking.simulation.recording import call_observer
 
@@ -170,16 +177,17 @@ class _Run:
                 if book.observer is None:
                     break
                 book.observer = call_observer(book.observer, float(ticks[j] * period),
-                                               starts[:self.nq, j], x[:, j], references[j, :m])
+                                               starts[:self.nq, j], x[:, j],
+                                               references[j, :mp])
 
-    def _log(self, times, states, references, disturbances, tau, x, dx):
+    def _log(self, times, states, references, disturbances, tau, x, dx, rotations=None):
         logger = self.book.logger
         start = logger.count
         rows = min(times.size, logger.t.size - start)
         if rows <= 0:
             return
         stop = start + rows
-        n, m, nq = self.n, self.m, self.nq
+        n, m, nq, mp = self.n, self.m, self.nq, self.m_position
         logger.t[start:stop] = times[:rows]
         if nq == n:
             logger.q[start:stop] = states[:n, :rows].T
@@ -189,9 +197,17 @@ class _Run:
         logger.dq[start:stop] = states[nq:nq + n, :rows].T
         logger.x[start:stop] = x[:, :rows].T
         logger.dx[start:stop] = dx[:, :rows].T
-        logger.x_d[start:stop] = references[:rows, :m]
-        logger.dx_d[start:stop] = references[:rows, m:2 * m]
-        logger.ddx_d[start:stop] = references[:rows, 2 * m:]
+        logger.x_d[start:stop] = references[:rows, :mp]
+        logger.dx_d[start:stop] = references[:rows, mp:mp + m]
+        logger.ddx_d[start:stop] = references[:rows, mp + m:mp + 2 * m]
+        if rotations is not None:
+            for row in range(rows):
+                rotation = rotations[:, row].reshape(3, 3)
+                desired = references[row, mp + 2 * m:mp + 2 * m + 9].reshape(3, 3)
+                logger.rotation[start + row] = rotation
+                logger.rotation_d[start + row] = desired
+                logger.orientation_error[start + row] = orientation_error_angle(
+                    rotation, desired, logger.rotation_axes)
         logger.tau[start:stop] = tau[:, :rows].T
         if logger.tau_d is not None:
             logger.tau_d[start:stop] = disturbances[:rows]

@@ -13,10 +13,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptive_tracking.references.orientation import PoseTrajectory
+from adaptive_tracking.references.trajectories import defining_class
+
 
 def reference_rows(trajectory, times) -> np.ndarray:
-    """[x_d, x_d', x_d''] at each time, (T, 3m)."""
-    return np.hstack(trajectory.sample_many(times))
+    """[x_d, x_d', x_d''] at each time, (T, 3m); for a pose trajectory [x_d (m_p), x_d' (m),
+    x_d'' (m), R_d row by row (9)] (m = m_p + 3: the angular velocity and acceleration end x_d'
+    and x_d''), the layout of `loop.reference_layout`."""
+    if not getattr(trajectory, "orientation", False):
+        return np.hstack(trajectory.sample_many(times))
+    position = getattr(trajectory, "position_trajectory", None)
+    orientation = getattr(trajectory, "orientation_reference", None)
+    if position is None or orientation is None or defining_class(
+            type(trajectory), "sample") is not PoseTrajectory:
+        samples = [trajectory.sample(float(t)) for t in times]  # a pose trajectory of its own
+        return np.array([np.concatenate((r.x, r.dx, r.ddx, np.ravel(r.rotation)))
+                         for r in samples]).reshape(len(samples), -1)
+    x, dx, ddx = position.sample_many(times)
+    rotations, omegas, domegas = orientation.sample_many(times)
+    return np.hstack((x, dx, omegas, ddx, domegas, rotations.reshape(len(rotations), 9)))
 
 
 def disturbance_rows(disturbance, times, n: int) -> np.ndarray:

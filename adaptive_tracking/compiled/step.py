@@ -47,7 +47,7 @@ from adaptive_tracking.compiled.models import SymbolicControlModel, check_model_
 from adaptive_tracking.compiled.runner import singular_message
 from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
-from adaptive_tracking.exceptions import SingularJacobianError
+from adaptive_tracking.exceptions import CompiledBackendUnsupported, SingularJacobianError
 
 STEP_VERSION = 1
 STEP_INPUTS = ("state", "gains", "q", "dq", "x", "dx", "reference", "h")
@@ -62,6 +62,8 @@ def check_step_supported(controller) -> None:
     """CompiledBackendUnsupported for what the compiled laws do not cover (before any work)."""
     check_model_supported(controller.model)
     check_supported(controller)
+    if controller.task.orientation:  # the step's inputs hold no rotation
+        raise CompiledBackendUnsupported("pose tasks in the compiled controller step")
 
 
 def step_structure(controller) -> dict:

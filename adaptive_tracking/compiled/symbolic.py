@@ -26,6 +26,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from adaptive_tracking.controllers.inverse import spd_inverse as closed_form_spd_inverse
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
@@ -75,6 +76,14 @@ def joint_kind(model, joint_id: int) -> tuple[str, np.ndarray]:
             if rest in ("evoluteUnaligned", "rismaticUnaligned"):
                 return kind, np.array(joint.extract().axis, dtype=float).ravel()
     raise CompiledBackendUnsupported(f"joints of type {short} (joint {name!r})")
+
+
+def angular_velocity(R, variables, rates) -> ca.SX:
+    """World angular velocity (3,) of the rotation R(variables) moving at `rates`: vee of the
+    skew part of R' R^T (exactly skew for a rotation)."""
+    rate = ca.reshape(ca.jtimes(ca.vec(R), variables, rates), 3, 3)
+    W = rate @ R.T
+    return 0.5 * ca.vertcat(W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1])
 
 
 def _skew(v):
@@ -203,11 +212,23 @@ class JointChain:
     def frame_position(self, q, frame_id: int, offset=None) -> ca.SX:
         """World position (3,) of frame `frame_id` at configuration q; `offset` (3,) replaces
         the frame's translation in its joint's frame (a symbol: the tool as an input)."""
+        return self.frame_placement(q, frame_id, offset)[1]
+
+    def frame_placement(self, q, frame_id: int, offset=None) -> tuple[ca.SX, ca.SX]:
+        """(world rotation (3, 3), world position (3,)) of frame `frame_id` (`offset` as in
+        `frame_position`)."""
         frame = self.model.frames[frame_id]
         R, p = self.world_placements(q)[int(frame.parentJoint)]
         if offset is None:
             offset = ca.DM(np.array(frame.placement.translation).ravel())
-        return p + R @ offset
+        return R @ ca.DM(np.array(frame.placement.rotation)), p + R @ offset
+
+    def frame_angular_velocity(self, q, dq, frame_id: int) -> ca.SX:
+        """World angular velocity (3,) of frame `frame_id` at velocity dq: vee(R' R^T) of its
+        world rotation R along the configuration's rate (Pinocchio's LOCAL_WORLD_ALIGNED
+        angular part)."""
+        R = self.frame_placement(q, frame_id)[0]
+        return angular_velocity(R, q, self.configuration_rate(q, dq))
 
     def rnea(self, q, v, a, parameters, gravity) -> ca.SX:
         """Joint torques (nv,) of the recursive Newton-Euler algorithm with the dynamic
@@ -414,3 +435,48 @@ def lu_solver(J, tolerance: float, check):
         return out
 
     return solve
+
+
+def spd_inverse(a, tolerance: float, check):
+    """The SX counterpart of `controllers.inverse.spd_inverse` (A^-1 of J J^T): its closed
+    forms for m <= 3 as they are; beyond, an unrolled Cholesky factorization (LAPACK's potrf
+    there) with the same test, every squared pivot d_j = L_jj^2 above tolerance * trace(A)
+    (potrf's info != 0, a pivot <= 0, fails it too), recorded by `check`, and the inverse
+    L^-T L^-1."""
+    m = a.shape[0]
+    if m <= 3:
+        return closed_form_spd_inverse(a, tolerance, check)
+    entries = [[ca.SX(value) for value in row] for row in np.asarray(a, dtype=object).tolist()]
+    trace = entries[0][0]
+    for i in range(1, m):
+        trace = trace + entries[i][i]
+    L = [[ca.SX(0)] * m for _ in range(m)]
+    well_posed = ca.SX(1)
+    for j in range(m):
+        pivot = entries[j][j]
+        for k in range(j):
+            pivot = pivot - L[j][k] * L[j][k]
+        well_posed = ca.logic_and(well_posed, pivot > tolerance * trace)
+        L[j][j] = ca.sqrt(pivot)
+        for i in range(j + 1, m):
+            total = entries[i][j]
+            for k in range(j):
+                total = total - L[i][k] * L[j][k]
+            L[i][j] = total / L[j][j]
+    check(well_posed)
+    inverse_L = [[ca.SX(0)] * m for _ in range(m)]  # L^-1, lower triangular
+    for j in range(m):
+        inverse_L[j][j] = 1.0 / L[j][j]
+        for i in range(j + 1, m):
+            total = ca.SX(0)
+            for k in range(j, i):
+                total = total - L[i][k] * inverse_L[k][j]
+            inverse_L[i][j] = total / L[i][i]
+    out = np.empty((m, m), dtype=object)
+    for i in range(m):
+        for j in range(i + 1):
+            total = ca.SX(0)
+            for k in range(i, m):
+                total = total + inverse_L[k][i] * inverse_L[k][j]
+            out[i, j] = out[j, i] = total
+    return out

@@ -263,11 +263,12 @@ class RightInverse:
 
     def __init__(self, tolerance: float = 1e-12) -> None:
         self.tolerance = float(tolerance)
-        # the singularity test's handler (`require_well_posed`: raise) and the square solver
-        # (`lu_solver`); the compiled backend gives a copy ones that record the symbolic
-        # comparison instead
+        # the singularity test's handler (`require_well_posed`: raise), the square solver
+        # (`lu_solver`) and the SPD inverse (`spd_inverse`: LAPACK beyond 3 task rows); the
+        # compiled backend gives a copy symbolic ones that record the comparison instead
         self.check = require_well_posed
         self.square_solver = lu_solver
+        self.spd_inverse = spd_inverse  # (A, tolerance, check) -> A^-1, J J^T of m < n
 
     def describe(self) -> dict:
         return {"inverse": "right", "tolerance": self.tolerance}
@@ -275,7 +276,8 @@ class RightInverse:
     def factor(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> Factorization:
         m, n = J.shape
         if m < n:
-            return Factorization(J, Jdot, spd_inverse(J.dot(J.T), self.tolerance, self.check))
+            return Factorization(J, Jdot, self.spd_inverse(J.dot(J.T), self.tolerance,
+                                                           self.check))
         if m > n:
             raise SingularJacobianError(
                 f"J_hat is {m}x{n}: the task has more axes than the robot has joints"
@@ -292,7 +294,7 @@ class RightInverse:
             small = _SMALL_RIGHT_INVERSE_WITH_RATE.get(m)
             if small is not None:
                 return small(J, Jdot, w, wdot, self.tolerance, self.check)
-            a_inverse = spd_inverse(J.dot(J.T), self.tolerance, self.check)
+            a_inverse = self.spd_inverse(J.dot(J.T), self.tolerance, self.check)
             return _apply_with_rate(J, Jdot, a_inverse, w, wdot, 0.0)
         return self.factor(J, Jdot).apply_with_rate(w, wdot)
 

@@ -112,7 +112,9 @@ def _skew(w: np.ndarray) -> np.ndarray:
 def _error_map(R_e: np.ndarray) -> np.ndarray:
     """E(R_e) = (tr(R_e) I - R_e) / 2."""
     E = -0.5 * R_e
-    E.flat[::4] += 0.5 * (R_e[0, 0] + R_e[1, 1] + R_e[2, 2])
+    half_trace = 0.5 * (R_e[0, 0] + R_e[1, 1] + R_e[2, 2])
+    for i in range(3):  # entry by entry: the compiled backend's symbols go through as numbers
+        E[i, i] += half_trace
     return E
 
 

@@ -32,7 +32,12 @@ import numpy as np
 
 from adaptive_tracking.controllers.base import Reference
 from adaptive_tracking.exceptions import TrajectoryError
-from adaptive_tracking.references.trajectories import Trajectory, _quintic
+from adaptive_tracking.references.trajectories import (
+    Trajectory,
+    _quintic,
+    _quintic_many,
+    defining_class,
+)
 
 
 def _rotation(name: str, value) -> np.ndarray:
@@ -54,6 +59,20 @@ def _exp3(v: np.ndarray) -> np.ndarray:
     k = v / angle
     K = np.array(((0.0, -k[2], k[1]), (k[2], 0.0, -k[0]), (-k[1], k[0], 0.0)))
     return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def _exp3_many(v: np.ndarray) -> np.ndarray:
+    """`_exp3` of each row of v (T, 3): (T, 3, 3), the same formula (identity below 1e-12)."""
+    angle = np.sqrt(np.einsum("ij,ij->i", v, v))
+    small = angle < 1e-12
+    k = v / np.where(small, 1.0, angle)[:, None]
+    K = np.zeros((len(v), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    R = (np.eye(3) + np.sin(angle)[:, None, None] * K
+         + (1.0 - np.cos(angle))[:, None, None] * (K @ K))
+    R[small] = np.eye(3)
+    return R
 
 
 def _log3(R: np.ndarray) -> np.ndarray:
@@ -107,6 +126,31 @@ class OrientationReference:
         offset = A_R0 @ self.xi
         omega = angular_velocity + dc * offset
         domega = ddc * offset + dc * np.cross(angular_velocity, offset)
+        return R, omega, domega
+
+    def sample_many(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(R_d (T, 3, 3), omega_d (T, 3), omega_d' (T, 3)) at each time of `times` (s):
+        `sample`'s formulas on the vector of times (the same to rounding); a subclass that
+        redefines `sample` is sampled one time at a time."""
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        if defining_class(type(self), "sample") is not OrientationReference:
+            samples = [self.sample(float(time)) for time in t]
+            return (np.array([s[0] for s in samples]).reshape(t.size, 3, 3),
+                    np.array([s[1] for s in samples]).reshape(t.size, 3),
+                    np.array([s[2] for s in samples]).reshape(t.size, 3))
+        angular_velocity = self.rate * self.axis
+        A = _exp3_many((self.rate * t)[:, None] * self.axis)
+        c, dc, ddc = np.zeros(t.size), np.zeros(t.size), np.zeros(t.size)
+        if self.blend_time > 0:
+            T = self.blend_time
+            inside = t < T
+            sigma, dsigma, ddsigma = _quintic_many(t[inside] / T)
+            c[inside], dc[inside], ddc[inside] = 1.0 - sigma, -dsigma / T, -ddsigma / (T * T)
+        A_R0 = A @ self.R0
+        R = A_R0 @ _exp3_many(c[:, None] * self.xi)  # the identity where c = 0
+        offset = A_R0 @ self.xi
+        omega = angular_velocity + dc[:, None] * offset
+        domega = ddc[:, None] * offset + dc[:, None] * np.cross(angular_velocity, offset)
         return R, omega, domega
 
     def describe(self) -> dict:
