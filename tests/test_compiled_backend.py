@@ -31,8 +31,13 @@ ROBOTS = tuple(robots.registered_robots())
 CONTINUOUS_ARM = str(Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf")
 
 
-def load_robot(robot):
-    return robots.load(robot, frame="tool") if robot == CONTINUOUS_ARM else robots.load(robot)
+# a 6-DOF arm with three continuous joints (issue 19's light wrist): a square pose task
+POSE_ARM = str(Path(__file__).parent / "fixtures" / "arm6_offset_wrist.urdf")
+
+
+def load_robot(robot, task=None):
+    frame = {CONTINUOUS_ARM: "tool", POSE_ARM: "hand"}.get(robot)
+    return robots.load(robot, frame=frame, task=task) if frame else robots.load(robot, task=task)
 TOLERANCE = 1e-9
 COMPARED = ("t", "q", "dq", "x", "dx", "x_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov")
 
@@ -197,19 +202,44 @@ def test_configuration_maps_of_a_continuous_joint_are_pinocchios():
         assert np.abs(difference - pin.difference(model, unit, target)).max() <= 1e-10
 
 
+def test_symbolic_pose_measurement_is_the_plants():
+    """SymbolicPlant's measure and measure_pose against PinocchioPlant.measure on a pose task
+    of the continuous 6-DOF arm, its tool moved: position rows, [v; omega] and R."""
+    from adaptive_tracking.compiled.models import SymbolicPlant
+    from adaptive_tracking.simulation.plant import PinocchioPlant
+
+    loaded = load_robot(POSE_ARM, "pose")
+    plant = PinocchioPlant.from_loaded(loaded)
+    plant.model.frames[plant.frame_id].placement.translation = np.array([0.01, -0.02, 0.05])
+    symbolic = SymbolicPlant(plant)
+    parameters = SymbolicPlant.parameter_vector(plant)
+    rng = np.random.default_rng(6)
+    for q in loaded_configurations(loaded, rng):
+        dq = rng.standard_normal(plant.n)
+        x, dx, R = plant.measure(q, dq)
+        sx, sdx = (np.array(v).ravel() for v in symbolic.measure(q, dq, parameters))
+        omega, rows = (np.array(v).ravel() for v in symbolic.measure_pose(q, dq))
+        assert np.abs(sx - x).max() <= 1e-15
+        assert np.abs(np.concatenate((sdx, omega)) - dx).max() <= 1e-13 * np.abs(dx).max()
+        assert np.abs(rows.reshape(3, 3) - R).max() <= 1e-15
+
+
 def loaded_configurations(loaded, rng, count=3):
     from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
     return JointCoordinates(loaded.model).random_configurations(count, seed=int(rng.integers(100)))
 
 
-@pytest.mark.parametrize("robot", ROBOTS + (CONTINUOUS_ARM,))
-def test_symbolic_control_model_matches_the_urdf_model(robot):
+@pytest.mark.parametrize("robot, task", [(robot, None) for robot in ROBOTS] + [
+    (CONTINUOUS_ARM, None), ("panda", "pose"), (POSE_ARM, "pose")])
+def test_symbolic_control_model_matches_the_urdf_model(robot, task):
+    """Y_k, J_hat, its rate and Y_d; on a pose task with the angular rows of J_hat and the
+    zero orientation rows of Y_k."""
     from adaptive_tracking.compiled.models import SymbolicControlModel
     from adaptive_tracking.model.dynamics import JointTerms
     from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
-    loaded = load_robot(robot)
+    loaded = load_robot(robot, task)
     model = PinocchioControlModel(loaded, unknown_tool_offset=True, joint_terms=JointTerms())
     symbolic = SymbolicControlModel(model)
     rng = np.random.default_rng(5)
@@ -274,6 +304,40 @@ def test_continuous_joints_agree(interpreted, controller, mode_rate):
     assert_equivalent(python, compiled)
 
 
+POSE_CASES = [
+    # a square pose task with three continuous joints: the LU of a 6 x 6 J_hat
+    pytest.param(POSE_ARM, "pose", "abttc", None, id="arm6-pose-abttc-continuous"),
+    pytest.param(str(Path(POSE_ARM).with_name("arm6_spherical_wrist.urdf")), "pose", "ajac",
+                 1000.0, id="arm6-spherical-pose-ajac-sampled"),
+    # two rotation axes on a redundant arm with its null-space posture: a 5 x 5 J J^T
+    pytest.param("panda", "xyzrxry", "ajac", 1000.0, id="panda-xyzrxry-ajac-sampled",
+                 marks=pytest.mark.slow),  # 4-7 s
+    pytest.param("panda", "pose", "abttc", None, id="panda-pose-abttc-continuous",
+                 marks=pytest.mark.slow),  # 7 s: a 6 x 6 J J^T by Cholesky
+]
+
+
+@pytest.mark.parametrize("robot, task, controller, mode_rate", POSE_CASES)
+def test_pose_tasks_agree(interpreted, robot, task, controller, mode_rate):
+    """Pose tasks with a turning desired orientation (0.2 rad/s, blended from the rest pose):
+    the orientation rows of both laws, R_d sampled in Python, the logged rotations and
+    orientation error."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    frame = {POSE_ARM: "hand"}.get(robot, "hand" if robot.endswith(".urdf") else None)
+    scenario = build_scenario(ScenarioConfig.for_arm(
+        robot, frame=frame, task=task, controller=controller, duration=0.33, rate=mode_rate,
+        payload=0.3, param_error=0.2, disturbance="paper", orientation_rate=0.2,
+        truth_friction="none"))
+    assert scenario.controller.task.orientation
+    python, compiled = run_both(scenario)
+    assert not python.diverged
+    assert_equivalent(python, compiled)
+    for key in ("rotation", "rotation_d", "orientation_error"):
+        assert relative_difference(python.extras[key], compiled.extras[key]) <= TOLERANCE, key
+    assert python.extras["orientation_error"].max() > 1e-3  # an orientation error to track
+
+
 def _with_inverse(scenario, inverse):
     built = registry.get(scenario.config.controller).build(
         scenario.control_model, scenario.controller.gains, scenario.theta_k0, scenario.theta_d0,
@@ -327,7 +391,8 @@ def test_symbolic_lu_is_lapacks_with_its_singularity_test():
     same refusal, on random, badly scaled, permuted-triangular (ties and zero pivots) and
     rank-deficient matrices of 1 to 7 rows."""
     from adaptive_tracking.compiled.laws import SingularityRecorder
-    from adaptive_tracking.compiled.symbolic import as_objects, as_sx, lu_solver
+    from adaptive_tracking.compiled.linear_algebra import lu_solver
+    from adaptive_tracking.compiled.symbolic import as_objects, as_sx
     from adaptive_tracking.controllers.inverse import lu_solver as lapack_solver
     from adaptive_tracking.exceptions import SingularJacobianError
 
@@ -359,6 +424,44 @@ def test_symbolic_lu_is_lapacks_with_its_singularity_test():
             assert singular[0] == 0.0
             assert np.abs(got - expected).max() <= 1e-10 * max(1.0, np.abs(expected).max())
     assert refusals >= 6
+
+
+def test_symbolic_spd_inverse_is_lapacks_with_its_singularity_test():
+    """`symbolic.spd_inverse` (Cholesky in SX beyond 3 rows) against
+    `controllers.inverse.spd_inverse` (LAPACK's potrf/potri there) on J J^T of 4 to 6 rows,
+    well posed, nearly rank-deficient and rank-deficient: the same inverse, the same refusal."""
+    from adaptive_tracking.compiled.laws import SingularityRecorder
+    from adaptive_tracking.compiled.linear_algebra import spd_inverse
+    from adaptive_tracking.compiled.symbolic import as_objects, as_sx
+    from adaptive_tracking.controllers.inverse import spd_inverse as lapack_inverse
+    from adaptive_tracking.exceptions import SingularJacobianError
+
+    rng = np.random.default_rng(9)
+    refusals = 0
+    for m in (4, 5, 6):
+        A = casadi.SX.sym("A", m, m)
+        recorder = SingularityRecorder()
+        inverse = as_sx(spd_inverse(as_objects(A), 1e-12, recorder))
+        function = casadi.Function("inverse", [A], [inverse, recorder.take()])
+        for kind in range(4):
+            J = rng.standard_normal((m, m + 1))
+            if kind == 1:
+                J[-1] = J[0] + 1e-5 * rng.standard_normal(m + 1)
+            elif kind == 2:
+                J[-1] = J[0] - J[1]
+            a = J @ J.T
+            got, singular = (np.array(v) for v in function(a))
+            try:
+                expected = lapack_inverse(a, 1e-12)
+            except SingularJacobianError:
+                assert singular.item() == 1.0
+                refusals += 1
+                continue
+            assert singular.item() == 0.0
+            # two backward-stable inverses agree to cond(A) times the rounding unit
+            bound = 1e-14 * np.linalg.cond(a) * np.abs(expected).max()
+            assert np.abs(got - expected).max() <= bound
+    assert refusals >= 3
 
 
 def test_projection_formula_for_symbols_is_the_numeric_one():
@@ -542,9 +645,9 @@ def test_refusals_name_the_feature(interpreted):
     camera = camera_model(100.0, 0.0, 0.0, seed=0)
     assert "camera" in refused(run(setup.controller("abttc"), mode="sampled", rate=500.0,
                                    measurement_model=camera))
-    pose = build_scenario(ScenarioConfig(robot="panda", task="pose", duration=0.1))
-    assert "pose tasks" in refused(lambda: simulate(
-        pose.plant, pose.controller, pose.placement.reference, 0.01, q0=pose.placement.q0,
+    yaw = build_scenario(ScenarioConfig(robot="space_robot_2link", task="xyrz", duration=0.1))
+    assert "pose tasks on one rotation axis" in refused(lambda: simulate(
+        yaw.plant, yaw.controller, yaw.placement.reference, 0.01, q0=yaw.placement.q0,
         backend="compiled"))
 
 
@@ -636,7 +739,8 @@ def test_vectorized_sampling_matches_sample():
 @pytest.mark.parametrize("argv, feature", [
     (["paper", "--case", "1", "--model", "analytic", "--duration", "0.5"],
      "SpaceRobotAnalyticModel"),
-    (["run", "panda", "--task", "pose", "--duration", "0.5"], "pose tasks"),
+    (["run", "space_robot_2link", "--task", "xyrz", "--duration", "0.5"],
+     "pose tasks on one rotation axis"),
     (["run", "space_robot_2link", "--duration", "0.5", "--rate", "500", "--camera-rate", "100"],
      "camera"),
 ])

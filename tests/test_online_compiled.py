@@ -4,6 +4,7 @@ Python step's torques and states, with the same refusals, timing and checkpoints
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from adaptive_tracking.exceptions import (
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 
 RATE = 1000.0
+TESTS = str(Path(__file__).parent) + "/"
 TOLERANCE = 1e-9
 
 
@@ -163,6 +165,14 @@ def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot
                        space_robot.theta_k0, space_robot.theta_d0, inverse=TruncatedInverse())
     with pytest.raises(CompiledBackendUnsupported, match="the inverse TruncatedInverse"):
         at.OnlineController(unknown, RATE, backend="compiled")
+    # the simulated loop covers pose tasks; the step's inputs hold no rotation yet
+    pose_model = at.PinocchioControlModel(at.load(
+        TESTS + "fixtures/arm6_spherical_wrist.urdf", frame="hand",
+        task="pose"))
+    pose = at.ABTTC(pose_model, None, pose_model.nominal_kinematic_parameters(),
+                    pose_model.nominal_dynamic_parameters())
+    with pytest.raises(CompiledBackendUnsupported, match="pose tasks in the compiled controller"):
+        at.OnlineController(pose, RATE, backend="compiled")
     with pytest.raises(ParameterError, match="backend='fast': choose one of python, compiled"):
         at.OnlineController(space_robot.controller, RATE, backend="fast")
 

@@ -11,18 +11,20 @@ CasADi SX scalars with symbolic gains (`laws`), on symbolic versions of the same
 (`models`, built by `symbolic` from the constant `pin.Model`s), and the expressions they return
 are what is compiled. A law changed in Python is a law changed in the compiled backend.
 
-Covered: the URDF-generic control model on position tasks (continuous joints and square task
-Jacobians included), ABTTC and AJAC with RightInverse or DampedRightInverse, the null-space
+Covered: the URDF-generic control model on position and pose tasks (continuous joints and
+square task Jacobians included), ABTTC and AJAC with RightInverse or DampedRightInverse, the null-space
 posture, the projection, the model's joint terms (armature, viscous, Coulomb
 columns), the Pinocchio plant with its armature, viscous and tanh Coulomb friction and effort
 limits, any disturbance and trajectory (sampled in Python at the Python loop's times),
 continuous RK4 and sampled mode, divergence, the log and the Lyapunov monitor. Refused with
-CompiledBackendUnsupported naming the feature: pose tasks, the MuJoCo plant, the truth's soft
-(stiction) Coulomb model, the camera model, the damped inverse beyond three task axes,
-continuous joints in the C export, the paper's analytic model, other controllers.
+CompiledBackendUnsupported naming the feature: pose tasks on one rotation axis, the MuJoCo
+plant, the truth's soft (stiction) Coulomb model, the camera model, the damped inverse beyond
+three task axes, pose tasks in the controller step and continuous joints in the C export, the
+paper's analytic model, other controllers.
 
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
-dynamics), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
+dynamics, continuous joints' configuration maps), `linear_algebra` (the right inverse's LU and
+Cholesky where the Python path calls LAPACK), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
 `loop` (the step, chunk and Lyapunov functions, the structure key), `cache` (code generation,
 the compiler, the disk cache), `runner` (the simulator's loops driving them), `step` (one
 controller step alone: `OnlineController(..., backend="compiled")`), `export` (that step as

@@ -16,9 +16,9 @@ The null-space posture runs through the same one-solve path as in Python (its q_
 are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
 the box compiled in). The damped inverse runs its own formula with its zone test and
 max(d, 0) as if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with
-LAPACK's partial pivoting written in SX (`symbolic.lu_solver`), its pivot test recorded like
+LAPACK's partial pivoting written in SX (`linear_algebra.lu_solver`), its pivot test recorded like
 the right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
-factorization in SX with LAPACK's test (`symbolic.spd_inverse`). Pose tasks run the tasks' own
+factorization in SX with LAPACK's test (`linear_algebra.spd_inverse`). Pose tasks run the tasks' own
 error formulas (controllers.task) on symbols too. Refused (CompiledBackendUnsupported naming
 it): pose tasks on one rotation axis (its twist angle), controllers other than ABTTC and AJAC, inverses other than these two, the damped inverse beyond three task axes, the
 physically consistent adaptation (controllers.physical), composite adaptation.
@@ -32,7 +32,8 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from adaptive_tracking.compiled.symbolic import as_objects, lu_solver, spd_inverse
+from adaptive_tracking.compiled.linear_algebra import lu_solver, spd_inverse
+from adaptive_tracking.compiled.symbolic import as_objects
 from adaptive_tracking.controllers.base import jacobian_and_rate_of
 from adaptive_tracking.controllers.inverse import DampedRightInverse, RightInverse
 from adaptive_tracking.exceptions import CompiledBackendUnsupported

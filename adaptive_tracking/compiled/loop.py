@@ -15,9 +15,13 @@ Three functions per (plant structure, controller structure, loop mode):
 
 w holds the exogenous signals of a tick, sampled in Python at exactly the times the Python loop
 samples them: continuous [x_d, x_d', x_d'' at t, t + h/2, t + h; tau_d at t, t + h/2, t + h],
-sampled [x_d, x_d', x_d'' at t; tau_d at each sub-step's t, t + h/2, t + h]. out is [tau
-(saturated), x, x', |x - x_d|^2, J_hat singular at the first evaluation, at any evaluation,
-non-finite torque or rate].
+sampled [x_d, x_d', x_d'' at t; tau_d at each sub-step's t, t + h/2, t + h] (on a pose task
+each reference is [x_d, x_d', x_d'', R_d row by row], x_d' and x_d'' ending with the angular
+velocity and acceleration: `reference_layout`). out is [tau (saturated), x, x', |x - x_d|^2,
+J_hat singular at the first evaluation, at any evaluation, non-finite torque or rate], then on
+a pose task the frame's rotation R row by row. y's configuration q has the plant's nq entries
+(a continuous joint's (cos, sin)); RK4 moves it with the plant's integrate, as
+`simulation.integrator.RK4` does.
 
 Gains, initial estimates (the state), the truth's inertias, friction and effort limits, the
 step and the truth for the Lyapunov function are inputs; what is compiled in is the structure
