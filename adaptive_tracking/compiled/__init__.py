@@ -12,8 +12,8 @@ CasADi SX scalars with symbolic gains (`laws`), on symbolic versions of the same
 are what is compiled. A law changed in Python is a law changed in the compiled backend.
 
 Covered: the URDF-generic control model on position and pose tasks (continuous joints and
-square task Jacobians included), ABTTC and AJAC with RightInverse or DampedRightInverse, the null-space
-posture, the projection, the model's joint terms (armature, viscous, Coulomb
+square task Jacobians included), ABTTC and AJAC with RightInverse or DampedRightInverse, the
+null-space posture, the projection, the model's joint terms (armature, viscous, Coulomb
 columns), the Pinocchio plant with its armature, viscous and tanh Coulomb friction and effort
 limits, any disturbance and trajectory (sampled in Python at the Python loop's times),
 continuous RK4 and sampled mode, divergence, the log and the Lyapunov monitor. Refused with
@@ -24,11 +24,11 @@ paper's analytic model, other controllers.
 
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics, continuous joints' configuration maps), `linear_algebra` (the right inverse's LU and
-Cholesky where the Python path calls LAPACK), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
-`loop` (the step, chunk and Lyapunov functions, the structure key), `cache` (code generation,
-the compiler, the disk cache), `runner` (the simulator's loops driving them), `step` (one
-controller step alone: `OnlineController(..., backend="compiled")`), `export` (that step as
-C99 files, `adaptive-tracking export-c`).
+Cholesky where the Python path calls LAPACK), `models` (control model and plant), `laws`
+(symbolic controllers, gains as inputs), `loop` (the step, chunk and Lyapunov functions, the
+structure key), `cache` (code generation, the compiler, the disk cache), `runner` (the
+simulator's loops driving them), `step` (one controller step alone,
+`OnlineController(..., backend="compiled")`), `export` (that step as C99 files, `adaptive-tracking export-c`).
 
 Cache: see `cache.cache_root()` ($ADAPTIVE_TRACKING_CACHE_DIR, else
 $XDG_CACHE_HOME/adaptive_tracking/compiled); safe to delete.

@@ -12,16 +12,18 @@ they return are the expressions the compiled backend generates C code from.
 Gains are inputs (`gain_vector(controller)` packs a controller's resolved gains in the order of
 the symbols), so one compiled function serves every gain set of a structure.
 
-The null-space posture runs through the same one-solve path as in Python (its q_rest and k0
-are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
-the box compiled in). The damped inverse runs its own formula with its zone test and
-max(d, 0) as if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with
-LAPACK's partial pivoting written in SX (`linear_algebra.lu_solver`), its pivot test recorded like
-the right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
-factorization in SX with LAPACK's test (`linear_algebra.spd_inverse`). Pose tasks run the tasks' own
-error formulas (controllers.task) on symbols too. Refused (CompiledBackendUnsupported naming
-it): pose tasks on one rotation axis (its twist angle), controllers other than ABTTC and AJAC, inverses other than these two, the damped inverse beyond three task axes, the
-physically consistent adaptation (controllers.physical), composite adaptation.
+The null-space posture runs through the same one-solve path as in Python (its q_rest and k0 are
+inputs too, after the gains), and so does the projection (`BoxBounds.project_with`, the box
+compiled in). The damped inverse runs its own formula with its zone test and max(d, 0) as
+if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with LAPACK's
+partial pivoting written in SX (`linear_algebra.lu_solver`), its pivot test recorded like the
+right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
+factorization in SX with LAPACK's test (`linear_algebra.spd_inverse`). Pose tasks run the
+tasks' own error formulas (controllers.task) on symbols too. Refused
+(CompiledBackendUnsupported naming it): pose tasks on one rotation axis (its twist angle),
+controllers other than ABTTC and AJAC, inverses other than these two, the damped inverse beyond
+three task axes, the physically consistent adaptation (controllers.physical), composite
+adaptation.
 """
 
 from __future__ import annotations
@@ -73,7 +75,8 @@ def check_supported(controller) -> None:
             f"the damped inverse on {controller.m} task axes (its adjugate is written for 3)")
     if controller.task.orientation and len(controller.task.rotation_axes) == 1:
         raise CompiledBackendUnsupported(
-            f"pose tasks on one rotation axis (the twist angle about {controller.task.rotation_axes!r})")
+            "pose tasks on one rotation axis (the twist angle about "
+            f"{controller.task.rotation_axes!r})")
     if getattr(controller, "composite", None) is not None:
         raise CompiledBackendUnsupported("composite adaptation (--composite)")
     if getattr(controller, "physical", None) is not None:

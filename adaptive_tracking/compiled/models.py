@@ -117,9 +117,8 @@ class SymbolicControlModel:
         v, a = ca.SX.sym("v", n), ca.SX.sym("a", n)
         columns = dynamic.structure
         model = columns.model
-        chain = JointChain(model)
         half = (dq + v) * 0.5
-        regressor = chain.regressor_difference(q, (half, a, np.array(model.gravity.linear)),
+        regressor = robot.regressor_difference(q, (half, a, np.array(model.gravity.linear)),
                                                (dq - half, ca.SX.zeros(n), None))
         inertia_columns = regressor[:, [int(c) for c in columns.base_inertia]]
         extra_count = self.n_dynamic - int(columns.base_inertia.size)
