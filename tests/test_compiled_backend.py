@@ -728,6 +728,21 @@ def test_vectorized_sampling_matches_sample():
                              for r in map(trajectory.sample, times)])
         got = reference_rows(trajectory, times.tolist())
         assert np.abs(got - expected).max() <= 1e-14 * max(1.0, np.abs(expected).max())
+    # a pose trajectory: the position's sample_many, OrientationReference.sample_many's R_d,
+    # omega_d, omega_d' (a turn about a tilted axis, blended from another start)
+    from adaptive_tracking.references.orientation import OrientationReference, PoseTrajectory
+
+    R0 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    start = np.array([[1.0, 0.0, 0.0], [0.0, 0.6, -0.8], [0.0, 0.8, 0.6]]) @ R0
+    for orientation in (OrientationReference(R0),
+                        OrientationReference(R0, axis=(0.2, -1.0, 0.4), rate=0.7, start=start,
+                                             blend_time=1.0)):
+        pose = PoseTrajectory(circle3, orientation)
+        expected = np.array([np.concatenate((r.x, r.dx, r.ddx, r.rotation.ravel()))
+                             for r in map(pose.sample, times)])
+        got = reference_rows(pose, times.tolist())
+        assert got.shape == (times.size, 3 + 6 + 6 + 9)
+        assert np.abs(got - expected).max() <= 1e-14 * max(1.0, np.abs(expected).max())
     for disturbance in (disturbances.PaperDisturbance(), ScaledPaperDisturbance(np.arange(1, 8)),
                         disturbances.ConstantDisturbance(2.0, 4),
                         disturbances.SinusoidalDisturbance(1.5, 10.0, 3, offset=0.5, phase=0.2)):
