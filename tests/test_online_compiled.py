@@ -48,8 +48,7 @@ def closed_loop(scenario, onlines, ticks, t0=0.0, q=None, dq=None):
     torques = [[] for _ in onlines]
     for tick in range(ticks):
         t = t0 + tick / RATE
-        x, dx = plant.measure(q, dq)
-        measurement = at.Measurement(q, dq, x, dx)
+        measurement = at.Measurement(q, dq, *plant.measure(q, dq))  # (x, dx[, R])
         reference = scenario.placement.reference.sample(t)
         for online, record in zip(onlines, torques):
             record.append(online.step(t, measurement, reference))
@@ -157,6 +156,20 @@ def test_interpreted_damped_step_gives_the_python_torques(interpreted, space_rob
     np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-12)
 
 
+def test_interpreted_pose_step_gives_the_python_torques(interpreted):
+    """A pose task (issue 19's 6-DOF arm, three continuous joints: square, the LU of J_hat) with
+    a turning desired orientation: the measured and desired rotations enter the step."""
+    scenario = build_scenario(ScenarioConfig(
+        robot=TESTS + "fixtures/arm6_spherical_wrist.urdf", frame="hand", task="pose",
+        payload=0.3, param_error=0.2, rate=RATE, orientation_rate=0.2, duration=1.0))
+    python = at.OnlineController(scenario.controller, RATE)
+    compiled = at.OnlineController(scenario.controller, RATE, backend="compiled")
+    (tau_python, tau_compiled), _, _ = closed_loop(scenario, [python, compiled], 100)
+    assert_same(tau_python, tau_compiled)
+    np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-12)
+    assert np.max(np.abs(tau_python)) > 0.01
+
+
 def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot):
     class TruncatedInverse(at.RightInverse):
         """An inverse the compiled laws do not know."""
@@ -165,14 +178,7 @@ def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot
                        space_robot.theta_k0, space_robot.theta_d0, inverse=TruncatedInverse())
     with pytest.raises(CompiledBackendUnsupported, match="the inverse TruncatedInverse"):
         at.OnlineController(unknown, RATE, backend="compiled")
-    # the simulated loop covers pose tasks; the step's inputs hold no rotation yet
-    pose_model = at.PinocchioControlModel(at.load(
-        TESTS + "fixtures/arm6_spherical_wrist.urdf", frame="hand",
-        task="pose"))
-    pose = at.ABTTC(pose_model, None, pose_model.nominal_kinematic_parameters(),
-                    pose_model.nominal_dynamic_parameters())
-    with pytest.raises(CompiledBackendUnsupported, match="pose tasks in the compiled controller"):
-        at.OnlineController(pose, RATE, backend="compiled")
+
     with pytest.raises(ParameterError, match="backend='fast': choose one of python, compiled"):
         at.OnlineController(space_robot.controller, RATE, backend="fast")
 

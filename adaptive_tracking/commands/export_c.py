@@ -11,8 +11,8 @@ at all (`io.outputs.OutputDirectory`): PREFIX.c and PREFIX.h (the step and the i
 CasADi's generated code of the controller's own laws, needing only libm), PREFIX_data.h (gains,
 initial estimates, period, work sizes, an example measurement), example.c (a harness),
 layout.json (inputs and outputs: order, sizes, names, units) and README.md (compile lines);
-`adaptive_tracking.compiled.export` says more. Refused with one line what the compiled step
-does not cover (pose tasks, continuous joints: the step's q holds N joint coordinates).
+`adaptive_tracking.compiled.export` says more. Refused with one line what the export does not
+cover (pose tasks, continuous joints: its layout holds N joint coordinates and no rotation).
 """
 
 from __future__ import annotations

@@ -19,8 +19,8 @@ limits, any disturbance and trajectory (sampled in Python at the Python loop's t
 continuous RK4 and sampled mode, divergence, the log and the Lyapunov monitor. Refused with
 CompiledBackendUnsupported naming the feature: pose tasks on one rotation axis, the MuJoCo
 plant, the truth's soft (stiction) Coulomb model, the camera model, the damped inverse beyond
-three task axes, pose tasks in the controller step and continuous joints in the C export, the
-paper's analytic model, other controllers.
+three task axes, pose tasks and continuous joints in the C export, the paper's analytic model,
+other controllers.
 
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics, continuous joints' configuration maps), `linear_algebra` (the right inverse's LU and

@@ -336,6 +336,8 @@ def export_c(controller, directory, prefix: str | None = None, period: float = 1
     if controller.nq != controller.n:
         # the harness and the layout read q as N joint coordinates
         raise CompiledBackendUnsupported("continuous joints in the C export")
+    if controller.task.orientation:  # the layout and the harness hold no rotation
+        raise CompiledBackendUnsupported("pose tasks in the C export")
     if not (np.isfinite(period) and period > 0):
         raise ParameterError(f"period={period!r} must be a positive number of seconds")
     functions = build_step_functions(controller, prefix)

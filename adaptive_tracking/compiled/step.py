@@ -7,7 +7,9 @@
 symbols (the same law methods the compiled loop evaluates, through `laws.symbolic_controller`:
 no second copy of the laws), tau unsaturated, the state rate, and the forward-Euler update
 state_next = state + h rate. reference is [x_d, x_d', x_d''] (3m); flags is [J_hat singular,
-tau or rate not finite] (1.0 where true). `initial_state` is the controller's own
+tau or rate not finite] (1.0 where true). On a pose task x and x_d hold the position rows, x',
+x_d', x_d'' the m velocity rows, the reference ends with R_d row by row and the step takes the
+measured rotation R (row by row) as a last input (the C export refuses pose tasks). `initial_state` is the controller's own
 `initial_state` on symbolic initial estimates and gains (ABTTC's mu(0), nu(0) are gains).
 
 Gains are inputs in the order of `laws.gain_vector`, so one function serves every gain set of a
@@ -47,7 +49,7 @@ from adaptive_tracking.compiled.models import SymbolicControlModel, check_model_
 from adaptive_tracking.compiled.runner import singular_message
 from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
-from adaptive_tracking.exceptions import CompiledBackendUnsupported, SingularJacobianError
+from adaptive_tracking.exceptions import SingularJacobianError
 
 STEP_VERSION = 1
 STEP_INPUTS = ("state", "gains", "q", "dq", "x", "dx", "reference", "h")
@@ -62,8 +64,6 @@ def check_step_supported(controller) -> None:
     """CompiledBackendUnsupported for what the compiled laws do not cover (before any work)."""
     check_model_supported(controller.model)
     check_supported(controller)
-    if controller.task.orientation:  # the step's inputs hold no rotation
-        raise CompiledBackendUnsupported("pose tasks in the compiled controller step")
 
 
 def step_structure(controller) -> dict:
@@ -77,16 +77,25 @@ def build_step_functions(controller, prefix: str = "at") -> dict[str, ca.Functio
     check_step_supported(controller)
     clone, gains, recorder = symbolic_controller(controller, SymbolicControlModel(controller.model))
     n, m = controller.n, controller.m
+    # a pose task: x and x_d hold the position rows, x' the velocity rows, and the rotations
+    # R (measured) and R_d (ending the reference) come row by row
+    pose = bool(controller.task.orientation)
+    mp = controller.task.m_position if pose else m
     ns = controller.initial_state().size
     state = ca.SX.sym("state", ns)
     q, dq = ca.SX.sym("q", controller.nq), ca.SX.sym("dq", n)  # q: a configuration
-    x, dx = ca.SX.sym("x", m), ca.SX.sym("dx", m)
-    reference = ca.SX.sym("reference", 3 * m)
+    x, dx = ca.SX.sym("x", mp), ca.SX.sym("dx", m)
+    reference = ca.SX.sym("reference", mp + 2 * m + (9 if pose else 0))
+    rotation = ca.SX.sym("rotation", 9 if pose else 0)
     h = ca.SX.sym("h")
     values = as_objects(reference)
+    end = mp + 2 * m
+    measured = as_objects(rotation).reshape(3, 3) if pose else None
+    desired = values[end:end + 9].reshape(3, 3) if pose else None
     tau, rate = clone.output(0.0, Measurement(as_objects(q), as_objects(dq), as_objects(x),
-                                              as_objects(dx)),
-                             Reference(values[:m], values[m:2 * m], values[2 * m:]),
+                                              as_objects(dx), measured),
+                             Reference(values[:mp], values[mp:mp + m], values[mp + m:end],
+                                       desired),
                              as_objects(state))
     singular = recorder.take()
     tau, rate = as_sx(tau), as_sx(rate)
@@ -96,8 +105,10 @@ def build_step_functions(controller, prefix: str = "at") -> dict[str, ca.Functio
     merged = ca.cse(ca.vertcat(*outputs))
     sizes = np.cumsum([0] + [o.numel() for o in outputs])
     outputs = [merged[sizes[i]:sizes[i + 1]] for i in range(len(outputs))]
-    step = ca.Function(f"{prefix}_step", [state, gains, q, dq, x, dx, reference, h], outputs,
-                       list(STEP_INPUTS), list(STEP_OUTPUTS))
+    # (the C export's signature; a pose task's step takes the measured rotation last)
+    step = ca.Function(f"{prefix}_step", [state, gains, q, dq, x, dx, reference, h]
+                       + ([rotation] if pose else []), outputs,
+                       list(STEP_INPUTS) + (["rotation"] if pose else []), list(STEP_OUTPUTS))
 
     # the initial state from symbolic estimates and gains, by the controller's own method
     theta_k0 = ca.SX.sym("theta_k0", controller.n_kinematic)
@@ -109,7 +120,7 @@ def build_step_functions(controller, prefix: str = "at") -> dict[str, ca.Functio
     # the same expressions with the per-call inputs packed in one vector, for the Python
     # caller: one copy in instead of six (OnlineController's compiled backend)
     packed = ca.Function(f"{prefix}_packed_step",
-                         [ca.vertcat(state, q, dq, x, dx, reference), gains, h], outputs,
+                         [ca.vertcat(state, q, dq, x, dx, reference, rotation), gains, h], outputs,
                          ["packed", "gains", "h"], list(STEP_OUTPUTS))
     return {step.name(): step, initial_state.name(): initial_state, packed.name(): packed}
 
@@ -167,6 +178,7 @@ class CompiledStep:
     def __init__(self, controller) -> None:
         self.function, self.info = prepare_step(controller)
         self._singular = singular_message(controller)
+        self._pose = bool(controller.task.orientation)
         n = controller.n
         ns = controller.initial_state().size
         self._buffer, self._evaluate = self.function.buffer()
@@ -181,8 +193,13 @@ class CompiledStep:
             self._buffer.set_res(index, memoryview(array))
 
     def __call__(self, t, measurement, reference, state):
-        np.concatenate((state, measurement.q, measurement.dq, measurement.x, measurement.dx,
-                        reference.x, reference.dx, reference.ddx), out=self._packed)
+        if self._pose:
+            np.concatenate((state, measurement.q, measurement.dq, measurement.x, measurement.dx,
+                            reference.x, reference.dx, reference.ddx, reference.rotation.ravel(),
+                            measurement.rotation.ravel()), out=self._packed)
+        else:
+            np.concatenate((state, measurement.q, measurement.dq, measurement.x, measurement.dx,
+                            reference.x, reference.dx, reference.ddx), out=self._packed)
         self._evaluate()
         if self._flags[0]:
             raise SingularJacobianError(self._singular)
