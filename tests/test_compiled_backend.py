@@ -309,6 +309,8 @@ POSE_CASES = [
     pytest.param(POSE_ARM, "pose", "abttc", None, id="arm6-pose-abttc-continuous"),
     pytest.param(str(Path(POSE_ARM).with_name("arm6_spherical_wrist.urdf")), "pose", "ajac",
                  1000.0, id="arm6-spherical-pose-ajac-sampled"),
+    # one rotation axis (the planar arm's yaw, its twist angle): a square 3 x 3 task
+    pytest.param("space_robot_2link", "xyrz", "ajac", 1000.0, id="planar-xyrz-ajac-sampled"),
     # two rotation axes on a redundant arm with its null-space posture: a 5 x 5 J J^T
     pytest.param("panda", "xyzrxry", "ajac", 1000.0, id="panda-xyzrxry-ajac-sampled",
                  marks=pytest.mark.slow),  # 4-7 s
@@ -622,7 +624,6 @@ def refused(scenario_or_arguments) -> str:
 def test_refusals_name_the_feature(interpreted):
     from adaptive_tracking.experiments.paper import paper_setup
     from adaptive_tracking.controllers.inverse import RightInverse
-    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
     from adaptive_tracking.simulation.sensors import camera_model
 
     setup = paper_setup(1)
@@ -645,10 +646,6 @@ def test_refusals_name_the_feature(interpreted):
     camera = camera_model(100.0, 0.0, 0.0, seed=0)
     assert "camera" in refused(run(setup.controller("abttc"), mode="sampled", rate=500.0,
                                    measurement_model=camera))
-    yaw = build_scenario(ScenarioConfig(robot="space_robot_2link", task="xyrz", duration=0.1))
-    assert "pose tasks on one rotation axis" in refused(lambda: simulate(
-        yaw.plant, yaw.controller, yaw.placement.reference, 0.01, q0=yaw.placement.q0,
-        backend="compiled"))
 
 
 def test_soft_coulomb_truth_and_mujoco_are_refused(interpreted):
@@ -754,8 +751,8 @@ def test_vectorized_sampling_matches_sample():
 @pytest.mark.parametrize("argv, feature", [
     (["paper", "--case", "1", "--model", "analytic", "--duration", "0.5"],
      "SpaceRobotAnalyticModel"),
-    (["run", "space_robot_2link", "--task", "xyrz", "--duration", "0.5"],
-     "pose tasks on one rotation axis"),
+    (["run", "space_robot_2link", "--adaptation", "physical", "--duration", "0.5"],
+     "physically consistent adaptation"),
     (["run", "space_robot_2link", "--duration", "0.5", "--rate", "500", "--camera-rate", "100"],
      "camera"),
 ])

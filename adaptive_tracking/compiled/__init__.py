@@ -17,10 +17,9 @@ null-space posture, the projection, the model's joint terms (armature, viscous, 
 columns), the Pinocchio plant with its armature, viscous and tanh Coulomb friction and effort
 limits, any disturbance and trajectory (sampled in Python at the Python loop's times),
 continuous RK4 and sampled mode, divergence, the log and the Lyapunov monitor. Refused with
-CompiledBackendUnsupported naming the feature: pose tasks on one rotation axis, the MuJoCo
-plant, the truth's soft (stiction) Coulomb model, the camera model, the damped inverse beyond
-three task axes, pose tasks and continuous joints in the C export, the paper's analytic model,
-other controllers.
+CompiledBackendUnsupported naming the feature: the MuJoCo plant, the truth's soft (stiction)
+Coulomb model, the camera model, the damped inverse beyond three task axes, pose tasks and
+continuous joints in the C export, the paper's analytic model, other controllers.
 
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics, continuous joints' configuration maps), `linear_algebra` (the right inverse's LU and

@@ -19,9 +19,9 @@ if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with
 partial pivoting written in SX (`linear_algebra.lu_solver`), its pivot test recorded like the
 right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
 factorization in SX with LAPACK's test (`linear_algebra.spd_inverse`). Pose tasks run the
-tasks' own error formulas (controllers.task) on symbols too. Refused
-(CompiledBackendUnsupported naming it): pose tasks on one rotation axis (its twist angle),
-controllers other than ABTTC and AJAC, inverses other than these two, the damped inverse beyond
+tasks' own error formulas (controllers.task) on symbols too (a one-axis task's twist angle by
+CasADi's atan2). Refused (CompiledBackendUnsupported naming it): controllers other than ABTTC
+and AJAC, inverses other than these two, the damped inverse beyond
 three task axes, the physically consistent adaptation (controllers.physical), composite
 adaptation.
 """
@@ -73,10 +73,6 @@ def check_supported(controller) -> None:
     if type(controller.inverse) is DampedRightInverse and controller.m > 3:
         raise CompiledBackendUnsupported(
             f"the damped inverse on {controller.m} task axes (its adjugate is written for 3)")
-    if controller.task.orientation and len(controller.task.rotation_axes) == 1:
-        raise CompiledBackendUnsupported(
-            "pose tasks on one rotation axis (the twist angle about "
-            f"{controller.task.rotation_axes!r})")
     if getattr(controller, "composite", None) is not None:
         raise CompiledBackendUnsupported("composite adaptation (--composite)")
     if getattr(controller, "physical", None) is not None:
@@ -135,6 +131,10 @@ def symbolic_controller(controller, model):
     else:  # the damped inverse's zone test and max(d, 0) select both ways
         inverse.choose = choose_symbolically
     clone.inverse = inverse
+    if hasattr(controller.task, "arctan2"):  # a one-axis task's twist angle: CasADi's atan2
+        task = copy.copy(controller.task)
+        task.arctan2 = _atan2
+        clone.task = task
     clone._jacobian_and_rate = jacobian_and_rate_of(model)
     # the posture's pull on continuous joints: the symbolic model's difference, not the numeric
     clone._difference = model.difference if clone.nq != clone.n else None
@@ -163,6 +163,10 @@ def _select(condition, a, b):
 def _scalar(value):
     return ca.SX(np.asarray(value, dtype=object).ravel()[0] if isinstance(value, np.ndarray)
                  else value)
+
+
+def _atan2(y, x) -> np.ndarray:
+    return _elementwise(ca.atan2, y, x)
 
 
 def _elementwise(function, *arrays) -> np.ndarray:

@@ -195,6 +195,9 @@ class SubsetPoseTask(PoseTask):
         self._selected = [_AXIS[a] for a in self.rotation_axes]
         self.m_task = self.m_position + len(self._selected)
         self._axis = np.eye(3)[self._selected[0]]
+        # the one-axis twist angle's atan2 (elementwise on one-entry arrays); the compiled
+        # backend gives its copy of the task CasADi's
+        self.arctan2 = np.arctan2
 
     def kinematic_rows(self, Y_k):
         """Y_k's task rows: the position rows and as many (zero) orientation rows as tracked."""
@@ -209,18 +212,20 @@ class SubsetPoseTask(PoseTask):
         if len(self._selected) == 2:
             rows = self._selected
             return E[rows], E_rate[rows], sigma[rows]
-        a = self._axis
+        # the scalars N, D, Q and their rates as one-entry arrays (the same operations): the
+        # compiled backend's symbols then broadcast as numbers do
+        a = self._axis[None, :]
         N = a @ sigma
-        D = 0.5 * (1.0 + R_e[0, 0] + R_e[1, 1] + R_e[2, 2])
+        D = 0.5 * (1.0 + R_e[0:1, 0] + R_e[1:2, 1] + R_e[2:3, 2])
         Q = N * N + D * D
         sigma_rate = E @ omega_e
         N_rate = a @ sigma_rate
-        D_rate = -omega_e @ sigma
+        D_rate = (-omega_e)[None, :] @ sigma
         Q_rate = 2.0 * (N * N_rate + D * D_rate)
-        g = 2.0 * (D * (E.T @ a) + N * sigma) / Q
-        g_rate = 2.0 * (D_rate * (E.T @ a) + D * (E_rate.T @ a) + N_rate * sigma
+        g = 2.0 * (D * (E.T @ a[0]) + N * sigma) / Q
+        g_rate = 2.0 * (D_rate * (E.T @ a[0]) + D * (E_rate.T @ a[0]) + N_rate * sigma
                         + N * sigma_rate) / Q - g * (Q_rate / Q)
-        return g[None, :], g_rate[None, :], np.array([2.0 * np.arctan2(N, D)])
+        return g[None, :], g_rate[None, :], 2.0 * self.arctan2(N, D)
 
     def errors(self, measurement, reference):
         """(z1, z1', r, r', aux) of the subset (module docstring); aux = (G, G') scaled."""
