@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,17 @@ from adaptive_tracking.exceptions import CompiledBackendUnsupported
 from adaptive_tracking.simulation import simulate
 
 ROBOTS = tuple(robots.registered_robots())
+# the 5-DOF fixture: a continuous elbow ((cos, sin), nq = n + 1), a prismatic forearm
+CONTINUOUS_ARM = str(Path(__file__).parent / "fixtures" / "arm5_continuous_prismatic.urdf")
+
+
+# a 6-DOF arm with three continuous joints (issue 19's light wrist): a square pose task
+POSE_ARM = str(Path(__file__).parent / "fixtures" / "arm6_offset_wrist.urdf")
+
+
+def load_robot(robot, task=None):
+    frame = {CONTINUOUS_ARM: "tool", POSE_ARM: "hand"}.get(robot)
+    return robots.load(robot, frame=frame, task=task) if frame else robots.load(robot, task=task)
 TOLERANCE = 1e-9
 COMPARED = ("t", "q", "dq", "x", "dx", "x_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov")
 
@@ -111,7 +123,7 @@ def run_both(scenario, **overrides):
 # ------------------------------------------------------------------ the symbolic rebuild
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("robot", ROBOTS + (CONTINUOUS_ARM,))
 def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
     import pinocchio as pin
 
@@ -121,11 +133,11 @@ def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
         dynamic_parameters,
     )
 
-    loaded = robots.load(robot)
+    loaded = load_robot(robot)
     model, data = loaded.model, loaded.model.createData()
     chain = JointChain(model)
     n = model.nv
-    q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
+    q, v, a = casadi.SX.sym("q", model.nq), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
     parameters = casadi.SX.sym("pi", 10 * (model.njoints - 1))
     gravity = np.array(model.gravity.linear)
     regressor = casadi.Function("Y", [q, v, a], [casadi.jacobian(
@@ -152,19 +164,82 @@ def test_symbolic_dynamics_and_kinematics_match_pinocchio(robot):
         assert np.abs(position.ravel() - data.oMf[loaded.frame_id].translation).max() <= 1e-14
 
 
+def test_configuration_maps_of_a_continuous_joint_are_pinocchios():
+    """JointChain's configuration_rate, integrate and difference against Pinocchio on the
+    continuous fixture, with (cos, sin) pairs off the unit circle (as RK4 stages leave them):
+    the rotation uses the pair as it is, as Pinocchio's does."""
+    import pinocchio as pin
+
+    from adaptive_tracking.compiled.symbolic import JointChain
+
+    loaded = load_robot(CONTINUOUS_ARM)
+    model, data = loaded.model, loaded.model.createData()
+    assert model.nq == model.nv + 1
+    chain = JointChain(model)
+    q, q1 = casadi.SX.sym("q", model.nq), casadi.SX.sym("q1", model.nq)
+    v = casadi.SX.sym("v", model.nv)
+    maps = casadi.Function("maps", [q, v, q1], [
+        chain.frame_position(q, loaded.frame_id), chain.configuration_rate(q, v),
+        chain.integrate(q, v), chain.difference(q, q1)])
+    rng = np.random.default_rng(4)
+    elbow = int(model.joints[model.getJointId("elbow")].idx_q)
+    for q0, target in zip(loaded_configurations(loaded, rng), loaded_configurations(loaded, rng)):
+        q0[elbow:elbow + 2] *= 1.0 + 1e-3 * rng.standard_normal()
+        velocity = rng.standard_normal(model.nv)
+        position, _, moved, _ = (np.array(x).ravel() for x in maps(q0, velocity, target))
+        pin.framesForwardKinematics(model, data, q0)
+        assert np.abs(position - data.oMf[loaded.frame_id].translation).max() <= 1e-15
+        assert np.abs(moved - pin.integrate(model, q0, velocity)).max() <= 1e-15
+        # on the circle (where the state lives): the rate is d/dh integrate(q, h v) at h = 0,
+        # and the difference Pinocchio's
+        unit = pin.integrate(model, pin.neutral(model), pin.difference(
+            model, pin.neutral(model), q0))
+        _, rate, _, difference = (np.array(x).ravel() for x in maps(unit, velocity, target))
+        h = 1e-6
+        expected_rate = (pin.integrate(model, unit, h * velocity)
+                         - pin.integrate(model, unit, -h * velocity)) / (2 * h)
+        assert np.abs(rate - expected_rate).max() <= 1e-9
+        assert np.abs(difference - pin.difference(model, unit, target)).max() <= 1e-10
+
+
+def test_symbolic_pose_measurement_is_the_plants():
+    """SymbolicPlant's measure and measure_pose against PinocchioPlant.measure on a pose task
+    of the continuous 6-DOF arm, its tool moved: position rows, [v; omega] and R."""
+    from adaptive_tracking.compiled.models import SymbolicPlant
+    from adaptive_tracking.simulation.plant import PinocchioPlant
+
+    loaded = load_robot(POSE_ARM, "pose")
+    plant = PinocchioPlant.from_loaded(loaded)
+    plant.model.frames[plant.frame_id].placement.translation = np.array([0.01, -0.02, 0.05])
+    symbolic = SymbolicPlant(plant)
+    parameters = SymbolicPlant.parameter_vector(plant)
+    rng = np.random.default_rng(6)
+    for q in loaded_configurations(loaded, rng):
+        dq = rng.standard_normal(plant.n)
+        x, dx, R = plant.measure(q, dq)
+        sx, sdx = (np.array(v).ravel() for v in symbolic.measure(q, dq, parameters))
+        omega, rows = (np.array(v).ravel() for v in symbolic.measure_pose(q, dq))
+        assert np.abs(sx - x).max() <= 1e-15
+        assert np.abs(np.concatenate((sdx, omega)) - dx).max() <= 1e-13 * np.abs(dx).max()
+        assert np.abs(rows.reshape(3, 3) - R).max() <= 1e-15
+
+
 def loaded_configurations(loaded, rng, count=3):
     from adaptive_tracking.model.joint_coordinates import JointCoordinates
 
     return JointCoordinates(loaded.model).random_configurations(count, seed=int(rng.integers(100)))
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
-def test_symbolic_control_model_matches_the_urdf_model(robot):
+@pytest.mark.parametrize("robot, task", [(robot, None) for robot in ROBOTS] + [
+    (CONTINUOUS_ARM, None), ("panda", "pose"), (POSE_ARM, "pose")])
+def test_symbolic_control_model_matches_the_urdf_model(robot, task):
+    """Y_k, J_hat, its rate and Y_d; on a pose task with the angular rows of J_hat and the
+    zero orientation rows of Y_k."""
     from adaptive_tracking.compiled.models import SymbolicControlModel
     from adaptive_tracking.model.dynamics import JointTerms
     from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
 
-    loaded = robots.load(robot)
+    loaded = load_robot(robot, task)
     model = PinocchioControlModel(loaded, unknown_tool_offset=True, joint_terms=JointTerms())
     symbolic = SymbolicControlModel(model)
     rng = np.random.default_rng(5)
@@ -210,6 +285,185 @@ def test_null_space_posture_agrees(interpreted, controller, mode_rate):
     assert scenario.controller.posture is not None
     python, compiled = run_both(scenario)
     assert_equivalent(python, compiled)
+
+
+@pytest.mark.parametrize("controller, mode_rate", [("abttc", None), ("ajac", 1000.0)],
+                         ids=["abttc-continuous", "ajac-sampled"])
+def test_continuous_joints_agree(interpreted, controller, mode_rate):
+    """The continuous fixture as `run` sets it up (null-space posture pulling the elbow the
+    short way, joint-limit term): the loop integrates (cos, sin) on the circle and logs
+    readable angles, as the Python path does."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig.for_arm(
+        CONTINUOUS_ARM, frame="tool", controller=controller, duration=0.33, rate=mode_rate,
+        payload=0.3, param_error=0.2, disturbance="paper"))
+    assert scenario.plant.nq == scenario.plant.n + 1 and scenario.controller.posture is not None
+    python, compiled = run_both(scenario)
+    assert not python.diverged and python.q.shape[1] == scenario.plant.n
+    assert_equivalent(python, compiled)
+
+
+POSE_CASES = [
+    # a square pose task with three continuous joints: the LU of a 6 x 6 J_hat
+    pytest.param(POSE_ARM, "pose", "abttc", None, id="arm6-pose-abttc-continuous"),
+    pytest.param(str(Path(POSE_ARM).with_name("arm6_spherical_wrist.urdf")), "pose", "ajac",
+                 1000.0, id="arm6-spherical-pose-ajac-sampled"),
+    # one rotation axis (the planar arm's yaw, its twist angle): a square 3 x 3 task
+    pytest.param("space_robot_2link", "xyrz", "ajac", 1000.0, id="planar-xyrz-ajac-sampled"),
+    # two rotation axes on a redundant arm with its null-space posture: a 5 x 5 J J^T
+    pytest.param("panda", "xyzrxry", "ajac", 1000.0, id="panda-xyzrxry-ajac-sampled",
+                 marks=pytest.mark.slow),  # 4-7 s
+    pytest.param("panda", "pose", "abttc", None, id="panda-pose-abttc-continuous",
+                 marks=pytest.mark.slow),  # 7 s: a 6 x 6 J J^T by Cholesky
+]
+
+
+@pytest.mark.parametrize("robot, task, controller, mode_rate", POSE_CASES)
+def test_pose_tasks_agree(interpreted, robot, task, controller, mode_rate):
+    """Pose tasks with a turning desired orientation (0.2 rad/s, blended from the rest pose):
+    the orientation rows of both laws, R_d sampled in Python, the logged rotations and
+    orientation error."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    frame = {POSE_ARM: "hand"}.get(robot, "hand" if robot.endswith(".urdf") else None)
+    scenario = build_scenario(ScenarioConfig.for_arm(
+        robot, frame=frame, task=task, controller=controller, duration=0.33, rate=mode_rate,
+        payload=0.3, param_error=0.2, disturbance="paper", orientation_rate=0.2,
+        truth_friction="none"))
+    assert scenario.controller.task.orientation
+    python, compiled = run_both(scenario)
+    assert not python.diverged
+    assert_equivalent(python, compiled)
+    for key in ("rotation", "rotation_d", "orientation_error"):
+        assert relative_difference(python.extras[key], compiled.extras[key]) <= TOLERANCE, key
+    assert python.extras["orientation_error"].max() > 1e-3  # an orientation error to track
+
+
+def _with_inverse(scenario, inverse):
+    built = registry.get(scenario.config.controller).build(
+        scenario.control_model, scenario.controller.gains, scenario.theta_k0, scenario.theta_d0,
+        inverse=inverse, posture=scenario.controller.posture)
+    return dataclasses.replace(scenario, controller=built)
+
+
+@pytest.mark.parametrize("robot, controller, mode_rate, w0", [
+    ("ur5", "abttc", None, 0.2), ("space_robot_2link", "ajac", 1000.0, 1.5)])
+def test_damped_inverse_agrees_inside_and_outside_its_zone(interpreted, robot, controller,
+                                                           mode_rate, w0):
+    """The damped inverse with w0 chosen so that det(J_hat J_hat^T) crosses w0^2 during the run
+    (ur5 from 0.029 to 0.043 against 0.04, with the default null-space posture; the space robot
+    from 1.8 to 4.5 against 2.25): damped ticks, undamped ticks and the ramp's rate."""
+    from adaptive_tracking.controllers.inverse import DampedRightInverse
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig(
+        robot=robot, controller=controller, duration=0.33, rate=mode_rate, payload=0.3,
+        param_error=0.2, disturbance="paper"))
+    scenario = _with_inverse(scenario, DampedRightInverse(w0=w0, lambda_max=0.1))
+    python, compiled = run_both(scenario)
+    model = scenario.control_model
+    d = [np.linalg.det(J @ J.T) for J in (model.jacobian(q, theta) for q, theta in
+                                          zip(python.q, python.theta_k_hat))]
+    assert min(d) < w0**2 < max(d)
+    assert_equivalent(python, compiled)
+
+
+@pytest.mark.parametrize("mode_rate", [None, 1000.0], ids=["continuous", "sampled"])
+def test_square_task_jacobian_agrees(interpreted, tmp_path, mode_rate):
+    """A 3-joint arm on a 3-axis position task: J_hat is square, the right inverse its LU
+    (partial pivoting written in SX on the compiled side)."""
+    from random_chains import TOOL_FRAME, write_random_chain
+
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    path = write_random_chain(tmp_path, 2, joints=3, prismatic_probability=0.0)
+    scenario = build_scenario(ScenarioConfig(
+        robot=str(path), frame=TOOL_FRAME, controller="ajac" if mode_rate else "abttc",
+        duration=0.33, rate=mode_rate, payload=0.3, param_error=0.2, disturbance="paper",
+        size=0.03))
+    assert scenario.controller.m == scenario.controller.n == 3
+    python, compiled = run_both(scenario)
+    assert not python.diverged
+    assert_equivalent(python, compiled)
+
+
+def test_symbolic_lu_is_lapacks_with_its_singularity_test():
+    """`symbolic.lu_solver` against `controllers.inverse.lu_solver`: the same solution and the
+    same refusal, on random, badly scaled, permuted-triangular (ties and zero pivots) and
+    rank-deficient matrices of 1 to 7 rows."""
+    from adaptive_tracking.compiled.laws import SingularityRecorder
+    from adaptive_tracking.compiled.linear_algebra import lu_solver
+    from adaptive_tracking.compiled.symbolic import as_objects, as_sx
+    from adaptive_tracking.controllers.inverse import lu_solver as lapack_solver
+    from adaptive_tracking.exceptions import SingularJacobianError
+
+    rng = np.random.default_rng(8)
+    refusals = 0
+    for n in range(1, 8):
+        J, b = casadi.SX.sym("J", n, n), casadi.SX.sym("b", n)
+        recorder = SingularityRecorder()
+        entries = np.empty((n, n), dtype=object)  # as_objects makes a 1 x 1 matrix 1-D
+        for i in range(n):
+            for j in range(n):
+                entries[i, j] = J[i, j]
+        solution = as_sx(lu_solver(entries, 1e-12, recorder)(as_objects(b)))
+        solve = casadi.Function("solve", [J, b], [solution, recorder.take()])
+        for kind in range(4):
+            A = rng.standard_normal((n, n)) * np.exp(rng.uniform(-3, 3, (n, 1)))
+            if kind == 1:
+                A = np.triu(np.round(A))[rng.permutation(n)]
+            elif kind == 2 and n > 1:
+                A[:, -1] = A[:, :-1] @ rng.standard_normal(n - 1)
+            rhs = rng.standard_normal(n)
+            got, singular = (np.array(v).ravel() for v in solve(A, rhs))
+            try:
+                expected = lapack_solver(A, 1e-12)(rhs)
+            except SingularJacobianError:
+                assert singular[0] == 1.0
+                refusals += 1
+                continue
+            assert singular[0] == 0.0
+            assert np.abs(got - expected).max() <= 1e-10 * max(1.0, np.abs(expected).max())
+    assert refusals >= 6
+
+
+def test_symbolic_spd_inverse_is_lapacks_with_its_singularity_test():
+    """`symbolic.spd_inverse` (Cholesky in SX beyond 3 rows) against
+    `controllers.inverse.spd_inverse` (LAPACK's potrf/potri there) on J J^T of 4 to 6 rows,
+    well posed, nearly rank-deficient and rank-deficient: the same inverse, the same refusal."""
+    from adaptive_tracking.compiled.laws import SingularityRecorder
+    from adaptive_tracking.compiled.linear_algebra import spd_inverse
+    from adaptive_tracking.compiled.symbolic import as_objects, as_sx
+    from adaptive_tracking.controllers.inverse import spd_inverse as lapack_inverse
+    from adaptive_tracking.exceptions import SingularJacobianError
+
+    rng = np.random.default_rng(9)
+    refusals = 0
+    for m in (4, 5, 6):
+        A = casadi.SX.sym("A", m, m)
+        recorder = SingularityRecorder()
+        inverse = as_sx(spd_inverse(as_objects(A), 1e-12, recorder))
+        function = casadi.Function("inverse", [A], [inverse, recorder.take()])
+        for kind in range(4):
+            J = rng.standard_normal((m, m + 1))
+            if kind == 1:
+                J[-1] = J[0] + 1e-5 * rng.standard_normal(m + 1)
+            elif kind == 2:
+                J[-1] = J[0] - J[1]
+            a = J @ J.T
+            got, singular = (np.array(v) for v in function(a))
+            try:
+                expected = lapack_inverse(a, 1e-12)
+            except SingularJacobianError:
+                assert singular.item() == 1.0
+                refusals += 1
+                continue
+            assert singular.item() == 0.0
+            # two backward-stable inverses agree to cond(A) times the rounding unit
+            bound = 1e-14 * np.linalg.cond(a) * np.abs(expected).max()
+            assert np.abs(got - expected).max() <= bound
+    assert refusals >= 3
 
 
 def test_projection_formula_for_symbols_is_the_numeric_one():
@@ -369,26 +623,25 @@ def refused(scenario_or_arguments) -> str:
 
 def test_refusals_name_the_feature(interpreted):
     from adaptive_tracking.experiments.paper import paper_setup
-    from adaptive_tracking.controllers.inverse import DampedRightInverse
-    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+    from adaptive_tracking.controllers.inverse import RightInverse
+
     setup = paper_setup(1)
 
     def run(controller, plant=setup.plant, **extra):
         return lambda: simulate(plant, controller, setup.trajectory, 0.01, q0=setup.q0,
                                 backend="compiled", **extra)
 
+    class TruncatedInverse(RightInverse):
+        """An inverse the compiled laws do not know."""
+
     build = registry.get("abttc").build
-    assert "DampedRightInverse" in refused(run(build(
+    assert "TruncatedInverse" in refused(run(build(
         setup.control_model, setup.abttc_gains, setup.theta_k0, setup.theta_d0,
-        inverse=DampedRightInverse())))
+        inverse=TruncatedInverse())))
     analytic = paper_setup(1, "analytic")
     assert "SpaceRobotAnalyticModel" in refused(
         lambda: simulate(analytic.plant, analytic.controller("abttc"), analytic.trajectory, 0.01,
                          q0=analytic.q0, backend="compiled"))
-    pose = build_scenario(ScenarioConfig(robot="panda", task="pose", duration=0.1))
-    assert "pose tasks" in refused(lambda: simulate(
-        pose.plant, pose.controller, pose.placement.reference, 0.01, q0=pose.placement.q0,
-        backend="compiled"))
 
 
 def test_unknown_backend_is_refused():
@@ -452,6 +705,21 @@ def test_vectorized_sampling_matches_sample():
                              for r in map(trajectory.sample, times)])
         got = reference_rows(trajectory, times.tolist())
         assert np.abs(got - expected).max() <= 1e-14 * max(1.0, np.abs(expected).max())
+    # a pose trajectory: the position's sample_many, OrientationReference.sample_many's R_d,
+    # omega_d, omega_d' (a turn about a tilted axis, blended from another start)
+    from adaptive_tracking.references.orientation import OrientationReference, PoseTrajectory
+
+    R0 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    start = np.array([[1.0, 0.0, 0.0], [0.0, 0.6, -0.8], [0.0, 0.8, 0.6]]) @ R0
+    for orientation in (OrientationReference(R0),
+                        OrientationReference(R0, axis=(0.2, -1.0, 0.4), rate=0.7, start=start,
+                                             blend_time=1.0)):
+        pose = PoseTrajectory(circle3, orientation)
+        expected = np.array([np.concatenate((r.x, r.dx, r.ddx, r.rotation.ravel()))
+                             for r in map(pose.sample, times)])
+        got = reference_rows(pose, times.tolist())
+        assert got.shape == (times.size, 3 + 6 + 6 + 9)
+        assert np.abs(got - expected).max() <= 1e-14 * max(1.0, np.abs(expected).max())
     for disturbance in (disturbances.PaperDisturbance(), ScaledPaperDisturbance(np.arange(1, 8)),
                         disturbances.ConstantDisturbance(2.0, 4),
                         disturbances.SinusoidalDisturbance(1.5, 10.0, 3, offset=0.5, phase=0.2)):
@@ -463,7 +731,8 @@ def test_vectorized_sampling_matches_sample():
 @pytest.mark.parametrize("argv, feature", [
     (["paper", "--case", "1", "--model", "analytic", "--duration", "0.5"],
      "SpaceRobotAnalyticModel"),
-    (["run", "panda", "--task", "pose", "--duration", "0.5"], "pose tasks"),
+    (["run", "space_robot_2link", "--adaptation", "physical", "--duration", "0.5"],
+     "physically consistent adaptation"),
 ])
 def test_commands_refuse_before_writing_anything(interpreted, tmp_path, capsys, argv, feature):
     from adaptive_tracking.cli import main

@@ -4,6 +4,7 @@ Python step's torques and states, with the same refusals, timing and checkpoints
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from adaptive_tracking.exceptions import (
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 
 RATE = 1000.0
+TESTS = str(Path(__file__).parent) + "/"
 TOLERANCE = 1e-9
 
 
@@ -46,8 +48,7 @@ def closed_loop(scenario, onlines, ticks, t0=0.0, q=None, dq=None):
     torques = [[] for _ in onlines]
     for tick in range(ticks):
         t = t0 + tick / RATE
-        x, dx = plant.measure(q, dq)
-        measurement = at.Measurement(q, dq, x, dx)
+        measurement = at.Measurement(q, dq, *plant.measure(q, dq))  # (x, dx[, R])
         reference = scenario.placement.reference.sample(t)
         for online, record in zip(onlines, torques):
             record.append(online.step(t, measurement, reference))
@@ -143,11 +144,41 @@ def test_refusals_and_singular_jacobian_match_the_python_step(interpreted, space
     assert messages[:2] == messages[2:]
 
 
-def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot):
+def test_interpreted_damped_step_gives_the_python_torques(interpreted, space_robot):
+    """The damped inverse with its zone reaching the start (det(J J^T) = 1.8 < w0^2 = 2.25)."""
     damped = at.ABTTC(space_robot.control_model, space_robot.controller.gains,
-                      space_robot.theta_k0, space_robot.theta_d0, inverse=DampedRightInverse())
-    with pytest.raises(CompiledBackendUnsupported, match="inverse"):
-        at.OnlineController(damped, RATE, backend="compiled")
+                      space_robot.theta_k0, space_robot.theta_d0,
+                      inverse=DampedRightInverse(w0=1.5, lambda_max=0.1))
+    python = at.OnlineController(damped, RATE)
+    compiled = at.OnlineController(damped, RATE, backend="compiled")
+    (tau_python, tau_compiled), _, _ = closed_loop(space_robot, [python, compiled], 100)
+    assert_same(tau_python, tau_compiled)
+    np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-12)
+
+
+def test_interpreted_pose_step_gives_the_python_torques(interpreted):
+    """A pose task (issue 19's 6-DOF arm, three continuous joints: square, the LU of J_hat) with
+    a turning desired orientation: the measured and desired rotations enter the step."""
+    scenario = build_scenario(ScenarioConfig(
+        robot=TESTS + "fixtures/arm6_spherical_wrist.urdf", frame="hand", task="pose",
+        payload=0.3, param_error=0.2, rate=RATE, orientation_rate=0.2, duration=1.0))
+    python = at.OnlineController(scenario.controller, RATE)
+    compiled = at.OnlineController(scenario.controller, RATE, backend="compiled")
+    (tau_python, tau_compiled), _, _ = closed_loop(scenario, [python, compiled], 100)
+    assert_same(tau_python, tau_compiled)
+    np.testing.assert_allclose(compiled.state, python.state, rtol=0, atol=1e-12)
+    assert np.max(np.abs(tau_python)) > 0.01
+
+
+def test_what_the_compiled_laws_do_not_cover_is_refused(interpreted, space_robot):
+    class TruncatedInverse(at.RightInverse):
+        """An inverse the compiled laws do not know."""
+
+    unknown = at.ABTTC(space_robot.control_model, space_robot.controller.gains,
+                       space_robot.theta_k0, space_robot.theta_d0, inverse=TruncatedInverse())
+    with pytest.raises(CompiledBackendUnsupported, match="the inverse TruncatedInverse"):
+        at.OnlineController(unknown, RATE, backend="compiled")
+
     with pytest.raises(ParameterError, match="backend='fast': choose one of python, compiled"):
         at.OnlineController(space_robot.controller, RATE, backend="fast")
 

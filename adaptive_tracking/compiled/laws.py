@@ -12,11 +12,18 @@ they return are the expressions the compiled backend generates C code from.
 Gains are inputs (`gain_vector(controller)` packs a controller's resolved gains in the order of
 the symbols), so one compiled function serves every gain set of a structure.
 
-The null-space posture runs through the same one-solve path as in Python (its q_rest and k0
-are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
-the box compiled in). Refused (CompiledBackendUnsupported naming it): controllers other than
-ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU), the physically
-consistent adaptation (controllers.physical).
+The null-space posture runs through the same one-solve path as in Python (its q_rest and k0 are
+inputs too, after the gains), and so does the projection (`BoxBounds.project_with`, the box
+compiled in). The damped inverse runs its own formula with its zone test and max(d, 0) as
+if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with LAPACK's
+partial pivoting written in SX (`linear_algebra.lu_solver`), its pivot test recorded like the
+right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
+factorization in SX with LAPACK's test (`linear_algebra.spd_inverse`). Pose tasks run the
+tasks' own error formulas (controllers.task) on symbols too (a one-axis task's twist angle by
+CasADi's atan2). Refused (CompiledBackendUnsupported naming it): controllers other than ABTTC
+and AJAC, inverses other than these two, the damped inverse beyond
+three task axes, the physically consistent adaptation (controllers.physical), composite
+adaptation.
 """
 
 from __future__ import annotations
@@ -27,10 +34,11 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
+from adaptive_tracking.compiled.linear_algebra import lu_solver, spd_inverse
 from adaptive_tracking.compiled.symbolic import as_objects
 from adaptive_tracking.controllers.base import jacobian_and_rate_of
+from adaptive_tracking.controllers.inverse import DampedRightInverse, RightInverse
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
-from adaptive_tracking.controllers.inverse import RightInverse
 
 
 class SingularityRecorder:
@@ -58,12 +66,13 @@ def check_supported(controller) -> None:
 
     if type(controller) not in (ABTTC, AJAC):
         raise CompiledBackendUnsupported(f"the controller {type(controller).__name__}")
-    if type(controller.inverse) is not RightInverse:
-        raise CompiledBackendUnsupported(f"the inverse {controller.inverse!r} (only RightInverse)")
-    if controller.m >= controller.n:
-        raise CompiledBackendUnsupported("square task Jacobians (as many task axes as joints)")
-    if controller.task.orientation:
-        raise CompiledBackendUnsupported("pose tasks")
+    if type(controller.inverse) not in (RightInverse, DampedRightInverse):
+        raise CompiledBackendUnsupported(
+            f"the inverse {type(controller.inverse).__name__} (only RightInverse and "
+            "DampedRightInverse)")
+    if type(controller.inverse) is DampedRightInverse and controller.m > 3:
+        raise CompiledBackendUnsupported(
+            f"the damped inverse on {controller.m} task axes (its adjugate is written for 3)")
     if getattr(controller, "composite", None) is not None:
         raise CompiledBackendUnsupported("composite adaptation (--composite)")
     if getattr(controller, "physical", None) is not None:
@@ -116,14 +125,48 @@ def symbolic_controller(controller, model):
     recorder = SingularityRecorder()
     inverse = copy.copy(controller.inverse)
     inverse.check = recorder
+    if isinstance(inverse, RightInverse):  # square J_hat: LU, its pivots chosen by if_else
+        inverse.square_solver = lambda J, tolerance: lu_solver(J, tolerance, recorder)
+        inverse.spd_inverse = spd_inverse  # J J^T beyond 3 rows: Cholesky in SX
+    else:  # the damped inverse's zone test and max(d, 0) select both ways
+        inverse.choose = choose_symbolically
     clone.inverse = inverse
+    if hasattr(controller.task, "arctan2"):  # a one-axis task's twist angle: CasADi's atan2
+        task = copy.copy(controller.task)
+        task.arctan2 = _atan2
+        clone.task = task
     clone._jacobian_and_rate = jacobian_and_rate_of(model)
+    # the posture's pull on continuous joints: the symbolic model's difference, not the numeric
+    clone._difference = model.difference if clone.nq != clone.n else None
     for attribute in ("kinematic_bounds", "dynamic_bounds"):
         bounds = getattr(controller, attribute)
         if bounds is not None:
             setattr(clone, attribute, SymbolicBoxBounds(bounds))
     clone.choose_inverse_path()
     return clone, ca.vertcat(*symbols), recorder
+
+
+def choose_symbolically(condition, value, otherwise):
+    """`controllers.inverse.choose` on symbols: if_else(condition, value, otherwise()) for a
+    value or a tuple of them, each as a one-entry object array (so it broadcasts as a number
+    does through the formulas that follow)."""
+    other = otherwise()
+    if isinstance(value, tuple):
+        return tuple(_select(condition, a, b) for a, b in zip(value, other))
+    return _select(condition, value, other)
+
+
+def _select(condition, a, b):
+    return _one(ca.if_else(condition, _scalar(a), _scalar(b)))
+
+
+def _scalar(value):
+    return ca.SX(np.asarray(value, dtype=object).ravel()[0] if isinstance(value, np.ndarray)
+                 else value)
+
+
+def _atan2(y, x) -> np.ndarray:
+    return _elementwise(ca.atan2, y, x)
 
 
 def _elementwise(function, *arrays) -> np.ndarray:

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptive_tracking.controllers.inverse import SQUARE_SINGULAR, RightInverse
+from adaptive_tracking.controllers.task import orientation_error_angle
 from adaptive_tracking.simulation.failure import Diverged, check_state, within_limits
 
 # the Python path's reasons (simulate's `f"{type(error).__name__}: {error}"` and _run_sampled's)
@@ -24,6 +26,18 @@ SINGULAR_REASON = ("SingularJacobianError: J_hat is singular (J_hat J_hat^T not 
                    "positive definite); use DampedRightInverse or keep the trajectory away from "
                    "singularities")
 NONFINITE_REASON = "non-finite torque or controller rate"
+
+
+def singular_message(controller) -> str:
+    """What the controller's inverse raises at a singular J_hat (the square LU's own message
+    for an undamped square task)."""
+    if isinstance(controller.inverse, RightInverse) and controller.m == controller.n:
+        return SQUARE_SINGULAR
+    return SINGULAR_REASON.split(": ", 1)[1]
+
+
+def singular_reason(controller) -> str:
+    return f"SingularJacobianError: {singular_message(controller)}"
 
 
 def _reference_rows(trajectory, times) -> np.ndarray:
@@ -54,6 +68,11 @@ class _Run:
         self.book = book
         self.controller = controller
         self.n, self.m = plant.n, plant.m
+        # a pose task: x and x_d hold the position rows, x' the velocity rows (m)
+        self.m_position = plant.m_position if plant.orientation else plant.m
+        self.orientation = bool(plant.orientation)
+        self.nq = plant.nq  # the configuration's entries (a continuous joint's (cos, sin))
+        self.joint_angles = plant.joint_angles  # logs hold readable angles, as the Python path's
         self.velocity_limit, self.state_limit = velocity_limit, state_limit
 
     def advance(self, y, w, h, count):
@@ -93,7 +112,7 @@ class _Run:
 
     def rows(self) -> tuple[int, int, int, int]:
         """Rows of `out`: |x - x_d|^2, singular at the first evaluation, at any, non-finite."""
-        base = self.n + 2 * self.m
+        base = self.n + self.m_position + self.m
         return base, base + 1, base + 2, base + 3
 
     def first_stop(self, evaluation_stops, states: np.ndarray):
@@ -102,20 +121,20 @@ class _Run:
         evaluation_stops: [(flags per tick, reason)] of the controller's evaluations (the tick
         is not booked); states: the state after each checked tick (columns; the tick is booked,
         then the run stops)."""
-        n = self.n
+        n, nq = self.n, self.nq
         candidates = []
         for order, (flags, reason) in enumerate(evaluation_stops):
             hits = np.flatnonzero(flags != 0.0)
             if hits.size:
                 candidates.append((int(hits[0]), order, reason, False))
         if states.shape[1]:
-            good = within_limits(states, n, self.velocity_limit, self.state_limit)
+            good = within_limits(states, n, self.velocity_limit, self.state_limit, nq)
             bad = np.flatnonzero(~good)
             if bad.size:
                 index = int(bad[0])
                 try:
-                    check_state(states[:n, index], states[n:2 * n, index], states[2 * n:, index],
-                                self.velocity_limit, self.state_limit)
+                    check_state(states[:nq, index], states[nq:nq + n, index],
+                                states[nq + n:, index], self.velocity_limit, self.state_limit)
                     reason = "non-finite state"  # pragma: no cover - check_state agrees
                 except Diverged as error:
                     reason = error.reason
@@ -130,14 +149,16 @@ class _Run:
         if count <= 0:
             return
         book = self.book
-        n, m = self.n, self.m
+        n, m, mp = self.n, self.m, self.m_position
         tau = out[:n, :count]
-        x = out[n:n + m, :count]
-        dx = out[n + m:n + 2 * m, :count]
+        x = out[n:n + mp, :count]
+        dx = out[n + mp:n + mp + m, :count]
+        # a pose task's frame rotations, row by row, after the flags
+        rotations = out[n + mp + m + 4:n + mp + m + 13, :count] if self.orientation else None
         half = book.half_period
         previous = book.previous_error2
         ise = book.ise
-        for error2 in out[n + 2 * m, :count].tolist():
+        for error2 in out[n + mp + m, :count].tolist():
             if previous is not None:
                 ise += half * (previous + error2)
             previous = error2
@@ -147,7 +168,8 @@ class _Run:
         logged = np.flatnonzero(ticks % book.log_stride == 0)
         if logged.size:
             self._log(ticks[logged] * period, starts[:, logged], references[logged],
-                      disturbances[logged], tau[:, logged], x[:, logged], dx[:, logged])
+                      disturbances[logged], tau[:, logged], x[:, logged], dx[:, logged],
+                      None if rotations is None else rotations[:, logged])
         if book.observer_stride and book.observer is not None:
             from adaptive_tracking.simulation.recording import call_observer
 
@@ -155,28 +177,41 @@ class _Run:
                 if book.observer is None:
                     break
                 book.observer = call_observer(book.observer, float(ticks[j] * period),
-                                               starts[:n, j], x[:, j], references[j, :m])
+                                               starts[:self.nq, j], x[:, j],
+                                               references[j, :mp])
 
-    def _log(self, times, states, references, disturbances, tau, x, dx):
+    def _log(self, times, states, references, disturbances, tau, x, dx, rotations=None):
         logger = self.book.logger
         start = logger.count
         rows = min(times.size, logger.t.size - start)
         if rows <= 0:
             return
         stop = start + rows
-        n, m = self.n, self.m
+        n, m, nq, mp = self.n, self.m, self.nq, self.m_position
         logger.t[start:stop] = times[:rows]
-        logger.q[start:stop] = states[:n, :rows].T
-        logger.dq[start:stop] = states[n:2 * n, :rows].T
+        if nq == n:
+            logger.q[start:stop] = states[:n, :rows].T
+        else:
+            for row in range(rows):
+                logger.q[start + row] = self.joint_angles(states[:nq, row])
+        logger.dq[start:stop] = states[nq:nq + n, :rows].T
         logger.x[start:stop] = x[:, :rows].T
         logger.dx[start:stop] = dx[:, :rows].T
-        logger.x_d[start:stop] = references[:rows, :m]
-        logger.dx_d[start:stop] = references[:rows, m:2 * m]
-        logger.ddx_d[start:stop] = references[:rows, 2 * m:]
+        logger.x_d[start:stop] = references[:rows, :mp]
+        logger.dx_d[start:stop] = references[:rows, mp:mp + m]
+        logger.ddx_d[start:stop] = references[:rows, mp + m:mp + 2 * m]
+        if rotations is not None:
+            for row in range(rows):
+                rotation = rotations[:, row].reshape(3, 3)
+                desired = references[row, mp + 2 * m:mp + 2 * m + 9].reshape(3, 3)
+                logger.rotation[start + row] = rotation
+                logger.rotation_d[start + row] = desired
+                logger.orientation_error[start + row] = orientation_error_angle(
+                    rotation, desired, logger.rotation_axes)
         logger.tau[start:stop] = tau[:, :rows].T
         if logger.tau_d is not None:
             logger.tau_d[start:stop] = disturbances[:rows]
-        controller_states = states[2 * n:, :rows]
+        controller_states = states[nq + n:, :rows]
         for key, value in self.controller.unpack(controller_states).items():
             logger.estimates[key][start:stop] = np.asarray(value).T
         if logger.lyapunov is not None:
@@ -210,7 +245,7 @@ def run_continuous(loop, plant, controller, trajectory, disturbance, q, dq, stat
                        disturbance_halves, disturbances[1:]))
         states, out = run.advance(y, w, h, count)
         starts = np.hstack((y[:, None], states[:, :-1]))
-        stop = run.first_stop([(out[any_row], SINGULAR_REASON)], states)
+        stop = run.first_stop([(out[any_row], singular_reason(controller))], states)
         if stop is None:
             run.book_ticks(tick, h, starts, references, disturbances, out, count)
             y = states[:, -1].copy()
@@ -228,7 +263,7 @@ def run_continuous(loop, plant, controller, trajectory, disturbance, q, dq, stat
                         tick_disturbances[-1], tick_disturbances[-1]))
     _, out = run.advance(y, w[None, :], h, 1)
     if out[first_row, 0] != 0.0:
-        book.stop(SINGULAR_REASON)
+        book.stop(singular_reason(controller))
         return
     run.book_ticks(ticks, h, y[:, None], tick_rows[-1:], tick_disturbances[-1:], out, 1)
 
@@ -261,7 +296,7 @@ def run_sampled(loop, plant, controller, trajectory, disturbance, q, dq, ticks, 
         logged_disturbances = disturbances[::3 * substeps]
         final = tick + count - 1 == ticks
         # the final tick's new state is never formed on the Python path: not checked
-        stop = run.first_stop([(out[any_row], SINGULAR_REASON), (out[nonfinite_row], NONFINITE_REASON)],
+        stop = run.first_stop([(out[any_row], singular_reason(controller)), (out[nonfinite_row], NONFINITE_REASON)],
                               states[:, :-1] if final else states)
         if stop is None:
             run.book_ticks(tick, period, starts, references, logged_disturbances, out, count)
