@@ -22,8 +22,9 @@ non-finite torque or rate].
 Gains, initial estimates (the state), the truth's inertias, friction and effort limits, the
 step and the truth for the Lyapunov function are inputs; what is compiled in is the structure
 only. The cache key hashes that structure (joint types, axes, placements, frames, gravity, base
-parameter selection, joint terms, task rows, tolerances), the loop mode, the sub-step count,
-CHUNK and BACKEND_VERSION.
+parameter selection, joint terms, task rows, tolerances, whether the truth's Coulomb friction
+is the soft model and its step count), the loop mode, the sub-step count, CHUNK and
+BACKEND_VERSION.
 
 Cache: `cache_root()` is $ADAPTIVE_TRACKING_CACHE_DIR, else $XDG_CACHE_HOME/adaptive_tracking/
 compiled, else ~/.cache/adaptive_tracking/compiled; one directory per key holding the C file,
@@ -64,6 +65,7 @@ from adaptive_tracking.compiled.cache import (
     find_compiler,
     load,
 )
+from adaptive_tracking.compiled import friction as soft_friction
 from adaptive_tracking.compiled.laws import (
     check_supported,
     gain_vector,
@@ -153,6 +155,8 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "plant_frame": _frame_structure(plant.model, plant.frame_id, with_offset=False),
         "plant_rows": np.asarray(plant.task_rows).tolist(),
         "plant_coulomb_width": float(plant.friction.coulomb_width),
+        # the truth's soft Coulomb model is compiled in with its fixed step count
+        "plant_soft_coulomb": soft_friction.NEWTON_STEPS if plant.soft_coulomb else None,
     }
 
 

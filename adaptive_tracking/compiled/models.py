@@ -6,12 +6,13 @@ truth's constant pin.Model, task frame, friction, effort limits).
 `SymbolicControlModel` answers the ControlModel calls the controllers make (kinematic_regressor,
 jacobian, jacobian_and_rate, dynamic_regressor) on numpy object arrays of SX scalars, so the
 controllers' own laws run on it unchanged. `SymbolicPlant` gives the measurement, the saturation,
-the forward dynamics and M(q) with the truth's inertial parameters, armature, viscous and tanh
-Coulomb friction and effort limits as INPUTS (one compiled function serves every payload).
+the forward dynamics and M(q) with the truth's inertial parameters, armature, viscous and
+Coulomb friction (tanh, or soft with stiction: `compiled.friction`) and effort limits as INPUTS
+(one compiled function serves every payload and friction level; which Coulomb model is
+structure).
 
 Refused here (CompiledBackendUnsupported naming it): pose tasks, continuous joints, the MuJoCo
-plant, the soft (stiction) Coulomb model of the truth, control models other than the
-URDF-generic one (the paper's analytic model).
+plant, control models other than the URDF-generic one (the paper's analytic model).
 
 Units: those of the Python path (rad, m, kg, N m, s).
 """
@@ -21,6 +22,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from adaptive_tracking.compiled.friction import soft_coulomb_acceleration
 from adaptive_tracking.compiled.symbolic import (
     JointChain,
     as_objects,
@@ -133,11 +135,6 @@ def check_plant_supported(plant) -> None:
         raise CompiledBackendUnsupported("pose tasks")
     if plant.nq != plant.n:
         raise CompiledBackendUnsupported("continuous joints")
-    friction = plant.friction
-    if friction.has_coulomb and friction.coulomb_model == "soft":
-        raise CompiledBackendUnsupported(
-            "Coulomb friction in the truth (MuJoCo's soft frictionloss with stiction, from "
-            "the URDF's <dynamics friction> or --friction)")
 
 
 class SymbolicPlant:
@@ -145,7 +142,8 @@ class SymbolicPlant:
 
     Its parameters are one input vector (`parameter_vector(plant)`):
     [dynamic parameters (10 per joint), armature (n), viscous (n), Coulomb (n), effort limit (n,
-    inf for none), the task frame's offset in its joint's frame (3: the tool)]."""
+    inf for none), the task frame's offset in its joint's frame (3: the tool), the soft Coulomb
+    model's R per joint (n)]. `soft` (the truth's Coulomb model is "soft") is structure."""
 
     def __init__(self, plant) -> None:
         check_plant_supported(plant)
@@ -154,12 +152,13 @@ class SymbolicPlant:
         self.n = n = int(plant.n)
         self.m = int(plant.m)
         self.nb = int(model.njoints - 1)
-        self.size = 10 * self.nb + 4 * n + 3
+        self.size = 10 * self.nb + 5 * n + 3
         self.chain = JointChain(model)
         self.gravity = np.array(model.gravity.linear, dtype=float)
         self.frame_id = int(plant.frame_id)
         self.rows = [int(r) for r in plant.task_rows]
         self.inverse_width = float(1.0 / friction.coulomb_width)
+        self.soft = bool(plant.soft_coulomb)
         self._build()
 
     @staticmethod
@@ -173,14 +172,14 @@ class SymbolicPlant:
         offset = np.array(plant.model.frames[plant.frame_id].placement.translation).ravel()
         return np.concatenate((dynamic_parameters(plant.model),
                                np.asarray(plant.model.armature, dtype=float), viscous, coulomb,
-                               limit, offset)).astype(float)
+                               limit, offset, plant.soft_regularization)).astype(float)
 
     def split(self, parameters):
         k = 10 * self.nb
         n = self.n
         return (parameters[:k], parameters[k:k + n], parameters[k + n:k + 2 * n],
                 parameters[k + 2 * n:k + 3 * n], parameters[k + 3 * n:k + 4 * n],
-                parameters[k + 4 * n:k + 4 * n + 3])
+                parameters[k + 4 * n:k + 4 * n + 3], parameters[k + 4 * n + 3:k + 5 * n + 3])
 
     def _build(self) -> None:
         """Functions of fresh symbols (CasADi differentiates only with respect to symbols), called
@@ -198,10 +197,17 @@ class SymbolicPlant:
         M = ca.jacobian(self.chain.rnea(q, ca.SX.zeros(n), a, inertias, None), a)
         M = ca.substitute(M, a, ca.SX.zeros(n)) + ca.diag(armature)  # M is constant in a
         self._mass = ca.Function("mass", [q, parameters], [M])
-        torque = tau - viscous * dq - coulomb * ca.tanh(dq * self.inverse_width)
+        torque = tau - viscous * dq
+        if not self.soft:
+            torque = torque - coulomb * ca.tanh(dq * self.inverse_width)
         bias = self.chain.rnea(q, dq, ca.SX.zeros(n), inertias, self.gravity)
+        if self.soft:
+            acceleration = soft_coulomb_acceleration(M, torque - bias, dq,
+                                                     self.split(parameters)[6], coulomb)
+        else:
+            acceleration = cholesky_solve(M, torque - bias)
         self._acceleration = ca.Function("acceleration", [q, dq, tau, parameters],
-                                         [cholesky_solve(M, torque - bias)])
+                                         [acceleration])
 
     def measure(self, q, dq, parameters):
         """(x, x') of the true task frame, SX columns."""
@@ -217,5 +223,7 @@ class SymbolicPlant:
         return self._mass(q, parameters)
 
     def acceleration(self, q, dq, tau, parameters):
-        """q'' = (M + diag(A))^-1 (tau - D q' - F_c tanh(q'/w) - b(q, q'))."""
+        """q'' = (M + diag(A))^-1 (tau - D q' - F_c tanh(q'/w) - b(q, q')); with the soft
+        Coulomb model, `compiled.friction`'s minimizer for M + diag(A) and
+        tau - D q' - b(q, q')."""
         return self._acceleration(q, dq, tau, parameters)

@@ -50,7 +50,10 @@ class PinocchioPlant:
     """Truth of a closed loop. model: pin.Model (gravity set), frame_id: task frame index,
     task_rows: which world axes form x (e.g. [0, 1] for xy); effort_limit: see the module;
     friction: a JointFriction, or None for none; description: extra describe() entries (JSON-safe:
-    what the truth contains that the model does not say, e.g. the payload)."""
+    what the truth contains that the model does not say, e.g. the payload).
+
+    `soft_coulomb` says whether the truth's Coulomb friction is the "soft" model (some F > 0),
+    `soft_regularization` (n,) its R_i per joint (ones when it is not)."""
 
     engine = "pinocchio"
 
@@ -108,12 +111,15 @@ class PinocchioPlant:
         soft = friction.has_coulomb and friction.coulomb_model == "soft"
         self._coulomb = friction.coulomb if friction.has_coulomb and not soft else None
         self._inverse_width = 1.0 / friction.coulomb_width
+        self.soft_coulomb = bool(soft)
+        # R_i of the soft model for every joint, from M^-1 at the neutral configuration
+        # (MuJoCo's dof_invweight0 at qpos0); the compiled plant takes it as an input
+        self.soft_regularization = (soft_regularization(np.diag(self._inverse_mass(
+            pin.neutral(model)))) if soft else np.ones(self.n))
         if soft:
-            # MuJoCo's frictionloss rows: joints with F > 0, their R from M^-1 at the neutral
-            # configuration (MuJoCo's dof_invweight0 at qpos0).
+            # MuJoCo's frictionloss rows: joints with F > 0
             self._soft_rows = np.flatnonzero(friction.coulomb > 0)
-            inverse0 = self._inverse_mass(pin.neutral(model))
-            self._soft_R = soft_regularization(np.diag(inverse0))[self._soft_rows]
+            self._soft_R = self.soft_regularization[self._soft_rows]
             self._soft_limit = friction.coulomb[self._soft_rows]
             # the last call's zone pattern, the first guess of the next (see the friction module)
             self._soft_zones = np.zeros(self._soft_rows.size)
