@@ -6,6 +6,10 @@
   torques, states, estimates, Lyapunov values and metrics to 1e-9 relative. These run on
   CasADi's interpreter (the very functions the C code is generated from) with a short chunk, so
   many structures are checked in seconds; the paper's two cases run through gcc and the cache.
+- The truth's soft Coulomb friction (stiction): the compiled plant's fixed-step solve equals the
+  Python plant's exact minimizer over random states (xarm7, z1, panda), and closed loops with
+  it (xarm7's URDF friction, panda --friction 1,0.5, the space robot) agree to 1e-9 on the log
+  and 1e-6 on every metric.
 - Refusals name the feature; the cache hits on a second build; gains are inputs (one compiled
   function, two gain sets, both equal to the Python path).
 """
@@ -396,20 +400,107 @@ def test_refusals_name_the_feature(interpreted):
         backend="compiled"))
 
 
-def test_soft_coulomb_truth_and_mujoco_are_refused(interpreted):
+def test_mujoco_plant_is_refused(interpreted):
     from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 
-    soft = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
-                                         friction="0.5"))
-    assert "soft frictionloss" in refused(lambda: simulate(
-        soft.plant, soft.controller, soft.placement.reference, 0.01, q0=soft.placement.q0,
-        backend="compiled"))
     pytest.importorskip("mujoco")
     engine = build_scenario(ScenarioConfig(robot="space_robot_2link", duration=0.1,
                                            plant="mujoco"))
     assert "mujoco plant" in refused(lambda: simulate(
         engine.plant, engine.controller, engine.placement.reference, 0.01,
         q0=engine.placement.q0, backend="compiled"))
+
+
+# ------------------------------------------------------------------ soft Coulomb friction
+
+
+@pytest.mark.parametrize("robot, friction", [("xarm7", None), ("z1", None),
+                                             ("panda", "1,0.5"), ("panda", "2:0:1:0:0.5:0:1")])
+def test_soft_coulomb_acceleration_matches_the_python_plant(robot, friction):
+    """The compiled plant's fixed-step soft Coulomb solve against the Python plant's exact one
+    (pattern iterations, then Newton to termination), over random states from rest (stiction)
+    to fast sliding and torques from within the friction band to many times it; joints with
+    F = 0 next to joints with friction."""
+    import pinocchio as pin
+
+    from adaptive_tracking.compiled.models import SymbolicPlant
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig.for_arm(robot, duration=0.1, friction=friction))
+    plant = scenario.plant
+    assert plant.soft_coulomb and plant.friction.has_coulomb
+    symbolic = SymbolicPlant(plant)
+    assert symbolic.soft
+    parameters = SymbolicPlant.parameter_vector(plant)
+    model, data, n = plant.model, plant.model.createData(), plant.n
+    coulomb = plant.friction.coulomb
+    rng = np.random.default_rng(11)
+    held = 0
+    for q in loaded_configurations(scenario.loaded, rng, count=12):
+        for speed in (0.0, 1e-3, 0.1, 1.0):
+            dq = speed * rng.standard_normal(n)
+            gravity = pin.rnea(model, data, q, np.zeros(n), np.zeros(n))
+            tau = gravity + rng.choice([0.3, 1.0, 3.0]) * coulomb * rng.standard_normal(n)
+            expected = plant.acceleration(q, dq, tau)
+            got = np.array(symbolic.acceleration(q, dq, tau, parameters)).ravel()
+            assert np.abs(got - expected).max() <= 1e-11 * max(1.0, np.abs(expected).max())
+            frictionless = pin.aba(model, data, q, dq, tau - plant.friction.viscous * dq)
+            held += speed == 0.0 and np.abs(expected - frictionless).max() > 1e-3
+    assert held  # friction did hold or slow some joints at rest: the solve was exercised
+
+
+def friction_scenario(robot, controller, rate=None, friction=None, duration=0.12):
+    """`run`'s physics for an arm (the URDF's friction in the truth unless `friction` is given:
+    soft Coulomb, the default model), the model's joint terms, the projection."""
+    from adaptive_tracking.scenario import ScenarioConfig, build_scenario
+
+    scenario = build_scenario(ScenarioConfig.for_arm(
+        robot, controller=controller, duration=duration, rate=rate, friction=friction))
+    assert scenario.plant.soft_coulomb
+    return scenario
+
+
+def assert_metrics_agree(python, compiled, controller, tolerance=1e-6) -> None:
+    """Every number of the run's metrics to `tolerance` relative (the issue's bar)."""
+    from adaptive_tracking.simulation.metrics import compute_metrics
+
+    expected, got = compute_metrics(python, controller), compute_metrics(compiled, controller)
+    compared = 0
+    for key, value in expected.items():
+        if isinstance(value, float) and key != "wall_time_s":
+            if np.isnan(value):
+                assert np.isnan(got[key]), key
+            else:
+                assert relative_difference(value, got[key]) <= tolerance, key
+            compared += 1
+    assert compared > 5
+
+
+@pytest.mark.parametrize("mode_rate", [None, 500.0], ids=["continuous", "sampled"])
+def test_soft_coulomb_truth_agrees_on_the_space_robot(interpreted, mode_rate):
+    """Stiction and sliding on two joints (--friction 0.5): cheap enough for every mode."""
+    scenario = friction_scenario("space_robot_2link", "abttc", rate=mode_rate, friction="0.5",
+                                 duration=0.3)
+    python, compiled = run_both(scenario)
+    assert compiled.meta["backend"]["mechanism"] == "interpreted"
+    assert_equivalent(python, compiled)
+    assert_metrics_agree(python, compiled, scenario.controller)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot, friction, controller, mode_rate", [
+    ("xarm7", None, "abttc", None),        # the URDF's friction: 1 N m soft Coulomb per joint
+    ("xarm7", None, "ajac", 1000.0),
+    ("panda", "1,0.5", "ajac", None),      # --friction 1,0.5
+    ("panda", "1,0.5", "abttc", 1000.0),
+], ids=["xarm7-abttc-continuous", "xarm7-ajac-sampled", "panda-ajac-continuous",
+        "panda-abttc-sampled"])
+def test_soft_coulomb_truth_agrees_on_arms(interpreted, robot, friction, controller, mode_rate):
+    scenario = friction_scenario(robot, controller, rate=mode_rate, friction=friction)
+    python, compiled = run_both(scenario)
+    assert not python.diverged
+    assert_equivalent(python, compiled)
+    assert_metrics_agree(python, compiled, scenario.controller)
 
 
 def test_unknown_backend_is_refused():
