@@ -13,15 +13,17 @@ are what is compiled. A law changed in Python is a law changed in the compiled b
 
 Covered: the URDF-generic control model on position tasks, ABTTC and AJAC with RightInverse,
 the null-space posture, the projection, the model's joint terms (armature, viscous, Coulomb
-columns), the Pinocchio plant with its armature, viscous and tanh Coulomb friction and effort
-limits, any disturbance and trajectory (sampled in Python at the Python loop's times),
-continuous RK4 and sampled mode, divergence, the log and the Lyapunov monitor. Refused with
+columns), the Pinocchio plant with its armature, viscous damping, Coulomb friction (tanh, or
+soft with stiction: `friction`, a fixed number of Newton steps) and effort limits, any
+disturbance and trajectory (sampled in Python at the Python loop's times), continuous RK4 and
+sampled mode, divergence, the log and the Lyapunov monitor. Refused with
 CompiledBackendUnsupported naming the feature: pose tasks, continuous joints, the MuJoCo plant,
-the truth's soft (stiction) Coulomb model, the camera model, the damped inverse, square task
-Jacobians, the paper's analytic model, other controllers.
+the camera model, the damped inverse, square task Jacobians, the paper's analytic model, other
+controllers.
 
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
-dynamics), `models` (control model and plant), `laws` (symbolic controllers, gains as inputs),
+dynamics), `models` (control model and plant), `friction` (the truth's soft Coulomb
+solve), `laws` (symbolic controllers, gains as inputs),
 `loop` (the step, chunk and Lyapunov functions, the structure key), `cache` (code generation,
 the compiler, the disk cache), `runner` (the simulator's loops driving them), `step` (one
 controller step alone: `OnlineController(..., backend="compiled")`), `export` (that step as

@@ -11,21 +11,28 @@ with h_i MuJoCo's Huber-like friction row of limit F_i and softness R_i (soft_re
 a0 the frictionless q''. Here every joint is a row; a joint with F_i = 0 contributes nothing
 (its zone is never quadratic and its force clip is [0, 0]), so the Coulomb values stay inputs.
 
-How: NEWTON_STEPS Newton steps from a0, each with the Hessian of the current zone pattern
-(M + diag(1/R_i) on the quadratic rows, chosen per row by `if_else`) solved by the unrolled
-Cholesky factorization, then an EXACT line search along the step (the cost along a ray is a
-convex piecewise quadratic: its slope is evaluated at every breakpoint at once and the root is
+How: one solve with every friction row in its quadratic zone (a closer start than a0), then
+NEWTON_STEPS Newton steps, each with the Hessian of the current zone pattern (M + diag(1/R_i)
+on the quadratic rows, chosen per row by `if_else`) solved by the unrolled Cholesky
+factorization, and an EXACT line search along the step (the cost along a ray is a convex
+piecewise quadratic: its slope is evaluated at every breakpoint at once and the root is
 interpolated between the bracketing ones, no sorting). Once the pattern is the minimizer's, a
 full step lands on the minimizer and every later step is zero (the gradient vanishes), so extra
 steps cost time but not accuracy. Why not plain pattern iterations (a full step without line
-search, the Python plant's first phase): on xarm7 they cycle from a cold start in most calls
-along a run; the line search makes each step decrease the cost, so the sequence converges.
+search, the Python plant's first phase): from a cold start they never settle (cycle) in 85 %
+of the solves along xarm7's `run`; the line search makes each step decrease the cost, so the
+sequence converges.
 
-Measured (benchmarks/soft_friction_solve.py): over random states of xarm7, z1 and panda with
---friction 1,0.5 (random configurations, speeds from 0 to 1 rad/s, torques around gravity
-compensation of several F), and along xarm7's `run` trajectory, the worst relative difference
-of q'' from the Python plant's solve after k steps falls to rounding (< 1e-13) by k = 9;
-NEWTON_STEPS = 12 keeps that margin.
+Measured (`python benchmarks/soft_friction_solve.py`: 400 configurations x 6 speed scales
+per robot): over 2400 random states each of xarm7, z1 and panda with --friction 1,0.5
+(speeds from 0 to 3 rad/s, some joints exactly at rest, torques gravity compensation plus
+0.3 to 10 times F of noise) and the 3001 logged states of each one's 3 s `run`, the worst
+difference of q'' from the Python plant's solve, max |q''_k - q''| / max(1 rad/s^2, max |q''|),
+is still up to 0.1 after k = 5 steps on random states and up to 3.7 after 4 on run states,
+and at rounding from 6 steps on (4e-14 random, 5e-13 run); NEWTON_STEPS = 10 keeps a margin
+of 4. The compiled plant end to end (its symbolic M(q) and bias, then this solve) differs by
+at most 5e-13. Cost: about 1.7k operations per step, so the xarm7 ABTTC continuous loop step
+is ~113k operations instead of ~48k with the tanh model.
 
 Units: rad/s^2, N m, kg m^2 (those of the plant).
 """

@@ -18,7 +18,9 @@ Per joint (generalized velocity) i, the plant adds to the joint torque
     (only 10 % of the push leaks through and its speed decays at ~95 /s), sliding fast it meets
     exactly -F_i sgn(q'_i). MuJoCo's solver computes it in `mj_forward`; the Pinocchio plant
     solves the same convex problem exactly (`soft_coulomb_acceleration`), so the two plants
-    agree to rounding with Coulomb friction too. It is mild for a fixed-step RK4 (rates ~100 /s).
+    agree to rounding with Coulomb friction too (the compiled backend's plant by a fixed
+    number of Newton steps, `adaptive_tracking.compiled.friction`, from these constants). It is
+    mild for a fixed-step RK4 (rates ~100 /s).
   - "tanh": the smooth sign -F_i tanh(q'_i / coulomb_width), no stiction: exact sliding
     friction above a few widths, a steep linear damper (F / width) through zero. Its stiffness
     bounds the RK4 step: F / (width M_ii) dt must stay below ~2.8 (1 N m, width 0.01 rad/s,
