@@ -476,6 +476,33 @@ def assert_metrics_agree(python, compiled, controller, tolerance=1e-6) -> None:
     assert compared > 5
 
 
+def test_the_coulomb_model_is_structure_and_its_values_are_inputs():
+    """Two soft friction levels share one compiled loop (F and R are plant inputs); the tanh
+    model and a frictionless truth are other structures."""
+    from adaptive_tracking.compiled.models import SymbolicPlant
+    from adaptive_tracking.simulation.friction import JointFriction
+    from adaptive_tracking.simulation.plant import PinocchioPlant
+
+    scenario = plain_scenario("space_robot_2link", "abttc")
+    base = scenario.plant
+
+    def plant(friction):
+        return PinocchioPlant(base.model, base.frame_id, base.task_rows, friction=friction)
+
+    def key(truth):
+        return compiled_loop.structure_key(compiled_loop.structure_of(
+            truth, scenario.controller, "continuous", 1))
+
+    soft, stronger = (plant(JointFriction(coulomb=0.5)),
+                      plant(JointFriction(coulomb=(1.0,) * (base.n - 1) + (0.0,))))
+    tanh = plant(JointFriction(coulomb=0.5, coulomb_model="tanh"))
+    assert soft.soft_coulomb and stronger.soft_coulomb and not tanh.soft_coulomb
+    assert key(soft) == key(stronger) != key(tanh)
+    assert key(tanh) == key(plant(None))  # no soft solve: the frictionless truth's loop
+    one, two = SymbolicPlant.parameter_vector(soft), SymbolicPlant.parameter_vector(stronger)
+    assert one.size == two.size and not np.array_equal(one, two)
+
+
 @pytest.mark.parametrize("mode_rate", [None, 500.0], ids=["continuous", "sampled"])
 def test_soft_coulomb_truth_agrees_on_the_space_robot(interpreted, mode_rate):
     """Stiction and sliding on two joints (--friction 0.5): cheap enough for every mode."""
