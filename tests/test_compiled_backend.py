@@ -515,6 +515,19 @@ def test_soft_coulomb_truth_agrees_on_the_space_robot(interpreted, mode_rate):
 
 
 @pytest.mark.slow
+def test_soft_coulomb_loop_through_the_c_compiler(compiled_cache):
+    """gcc on the never-inlined functions (the soft solve, the plant sub-step at 2 sub-steps
+    per 500 Hz tick): the shared library equals the Python path."""
+    scenario = friction_scenario("space_robot_2link", "ajac", rate=500.0, friction="0.5",
+                                 duration=0.3)
+    python, compiled = run_both(scenario)
+    assert compiled.meta["backend"]["mechanism"] == "compiled"
+    assert compiled.meta["substeps"] == 2
+    assert_equivalent(python, compiled)
+    assert_metrics_agree(python, compiled, scenario.controller)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("robot, friction, controller, mode_rate", [
     ("xarm7", None, "abttc", None),        # the URDF's friction: 1 N m soft Coulomb per joint
     ("xarm7", None, "ajac", 1000.0),

@@ -240,11 +240,11 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         finite = ca.logic_and(ca.fabs(ca.dot(raw, raw)) < ca.inf, ca.fabs(ca.dot(rate, rate)) < ca.inf)
         c_next = c + h * rate  # h is the controller period here
         step = h / substeps
-        half = 0.5 * step
-        plant_state = ca.vertcat(q, dq)
-        for sub in range(substeps):
-            base = r + 3 * n * sub
-            held = [tau + w[base + i * n:base + (i + 1) * n] for i in range(3)]
+
+        def rk4_substep(plant_state, held, step):
+            """One RK4 step of the plant under the held torque (+ the disturbance at t,
+            t + step/2, t + step)."""
+            half = 0.5 * step
 
             def slope(s, torque):
                 return ca.vertcat(s[n:], splant.acceleration(s[:n], s[n:], torque, parameters))
@@ -255,7 +255,26 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
             k4 = slope(plant_state + step * k3, held[2])
             combined = (_RK4_WEIGHTS[0] * k1 + _RK4_WEIGHTS[1] * k2 + _RK4_WEIGHTS[2] * k3
                         + _RK4_WEIGHTS[3] * k4)
-            plant_state = plant_state + step * combined
+            return plant_state + step * combined
+
+        if substeps > 1:
+            # several sub-steps: one never-inlined function called per sub-step, so the
+            # generated C holds the plant's RK4 step once (with the soft Coulomb solve,
+            # 8 inlined sub-steps made xarm7's loop ~5x larger)
+            symbols = ca.SX.sym("s", 2 * n), ca.SX.sym("held", n, 3), ca.SX.sym("step")
+            called = ca.Function("at_plant_substep", [*symbols, parameters], [rk4_substep(
+                symbols[0], [symbols[1][:, i] for i in range(3)], symbols[2])],
+                {"never_inline": True})
+
+            def advance(plant_state, held, step):
+                return called(plant_state, ca.horzcat(*held), step, parameters)
+        else:
+            advance = rk4_substep
+        plant_state = ca.vertcat(q, dq)
+        for sub in range(substeps):
+            base = r + 3 * n * sub
+            held = [tau + w[base + i * n:base + (i + 1) * n] for i in range(3)]
+            plant_state = advance(plant_state, held, step)
         y_next = ca.vertcat(plant_state, c_next)
         error = x - ca.vertcat(*[ca.SX(v) for v in reference.x.tolist()])
         out = ca.vertcat(tau, x, dx, ca.dot(error, error), singular, singular,

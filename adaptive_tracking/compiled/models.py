@@ -193,6 +193,14 @@ class SymbolicPlant:
         self._measure = ca.Function("measure", [q, dq, parameters],
                                     [position[self.rows], velocity[self.rows]])
         inertias, armature, viscous, coulomb = self.split(parameters)[:4]
+        if self.soft:
+            # one function called at every acceleration (never inlined): the generated C holds
+            # the ~17k-operation solve once, not once per RK4 stage and plant sub-step
+            mass, rhs, speed, R, F = (ca.SX.sym(name, *shape) for name, shape in (
+                ("M", (n, n)), ("rhs", (n, 1)), ("dq", (n, 1)), ("R", (n, 1)), ("F", (n, 1))))
+            self._soft_solve = ca.Function(
+                "at_soft_coulomb", [mass, rhs, speed, R, F],
+                [soft_coulomb_acceleration(mass, rhs, speed, R, F)], {"never_inline": True})
         a = ca.SX.sym("a", n)
         M = ca.jacobian(self.chain.rnea(q, ca.SX.zeros(n), a, inertias, None), a)
         M = ca.substitute(M, a, ca.SX.zeros(n)) + ca.diag(armature)  # M is constant in a
@@ -202,8 +210,8 @@ class SymbolicPlant:
             torque = torque - coulomb * ca.tanh(dq * self.inverse_width)
         bias = self.chain.rnea(q, dq, ca.SX.zeros(n), inertias, self.gravity)
         if self.soft:
-            acceleration = soft_coulomb_acceleration(M, torque - bias, dq,
-                                                     self.split(parameters)[6], coulomb)
+            acceleration = self._soft_solve(M, torque - bias, dq, self.split(parameters)[6],
+                                            coulomb)
         else:
             acceleration = cholesky_solve(M, torque - bias)
         self._acceleration = ca.Function("acceleration", [q, dq, tau, parameters],
