@@ -31,8 +31,10 @@ difference of q'' from the Python plant's solve, max |q''_k - q''| / max(1 rad/s
 is still up to 0.1 after k = 5 steps on random states and up to 3.7 after 4 on run states,
 and at rounding from 6 steps on (4e-14 random, 5e-13 run); NEWTON_STEPS = 10 keeps a margin
 of 4. The compiled plant end to end (its symbolic M(q) and bias, then this solve) differs by
-at most 5e-13. Cost: about 1.7k operations per step, so the xarm7 ABTTC continuous loop step
-is ~113k operations instead of ~48k with the tanh model.
+at most 5e-13. Cost: about 1.7k operations per Newton step, 17.7k per solve for 7 joints, so
+an xarm7 ABTTC continuous tick (four solves) evaluates ~113k operations instead of ~48k with
+the tanh model; `models.SymbolicPlant` makes the solve one never-inlined function, so the C
+code holds it once however many RK4 stages and sub-steps call it.
 
 Units: rad/s^2, N m, kg m^2 (those of the plant).
 """
