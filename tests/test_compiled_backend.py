@@ -514,6 +514,24 @@ def test_soft_coulomb_truth_agrees_on_the_space_robot(interpreted, mode_rate):
     assert_metrics_agree(python, compiled, scenario.controller)
 
 
+def test_preflight_builds_the_loop_a_stiff_sampled_run_uses(monkeypatch):
+    """xarm7's URDF damping needs 8 RK4 sub-steps per 1 ms: `run`'s preflight asks for the
+    sampled loop with those sub-steps (the one simulate runs), not a loop of 1 sub-step."""
+    from adaptive_tracking import compiled
+
+    scenario = friction_scenario("xarm7", "abttc", rate=1000.0)
+    asked = []
+    monkeypatch.setattr(compiled, "_require_casadi", lambda: None)
+    monkeypatch.setattr(compiled, "prepare_run", lambda plant, controller, mode, substeps,
+                        measurement_model=None: asked.append((mode, substeps)))
+    compiled.preflight(scenario.plant, scenario.controller, 1e-3, 1000.0,
+                       q0=scenario.placement.q0)
+    python = simulate(scenario.plant, scenario.controller, scenario.placement.reference, 0.002,
+                      mode="sampled", rate=1000.0, q0=scenario.placement.q0)
+    assert python.meta["substeps"] > 1
+    assert asked == [("sampled", python.meta["substeps"])]
+
+
 @pytest.mark.slow
 def test_soft_coulomb_loop_through_the_c_compiler(compiled_cache):
     """gcc on the never-inlined functions (the soft solve, the plant sub-step at 2 sub-steps

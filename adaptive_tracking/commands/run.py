@@ -360,7 +360,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
         from adaptive_tracking.compiled import preflight
 
         preflight(scenario.plant, scenario.controller, config.dt, config.rate,
-                  getattr(scenario, "measurement_model", None))
+                  getattr(scenario, "measurement_model", None), q0=scenario.placement.q0)
     probe_sampling_rate(lambda seconds: scenario.simulate(duration=seconds), config.rate,
                         config.duration, what=config.controller.upper())
     writer = RunWriter(out, echo)

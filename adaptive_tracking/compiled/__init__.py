@@ -101,11 +101,18 @@ def prepare_run(plant, controller, mode: str, substeps: int, measurement_model=N
 
 
 def preflight(plant, controller, dt: float = 1e-3, rate: float | None = None,
-              measurement_model=None) -> PreparedRun:
-    """`prepare_run` for the loop `simulate(..., dt=dt, rate=rate)` will run: the refusals
-    (and the build or cache load) a command makes before it writes anything."""
+              measurement_model=None, q0=None) -> PreparedRun:
+    """`prepare_run` for the loop `simulate(..., dt=dt, rate=rate, q0=q0)` will run: the
+    refusals (and the build or cache load) a command makes before it writes anything. With q0,
+    a sampled loop's plant sub-steps include those a stiff damping needs there
+    (`simulation.integrator.stiff_substeps`, as `simulate` counts them), so the loop built here
+    is the one the run uses."""
     import math
 
     substeps = 1 if rate is None else max(1, math.ceil((1.0 / rate) / dt - 1e-9))
+    if rate is not None and q0 is not None:
+        from adaptive_tracking.simulation.integrator import stiff_substeps
+
+        substeps *= stiff_substeps(plant, q0, dt)
     return prepare_run(plant, controller, "continuous" if rate is None else "sampled", substeps,
                        measurement_model)
