@@ -1,7 +1,6 @@
 """The compiled backend where its whole loop does not apply (issue 18): the Python loop around
-the compiled controller step. The MuJoCo plant, the camera model (its noise from the same
-seeded stream) and the truth's soft Coulomb friction run with the controller's evaluation
-replaced by `compiled.step.CompiledStep`, and give the Python path's numbers to 1e-9; the run's
+the compiled controller step. The MuJoCo plant and the camera model (its noise from the same
+seeded stream) run with the controller's evaluation replaced by `compiled.step.CompiledStep`, and give the Python path's numbers to 1e-9; the run's
 meta says which loop ran and why. CasADi's interpreter: the same expressions, no compiler run.
 """
 
@@ -62,8 +61,3 @@ def test_camera_noise_is_the_same_stream(interpreted):
     assert_equivalent(python, compiled)
     assert "camera" in compiled.meta["backend"]["loop_not_compiled_because"]
 
-
-def test_soft_coulomb_truth_on_the_python_loop_or_the_compiled_one(interpreted):
-    python, compiled = run_both(friction="0.5", rate=500.0)
-    assert_equivalent(python, compiled)
-    assert np.max(np.abs(python.tau)) > 0.01

@@ -358,7 +358,8 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
     stiff = stiff_notice(scenario.plant, scenario.placement.q0, config.dt)
     backend_line = backend_preflight(config.backend, scenario.plant, scenario.controller,
                                      config.dt, config.rate,
-                                     getattr(scenario, "measurement_model", None))
+                                     getattr(scenario, "measurement_model", None),
+                                     q0=scenario.placement.q0)
     probe_sampling_rate(lambda seconds: scenario.simulate(duration=seconds), config.rate,
                         config.duration, what=config.controller.upper())
     writer = RunWriter(out, echo)

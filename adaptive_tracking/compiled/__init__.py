@@ -18,20 +18,23 @@ are what is compiled. A law changed in Python is a law changed in the compiled b
 Covered: the URDF-generic control model on position and pose tasks (continuous joints and
 square task Jacobians included), ABTTC and AJAC with RightInverse or DampedRightInverse, the
 null-space posture, the projection, the model's joint terms (armature, viscous, Coulomb
-columns), the Pinocchio plant with its armature, viscous and tanh Coulomb friction and effort
-limits, any disturbance and trajectory (sampled in Python at the Python loop's times),
-continuous RK4 and sampled mode, divergence, the log and the Lyapunov monitor. Refused with
-CompiledBackendUnsupported naming the feature: the MuJoCo plant, the truth's soft (stiction)
-Coulomb model, the camera model, the damped inverse beyond three task axes, pose tasks and
-continuous joints in the C export, the paper's analytic model, other controllers.
+columns), the Pinocchio plant with its armature, viscous damping, Coulomb friction (tanh, or
+soft with stiction: `friction`, a fixed number of Newton steps) and effort limits, any
+disturbance and trajectory (sampled in Python at the Python loop's times), continuous RK4 and
+sampled mode, divergence, the log and the Lyapunov monitor. Where the loop is not covered (the
+MuJoCo plant, the camera model) the Python loop runs around the compiled controller step
+(`ControllerStepRun`). Refused with CompiledBackendUnsupported naming the feature: the damped
+inverse beyond three task axes, pose tasks and continuous joints in the C export, the paper's
+analytic model, other controllers, the physically consistent and composite adaptation laws.
 
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics, continuous joints' configuration maps), `linear_algebra` (the right inverse's LU and
-Cholesky where the Python path calls LAPACK), `models` (control model and plant), `laws`
-(symbolic controllers, gains as inputs), `loop` (the step, chunk and Lyapunov functions, the
-structure key), `cache` (code generation, the compiler, the disk cache), `runner` (the
-simulator's loops driving them), `step` (one controller step alone,
-`OnlineController(..., backend="compiled")`), `export` (that step as C99 files, `adaptive-tracking export-c`).
+Cholesky where the Python path calls LAPACK), `models` (control model and plant), `friction`
+(the truth's soft Coulomb solve), `laws` (symbolic controllers, gains as inputs), `loop` (the
+step, chunk and Lyapunov functions, the structure key), `cache` (code generation, the
+compiler, the disk cache), `runner` (the simulator's loops driving them), `step` (one
+controller step alone, `OnlineController(..., backend="compiled")`), `export` (that step as C99
+files, `adaptive-tracking export-c`).
 
 Cache: see `cache.cache_root()` ($ADAPTIVE_TRACKING_CACHE_DIR, else
 $XDG_CACHE_HOME/adaptive_tracking/compiled); safe to delete.
@@ -163,22 +166,30 @@ def choose_for_run(plant, controller, mode: str, substeps: int,
         return None, f"the C build failed ({str(failure)[:200]})"
 
 
-def substeps_for(dt: float, rate: float | None) -> int:
+def substeps_for(dt: float, rate: float | None, plant=None, q0=None) -> int:
     """The plant sub-steps per controller tick simulate() uses at dt for a controller at
-    `rate` Hz (1 when continuous), before any stiff-damping refinement."""
+    `rate` Hz (1 when continuous), with those a stiff damping needs at q0 when the plant and
+    q0 are given (`simulation.integrator.stiff_substeps`, as `simulate` counts them)."""
     import math
 
-    return 1 if rate is None else max(1, math.ceil((1.0 / rate) / dt - 1e-9))
+    if rate is None:
+        return 1
+    substeps = max(1, math.ceil((1.0 / rate) / dt - 1e-9))
+    if plant is not None and q0 is not None:
+        from adaptive_tracking.simulation.integrator import stiff_substeps
+
+        substeps *= stiff_substeps(plant, q0, dt)
+    return substeps
 
 
 def preflight_auto(plant, controller, dt: float = 1e-3, rate: float | None = None,
-                   measurement_model=None) -> str:
+                   measurement_model=None, q0=None) -> str:
     """`choose_for_run` for the loop `simulate(..., dt=dt, rate=rate, backend="auto")` will
     run, before a command writes anything; returns the one line that says which backend runs
     and why."""
     prepared, why = choose_for_run(plant, controller,
                                    "continuous" if rate is None else "sampled",
-                                   substeps_for(dt, rate), measurement_model)
+                                   substeps_for(dt, rate, plant, q0), measurement_model)
     if prepared is None:
         return f"backend: python (auto: {why})"
     if isinstance(prepared, ControllerStepRun):
@@ -189,8 +200,11 @@ def preflight_auto(plant, controller, dt: float = 1e-3, rate: float | None = Non
 
 
 def preflight(plant, controller, dt: float = 1e-3, rate: float | None = None,
-              measurement_model=None) -> PreparedRun:
-    """`prepare_run` for the loop `simulate(..., dt=dt, rate=rate)` will run: the refusals
-    (and the build or cache load) a command makes before it writes anything."""
+              measurement_model=None, q0=None):
+    """`prepare_for_simulate` for the loop `simulate(..., dt=dt, rate=rate, q0=q0)` will run:
+    the refusals (and the build or cache load) a command makes before it writes anything. With
+    q0, a sampled loop's plant sub-steps include those a stiff damping needs there
+    (`simulation.integrator.stiff_substeps`, as `simulate` counts them), so the loop built here
+    is the one the run uses."""
     return prepare_for_simulate(plant, controller, "continuous" if rate is None else "sampled",
-                                substeps_for(dt, rate), measurement_model)
+                                substeps_for(dt, rate, plant, q0), measurement_model)

@@ -26,8 +26,9 @@ a pose task the frame's rotation R row by row. y's configuration q has the plant
 Gains, initial estimates (the state), the truth's inertias, friction and effort limits, the
 step and the truth for the Lyapunov function are inputs; what is compiled in is the structure
 only. The cache key hashes that structure (joint types, axes, placements, frames, gravity, base
-parameter selection, joint terms, task rows, tolerances), the loop mode, the sub-step count,
-CHUNK and BACKEND_VERSION.
+parameter selection, joint terms, task rows, tolerances, whether the truth's Coulomb friction
+is the soft model and its step count), the loop mode, the sub-step count, CHUNK and
+BACKEND_VERSION.
 
 Cache: `cache_root()` is $ADAPTIVE_TRACKING_CACHE_DIR, else $XDG_CACHE_HOME/adaptive_tracking/
 compiled, else ~/.cache/adaptive_tracking/compiled; one directory per key holding the C file,
@@ -68,6 +69,7 @@ from adaptive_tracking.compiled.cache import (
     find_compiler,
     load,
 )
+from adaptive_tracking.compiled import friction as soft_friction
 from adaptive_tracking.compiled.laws import (
     check_supported,
     gain_vector,
@@ -83,7 +85,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 9
+BACKEND_VERSION = 10
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
@@ -160,6 +162,8 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "plant_frame": _frame_structure(plant.model, plant.frame_id, with_offset=False),
         "plant_rows": np.asarray(plant.task_rows).tolist(),
         "plant_coulomb_width": float(plant.friction.coulomb_width),
+        # the truth's soft Coulomb model is compiled in with its fixed step count
+        "plant_soft_coulomb": soft_friction.NEWTON_STEPS if plant.soft_coulomb else None,
     }
 
 
@@ -285,11 +289,11 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         finite = ca.logic_and(ca.fabs(ca.dot(raw, raw)) < ca.inf, ca.fabs(ca.dot(rate, rate)) < ca.inf)
         c_next = c + h * rate  # h is the controller period here
         step = h / substeps
-        half = 0.5 * step
-        plant_state = ca.vertcat(q, dq)
-        for sub in range(substeps):
-            base = r + 3 * n * sub
-            held = [tau + w[base + i * n:base + (i + 1) * n] for i in range(3)]
+
+        def rk4_substep(plant_state, held, step):
+            """One RK4 step of the plant under the held torque (+ the disturbance at t,
+            t + step/2, t + step); the configuration moves by the plant's integrate."""
+            half = 0.5 * step
 
             def slope(s, torque):
                 return ca.vertcat(s[nq:], splant.acceleration(s[:nq], s[nq:], torque,
@@ -301,7 +305,26 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
             k4 = slope(advance(plant_state, step * k3), held[2])
             combined = (_RK4_WEIGHTS[0] * k1 + _RK4_WEIGHTS[1] * k2 + _RK4_WEIGHTS[2] * k3
                         + _RK4_WEIGHTS[3] * k4)
-            plant_state = advance(plant_state, step * combined)
+            return advance(plant_state, step * combined)
+
+        if substeps > 1:
+            # several sub-steps: one never-inlined function called per sub-step, so the
+            # generated C holds the plant's RK4 step once (with the soft Coulomb solve,
+            # 8 inlined sub-steps made xarm7's loop ~5x larger)
+            symbols = ca.SX.sym("s", nq + n), ca.SX.sym("held", n, 3), ca.SX.sym("step")
+            called = ca.Function("at_plant_substep", [*symbols, parameters], [rk4_substep(
+                symbols[0], [symbols[1][:, i] for i in range(3)], symbols[2])],
+                {"never_inline": True})
+
+            def substep(plant_state, held, step):
+                return called(plant_state, ca.horzcat(*held), step, parameters)
+        else:
+            substep = rk4_substep
+        plant_state = ca.vertcat(q, dq)
+        for sub in range(substeps):
+            base = r + 3 * n * sub
+            held = [tau + w[base + i * n:base + (i + 1) * n] for i in range(3)]
+            plant_state = substep(plant_state, held, step)
         y_next = ca.vertcat(plant_state, c_next)
         error = x - ca.vertcat(*[ca.SX(v) for v in reference.x.tolist()])
         out = ca.vertcat(tau, x, dx, ca.dot(error, error), singular, singular,

@@ -244,7 +244,7 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
         check_run_fits(setup.plant, setup.controller(name), duration, dt, rate, log_every)
         # refusals, or auto's choice (and the build), before anything is written
         backend_lines.append(backend_preflight(backend, setup.plant, setup.controller(name),
-                                               dt, rate))
+                                               dt, rate, q0=setup.q0))
         probe_sampling_rate(
             lambda seconds, name=name: run_controller(setup, name, seconds, dt=dt, rate=rate,
                                                       backend=backend)[1],

@@ -45,10 +45,11 @@ def probe_sampling_rate(simulate_for: Callable[[float], object], rate: float | N
 
 
 def backend_preflight(backend: str | None, plant, controller, dt: float, rate: float | None,
-                      measurement_model=None) -> str | None:
+                      measurement_model=None, q0=None) -> str | None:
     """Before a command writes anything: refuse what --backend compiled does not cover
     (CompiledBackendUnsupported), or make auto's choice; returns the one line that says what
-    auto chose and why (None for an explicit backend)."""
+    auto chose and why (None for an explicit backend). q0: the run's start, so that a sampled
+    loop is built with the plant sub-steps a stiff damping needs there."""
     from adaptive_tracking.simulation.simulator import resolve_backend
 
     backend = resolve_backend(backend)
@@ -57,6 +58,6 @@ def backend_preflight(backend: str | None, plant, controller, dt: float, rate: f
     from adaptive_tracking.compiled import preflight, preflight_auto
 
     if backend == "compiled":
-        preflight(plant, controller, dt, rate, measurement_model)
+        preflight(plant, controller, dt, rate, measurement_model, q0)
         return None
-    return preflight_auto(plant, controller, dt, rate, measurement_model)
+    return preflight_auto(plant, controller, dt, rate, measurement_model, q0)
