@@ -105,6 +105,12 @@ def main(argv=None):
     parser.add_argument("--composite", type=float, default=None, metavar="LAMBDA",
                         help="composite adaptation with this filter bandwidth (1/s)")
     parser.add_argument("--composite-weight", type=float, default=1.0)
+    parser.add_argument("--kinematic-prediction", type=float, default=None, metavar="RHO",
+                        help="weight of the kinematic prediction error x' - Y_k theta_k_hat in "
+                             "the theta_k law (gain divided by 1 + RHO); 0 for none")
+    parser.add_argument("--kinematic-leakage", default=None, metavar="SIGMA[,EPS[,T]]",
+                        help="excitation-aware leakage of theta_k_hat toward its prior along "
+                             "unexcited directions (controllers.excitation); 'off' for none")
     parser.add_argument("--size", type=float, default=0.1, help="path size, m")
     parser.add_argument("--waypoints", default=None, metavar="CSV",
                         help="track this path (t,x,y,z; trajectory 'waypoints')")
@@ -130,7 +136,8 @@ def main(argv=None):
         rate=1000.0, plant=args.plant, friction=args.friction, armature=args.armature,
         truth_friction="none", model_friction=not args.no_model_friction, projection=True,
         adaptation=args.adaptation, log_every=0.01, gains=gains, composite=args.composite,
-        composite_weight=args.composite_weight, size=args.size, waypoints=args.waypoints)
+        composite_weight=args.composite_weight, size=args.size, waypoints=args.waypoints,
+        kinematic_leakage=args.kinematic_leakage, kinematic_prediction=args.kinematic_prediction)
     start = time.perf_counter()
     scenario = build_scenario(config)
     if args.coulomb_model == "tanh":  # the truth's friction as the model writes it
@@ -157,12 +164,16 @@ def main(argv=None):
         edges = np.append(edges, t[-1])
     windows = [(0.0, 20.0), (20.0, min(100.0, t[-1]))] if t[-1] > 20 else []
     windows += list(zip(edges[:-1], edges[1:]))
+    names_k = scenario.control_model.kinematic_parameter_names
+    offsets = [j for j, n in enumerate(names_k) if ".offset_" in n]
+    tool = np.linalg.norm(result.theta_k_hat[:, offsets] - scenario.truth.theta_k[offsets], axis=1)
     for a, b in windows:
         mask = (t >= a) & (t <= b)
         if mask.sum() < 2:
             continue
         print(f"  window {a:6.1f}-{b:6.1f} s: RMS {np.sqrt(np.mean(error[mask] ** 2)) * 1e3:.3f} mm, "
-              f"peak {error[mask].max() * 1e3:.3f} mm")
+              f"peak {error[mask].max() * 1e3:.3f} mm; tool-offset error {tool[mask].min() * 1e3:.1f}"
+              f"-{tool[mask].max() * 1e3:.1f} mm (every logged tick)")
     for checkpoint in [float(v) for v in args.checkpoints.split(",") if v]:
         if checkpoint < t[-1]:
             report_estimates(scenario, result, int(np.searchsorted(t, checkpoint)), "checkpoint")

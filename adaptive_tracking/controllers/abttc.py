@@ -37,8 +37,27 @@ gradient Y_d^T z2 gains W^T R epsilon, the filtered regressor times the filtered
 prediction error, which adds -|W th_d~|_R^2 to V2' (its docstring); its filter states follow the
 state below.
 
+Kinematic prediction error (optional, `kinematic_prediction` = rho >= 0): eq. 17's gradient
+gains 2 beta rho Y_k^T e_k, e_k = x' - Y_k(q, q') theta_k_hat = Y_k th_k~ (measured: the camera's
+x' against the estimated kinematics' J_hat q', eq. 4's linearity), so
+theta_k_hat' = Gamma_k Y_k^T (z1 + 2 beta s + 2 beta rho e_k) - diag(mu) theta_k_hat. Why: s =
+s_hat + Y_k th_k~ with s_hat = J_hat z2 (Remark 1), so eq. 17 alone also learns from z2, the
+joint-level error the dynamic residual (friction, theta_d's error) leaves: the kinematic
+estimate absorbs it cycle after cycle. e_k holds no z2; with Gamma_k scaled by 1 / (1 + rho)
+the estimate learns th_k~ as fast as before and follows the dynamic residual 1 + rho times
+less. Lyapunov: th_k~^T Gamma_k^-1 theta_k_hat' gains 2 rho th_k~^T Y_k^T beta Y_k th_k~, so
+V2' gains -2 rho |Y_k th_k~|_beta^2 (beta diagonal): the bound above holds with beta (1 + 2 rho)
+in front of |Y_k th_k~|^2. Rows of e_k where Y_k is zero (orientation rows) contribute nothing.
+
+Excitation-aware leakage (optional, `excitation`, controllers.excitation.ExcitationLeakage):
+eq. 17 gains -sigma eps S Gamma_k^-1 (theta_k_hat - theta_k0), a sigma-modification toward the
+prior along the directions the motion does not excite only (S: the inverse of the regularized,
+filtered information matrix of Y_k); V2' gains -1/2 |th_k~|_P^2 + 1/2 |theta_k - theta_k0|_P^2,
+which makes the estimates uniformly ultimately bounded (its docstring).
+
 State layout: [theta_k_hat (nk), mu (nk), theta_d_hat (nd), nu (nd)]; with the physical law
-[theta_k_hat (nk), mu (nk), pi_hat (n_full)] (no nu: the law's leakage replaces it).
+[theta_k_hat (nk), mu (nk), pi_hat (n_full)] (no nu: the law's leakage replaces it); then the
+composite filters and the excitation state when those options are on.
 """
 
 from __future__ import annotations
@@ -65,7 +84,10 @@ class ABTTC(Controller):
     projection boxes (controllers.projection.BoxBounds) of theta_k_hat, theta_d_hat;
     physical: an optional PhysicalAdaptation replacing eq. 30 (then theta_d0 may be None: it is
     E pi0, and dynamic_bounds must be None); composite: an optional CompositeAdaptation
-    (controllers.composite) adding the torque prediction error to eq. 30.
+    (controllers.composite) adding the torque prediction error to eq. 30; excitation: an
+    optional ExcitationLeakage (controllers.excitation) adding the leakage toward theta_k0 along
+    unexcited directions to eq. 17; kinematic_prediction: rho >= 0, the weight of the
+    kinematic prediction error in eq. 17 (None or 0: the paper's eq. 17).
     """
 
     name = "abttc"
@@ -83,6 +105,8 @@ class ABTTC(Controller):
         dynamic_bounds=None,
         physical=None,
         composite=None,
+        excitation=None,
+        kinematic_prediction=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else ABTTCGains()
@@ -100,6 +124,8 @@ class ABTTC(Controller):
         self._nu = slice(2 * nk + nd, 2 * nk + nd + nn)
         self.state_size = 2 * nk + nd + nn
         self._set_up_composite(composite, self.eta)
+        self._set_up_excitation(excitation, self.gamma_k)
+        self._set_up_kinematic_prediction(kinematic_prediction)
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedABTTCGains) and the constants derived from them.
@@ -126,7 +152,7 @@ class ABTTC(Controller):
             start = [self.theta_k0, self.mu0, self.physical.pi0]
         else:
             start = [self.theta_k0, self.mu0, self.theta_d0, self.nu0]
-        return np.concatenate(start + [self._composite_start])
+        return np.concatenate(start + [self._composite_start, self._excitation_start])
 
     def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
         if self.physical is not None:
@@ -161,11 +187,19 @@ class ABTTC(Controller):
         s = dz1 + self.alpha * z1
         return z1, dz1, s, r, dr, aux
 
-    def kinematic_update(self, Y_k, z1, s, theta_k_hat, mu):
+    def kinematic_update(self, Y_k, z1, s, theta_k_hat, mu, leakage=None, prediction=None):
         """Eq. 17: theta_k_hat' = Gamma_k Y_k^T (z1 + 2 beta s) - diag(mu) theta_k_hat,
-        mu' = -Gamma_k^-1 mu; projected onto the kinematic bounds when set."""
+        mu' = -Gamma_k^-1 mu; with the kinematic prediction error e_k (`prediction`) the
+        gradient gains 2 beta rho e_k; minus the excitation-aware `leakage` sigma eps S
+        Gamma_k^-1 (theta_k_hat - theta_k0) when that option is on; projected onto the
+        kinematic bounds when set."""
         # e.dot(Y) is Y^T e without the transpose view (here and below)
-        dtheta_k = self.gamma_k * (z1 + self.two_beta * s).dot(Y_k) - mu * theta_k_hat
+        feedback = z1 + self.two_beta * s
+        if prediction is not None:
+            feedback = feedback + self.kinematic_prediction * self.two_beta * prediction
+        dtheta_k = self.gamma_k * feedback.dot(Y_k) - mu * theta_k_hat
+        if leakage is not None:
+            dtheta_k = dtheta_k - leakage
         if self.kinematic_bounds is not None:
             dtheta_k = self.kinematic_bounds.project(theta_k_hat, dtheta_k)
         dmu = self.mu_decay * mu
@@ -230,7 +264,14 @@ class ABTTC(Controller):
 
         z1, dz1, s, r, dr, aux = self.tracking_errors(measurement, reference)
         Y_k = self.task.kinematic_rows(model.kinematic_regressor(q, dq))
-        dtheta_k, dmu = self.kinematic_update(Y_k, z1, s, theta_k_hat, mu)
+        if self.excitation is None:
+            leakage, dexcitation = None, self._excitation_start
+        else:
+            leakage, dexcitation = self.excitation_leakage(Y_k, theta_k_hat, self.inv_gamma_k,
+                                                           state)
+        prediction = (self.kinematic_prediction_error(Y_k, dz1, r, theta_k_hat)
+                      if self.kinematic_prediction else None)
+        dtheta_k, dmu = self.kinematic_update(Y_k, z1, s, theta_k_hat, mu, leakage, prediction)
 
         J_hat, J_hat_rate = self.task.jacobian(
             *self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k), aux)
@@ -242,10 +283,10 @@ class ABTTC(Controller):
         tau = self.control_torque(J_hat, z1, s_hat, z2, Y_d, theta_d_hat)
         if self.composite is None:
             dtheta_d, dnu = self.dynamic_update(Y_d, z2, adapted_d, nu)
-            return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu))
+            return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu, dexcitation))
         prediction_gradient, dfilters = self.composite_prediction(q, dq, tau, theta_d_hat, state)
         dtheta_d, dnu = self.dynamic_update(Y_d, z2, adapted_d, nu, prediction_gradient)
-        return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu, dfilters))
+        return tau, np.concatenate((dtheta_k, dmu, dtheta_d, dnu, dfilters, dexcitation))
 
     # ------------------------------------------------------------------ analysis
 

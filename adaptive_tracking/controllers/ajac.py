@@ -29,8 +29,19 @@ Composite adaptation (optional, `composite`, controllers.composite): the gradien
 W^T R epsilon (filtered regressor, filtered torque prediction error), adding -|W th_d~|_R^2 to V';
 its filter states follow the state below.
 
+Kinematic prediction error (optional, `kinematic_prediction` = rho >= 0): the theta_k gradient
+gains K_v rho e_k, e_k = x' - Y_k(q, q') theta_k_hat = Y_k th_k~ (no s in it, so nothing of the
+joint-level error the dynamic residual leaves; ABTTC's docstring), and V' gains
+-rho |Y_k th_k~|_K_v^2; with L_k scaled by 1 / (1 + rho) the estimate learns as fast as before
+and follows the dynamic residual 1 + rho times less.
+
+Excitation-aware leakage (optional, `excitation`, controllers.excitation.ExcitationLeakage):
+the theta_k law gains -sigma eps S L_k^-1 (theta_k_hat - theta_k0), the leakage toward the prior
+along unexcited directions only; V' gains -1/2 |th_k~|_P^2 + 1/2 |theta_k - theta_k0|_P^2
+(uniform ultimate boundedness; its docstring).
+
 State layout: [theta_k_hat (nk), theta_d_hat (nd)]; with the physical law [theta_k_hat (nk),
-pi_hat (n_full)].
+pi_hat (n_full)]; then the composite filters and the excitation state when those are on.
 """
 
 from __future__ import annotations
@@ -64,6 +75,8 @@ class AJAC(Controller):
         dynamic_bounds=None,
         physical=None,
         composite=None,
+        excitation=None,
+        kinematic_prediction=None,
     ) -> None:
         super().__init__(model)
         self.gains = gains if gains is not None else AJACGains()
@@ -78,6 +91,8 @@ class AJAC(Controller):
         self._d = slice(nk, nk + nd)
         self.state_size = nk + nd
         self._set_up_composite(composite, self.k)
+        self._set_up_excitation(excitation, self.l_k)
+        self._set_up_kinematic_prediction(kinematic_prediction)
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedAJACGains) and the constants derived from them;
@@ -94,7 +109,8 @@ class AJAC(Controller):
 
     def initial_state(self) -> np.ndarray:
         start = self.physical.pi0 if self.physical is not None else self.theta_d0
-        return np.concatenate([self.theta_k0, start, self._composite_start])
+        return np.concatenate([self.theta_k0, start, self._composite_start,
+                               self._excitation_start])
 
     def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
         if self.physical is not None:
@@ -124,10 +140,16 @@ class AJAC(Controller):
         xr_ddot = dr - self.alpha * ddx
         return self._inverse_with_rate(J_hat, J_hat_rate, xr_dot, xr_ddot, q, dq)
 
-    def kinematic_update(self, Y_k, feedback, theta_k_hat=None):
-        """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx), projected onto the kinematic bounds
-        when set (then theta_k_hat is needed)."""
+    def kinematic_update(self, Y_k, feedback, theta_k_hat=None, leakage=None, prediction=None):
+        """theta_k_hat' = +L_k Y_k^T (K_v dx' + K_p dx), plus L_k Y_k^T K_v rho e_k with the
+        kinematic prediction error e_k (`prediction`), minus the excitation-aware `leakage`
+        sigma eps S L_k^-1 (theta_k_hat - theta_k0) when that option is on; projected onto the
+        kinematic bounds when set (then theta_k_hat is needed)."""
+        if prediction is not None:
+            feedback = feedback + self.kinematic_prediction * self.k_v * prediction
         rate = self.l_k * feedback.dot(Y_k)  # e.dot(Y) is Y^T e without the transpose view
+        if leakage is not None:
+            rate = rate - leakage
         if self.kinematic_bounds is not None:
             rate = self.kinematic_bounds.project(theta_k_hat, rate)
         return rate
@@ -171,7 +193,13 @@ class AJAC(Controller):
 
         dx, ddx, feedback, r, dr, aux = self.task_errors(measurement, reference)
         Y_k = self.task.kinematic_rows(model.kinematic_regressor(q, dq))
-        dtheta_k = self.kinematic_update(Y_k, feedback, theta_k_hat)
+        if self.excitation is None:
+            leakage, dexcitation = None, self._excitation_start
+        else:
+            leakage, dexcitation = self.excitation_leakage(Y_k, theta_k_hat, self.inv_l_k, state)
+        prediction = (self.kinematic_prediction_error(Y_k, ddx, r, theta_k_hat)
+                      if self.kinematic_prediction else None)
+        dtheta_k = self.kinematic_update(Y_k, feedback, theta_k_hat, leakage, prediction)
         J_hat, J_hat_rate = self.task.jacobian(
             *self._jacobian_and_rate(q, dq, theta_k_hat, dtheta_k), aux)
         qr_dot, qr_ddot = self.reference_velocity(J_hat, J_hat_rate, dx, ddx, r, dr, q, dq)
@@ -180,10 +208,10 @@ class AJAC(Controller):
         tau = self.control_torque(J_hat, feedback, s, Y_d, theta_d_hat)
         if self.composite is None:
             dtheta_d = self.dynamic_update(Y_d, s, adapted_d)
-            return tau, np.concatenate((dtheta_k, dtheta_d))
+            return tau, np.concatenate((dtheta_k, dtheta_d, dexcitation))
         prediction_gradient, dfilters = self.composite_prediction(q, dq, tau, theta_d_hat, state)
         dtheta_d = self.dynamic_update(Y_d, s, adapted_d, prediction_gradient)
-        return tau, np.concatenate((dtheta_k, dtheta_d, dfilters))
+        return tau, np.concatenate((dtheta_k, dtheta_d, dfilters, dexcitation))
 
     # ------------------------------------------------------------------ analysis
 

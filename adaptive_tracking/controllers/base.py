@@ -356,6 +356,40 @@ class Controller(ABC):
         self.state_size += composite.size
         self._composite_start = composite.initial_state()
 
+    def _set_up_excitation(self, excitation, adaptation_gain) -> None:
+        """The optional excitation-aware leakage of theta_k_hat (controllers.excitation.
+        ExcitationLeakage) toward theta_k0: its state [S, prior] goes after everything else
+        (`state_size` grows by its size)."""
+        self.excitation = excitation
+        self._excitation_start = np.zeros(0)
+        if excitation is None:
+            return
+        if not hasattr(excitation, "leakage_and_rates"):
+            raise ParameterError("excitation must be an ExcitationLeakage")
+        excitation.set_up(self.n_kinematic, adaptation_gain, self.theta_k0)
+        self._x = slice(self.state_size, self.state_size + excitation.size)
+        self.state_size += excitation.size
+        self._excitation_start = excitation.initial_state()
+
+    def _set_up_kinematic_prediction(self, rho) -> None:
+        """The optional weight rho >= 0 of the kinematic prediction error in the theta_k law
+        (None or 0: off)."""
+        if rho is not None and not (np.isfinite(rho) and rho >= 0):
+            raise ParameterError(f"kinematic_prediction={rho!r} must be a finite number >= 0")
+        self.kinematic_prediction = 0.0 if rho is None else float(rho)
+
+    @staticmethod
+    def kinematic_prediction_error(Y_k, dz1, r, theta_k_hat):
+        """e_k = x' - Y_k(q, q') theta_k_hat = Y_k th_k~ (eq. 4: J(q, theta_k) q' = Y_k
+        theta_k), x' = z1' + r on the position rows; on rows where Y_k is zero (orientation)
+        it enters no gradient."""
+        return dz1 + r - Y_k.dot(theta_k_hat)
+
+    def excitation_leakage(self, Y_k, theta_k_hat, inverse_gain, state):
+        """Excitation-aware leakage (controllers.excitation): sigma eps S Gamma^-1
+        (theta_k_hat - theta_k0) and the rates of its state."""
+        return self.excitation.leakage_and_rates(Y_k, theta_k_hat, inverse_gain, state[self._x])
+
     def composite_prediction(self, q, dq, tau, theta_d_hat, state):
         """Composite adaptation (controllers.composite): the prediction-error gradient
         W^T R epsilon, epsilon = W theta_d_hat - f[tau], and the filters' rates."""
@@ -371,7 +405,9 @@ class Controller(ABC):
     def _describe_physical(self) -> dict:
         return {"physical_adaptation": None if self.physical is None else self.physical.describe(),
                 "composite_adaptation": None if getattr(self, "composite", None) is None
-                else self.composite.describe()}
+                else self.composite.describe(),
+                "excitation_leakage": None if getattr(self, "excitation", None) is None
+                else self.excitation.describe()}
 
     def _describe_bounds(self) -> dict:
         def summary(bounds):

@@ -99,6 +99,12 @@ class ScenarioConfig:
     # composite adaptation (controllers.composite): its filter bandwidth, 1/s; None: off
     composite: float | None = None
     composite_weight: float = 1.0  # R = weight / eta per joint
+    # excitation-aware leakage of theta_k_hat toward theta_k0 along unexcited directions
+    # (controllers.excitation): "SIGMA[,EPS[,T]]"; None: off
+    kinematic_leakage: str | None = None
+    # the kinematic prediction error's weight rho in the theta_k law (controllers.abttc); the
+    # default kinematic gain is divided by 1 + rho; None or 0: off
+    kinematic_prediction: float | None = None
     bounds: tuple[tuple[str, float], ...] = ()  # BoundRule overrides (--bounds)
     camera_rate: float | None = None  # Hz; None: ideal x, x'
     camera_latency: float = 0.0  # s

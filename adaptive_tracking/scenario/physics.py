@@ -51,6 +51,11 @@ class Physics:
     # composite adaptation (controllers.composite): the filter bandwidth in 1/s, None: off
     composite: float | None = None
     composite_weight: float = 1.0  # R = weight / eta (controllers.composite)
+    # excitation-aware leakage of theta_k_hat (controllers.excitation): "SIGMA[,EPS[,T]]", None: off
+    kinematic_leakage: str | None = None
+    # the kinematic prediction error's weight rho in the theta_k law (controllers.abttc,
+    # controllers.ajac; the default kinematic gain is divided by 1 + rho); None or 0: off
+    kinematic_prediction: float | None = None
 
     @property
     def law(self) -> str:
@@ -67,7 +72,18 @@ class Physics:
             "adaptation": self.law,
             "composite_bandwidth_1_s": self.composite,
             "composite_weight": self.composite_weight if self.composite is not None else None,
+            "kinematic_prediction": self.kinematic_prediction or None,
+            "kinematic_leakage": None if self.kinematic_leakage is None
+            else self.leakage().describe(),
         }
+
+    def leakage(self):
+        """The ExcitationLeakage of `kinematic_leakage`, or None."""
+        if self.kinematic_leakage is None:
+            return None
+        from adaptive_tracking.controllers.excitation import ExcitationLeakage
+
+        return ExcitationLeakage.from_text(self.kinematic_leakage)
 
 
 # The defaults the issue asks for: model terms and projection on for `run` / `bench` on arms,
@@ -97,6 +113,8 @@ def physics_of(config, paper: bool = False) -> Physics:
         adaptation: str | None = None         --adaptation physical|box|plain
         composite: float | None = None        --composite [LAMBDA]  (filter bandwidth, 1/s)
         composite_weight: float = 1.0         --composite-weight W
+        kinematic_leakage: str | None = None  --kinematic-leakage SIGMA[,EPS[,T]] | off
+        kinematic_prediction: float | None    --kinematic-prediction RHO (0: off)
     """
     from adaptive_tracking.controllers.default_gains import BoundRule
     from adaptive_tracking.simulation.friction import JointFriction
@@ -142,6 +160,8 @@ def physics_of(config, paper: bool = False) -> Physics:
         adaptation=get("adaptation", None),
         composite=get("composite", None),
         composite_weight=get("composite_weight", 1.0),
+        kinematic_leakage=get("kinematic_leakage", None),
+        kinematic_prediction=get("kinematic_prediction", None),
     )
 
 
@@ -167,6 +187,15 @@ class PhysicalScenario(Scenario):
             measurement_model=self.measurement_model,
             backend=getattr(c, "backend", "python"),
         )
+
+
+def slower_kinematic_gain(gains, factor: float):
+    """`gains` with the kinematic adaptation gain (ABTTC's gamma_k, AJAC's l_k) divided by
+    `factor` (what the kinematic prediction error's weight rho asks: factor 1 + rho)."""
+    name = "gamma_k" if hasattr(gains, "gamma_k") else "l_k"
+    value = np.asarray(getattr(gains, name), dtype=float) / factor
+    return dataclasses.replace(gains, **{name: float(value) if value.ndim == 0
+                                         else tuple(value.tolist())})
 
 
 def apply_physics(scenario: Scenario, physics: Physics, controller: str | None = None,
@@ -206,6 +235,9 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
     step = 1.0 / c.rate if c.rate else c.dt
     gains, posture, details = entry.default_gains(
         control_model, scenario.placement.q_rest, theta_k0, theta_d0, step)
+    rho = physics.kinematic_prediction or 0.0
+    if rho:  # the same learning rate of th_k~, 1 + rho times less of the dynamic residual
+        gains = slower_kinematic_gain(gains, 1.0 + rho)
     gains = registry.with_overrides(gains, dict(c.gains), "--gains")
     law = physics.law
     bounds = {}
@@ -231,6 +263,10 @@ def apply_physics(scenario: Scenario, physics: Physics, controller: str | None =
 
         bounds["composite"] = CompositeAdaptation(bandwidth=physics.composite,
                                                   weight=physics.composite_weight)
+    if physics.kinematic_leakage is not None:
+        bounds["excitation"] = physics.leakage()
+    if rho:
+        bounds["kinematic_prediction"] = rho
     built = entry.build(control_model, gains, theta_k0, None if law == "physical" else theta_d0,
                         posture=posture, **bounds)
     meta = {
