@@ -42,6 +42,15 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--composite-weight", type=positive("--composite-weight"), default=1.0,
                         metavar="W", help="weight of the prediction error, W / eta per joint "
                                           "(default 1)")
+    parser.add_argument("--kinematic-prediction", type=non_negative("--kinematic-prediction"),
+                        default=None, metavar="RHO",
+                        help="weight of the kinematic prediction error x' - Y_k theta_k_hat in "
+                             "the theta_k law, the kinematic gain divided by 1 + RHO (0: the "
+                             "paper's law; default: KINEMATIC_PREDICTION_DEFAULT)")
+    parser.add_argument("--kinematic-leakage", default=None, metavar="SIGMA[,EPS[,T]]",
+                        help="leak theta_k_hat toward its initial estimate along the directions "
+                             "the motion does not excite (rate 1/s, threshold 1/s, window s; "
+                             "'off': none, the default)")
     parser.add_argument("--bounds", type=gain_overrides("--bounds"), default=None,
                         metavar="NAME=VALUE,...",
                         help="override the default bounds, e.g. length_fraction=0.2,tool_reach=0.5")
@@ -75,4 +84,5 @@ def physics_fields(args: argparse.Namespace) -> dict:
         camera_rate=args.camera_rate, camera_latency=args.camera_latency,
         camera_noise=args.camera_noise, adaptation=args.adaptation, composite=args.composite,
         composite_weight=args.composite_weight,
+        kinematic_prediction=args.kinematic_prediction, kinematic_leakage=args.kinematic_leakage,
     )

@@ -140,6 +140,12 @@ def controller_structure(controller) -> dict:
         "base_extra": {kind: [np.asarray(d).tolist(), np.asarray(c).tolist()]
                        for kind, (d, c) in sorted(columns.joint_terms.items())},
         "model_coulomb_width": float(dynamic.coulomb_width),
+        # the kinematic law's options (compiled in as constants), named only when on so the
+        # keys of loops without them stay as they were
+        **({"kinematic_prediction": controller.kinematic_prediction}
+           if getattr(controller, "kinematic_prediction", 0.0) else {}),
+        **({"excitation_leakage": controller.excitation.describe()}
+           if getattr(controller, "excitation", None) is not None else {}),
     }
 
 

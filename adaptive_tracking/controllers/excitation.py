@@ -70,15 +70,18 @@ class ExcitationLeakage:
 
     rate: sigma (1/s), the leakage rate along unexcited directions; threshold: eps (1/s), the
     learning rate below which a direction counts as unexcited; window: T (s), the forgetting
-    time of the information matrix."""
+    time of the information matrix; prior: theta_k0 to leak toward (None: the controller's
+    initial estimate, the user's prior)."""
 
-    def __init__(self, rate: float = 0.05, threshold: float = 0.02, window: float = 20.0) -> None:
+    def __init__(self, rate: float = 0.05, threshold: float = 0.02, window: float = 20.0,
+                 prior=None) -> None:
         for name, value in (("rate", rate), ("threshold", threshold), ("window", window)):
             if not (np.isfinite(value) and value > 0):
                 raise ParameterError(f"excitation leakage {name} must be > 0, got {value!r}")
         self.rate = float(rate)
         self.threshold = float(threshold)
         self.window = float(window)
+        self.prior = None if prior is None else np.asarray(prior, dtype=float).ravel()
 
     @classmethod
     def from_text(cls, text: str) -> ExcitationLeakage:
@@ -93,8 +96,14 @@ class ExcitationLeakage:
                                  "numbers)")
         return cls(*values)
 
-    def set_up(self, n_kinematic: int, adaptation_gain, prior) -> None:
-        """Sizes, the initial S = Gamma / eps and the prior theta_k0 of a controller (numbers)."""
+    def set_up(self, n_kinematic: int, adaptation_gain, initial_estimate) -> None:
+        """Sizes, the initial S = Gamma / eps and the prior (this law's, else the controller's
+        initial estimate) of a controller (numbers)."""
+        prior = initial_estimate if self.prior is None else self.prior
+        if np.size(prior) != n_kinematic or not np.all(np.isfinite(prior)):
+            raise ParameterError(f"excitation leakage prior has {np.size(prior)} entries (finite "
+                                 f"numbers needed), the model has {n_kinematic} kinematic "
+                                 "parameters")
         self.nk = int(n_kinematic)
         self.size = self.nk * self.nk + self.nk
         gain = np.broadcast_to(np.asarray(adaptation_gain, dtype=float), (self.nk,))
