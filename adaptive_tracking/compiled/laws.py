@@ -14,7 +14,9 @@ the symbols), so one compiled function serves every gain set of a structure.
 
 The null-space posture runs through the same one-solve path as in Python (its q_rest and k0
 are inputs too, after the gains), and so does the projection (`BoxBounds.project_with`,
-the box compiled in). Refused (CompiledBackendUnsupported naming it): controllers other than
+the box compiled in), and so do the kinematic law's options (the prediction error's weight
+and the excitation-aware leakage's constants compiled in, its state and prior in the
+controller state; plain arithmetic). Refused (CompiledBackendUnsupported naming it): controllers other than
 ABTTC and AJAC, the damped inverse, square task Jacobians (m == n: LU), the physically
 consistent adaptation (controllers.physical).
 """

@@ -15,7 +15,8 @@ Units: q in rad (or m), q' in rad/s, x in m, x' in m/s, x'' in m/s^2, tau in N m
 
 This module is long because the pieces both controllers share live together: the measurement
 and reference types, the null-space posture with its joint-limit term, the right-inverse paths,
-and the physical and composite options' plumbing that both laws call.
+and the physical, composite and kinematic (prediction error, excitation-aware leakage) options'
+plumbing that both laws call.
 """
 
 from __future__ import annotations
