@@ -183,3 +183,35 @@ def test_options_off_change_nothing_and_refuse_bad_weights():
         assert not np.allclose(rate_on[:model.n_kinematic], rate[:model.n_kinematic])
         with pytest.raises(ParameterError, match="kinematic_prediction"):
             cls(model, None, theta_k0, theta_d0, kinematic_prediction=-1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["abttc", "ajac"])
+def test_the_compiled_backend_runs_the_kinematic_options_through_the_same_laws(
+        monkeypatch, tmp_path, controller):
+    """Sampled panda loop, both options on: CasADi's interpreter of the compiled loop gives the
+    Python path's torques and estimates to 1e-9 (the laws are plain arithmetic)."""
+    pytest.importorskip("casadi")
+    from adaptive_tracking.compiled import loop as compiled_loop
+    from adaptive_tracking.controllers import registry
+    from adaptive_tracking.scenario.build import ScenarioConfig, build_scenario
+
+    monkeypatch.setenv("ADAPTIVE_TRACKING_COMPILER", "none")
+    monkeypatch.setenv("ADAPTIVE_TRACKING_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(compiled_loop, "CHUNK", 40)
+    monkeypatch.setattr(compiled_loop, "_LOADED", {})
+    scenario = build_scenario(ScenarioConfig(robot="panda", controller=controller, duration=0.2,
+                                             rate=1000.0, payload=0.3, param_error=0.2))
+    built = registry.get(controller).build(
+        scenario.control_model, scenario.controller.gains, scenario.theta_k0, scenario.theta_d0,
+        posture=scenario.controller.posture, kinematic_prediction=9.0,
+        excitation=ExcitationLeakage(0.5, 0.05, 2.0))
+    runs = [simulate(scenario.plant, built, scenario.placement.reference, 0.2, dt=scenario.config.dt,
+                     mode="sampled", rate=1000.0, truth=scenario.truth, q0=scenario.placement.q0,
+                     dq0=scenario.placement.dq0, log_every=scenario.config.log_every,
+                     backend=backend) for backend in ("python", "compiled")]
+    python, compiled = runs
+    assert compiled.meta["backend"]["mechanism"] == "interpreted"
+    for key in ("tau", "theta_k_hat", "theta_d_hat", "x"):
+        a, b = getattr(python, key), getattr(compiled, key)
+        assert np.max(np.abs(a - b)) <= 1e-9 * max(np.max(np.abs(a)), 1e-300), key
