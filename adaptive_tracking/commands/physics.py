@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from adaptive_tracking.commands.arguments import gain_overrides, non_negative, positive
+from adaptive_tracking.io.choices import ARM_DEFAULTS
 
 
 def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +47,7 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="RHO",
                         help="weight of the kinematic prediction error x' - Y_k theta_k_hat in "
                              "the theta_k law, the kinematic gain divided by 1 + RHO (0: the "
-                             "paper's law; default: KINEMATIC_PREDICTION_DEFAULT)")
+                             f"paper's law; default {ARM_DEFAULTS['kinematic_prediction']:g})")
     parser.add_argument("--kinematic-leakage", default=None, metavar="SIGMA[,EPS[,T]]",
                         help="leak theta_k_hat toward its initial estimate along the directions "
                              "the motion does not excite (rate 1/s, threshold 1/s, window s; "
@@ -67,7 +68,6 @@ def physics_fields(args: argparse.Namespace) -> dict:
     """ScenarioConfig fields of the physics flags; a flag that the others make unused is
     refused in one line (ParameterError)."""
     from adaptive_tracking.exceptions import ParameterError
-    from adaptive_tracking.io.choices import ARM_DEFAULTS
 
     if args.bounds and not args.projection:
         raise ParameterError("--bounds sets the projection's bounds, which --no-projection "
@@ -84,5 +84,7 @@ def physics_fields(args: argparse.Namespace) -> dict:
         camera_rate=args.camera_rate, camera_latency=args.camera_latency,
         camera_noise=args.camera_noise, adaptation=args.adaptation, composite=args.composite,
         composite_weight=args.composite_weight,
-        kinematic_prediction=args.kinematic_prediction, kinematic_leakage=args.kinematic_leakage,
+        kinematic_prediction=(ARM_DEFAULTS["kinematic_prediction"]
+                              if args.kinematic_prediction is None else args.kinematic_prediction),
+        kinematic_leakage=args.kinematic_leakage,
     )
