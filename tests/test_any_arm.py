@@ -229,7 +229,7 @@ def test_for_arm_is_what_run_runs():
     plain, arm = ScenarioConfig(robot="panda"), ScenarioConfig.for_arm("panda")
     differing = {f.name for f in dataclasses.fields(plain)
                  if getattr(plain, f.name) != getattr(arm, f.name)}
-    assert differing == {"truth_friction", "model_friction", "projection", "kinematic_prediction"}
+    assert differing == {"truth_friction", "model_friction", "projection"}
 
 
 def test_for_arm_builds_the_physics_run_builds():

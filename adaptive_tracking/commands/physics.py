@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 
 from adaptive_tracking.commands.arguments import gain_overrides, non_negative, positive
-from adaptive_tracking.io.choices import ARM_DEFAULTS
 
 
 def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,7 +46,8 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="RHO",
                         help="weight of the kinematic prediction error x' - Y_k theta_k_hat in "
                              "the theta_k law, the kinematic gain divided by 1 + RHO (0: the "
-                             f"paper's law; default {ARM_DEFAULTS['kinematic_prediction']:g})")
+                             "paper's law, the default; 9 keeps the panda's tool estimate "
+                             "within 5 mm over 600 s, at 5-16 %% more RMS error)")
     parser.add_argument("--kinematic-leakage", default=None, metavar="SIGMA[,EPS[,T]]",
                         help="leak theta_k_hat toward its initial estimate along the directions "
                              "the motion does not excite (rate 1/s, threshold 1/s, window s; "
@@ -84,7 +84,6 @@ def physics_fields(args: argparse.Namespace) -> dict:
         camera_rate=args.camera_rate, camera_latency=args.camera_latency,
         camera_noise=args.camera_noise, adaptation=args.adaptation, composite=args.composite,
         composite_weight=args.composite_weight,
-        kinematic_prediction=(ARM_DEFAULTS["kinematic_prediction"]
-                              if args.kinematic_prediction is None else args.kinematic_prediction),
+        kinematic_prediction=args.kinematic_prediction,
         kinematic_leakage=args.kinematic_leakage,
     )

@@ -12,8 +12,7 @@ DISTURBANCE_KINDS = ("none", "paper", "constant", "sine")
 BACKEND_NAMES = ("python", "compiled")  # simulation.simulator.BACKENDS
 # What `run`, `bench` and a study set on top of ScenarioConfig's defaults for arms (issue 10's
 # defaults; `ScenarioConfig.for_arm`): the URDF's <dynamics> friction and damping in the truth,
-# the model's per-joint armature, viscous and Coulomb columns, drift protection on both laws,
-# and the kinematic prediction error in the theta_k law (issue 17 item 4: weight rho, the
-# kinematic gain divided by 1 + rho; docs/guide/learning.md has the measurements).
-ARM_DEFAULTS = {"truth_friction": "urdf", "model_friction": True, "projection": True,
-                "kinematic_prediction": 9.0}
+# the model's per-joint armature, viscous and Coulomb columns, drift protection on both laws.
+# (The kinematic prediction error, `--kinematic-prediction`, is not among them: it costs 10-16 %
+# of RMS on these runs; docs/guide/learning.md.)
+ARM_DEFAULTS = {"truth_friction": "urdf", "model_friction": True, "projection": True}
