@@ -68,6 +68,7 @@ def physics_fields(args: argparse.Namespace) -> dict:
     """ScenarioConfig fields of the physics flags; a flag that the others make unused is
     refused in one line (ParameterError)."""
     from adaptive_tracking.exceptions import ParameterError
+    from adaptive_tracking.io.choices import ARM_DEFAULTS
 
     if args.bounds and not args.projection:
         raise ParameterError("--bounds sets the projection's bounds, which --no-projection "
