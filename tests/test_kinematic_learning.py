@@ -215,3 +215,26 @@ def test_the_compiled_backend_runs_the_kinematic_options_through_the_same_laws(
     for key in ("tau", "theta_k_hat", "theta_d_hat", "x"):
         a, b = getattr(python, key), getattr(compiled, key)
         assert np.max(np.abs(a - b)) <= 1e-9 * max(np.max(np.abs(a)), 1e-300), key
+
+
+def test_the_flags_reach_both_controllers_and_the_kinematic_gain_is_divided():
+    from adaptive_tracking.cli import build_parser
+    from adaptive_tracking.commands.run import config_from_args
+    from adaptive_tracking.scenario.build import build_scenario
+
+    def built(*flags):
+        arguments = build_parser().parse_args(["run", "panda", *flags, "--out", "o"])
+        return build_scenario(config_from_args(arguments)).controller
+
+    for name, gain in (("abttc", "gamma_k"), ("ajac", "l_k")):
+        plain = built("--controller", name)
+        on = built("--controller", name, "--kinematic-prediction", "9",
+                   "--kinematic-leakage", "0.1,0.01,5")
+        assert plain.kinematic_prediction == 0.0 and plain.excitation is None
+        assert on.kinematic_prediction == 9.0
+        assert on.excitation.describe() == {"rate_1_s": 0.1, "threshold_1_s": 0.01,
+                                            "window_s": 5.0}
+        assert np.allclose(getattr(on, gain), getattr(plain, gain) / 10.0)
+        assert built("--controller", name, "--kinematic-leakage", "off").excitation is None
+    with pytest.raises(ParameterError, match="SIGMA"):
+        built("--kinematic-leakage", "1,2,3,4")

@@ -160,7 +160,8 @@ def physics_of(config, paper: bool = False) -> Physics:
         adaptation=get("adaptation", None),
         composite=get("composite", None),
         composite_weight=get("composite_weight", 1.0),
-        kinematic_leakage=get("kinematic_leakage", None),
+        kinematic_leakage=None if str(get("kinematic_leakage", None)).lower() in ("none", "off")
+        else get("kinematic_leakage", None),
         kinematic_prediction=get("kinematic_prediction", None),
     )
 
