@@ -10,6 +10,12 @@ the estimated mass matrix M_hat(q) is positive definite.
     nice python benchmarks/long_run.py --duration 20 --friction 0,0 --armature 0   # frictionless
     nice python benchmarks/long_run.py --duration 60 --sines --composite 5 --plant pinocchio \
         --coulomb-model tanh                       # composite adaptation, exact structure
+    nice python benchmarks/long_run.py --duration 600 --checkpoints 20,120,300 \
+        --kinematic-prediction 9                   # issue 17 item 4: the tool estimate held
+
+Each window line also gives the smallest and largest tool-offset estimate error over its logged
+ticks (`--kinematic-prediction RHO`, `--kinematic-leakage SIGMA[,EPS[,T]]`: the kinematic law's
+options, docs/guide/learning.md).
 
 M_hat(q) e_i = Y_d(q, 0, 0, e_i) theta_hat - Y_d(q, 0, 0, 0) theta_hat (FACTS.md), with the
 joint terms' armature included (what the controller's model holds).
