@@ -14,7 +14,9 @@ the symbols), so one compiled function serves every gain set of a structure.
 
 The null-space posture runs through the same one-solve path as in Python (its q_rest and k0 are
 inputs too, after the gains), and so does the projection (`BoxBounds.project_with`, the box
-compiled in). The damped inverse runs its own formula with its zone test and max(d, 0) as
+compiled in), and so do the kinematic law's options (the prediction error's weight and the
+excitation-aware leakage's constants compiled in, its state and prior in the controller state;
+plain arithmetic). The damped inverse runs its own formula with its zone test and max(d, 0) as
 if_else (`choose_symbolically`); a square J_hat (m == n) is solved by an LU with LAPACK's
 partial pivoting written in SX (`linear_algebra.lu_solver`), its pivot test recorded like the
 right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
