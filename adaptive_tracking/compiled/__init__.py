@@ -115,8 +115,6 @@ class ControllerStepRun:
     bookkeeping are the Python path's own. `loop_refusal` says why the whole loop is not
     compiled."""
 
-    mode = "controller step"
-
     def __init__(self, step, loop_refusal: str) -> None:
         self.step = step
         self.loop_refusal = loop_refusal

@@ -213,7 +213,11 @@ def simulate(
                                                   measurement_model)
     # the Python loop around the compiled controller step (what the compiled loop does not
     # cover, `compiled.ControllerStepRun`): only the controller's evaluation is replaced
-    step_only = getattr(compiled, "mode", None) == "controller step"
+    step_only = False
+    if compiled is not None:
+        from adaptive_tracking.compiled import ControllerStepRun
+
+        step_only = isinstance(compiled, ControllerStepRun)
     clock = time.perf_counter()
     try:
         if compiled is not None and not step_only:
