@@ -98,6 +98,8 @@ def main(argv=None):
     parser.add_argument("--friction", default="1,0.5")
     parser.add_argument("--armature", default="0.1")
     parser.add_argument("--no-model-friction", action="store_true")
+    parser.add_argument("--coulomb-width", type=float, default=None,
+                        help="rad/s: the model's Coulomb width (default: ScenarioConfig's)")
     parser.add_argument("--plant", default="mujoco")
     parser.add_argument("--trajectory", default="circle")
     parser.add_argument("--checkpoints", default="20", help="times (s) to report estimates at")
@@ -130,7 +132,8 @@ def main(argv=None):
         rate=1000.0, plant=args.plant, friction=args.friction, armature=args.armature,
         truth_friction="none", model_friction=not args.no_model_friction, projection=True,
         adaptation=args.adaptation, log_every=0.01, gains=gains, composite=args.composite,
-        composite_weight=args.composite_weight, size=args.size, waypoints=args.waypoints)
+        composite_weight=args.composite_weight, size=args.size, waypoints=args.waypoints,
+        **({} if args.coulomb_width is None else {"coulomb_width": args.coulomb_width}))
     start = time.perf_counter()
     scenario = build_scenario(config)
     if args.coulomb_model == "tanh":  # the truth's friction as the model writes it

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from adaptive_tracking.io.choices import CONTROL_COULOMB_WIDTH
 from adaptive_tracking.model.dynamics import JointTerms
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
@@ -21,7 +22,9 @@ def base():
 
 
 def test_defaults_for_arms_and_the_paper():
-    assert ARM_DEFAULT.model_terms == JointTerms() and ARM_DEFAULT.projection
+    # the controllers' Coulomb width (io.choices), narrower than identification's JointTerms()
+    assert ARM_DEFAULT.model_terms == JointTerms(coulomb_width=CONTROL_COULOMB_WIDTH)
+    assert CONTROL_COULOMB_WIDTH < JointTerms().coulomb_width and ARM_DEFAULT.projection
     assert PAPER_DEFAULT.model_terms is None and not PAPER_DEFAULT.projection
 
 
@@ -63,7 +66,8 @@ def test_physics_of_a_config_reads_the_optional_fields_with_arm_and_paper_defaul
     from adaptive_tracking.scenario.physics import physics_of
 
     plain = physics_of(SimpleNamespace())
-    assert plain.plant == "pinocchio" and plain.model_terms == JointTerms() and plain.projection
+    assert plain.plant == "pinocchio" and plain.projection
+    assert plain.model_terms == JointTerms(coulomb_width=CONTROL_COULOMB_WIDTH)
     assert plain.friction == JointFriction() and plain.camera is None
     paper = physics_of(SimpleNamespace(), paper=True)
     assert paper.model_terms is None and not paper.projection

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from adaptive_tracking.commands.arguments import gain_overrides, non_negative, positive
+from adaptive_tracking.io.choices import CONTROL_COULOMB_WIDTH
 
 
 def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,9 +27,10 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model-friction", action=argparse.BooleanOptionalAction, default=True,
                         help="adapt per-joint armature, viscous and Coulomb friction in Y_d "
                              "(default on)")
-    parser.add_argument("--coulomb-width", type=positive("--coulomb-width"), default=0.05,
+    parser.add_argument("--coulomb-width", type=positive("--coulomb-width"),
+                        default=CONTROL_COULOMB_WIDTH,
                         help="rad/s: width of the model's smooth sign tanh(q_r'/width) "
-                             "(default 0.05)")
+                             f"(default {CONTROL_COULOMB_WIDTH:g})")
     parser.add_argument("--projection", action=argparse.BooleanOptionalAction, default=True,
                         help="keep every estimate inside its bounds (default on)")
     parser.add_argument("--adaptation", choices=("physical", "box", "plain"), default=None,
@@ -63,7 +65,7 @@ def physics_fields(args: argparse.Namespace) -> dict:
     if args.bounds and not args.projection:
         raise ParameterError("--bounds sets the projection's bounds, which --no-projection "
                              "turns off: drop one of them")
-    if not args.model_friction and args.coulomb_width != 0.05:
+    if not args.model_friction and args.coulomb_width != CONTROL_COULOMB_WIDTH:
         raise ParameterError(f"--coulomb-width {args.coulomb_width:g} shapes the model's Coulomb "
                              "column, which --no-model-friction leaves out: drop one of them")
 

@@ -30,7 +30,11 @@ ABTTC rule (`abttc_default_gains`):
   parameter caused by a prior payload (`prior_payload_mass` kg held `prior_tool_length` m from
   the task frame along +-x, +-y, +-z). The scalar c sets a decay RATE, so one constant serves
   every arm. With the model's joint terms (dynamics.JointTerms) sigma adds, through |E|, the
-  priors `prior_armature`, `prior_viscous`, `prior_coulomb` of each joint's terms. Then
+  priors `prior_armature`, `prior_viscous`, `prior_coulomb` of each joint's terms
+  (optionally, `coulomb_rate` / `joint_term_rate` give a base parameter that is one joint term
+  alone its own per-joint rate instead, `joint_term_adaptation_gains`; off by default: on the
+  MuJoCo panda a per-joint Coulomb rate cost the friction case 0.38-0.69 mm against 0.31,
+  docs/guide/learning.md). Then
   dynamic, c = `dynamic_rate` * min_i eta_i / tau_unc_i^2 (tau_unc: the torque the
   prior uncertainty can make at q_rest, gravity plus 1 rad/s^2 of acceleration), i.e. a torque
   error is adapted away at ~`dynamic_rate` 1/s on the fastest joint; kinematic,
@@ -102,6 +106,13 @@ class GainRule:
     prior_coulomb: float = 3.0  # N m
     prior_viscous: float = 0.5  # N m s/rad
     prior_armature: float = 0.05  # kg m^2
+    # The joint terms' own adaptation rates (`joint_term_adaptation_gains`): a joint term of
+    # joint i adapts its torque at about this rate (1/s), Gamma = rate eta_i / column^2; None:
+    # the sigma rule above (c sigma^2) for that kind.
+    coulomb_rate: float | None = None
+    joint_term_rate: float | None = None  # armature and viscous
+    typical_joint_speed: float = 0.5  # rad/s: the viscous column's typical size
+    typical_joint_acceleration: float = 2.0  # rad/s^2: the armature column's
     # AJAC: task stiffness/damping for the same task rate as ABTTC
     ajac_k_v: float = 2.0  # 1/s
     ajac_adaptation_scale: float = 1.0
@@ -321,7 +332,45 @@ def dynamic_adaptation_gains(
     tau_unc = torque_uncertainty(control_model, q, sigma_d)
     ratio = np.asarray(eta, dtype=float) / np.maximum(tau_unc, 1e-9) ** 2
     c = rule.dynamic_rate * float(np.min(ratio))
-    return _positive_floor(c * sigma_d**2)
+    gamma = _positive_floor(c * sigma_d**2)
+    return joint_term_adaptation_gains(control_model, gamma, eta, rule)
+
+
+def joint_term_base_rows(control_model) -> list[tuple[int, str, int, float]]:
+    """The base parameters that are one joint term alone: (base row, kind, DoF, coefficient of
+    E on that term); a joint term regrouped with link inertias (the panda's joint 1 and 2
+    armatures) is not one of them."""
+    dynamic = getattr(control_model, "dynamic", None)
+    extra = getattr(dynamic, "joint_term_columns", None)
+    if not extra:
+        return []
+    E = np.asarray(dynamic.E)
+    first = dynamic.n_full - len(extra)
+    rows = []
+    for j in range(E.shape[0]):
+        used = np.flatnonzero(np.abs(E[j]) > 1e-12)
+        if used.size == 1 and used[0] >= first:
+            kind, dof = extra[used[0] - first]
+            rows.append((j, kind, int(dof), float(E[j, used[0]])))
+    return rows
+
+
+def joint_term_adaptation_gains(control_model, gamma_d: np.ndarray, eta: np.ndarray,
+                                rule: GainRule) -> np.ndarray:
+    """gamma_d with every base parameter that is one joint term alone given its own rate: the
+    term's torque error on joint i, column * x~, decays at about the kind's rate when
+    Gamma = rate eta_i / (E coefficient * column)^2, column the kind's typical size (Coulomb:
+    tanh, 1; viscous: `typical_joint_speed`; armature: `typical_joint_acceleration`)."""
+    rates = {"coulomb": rule.coulomb_rate, "viscous": rule.joint_term_rate,
+             "armature": rule.joint_term_rate}
+    column = {"coulomb": 1.0, "viscous": rule.typical_joint_speed,
+              "armature": rule.typical_joint_acceleration}
+    gamma = np.array(gamma_d, dtype=float)
+    eta = np.broadcast_to(np.asarray(eta, dtype=float), (int(control_model.n),))
+    for j, kind, dof, coefficient in joint_term_base_rows(control_model):
+        if rates[kind] is not None:
+            gamma[j] = rates[kind] * eta[dof] / (coefficient * column[kind]) ** 2
+    return gamma
 
 
 def kinematic_adaptation_gains(

@@ -14,3 +14,6 @@ BACKEND_NAMES = ("python", "compiled")  # simulation.simulator.BACKENDS
 # defaults; `ScenarioConfig.for_arm`): the URDF's <dynamics> friction and damping in the truth,
 # the model's per-joint armature, viscous and Coulomb columns, drift protection on both laws.
 ARM_DEFAULTS = {"truth_friction": "urdf", "model_friction": True, "projection": True}
+# rad/s: the width of the controllers' smooth Coulomb sign tanh(q_r' / width) (model.dynamics,
+# JointTerms, explains why it is narrower than identification's 0.05)
+CONTROL_COULOMB_WIDTH = 0.01

@@ -80,7 +80,7 @@ from adaptive_tracking.io.validation import positive_number
 from adaptive_tracking.model.structure_cache import cached_base_columns, model_digest
 
 INERTIA_PARAMETER_SUFFIXES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
-DEFAULT_MODEL_COULOMB_WIDTH = 0.05  # rad/s: see JointTerms
+DEFAULT_MODEL_COULOMB_WIDTH = 0.05  # rad/s: see JointTerms (identification's default)
 JOINT_TERM_KINDS = ("armature", "viscous", "coulomb")
 
 
@@ -91,10 +91,16 @@ class JointTerms:
 
     coulomb_width (rad/s, m/s for prismatic joints): the velocity scale of the smooth sign. Small
     widths approach sgn (less approximation error away from zero) but switch the compensation
-    faster as the reference velocity crosses zero; 0.05 rad/s makes that switch last ~0.1 s on a
-    10 cm circle at 1 rad/s (joint reference accelerations ~0.5-1 rad/s^2), well resolved at
-    1 kHz, and the compensation is within 2 % of F_c beyond 0.12 rad/s. `JointTerms.none()`
-    adds nothing (armature columns still appear on DoFs whose model armature is non-zero)."""
+    faster as the reference velocity crosses zero. The default here, 0.05 rad/s (within 2 % of
+    F_c beyond 0.12 rad/s), is identification's, fitted at the MEASURED velocity of an exciting
+    log. The controllers default to io.choices.CONTROL_COULOMB_WIDTH = 0.01 rad/s: on a 10 cm circle at
+    1 rad/s the panda's joints peak at 0.02-0.26 rad/s and spend 13-100 % of the time below
+    0.05 rad/s, where tanh(v / 0.05) is closer to a viscous column of slope 20 than to a sign,
+    so the Coulomb estimate both mis-compensated the friction and traded off against the
+    viscous and link parameters (joint 7's sat at its 3 N m bound); at 0.01 the switch still
+    lasts ~0.02-0.04 s (reference accelerations ~0.02-0.2 rad/s^2), resolved at 1 kHz
+    (docs/guide/learning.md has the measurements). `JointTerms.none()` adds nothing (armature
+    columns still appear on DoFs whose model armature is non-zero)."""
 
     armature: bool = True
     viscous: bool = True

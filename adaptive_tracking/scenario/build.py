@@ -24,7 +24,7 @@ from adaptive_tracking.scenario.placement import (
 from adaptive_tracking.scenario.placement_cache import cached_placement
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
 from adaptive_tracking.model.truth import build_true_plant
-from adaptive_tracking.io.choices import ARM_DEFAULTS
+from adaptive_tracking.io.choices import ARM_DEFAULTS, CONTROL_COULOMB_WIDTH
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,8 @@ class ScenarioConfig:
     armature: str | None = None  # the truth's armature kg m^2 (--armature)
     truth_friction: str = "none"  # unset friction fields: "urdf" (the URDF's) or "none" (zero)
     model_friction: bool = False  # the model's armature, viscous and Coulomb columns
-    coulomb_width: float = 0.05  # rad/s: the model's smooth sign of the reference velocity
+    # rad/s: the model's smooth sign of the reference velocity (io.choices.CONTROL_COULOMB_WIDTH, 0.01)
+    coulomb_width: float = CONTROL_COULOMB_WIDTH
     projection: bool = False  # drift protection on both update laws
     # the dynamic update law: "physical" | "box" | "plain" (scenario.adaptation); None: "box"
     # with the projection, "plain" without

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from adaptive_tracking.controllers.default_gains import DEFAULT_BOUND_RULE, BoundRule, default_bounds
+from adaptive_tracking.io.choices import CONTROL_COULOMB_WIDTH
 from adaptive_tracking.model.dynamics import JointTerms
 from adaptive_tracking.exceptions import ParameterError
 from adaptive_tracking.scenario.runs import Scenario, effort_limit_or_none
@@ -72,7 +73,8 @@ class Physics:
 
 # The defaults the issue asks for: model terms and projection on for `run` / `bench` on arms,
 # off for `paper` (whose numbers must not move).
-ARM_DEFAULT = Physics(model_terms=JointTerms(), projection=True)
+ARM_DEFAULT = Physics(model_terms=JointTerms(coulomb_width=CONTROL_COULOMB_WIDTH),
+                      projection=True)
 PAPER_DEFAULT = Physics()
 
 
@@ -88,7 +90,8 @@ def physics_of(config, paper: bool = False) -> Physics:
                                               (JointFriction()); "none": frictionless truth
         model_friction: bool | None = None    --model-friction / --no-model-friction
                                               (None: on for arms, off when paper=True)
-        coulomb_width: float = 0.05           --coulomb-width (model's smooth sign, rad/s)
+        coulomb_width: float = 0.01           --coulomb-width (model's smooth sign, rad/s;
+                                              io.choices.CONTROL_COULOMB_WIDTH)
         projection: bool | None = None        --projection / --no-projection (None: as above)
         bounds: tuple = ()                    --bounds name=value,... (BoundRule fields)
         camera_rate: float | None = None      --camera-rate HZ
@@ -134,7 +137,8 @@ def physics_of(config, paper: bool = False) -> Physics:
     return Physics(
         plant=get("plant", "pinocchio"),
         friction=friction,
-        model_terms=JointTerms(coulomb_width=get("coulomb_width", 0.05)) if model_friction else None,
+        model_terms=(JointTerms(coulomb_width=get("coulomb_width", CONTROL_COULOMB_WIDTH))
+                     if model_friction else None),
         projection=projection,
         bounds=rule,
         camera=camera_model(get("camera_rate", None), get("camera_latency", 0.0),
