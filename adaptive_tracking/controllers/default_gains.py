@@ -31,10 +31,10 @@ ABTTC rule (`abttc_default_gains`):
   the task frame along +-x, +-y, +-z). The scalar c sets a decay RATE, so one constant serves
   every arm. With the model's joint terms (dynamics.JointTerms) sigma adds, through |E|, the
   priors `prior_armature`, `prior_viscous`, `prior_coulomb` of each joint's terms
-  (optionally, `coulomb_rate` / `joint_term_rate` give a base parameter that is one joint term
-  alone its own per-joint rate instead, `joint_term_adaptation_gains`; off by default: on the
-  MuJoCo panda a per-joint Coulomb rate cost the friction case 0.38-0.69 mm against 0.31,
-  docs/guide/learning.md). Then
+  (a base parameter that is one armature or viscous term alone instead adapts at its own
+  per-joint rate, Gamma = `joint_term_rate` eta_i / column^2 with the column's typical size,
+  `joint_term_adaptation_gains`: with c sigma^2 those gains were too small to move; Coulomb
+  keeps c sigma^2 unless `coulomb_rate` is set, docs/guide/learning.md). Then
   dynamic, c = `dynamic_rate` * min_i eta_i / tau_unc_i^2 (tau_unc: the torque the
   prior uncertainty can make at q_rest, gravity plus 1 rad/s^2 of acceleration), i.e. a torque
   error is adapted away at ~`dynamic_rate` 1/s on the fastest joint; kinematic,
@@ -108,9 +108,14 @@ class GainRule:
     prior_armature: float = 0.05  # kg m^2
     # The joint terms' own adaptation rates (`joint_term_adaptation_gains`): a joint term of
     # joint i adapts its torque at about this rate (1/s), Gamma = rate eta_i / column^2; None:
-    # the sigma rule above (c sigma^2) for that kind.
+    # the sigma rule above (c sigma^2) for that kind. Armature and viscous: with c sigma^2 the
+    # panda's gains were 0.055 and 5.6 (Coulomb 199) and those estimates never left ~0; at 5 they
+    # adapt (MuJoCo panda, 20 s: viscous 0.05-0.26, armature up to 0.12, truth 0.5 and 0.1) at
+    # no cost to tracking (0.124 against 0.123 mm); at 20 armature overshot to 0.35. Coulomb:
+    # None, the sigma rule, whose fast wrist rate the friction case needs (a per-joint rate
+    # r eta_i cost 0.38-0.69 mm against 0.31 at r = 20-1).
     coulomb_rate: float | None = None
-    joint_term_rate: float | None = None  # armature and viscous
+    joint_term_rate: float | None = 5.0  # armature and viscous
     typical_joint_speed: float = 0.5  # rad/s: the viscous column's typical size
     typical_joint_acceleration: float = 2.0  # rad/s^2: the armature column's
     # AJAC: task stiffness/damping for the same task rate as ABTTC
