@@ -11,6 +11,9 @@ the estimated mass matrix M_hat(q) is positive definite.
     nice python benchmarks/long_run.py --duration 60 --sines --composite 5 --plant pinocchio \
         --coulomb-model tanh                       # composite adaptation, exact structure
 
+Run it from the repository root with PYTHONPATH=. (the script's own directory, not the root, is
+on sys.path, so without it the installed package is imported, not this tree's).
+
 M_hat(q) e_i = Y_d(q, 0, 0, e_i) theta_hat - Y_d(q, 0, 0, 0) theta_hat (FACTS.md), with the
 joint terms' armature included (what the controller's model holds).
 """
