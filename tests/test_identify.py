@@ -349,7 +349,10 @@ def test_initial_estimates_round_trip(identified, panda, tmp_path):
                                atol=1e-12)
     scenario = build_scenario(ScenarioConfig(robot="panda", duration=0.05, model_friction=True,
                                              initial_estimates=str(path)))
-    np.testing.assert_allclose(scenario.theta_d0, physical, rtol=1e-12)
+    # the scenario's model has the controllers' Coulomb width (io.choices), not identify's, so
+    # its base parameters are its own regrouping of the same identified links
+    np.testing.assert_allclose(
+        scenario.theta_d0, initial_dynamic_estimates(path, scenario.control_model), rtol=1e-12)
     assert scenario.meta["initial_estimates"] == str(path)
     # a record of other joints, or of other base parameters, is refused in one line
     other = dict(record, joint_names=record["joint_names"][:-1])
