@@ -71,3 +71,31 @@ def test_coulomb_rate_when_set(panda):
     for j, kind, dof, coefficient in joint_term_base_rows(panda[0]):
         if kind == "coulomb":
             assert gamma[j] == pytest.approx(2.0 * eta[dof] / coefficient**2)
+
+
+def test_without_joint_terms_the_sigma_rule_is_untouched():
+    """A model without joint terms keeps c sigma^2 whatever the joint-term rates, even when a
+    model armature gives it armature columns (the paper's rigid model is untouched)."""
+    import dataclasses
+
+    from adaptive_tracking.controllers.default_gains import (
+        abttc_default_gains,
+        joint_term_base_rows,
+        with_rule,
+    )
+    from adaptive_tracking.model import robots
+    from adaptive_tracking.model.pinocchio_model import PinocchioControlModel
+    from adaptive_tracking.scenario import nominal_estimates
+
+    loaded = robots.load("ur5")
+    with_armature = loaded.model.copy()  # a copy: robots.load may share its model
+    with_armature.armature = np.full(with_armature.nv, 0.01)
+    loaded = dataclasses.replace(loaded, model=with_armature)
+    model = PinocchioControlModel(loaded, unknown_tool_offset=True, samples=120)
+    assert any(kind == "armature" for _, kind, _, _ in joint_term_base_rows(model))
+    theta_k0, theta_d0 = nominal_estimates(model, loaded, 0.3, 0)
+    q = model.coordinates.neutral()
+    gains = [np.asarray(abttc_default_gains(model, q, theta_k0, theta_d0, 1e-3,
+                                            with_rule(**rule))[0].gamma_d)
+             for rule in ({}, {"joint_term_rate": None}, {"coulomb_rate": 3.0})]
+    assert np.array_equal(gains[0], gains[1]) and np.array_equal(gains[0], gains[2])

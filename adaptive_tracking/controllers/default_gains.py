@@ -365,12 +365,16 @@ def joint_term_adaptation_gains(control_model, gamma_d: np.ndarray, eta: np.ndar
     """gamma_d with every base parameter that is one joint term alone given its own rate: the
     term's torque error on joint i, column * x~, decays at about the kind's rate when
     Gamma = rate eta_i / (E coefficient * column)^2, column the kind's typical size (Coulomb:
-    tanh, 1; viscous: `typical_joint_speed`; armature: `typical_joint_acceleration`)."""
+    tanh, 1; viscous: `typical_joint_speed`; armature: `typical_joint_acceleration`). Only with
+    the model's joint terms on (as in `dynamic_prior_sigma`): the paper's rigid model is
+    untouched."""
+    gamma = np.array(gamma_d, dtype=float)
+    if not getattr(getattr(control_model, "joint_terms", None), "any", False):
+        return gamma  # no joint terms asked for (a model armature alone keeps the sigma rule)
     rates = {"coulomb": rule.coulomb_rate, "viscous": rule.joint_term_rate,
              "armature": rule.joint_term_rate}
     column = {"coulomb": 1.0, "viscous": rule.typical_joint_speed,
               "armature": rule.typical_joint_acceleration}
-    gamma = np.array(gamma_d, dtype=float)
     eta = np.broadcast_to(np.asarray(eta, dtype=float), (int(control_model.n),))
     for j, kind, dof, coefficient in joint_term_base_rows(control_model):
         if rates[kind] is not None:
