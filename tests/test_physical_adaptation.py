@@ -218,8 +218,10 @@ def _panda_scenario(law, duration=1.5):
 def test_mass_matrix_stays_positive_definite_where_todays_law_makes_it_indefinite():
     """The panda (1 kg on 0.1 m, 30 % error, Coulomb 1, viscous 0.5, armature 0.1, 1 kHz) with
     adaptation 30x faster than the default (to see in 1.5 s what the default law shows after
-    20-120 s): the base-parameter law leaves M_hat(q) indefinite on most random
-    configurations; the physical law with its default rates (which adapt the panda's torque
+    20-120 s): the base-parameter law leaves M_hat(q) indefinite on a large share of random
+    configurations (43 % with today's defaults; most of them before the armature and viscous
+    rows got their own rate, default_gains.joint_term_adaptation_gains, and the Coulomb width
+    its 0.01 rad/s, which both keep its estimate closer to physical); the physical law with its default rates (which adapt the panda's torque
     error faster than today's) keeps it positive definite on all 1000, and every logged
     estimate physical (sampled law: joint terms exactly >= 0)."""
     plain = _panda_scenario("plain")
@@ -231,7 +233,7 @@ def test_mass_matrix_stays_positive_definite_where_todays_law_makes_it_indefinit
     result = plain.simulate()
     assert not result.diverged
     assert np.mean(_mass_matrix_lowest_eigenvalues(plain.control_model,
-                                                   result.theta_d_hat[-1]) <= 0) > 0.5
+                                                   result.theta_d_hat[-1]) <= 0) > 0.3
     assert plain.metrics(result)["learning"]["payload_estimate_kg"] is None
 
     physical = _panda_scenario("physical")
