@@ -17,6 +17,9 @@ Each window line also gives the smallest and largest tool-offset estimate error 
 ticks (`--kinematic-prediction RHO`, `--kinematic-leakage SIGMA[,EPS[,T]]`: the kinematic law's
 options, docs/guide/learning.md).
 
+Run it from the repository root with PYTHONPATH=. (the script's own directory, not the root, is
+on sys.path, so without it the installed package is imported, not this tree's).
+
 M_hat(q) e_i = Y_d(q, 0, 0, e_i) theta_hat - Y_d(q, 0, 0, 0) theta_hat (FACTS.md), with the
 joint terms' armature included (what the controller's model holds).
 """
@@ -104,6 +107,8 @@ def main(argv=None):
     parser.add_argument("--friction", default="1,0.5")
     parser.add_argument("--armature", default="0.1")
     parser.add_argument("--no-model-friction", action="store_true")
+    parser.add_argument("--coulomb-width", type=float, default=None,
+                        help="rad/s: the model's Coulomb width (default: ScenarioConfig's)")
     parser.add_argument("--plant", default="mujoco")
     parser.add_argument("--trajectory", default="circle")
     parser.add_argument("--checkpoints", default="20", help="times (s) to report estimates at")
@@ -143,7 +148,8 @@ def main(argv=None):
         truth_friction="none", model_friction=not args.no_model_friction, projection=True,
         adaptation=args.adaptation, log_every=0.01, gains=gains, composite=args.composite,
         composite_weight=args.composite_weight, size=args.size, waypoints=args.waypoints,
-        kinematic_leakage=args.kinematic_leakage, kinematic_prediction=args.kinematic_prediction)
+        kinematic_leakage=args.kinematic_leakage, kinematic_prediction=args.kinematic_prediction,
+        **({} if args.coulomb_width is None else {"coulomb_width": args.coulomb_width}))
     start = time.perf_counter()
     scenario = build_scenario(config)
     if args.coulomb_model == "tanh":  # the truth's friction as the model writes it

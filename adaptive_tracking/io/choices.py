@@ -16,3 +16,6 @@ BACKEND_NAMES = ("python", "compiled", "auto")  # simulation.simulator.BACKENDS
 # (The kinematic prediction error, `--kinematic-prediction`, is not among them: it costs 10-16 %
 # of RMS on these runs; docs/guide/learning.md.)
 ARM_DEFAULTS = {"truth_friction": "urdf", "model_friction": True, "projection": True}
+# rad/s: the width of the controllers' smooth Coulomb sign tanh(q_r' / width) (model.dynamics,
+# JointTerms, explains why it is narrower than identification's 0.05)
+CONTROL_COULOMB_WIDTH = 0.01
