@@ -29,9 +29,10 @@ from adaptive_tracking.io.disk_cache import cache_root as _shared_cache_root
 COMPILER_ENVIRONMENT = "ADAPTIVE_TRACKING_COMPILER"
 # -march=native: 1.5-1.8x faster loops on this machine (the generated code is long straight
 # lines of scalar arithmetic the vector units take well); the CPU is part of the cache key.
-# -O1, not -O2: the panda loop (one 46,000-line function) compiles in 5.8 s of CPU instead of
-# 10.7 s and runs 8 % slower (run panda --duration 10: 0.354 vs 0.328 s, medians of 3 under
-# load); a cold build is what a user of the default backend waits for, once per structure.
+# -O1, not -O2: a cold build is what a user of the default backend waits for, once per
+# structure. When the panda loop was one 46,000-line function, -O1 took 5.8 s of gcc CPU against
+# 10.7 s for 8 % of run time; with the RK4 stage and the plant's slope as never-inlined
+# functions (loop.build_functions) it is 4.3 s of gcc, 4.9 s in all, and -O2 would add ~0.4 s.
 COMPILER_FLAGS = ("-O1", "-march=native", "-shared", "-fPIC")
 FUNCTION_NAMES = ("at_step", "at_chunk", "at_lyapunov")
 

@@ -85,7 +85,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.controllers.base import Measurement, Reference
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
-BACKEND_VERSION = 10
+BACKEND_VERSION = 12
 CHUNK = 1000  # ticks per call of `chunk`
 LYAPUNOV_BLOCK = 100  # log samples per call of `lyapunov`
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)  # np.array([1, 2, 2, 1]) / 6
@@ -256,23 +256,38 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         w = ca.SX.sym("w", 3 * r + 3 * n)
         refs = [_reference(w[i * r:(i + 1) * r], layout) for i in range(3)]
         dists = [w[3 * r + i * n:3 * r + (i + 1) * n] for i in range(3)]
-        stage_inputs = ((refs[0], dists[0]), (refs[1], dists[1]), (refs[1], dists[1]),
-                        (refs[2], dists[2]))
+        blocks = [w[i * r:(i + 1) * r] for i in range(3)]
+        stage_inputs = ((blocks[0], dists[0]), (blocks[1], dists[1]), (blocks[1], dists[1]),
+                        (blocks[2], dists[2]))
+        # One RK4 stage (the controller and the plant's forward dynamics at one state) as a
+        # never-inlined function called four times: the C code holds it once, so the compiler
+        # sees a quarter of the code (panda's cold build: CPU time of gcc cut ~4x), at the cost
+        # of the few subexpressions the stages shared.
+        stage_y = ca.SX.sym("stage_y", ny)
+        stage_block = ca.SX.sym("stage_reference", r)
+        stage_disturbance = ca.SX.sym("stage_disturbance", n)
+        x, dx, tau, rate, singular, _, rotation_rows = _evaluate(
+            clone, recorder, splant, stage_y[:nq], stage_y[nq:nq + n], stage_y[nq + n:],
+            _reference(stage_block, layout), parameters)
+        acceleration = splant.acceleration(stage_y[:nq], stage_y[nq:nq + n],
+                                           tau + stage_disturbance, parameters)
+        stage = ca.Function(
+            "at_stage", [stage_y, stage_block, stage_disturbance, gains, parameters],
+            [ca.vertcat(stage_y[nq:nq + n], acceleration, rate), x, dx, tau, singular,
+             ca.SX(0, 1) if rotation_rows is None else rotation_rows],
+            {"never_inline": True})
         slopes, flags = [], []
         first = None
         state = y
         half = 0.5 * h
-        for index, (reference, disturbance) in enumerate(stage_inputs):
-            x, dx, tau, rate, singular, _, rotation_rows = _evaluate(
-                clone, recorder, splant, state[:nq], state[nq:nq + n], state[nq + n:],
-                reference, parameters)
-            acceleration = splant.acceleration(state[:nq], state[nq:nq + n], tau + disturbance,
-                                               parameters)
-            slopes.append(ca.vertcat(state[nq:nq + n], acceleration, rate))
+        for index, (block, disturbance) in enumerate(stage_inputs):
+            slope, x, dx, tau, singular, rotation_rows = stage(state, block, disturbance, gains,
+                                                               parameters)
+            slopes.append(slope)
             flags.append(singular)
             if index == 0:
                 first = (x, dx, tau)
-                if rotation_rows is not None:
+                if splant.orientation:
                     pose_rows = rotation_rows
             if index < 3:
                 state = advance(y, (half if index < 2 else h) * slopes[-1])
@@ -296,14 +311,22 @@ def build_functions(plant, controller, mode: str, substeps: int) -> dict[str, ca
         c_next = c + h * rate  # h is the controller period here
         step = h / substeps
 
+        # the plant's slope [q', q''] as a never-inlined function: the C code holds the forward
+        # dynamics once instead of once per RK4 stage (a quarter of the code for gcc)
+        slope_state, slope_torque = ca.SX.sym("s", nq + n), ca.SX.sym("torque", n)
+        plant_slope = ca.Function(
+            "at_plant_slope", [slope_state, slope_torque, parameters],
+            [ca.vertcat(slope_state[nq:], splant.acceleration(
+                slope_state[:nq], slope_state[nq:], slope_torque, parameters))],
+            {"never_inline": True})
+
         def rk4_substep(plant_state, held, step):
             """One RK4 step of the plant under the held torque (+ the disturbance at t,
             t + step/2, t + step); the configuration moves by the plant's integrate."""
             half = 0.5 * step
 
             def slope(s, torque):
-                return ca.vertcat(s[nq:], splant.acceleration(s[:nq], s[nq:], torque,
-                                                               parameters))
+                return plant_slope(s, torque, parameters)
 
             k1 = slope(plant_state, held[0])
             k2 = slope(advance(plant_state, half * k1), held[1])
