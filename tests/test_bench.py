@@ -63,9 +63,21 @@ def test_bench_table_csv_json_and_progress(tmp_path, capsys):
     assert len(files) == 4 and "Incomplete" not in table
     assert {json.loads(f.read_text())["row"]["scenario"] for f in files} == {"nominal",
                                                                               "payload_tool"}
+    assert {json.loads(f.read_text())["case"]["physics"].get("backend") for f in files} == {None}
     assert tree(tmp_path) == sorted(["bench", "bench/bench.md", "bench/bench.csv",
                                      "bench/bench.json", "bench/cases"]
                                     + [f"bench/cases/{f.name}" for f in files])
+
+
+def test_an_explicit_backend_reaches_every_case(tmp_path, capsys):
+    """--backend python is not the default (auto): each case's configuration holds it."""
+    out = tmp_path / "bench"
+    code, _, _ = _run(["bench", "--robots", "space_robot_2link", "--controllers", "abttc",
+                       "--scenarios", "nominal", "--duration", "0.05", "--jobs", "1",
+                       "--backend", "python", "--out", str(out)], capsys)
+    assert code == 0
+    (case,) = (json.loads(f.read_text())["case"] for f in (out / "cases").glob("*.json"))
+    assert case["physics"]["backend"] == "python"
 
 
 def test_bench_refuses_unknown_names(tmp_path, capsys):

@@ -111,11 +111,11 @@ def _bench(args: argparse.Namespace, state: dict) -> int:
                              "'adaptive_tracking[dask]'")
     robots = robots_and_frames(args.robots, args.frame)
     scenarios = args.scenarios or list(bench.SCENARIOS)
-    # --backend compiled rides with the physics fields into every case's ScenarioConfig (and
-    # its key: a compiled bench does not resume a Python one's store); python and the default,
-    # auto (the Python path's numbers to 1e-6), share the key
+    # a backend given rides with the physics fields into every case's ScenarioConfig (and its
+    # key: a compiled bench does not resume a Python one's store); without --backend the cases
+    # take the default backend (auto) and keep the keys they had before there was a choice
     fields = physics.physics_fields(args)
-    if args.backend not in (None, "python"):
+    if args.backend is not None:
         fields["backend"] = args.backend
     cases = bench.grid(robots, args.controllers, scenarios, args.seeds, args.duration, fields)
     # Every refusal of --out comes before any case runs, and creates nothing.
