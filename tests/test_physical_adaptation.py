@@ -137,7 +137,9 @@ def _solid_space_robot():
     return dataclasses.replace(loaded, model=model)
 
 
-def _physical_loop(controller_class, duration=1.5):
+def _exact_structure():
+    """(loaded, control model, plant, truth, pi0): the solid space robot whose truth has the
+    model's own friction form (tanh Coulomb at the model's width), and a start 30 % off."""
     loaded = _solid_space_robot()
     model = PinocchioControlModel(loaded, samples=120, joint_terms=JointTerms(coulomb_width=WIDTH))
     friction = JointFriction(coulomb=(3.0, 2.0, 1.5), viscous=(2.0, 1.0, 0.5), armature=0.5,
@@ -149,6 +151,11 @@ def _physical_loop(controller_class, duration=1.5):
     start = perturbed_nominal_model(loaded, 0.3, 0.0, 1)
     pi0 = model.dynamic.full_parameters(
         start, JointFriction(coulomb=1.0, viscous=0.3, armature=0.2).resolve(start))
+    return loaded, model, plant, truth, pi0
+
+
+def _physical_loop(controller_class, duration=1.5):
+    loaded, model, plant, truth, pi0 = _exact_structure()
     law = PhysicalAdaptation(model.dynamic.E, loaded.model.njoints - 1, pi0, gamma_links=GAMMA,
                              gamma_terms=2.0)
     assert law.frozen.size == 0
@@ -321,17 +328,7 @@ def test_composite_adaptation_keeps_v2_non_increasing_and_lowers_it_further(law,
     than without the prediction error, with a smaller base-parameter error."""
     from adaptive_tracking.controllers.composite import CompositeAdaptation
 
-    loaded = _solid_space_robot()
-    model = PinocchioControlModel(loaded, samples=120, joint_terms=JointTerms(coulomb_width=WIDTH))
-    friction = JointFriction(coulomb=(3.0, 2.0, 1.5), viscous=(2.0, 1.0, 0.5), armature=0.5,
-                             coulomb_model="tanh", coulomb_width=WIDTH)
-    plant = PinocchioPlant.from_loaded(loaded, friction=friction)
-    full_true = model.dynamic.full_parameters(loaded.model, plant.friction)
-    truth = Truth(model.true_kinematic_parameters(loaded.model, loaded.frame_id),
-                  model.dynamic.E @ full_true, full_true)
-    start = perturbed_nominal_model(loaded, 0.3, 0.0, 1)
-    pi0 = model.dynamic.full_parameters(
-        start, JointFriction(coulomb=1.0, viscous=0.3, armature=0.2).resolve(start))
+    loaded, model, plant, truth, pi0 = _exact_structure()
     composite = CompositeAdaptation(bandwidth=10.0, weight=1.0)
     theta_k0 = np.array(PAPER_EXPERIMENT.theta_k_hat0)
     gains = ABTTCGains(mu0=0.0, nu0=0.0) if controller_class is ABTTC else AJACGains(k=20.0)

@@ -168,16 +168,12 @@ def substeps_for(dt: float, rate: float | None, plant=None, q0=None) -> int:
     """The plant sub-steps per controller tick simulate() uses at dt for a controller at
     `rate` Hz (1 when continuous), with those a stiff damping needs at q0 when the plant and
     q0 are given (`simulation.integrator.stiff_substeps`, as `simulate` counts them)."""
-    import math
+    from adaptive_tracking.simulation.integrator import plant_substeps, stiff_substeps
 
     if rate is None:
         return 1
-    substeps = max(1, math.ceil((1.0 / rate) / dt - 1e-9))
-    if plant is not None and q0 is not None:
-        from adaptive_tracking.simulation.integrator import stiff_substeps
-
-        substeps *= stiff_substeps(plant, q0, dt)
-    return substeps
+    stiff = stiff_substeps(plant, q0, dt) if plant is not None and q0 is not None else 1
+    return plant_substeps(1.0 / rate, dt, stiff)
 
 
 def preflight_auto(plant, controller, dt: float = 1e-3, rate: float | None = None,

@@ -118,6 +118,31 @@ def _error_map(R_e: np.ndarray) -> np.ndarray:
     return E
 
 
+def _rotation_error(measurement, reference, o):
+    """(R_e = R R_d^T, omega_d, omega_e = omega - R_e omega_d, R_e' = [omega_e]x R_e) of a pose
+    measurement against its reference; o: the angular rows of x'."""
+    R_e = measurement.rotation @ reference.rotation.T
+    omega_d = reference.dx[o]
+    omega_e = measurement.dx[o] - R_e @ omega_d
+    return R_e, omega_d, omega_e, _skew(omega_e) @ R_e
+
+
+def _pose_errors(p, o, measurement, reference, rotation, value, M, M_rate):
+    """(z1, z1', r, r') of a pose task whose orientation rows are `value` with rate M omega_e
+    (M: the full task's E or a subset's G, and its rate M', both scaled): the position rows
+    p as on a position task, r = M R_e omega_d and r' its derivative."""
+    R_e, omega_d, omega_e, R_e_rate = rotation
+    R_e_omega_d = R_e @ omega_d
+    z1 = np.concatenate((measurement.x - reference.x, value))
+    dz1 = np.concatenate((measurement.dx[p] - reference.dx[p], M @ omega_e))
+    r = np.concatenate((reference.dx[p], M @ R_e_omega_d))
+    dr = np.concatenate((
+        reference.ddx[p],
+        M_rate @ R_e_omega_d + M @ (R_e_rate @ omega_d) + M @ (R_e @ reference.ddx[o]),
+    ))
+    return z1, dz1, r, dr
+
+
 class PoseTask:
     """Position rows (m_p) followed by the three orientation rows (see the module docstring),
     weighted by `scale` (m/rad). `m` counts the velocity rows (m_p + 3: the measurement's
@@ -143,23 +168,13 @@ class PoseTask:
     def errors(self, measurement, reference):
         """(z1, z1', r, r', aux) with the orientation rows of the module docstring;
         aux = (E, E') for `jacobian`."""
-        p, o = self._p, self._o
         scale = self.scale
-        R_e = measurement.rotation @ reference.rotation.T
-        omega_d = reference.dx[o]
-        omega_e = measurement.dx[o] - R_e @ omega_d
+        rotation = _rotation_error(measurement, reference, self._o)
+        R_e, _, _, R_e_rate = rotation
         E = scale * _error_map(R_e)
-        R_e_rate = _skew(omega_e) @ R_e
         E_rate = scale * _error_map(R_e_rate)
-        R_e_omega_d = R_e @ omega_d
-        z1 = np.concatenate((measurement.x - reference.x, scale * _vee_skew_part(R_e)))
-        dz1 = np.concatenate((measurement.dx[p] - reference.dx[p], E @ omega_e))
-        r = np.concatenate((reference.dx[p], E @ R_e_omega_d))
-        dr = np.concatenate((
-            reference.ddx[p],
-            E_rate @ R_e_omega_d + E @ (R_e_rate @ omega_d) + E @ (R_e @ reference.ddx[o]),
-        ))
-        return z1, dz1, r, dr, (E, E_rate)
+        return (*_pose_errors(self._p, self._o, measurement, reference, rotation,
+                              scale * _vee_skew_part(R_e), E, E_rate), (E, E_rate))
 
     def jacobian(self, J, J_rate, aux):
         """(J_task, J_task'): orientation rows E J_w and E' J_w + E J_w'."""
@@ -203,11 +218,10 @@ class SubsetPoseTask(PoseTask):
         """Y_k's task rows: the position rows and as many (zero) orientation rows as tracked."""
         return Y_k[:self.m_task]
 
-    def _gradient_and_rate(self, R_e, omega_e):
+    def _gradient_and_rate(self, R_e, omega_e, R_e_rate):
         """(G, G', sigma-row value): z1_o = scale * value, z1_o' = scale * G omega_e."""
         sigma = _vee_skew_part(R_e)
         E = _error_map(R_e)
-        R_e_rate = _skew(omega_e) @ R_e
         E_rate = _error_map(R_e_rate)
         if len(self._selected) == 2:
             rows = self._selected
@@ -229,23 +243,13 @@ class SubsetPoseTask(PoseTask):
 
     def errors(self, measurement, reference):
         """(z1, z1', r, r', aux) of the subset (module docstring); aux = (G, G') scaled."""
-        p, o = self._p, self._o
         scale = self.scale
-        R_e = measurement.rotation @ reference.rotation.T
-        omega_d = reference.dx[o]
-        omega_e = measurement.dx[o] - R_e @ omega_d
-        G, G_rate, value = self._gradient_and_rate(R_e, omega_e)
+        rotation = _rotation_error(measurement, reference, self._o)
+        R_e, _, omega_e, R_e_rate = rotation
+        G, G_rate, value = self._gradient_and_rate(R_e, omega_e, R_e_rate)
         G, G_rate = scale * G, scale * G_rate
-        R_e_rate = _skew(omega_e) @ R_e
-        R_e_omega_d = R_e @ omega_d
-        z1 = np.concatenate((measurement.x - reference.x, scale * value))
-        dz1 = np.concatenate((measurement.dx[p] - reference.dx[p], G @ omega_e))
-        r = np.concatenate((reference.dx[p], G @ R_e_omega_d))
-        dr = np.concatenate((
-            reference.ddx[p],
-            G_rate @ R_e_omega_d + G @ (R_e_rate @ omega_d) + G @ (R_e @ reference.ddx[o]),
-        ))
-        return z1, dz1, r, dr, (G, G_rate)
+        return (*_pose_errors(self._p, self._o, measurement, reference, rotation, scale * value,
+                              G, G_rate), (G, G_rate))
 
     def jacobian(self, J, J_rate, aux):
         """(J_task, J_task'): position rows, then G J_w and G' J_w + G J_w'."""
@@ -257,7 +261,8 @@ class SubsetPoseTask(PoseTask):
     def jacobian_only(self, J, measurement, reference):
         """J_task without rates (for logging and the Lyapunov function)."""
         R_e = measurement.rotation @ reference.rotation.T
-        G, _, _ = self._gradient_and_rate(R_e, np.zeros(3))
+        at_rest = np.zeros(3)  # no rates needed: G alone
+        G, _, _ = self._gradient_and_rate(R_e, at_rest, _skew(at_rest) @ R_e)
         return np.concatenate((J[self._p], self.scale * G @ J[self._o]))
 
 

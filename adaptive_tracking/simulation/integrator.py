@@ -88,6 +88,12 @@ def stiff_substeps(plant, q: np.ndarray, step: float) -> int:
         "friction (--friction C,V) or give a finer --dt")
 
 
+def plant_substeps(period: float, dt: float, stiff: int = 1) -> int:
+    """Plant sub-steps per controller period (sampled mode): as many of at most dt as fill it,
+    times the `stiff` refinement a stiff damping needs (`stiff_substeps`)."""
+    return max(1, int(math.ceil(period / dt - 1e-9))) * stiff
+
+
 def stiff_notice(plant, q: np.ndarray, step: float) -> str:
     """One line saying that (and why) the run integrates at step / k, or '' when k = 1;
     ParameterError as `stiff_substeps` when it cannot."""

@@ -40,7 +40,6 @@ magnitude, is marked `diverged` after it ends, with the reason and the time the 
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -54,7 +53,7 @@ from adaptive_tracking.exceptions import (
     SimulationDiverged,
 )
 from adaptive_tracking.simulation.failure import Diverged, assess_result, check_state
-from adaptive_tracking.simulation.integrator import RK4, PlantStepper, stiff_substeps
+from adaptive_tracking.simulation.integrator import RK4, PlantStepper, plant_substeps, stiff_substeps
 from adaptive_tracking.simulation.log import SimulationResult
 from adaptive_tracking.simulation.recording import Logger, TickBook, check_run_fits, log_rows
 from adaptive_tracking.references.trajectories import check_trajectory
@@ -181,7 +180,7 @@ def simulate(
         if rate is None:
             raise ParameterError("sampled mode needs the controller rate (Hz)")
         period = 1.0 / positive_number("rate", rate)
-        substeps = max(1, int(math.ceil(period / dt - 1e-9))) * stiff
+        substeps = plant_substeps(period, dt, stiff)
         step = period / substeps
         control_period = period
     else:
