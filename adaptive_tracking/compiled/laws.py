@@ -75,11 +75,6 @@ def check_supported(controller) -> None:
     if type(controller.inverse) is DampedRightInverse and controller.m > 3:
         raise CompiledBackendUnsupported(
             f"the damped inverse on {controller.m} task axes (its adjugate is written for 3)")
-    if getattr(controller, "composite", None) is not None:
-        raise CompiledBackendUnsupported("composite adaptation (--composite)")
-    if getattr(controller, "physical", None) is not None:
-        raise CompiledBackendUnsupported(
-            "the physically consistent adaptation (--adaptation physical)")
 
 
 def _resolved(controller):
@@ -88,13 +83,19 @@ def _resolved(controller):
 
 def gain_vector(controller) -> np.ndarray:
     """The controller's resolved gains, concatenated in field order, then the null-space
-    posture's q_rest and k0 when it has one (the compiled input)."""
+    posture's q_rest and k0 when it has one, the physical law's numbers
+    (`PhysicalAdaptation.law_inputs`) and composite adaptation's [lambda, weight] when those
+    are on (the compiled input)."""
     resolved = _resolved(controller)
     values = [np.asarray(getattr(resolved, f.name), dtype=float).ravel()
               for f in dataclasses.fields(resolved)]
     if controller.posture is not None:
         values += [np.asarray(controller.posture.q_rest, dtype=float).ravel(),
                    np.asarray(controller.posture.k0, dtype=float).ravel()]
+    if controller.physical is not None:
+        values.append(controller.physical.law_inputs())
+    if controller.composite is not None:
+        values.append(np.array([controller.composite.bandwidth, controller.composite.weight]))
     return np.concatenate(values)
 
 
@@ -124,6 +125,20 @@ def symbolic_controller(controller, model):
         # a scalar k0 as a one-entry array: it broadcasts as the scalar does
         object.__setattr__(posture, "k0", as_objects(k0) if k0.numel() > 1 else _one(k0))
         clone.posture = posture
+    if controller.physical is not None:
+        symbols.append(ca.SX.sym("physical", controller.physical.law_input_size()))
+        clone.physical = controller.physical.with_law_inputs(as_objects(symbols[-1])) \
+            .with_operations(_minimum_of, _maximum_of, _stop_at_floor)
+        # V's divergence term is added in numpy on the logged states (module docstring)
+        clone.physical_divergence = _no_divergence
+    if controller.composite is not None:
+        # lambda and the weight are inputs; R = weight / eta (or K) from the symbolic gains
+        bandwidth, weight = ca.SX.sym("composite_bandwidth"), ca.SX.sym("composite_weight")
+        symbols += [bandwidth, weight]
+        composite = copy.copy(controller.composite)
+        composite.bandwidth, composite.weight = _one(bandwidth), _one(weight)
+        composite.set_up(model, clone.eta if hasattr(clone, "eta") else clone.k)
+        clone.composite = composite
     recorder = SingularityRecorder()
     inverse = copy.copy(controller.inverse)
     inverse.check = recorder
@@ -178,6 +193,34 @@ def _elementwise(function, *arrays) -> np.ndarray:
     for i, value in enumerate(values):
         out[i] = ca.SX(value)
     return out
+
+
+def _broadcast(function, *arrays) -> np.ndarray:
+    """function applied entry by entry to the broadcast arrays (numbers or SX)."""
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=object) for a in arrays))
+    out = np.empty(arrays[0].shape, dtype=object)
+    for index in np.ndindex(out.shape):
+        out[index] = ca.SX(function(*(a[index] for a in arrays)))
+    return out
+
+
+def _minimum_of(a, b):
+    """np.minimum on symbols: the smaller, NaN where either is NaN."""
+    return _broadcast(lambda x, y: ca.if_else(x <= y, x, ca.if_else(x > y, y, x + y)), a, b)
+
+
+def _maximum_of(a, b):
+    """np.maximum on symbols: the larger, NaN where either is NaN."""
+    return _broadcast(lambda x, y: ca.if_else(x >= y, x, ca.if_else(x < y, y, x + y)), a, b)
+
+
+def _stop_at_floor(x, r):
+    """PhysicalAdaptation.stop_at_floor on symbols: r, 0 where x <= 0 and r < 0."""
+    return _broadcast(lambda a, b: ca.if_else(ca.logic_and(a <= 0.0, b < 0.0), 0.0, b), x, r)
+
+
+def _no_divergence(theta_d_full_true, pi_hat):
+    return 0.0
 
 
 def _where_nonpositive(rate, a, b):

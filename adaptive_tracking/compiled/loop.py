@@ -155,6 +155,10 @@ def controller_structure(controller) -> dict:
            if getattr(controller, "kinematic_prediction", 0.0) else {}),
         **({"excitation_leakage": controller.excitation.describe()}
            if getattr(controller, "excitation", None) is not None else {}),
+        # the dynamic law's options: what they compile in (their numbers are inputs)
+        **({"physical": controller.physical.structure()}
+           if getattr(controller, "physical", None) is not None else {}),
+        **({"composite": True} if getattr(controller, "composite", None) is not None else {}),
     }
 
 

@@ -40,6 +40,7 @@ from adaptive_tracking.compiled.symbolic import (
     dynamic_parameters,
 )
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
+from adaptive_tracking.model.dynamics import momentum_regressors_of
 
 
 def _jacobian_rate(matrix: ca.SX, variables: ca.SX, rates: ca.SX) -> ca.SX:
@@ -134,6 +135,11 @@ class SymbolicControlModel:
                 extra[dof, column - inertia_count] = value
         Y_d = ca.horzcat(inertia_columns, extra) if extra_count else inertia_columns
         self._Y_d = ca.Function("Y_d", [q, dq, v, a], [Y_d])
+        # composite adaptation's momentum regressors, one never-inlined function of (q, q')
+        # (six regressor calls: the C code holds them once, not once per RK4 stage)
+        momentum = momentum_regressors_of(self._Y_d, robot.integrate, q, dq, ca.SX.zeros(n))
+        self._momentum = ca.Function("at_momentum", [q, dq], list(momentum),
+                                     {"never_inline": True})
 
     # ------------------------------------------------------------------ ControlModel
 
@@ -149,6 +155,13 @@ class SymbolicControlModel:
 
     def dynamic_regressor(self, q, dq, v, a):
         return as_objects(self._Y_d(as_sx(q), as_sx(dq), as_sx(v), as_sx(a)))
+
+    def momentum_regressors(self, q, dq):
+        """(Y_p, Y_r) of composite adaptation (controllers.composite): the numeric model's own
+        formula (`dynamics.momentum_regressors_of`, its central difference of M' q' included)
+        on this model's Y_d and the robot's integrate."""
+        Y_p, Y_r = self._momentum(as_sx(q), as_sx(dq))
+        return as_objects(Y_p), as_objects(Y_r)
 
     def difference(self, q0, q1):
         """The tangent vector from configuration q0 to q1 (the model's `difference`: the

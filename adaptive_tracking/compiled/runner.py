@@ -65,6 +65,10 @@ class _Run:
         self.evaluators = loop.evaluators()
         self.gains, self.parameters, self.truth = inputs_of(plant, controller, truth)
         self.with_truth = truth is not None
+        # the physical law's V ends with its log-det divergence against the full truth, added
+        # here in numpy (the compiled `lyapunov` holds the rest: compiled.loop's docstring)
+        self.physical = getattr(controller, "physical", None)
+        self.truth_full = None if truth is None else getattr(truth, "theta_d_full", None)
         self.book = book
         self.controller = controller
         self.n, self.m = plant.n, plant.m
@@ -106,7 +110,12 @@ class _Run:
             value = evaluate(states[:, block].T, references[block], self.gains,
                              self.parameters, self.truth)[0]
             values.append(value.ravel()[:min(LYAPUNOV_BLOCK, count - start)])
-        return np.concatenate(values)
+        values = np.concatenate(values)
+        if self.physical is not None:
+            full = self.controller.unpack(states[self.nq + self.n:])["full_dynamic_hat"]
+            values = values + np.array([self.controller.physical_divergence(self.truth_full, pi)
+                                        for pi in np.asarray(full).T])
+        return values
 
     # the chunk's outputs -------------------------------------------------------------
 

@@ -323,7 +323,7 @@ class ABTTC(Controller):
         common = (0.5 * z1 @ z1 + 0.5 * tk @ (self.inv_gamma_k * tk)
                   + theta_k_true @ (mu * theta_k_true) + 0.5 * z2 @ (mass_matrix @ z2))
         if self.physical is not None:  # theta_d_true: the FULL truth (Truth.theta_d_full)
-            return common + self._physical_divergence(theta_d_true, state[self._d])
+            return common + self.physical_divergence(theta_d_true, state[self._d])
         td = theta_d_true - state[self._d]
         nu = state[self._nu]
         return common + 0.5 * td @ (self.inv_gamma_d * td) + theta_d_true @ (nu * theta_d_true)

@@ -240,6 +240,6 @@ class AJAC(Controller):
         common = (0.5 * s @ (mass_matrix @ s) + 0.5 * tk @ (self.inv_l_k * tk)
                   + 0.5 * dx @ ((self.k_p + self.alpha * self.k_v) * dx))
         if self.physical is not None:  # theta_d_true: the FULL truth (Truth.theta_d_full)
-            return common + self._physical_divergence(theta_d_true, state[self._d])
+            return common + self.physical_divergence(theta_d_true, state[self._d])
         td = theta_d_true - state[self._d]
         return common + 0.5 * td @ (self.inv_l_d * td)

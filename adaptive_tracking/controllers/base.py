@@ -396,7 +396,7 @@ class Controller(ABC):
         W^T R epsilon, epsilon = W theta_d_hat - f[tau], and the filters' rates."""
         return self.composite.gradient_and_rates(q, dq, tau, theta_d_hat, state[self._f])
 
-    def _physical_divergence(self, theta_d_full_true, pi_hat):
+    def physical_divergence(self, theta_d_full_true, pi_hat):
         """The physical law's V_d (its Bregman divergence) against the full truth; NaN when the
         full truth is not known (a Truth without theta_d_full)."""
         if theta_d_full_true is None or np.size(theta_d_full_true) != self.physical.n_full:

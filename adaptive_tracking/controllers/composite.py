@@ -59,15 +59,21 @@ class CompositeAdaptation:
 
     def set_up(self, model, damping) -> None:
         """Sizes and the joint weights R of a controller's model and joint damping."""
-        dynamic = getattr(model, "dynamic", None)
-        if dynamic is None or not hasattr(dynamic, "momentum_regressors"):
+        # a PinocchioControlModel's regressor has them, the compiled backend's symbolic model
+        # has its own (the same formula)
+        momentum = getattr(model, "momentum_regressors", None) or getattr(
+            getattr(model, "dynamic", None), "momentum_regressors", None)
+        if momentum is None:
             raise ParameterError("composite adaptation needs a model with momentum regressors "
                                  "(a PinocchioControlModel)")
-        self._momentum = dynamic.momentum_regressors
+        self._momentum = momentum
         self.n = int(model.n)
         self.nb = int(model.n_dynamic)
         self.size = 2 * self.n * self.nb + self.n
-        self.R = self.weight / np.broadcast_to(np.asarray(damping, dtype=float), (self.n,))
+        damping = np.asarray(damping)  # numbers, or the compiled backend's symbolic gains
+        if damping.dtype != object:
+            damping = damping.astype(float)
+        self.R = self.weight / np.broadcast_to(damping, (self.n,))
 
     def initial_state(self) -> np.ndarray:
         return np.zeros(self.size)

@@ -78,6 +78,8 @@ numpy only (controllers know no Pinocchio). Units: kg, kg m, kg m^2, N m s/rad, 
 
 from __future__ import annotations
 
+import copy as _copy
+
 import numpy as np
 
 from adaptive_tracking.exceptions import ParameterError
@@ -85,14 +87,22 @@ from adaptive_tracking.exceptions import ParameterError
 LINK_PARAMETERS = 10
 
 
+def _entries(values) -> np.ndarray:
+    """values as a float array, or as they are when they hold objects (the compiled backend's
+    symbols: the formulas below then build object arrays of expressions)."""
+    values = np.asarray(values)
+    return values if values.dtype == object else values.astype(float, copy=False)
+
+
 def pseudo_inertia(links: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) pseudo-inertias of link parameter rows (..., 10)."""
-    links = np.asarray(links, dtype=float)
+    """(..., 4, 4) pseudo-inertias of link parameter rows (..., 10) (numbers, or an object array
+    of symbols)."""
+    links = _entries(links)
     m = links[..., 0]
     h = links[..., 1:4]
     ixx, ixy, iyy, ixz, iyz, izz = (links[..., 4 + k] for k in range(6))
     half_trace = 0.5 * (ixx + iyy + izz)
-    J = np.empty(links.shape[:-1] + (4, 4))
+    J = np.empty(links.shape[:-1] + (4, 4), dtype=links.dtype)
     J[..., 0, 0] = half_trace - ixx
     J[..., 1, 1] = half_trace - iyy
     J[..., 2, 2] = half_trace - izz
@@ -109,7 +119,7 @@ def link_parameters(J: np.ndarray) -> np.ndarray:
     """The inverse of `pseudo_inertia`: (..., 10) rows from (..., 4, 4) (symmetric) matrices."""
     sigma = J[..., :3, :3]
     trace = np.trace(sigma, axis1=-2, axis2=-1)
-    out = np.empty(J.shape[:-2] + (LINK_PARAMETERS,))
+    out = np.empty(J.shape[:-2] + (LINK_PARAMETERS,), dtype=J.dtype)
     out[..., 0] = J[..., 3, 3]
     out[..., 1:4] = 0.5 * (J[..., :3, 3] + J[..., 3, :3])
     out[..., 4] = trace - sigma[..., 0, 0]
@@ -124,13 +134,13 @@ def link_parameters(J: np.ndarray) -> np.ndarray:
 def gradient_matrix(gradients: np.ndarray) -> np.ndarray:
     """(..., 4, 4) symmetric G with tr(G J(p)) = g^T p for every p, from gradient rows (..., 10)
     (module docstring)."""
-    g = np.asarray(gradients, dtype=float)
-    S = np.empty(g.shape[:-1] + (3, 3))
+    g = _entries(gradients)
+    S = np.empty(g.shape[:-1] + (3, 3), dtype=g.dtype)
     S[..., 0, 0], S[..., 1, 1], S[..., 2, 2] = g[..., 4], g[..., 6], g[..., 9]
     S[..., 0, 1] = S[..., 1, 0] = 0.5 * g[..., 5]
     S[..., 0, 2] = S[..., 2, 0] = 0.5 * g[..., 7]
     S[..., 1, 2] = S[..., 2, 1] = 0.5 * g[..., 8]
-    G = np.empty(g.shape[:-1] + (4, 4))
+    G = np.empty(g.shape[:-1] + (4, 4), dtype=g.dtype)
     G[..., :3, :3] = -S
     trace = g[..., 4] + g[..., 6] + g[..., 9]
     for k in range(3):
@@ -214,15 +224,28 @@ class PhysicalAdaptation:
         prior_J = pseudo_inertia(self._link_rows(self.prior))
         if not np.all(is_positive_definite(prior_J[self._adapted])):
             raise ParameterError("the prior of the physical law is not physical on every adapted link")
-        self._prior_inverse = np.linalg.inv(prior_J[self._adapted])
-        self._use_leakage = bool(np.any(self.kappa > 0))
-        self._identity = np.eye(4)
-        self._gamma_adapted = self.gamma_links[self._adapted, None, None]
-        self._kappa_adapted = self.kappa[self._adapted, None, None]
-        self._half_step = 0.5 * self.step
-        self._inverse_step = 1.0 / self.step if self.step > 0 else 0.0
-        self._floor_shrink = 1.0 - 8.0 * np.finfo(float).eps
         self._split = LINK_PARAMETERS * self.links
+        # the structure of `rate` (which branches it takes); the numbers it reads are
+        # `law_inputs()`
+        self._use_leakage = bool(np.any(self.kappa > 0))
+        self._discrete = self.step > 0
+        self._identity = np.eye(4)
+        self._floor_shrink = 1.0 - 8.0 * np.finfo(float).eps
+        self._set_law_constants(
+            self.gamma_links[self._adapted, None, None], self.kappa[self._adapted, None, None],
+            np.linalg.inv(prior_J[self._adapted]), self.gamma_terms, self.kappa_terms,
+            self.prior[self._split:], self.step, self.max_step_change)
+
+    def _set_law_constants(self, gamma_adapted, kappa_adapted, prior_inverse, gamma_terms,
+                           kappa_terms, prior_terms, step, max_step_change) -> None:
+        """The numbers `rate` reads, and what it derives from them (numbers or symbols)."""
+        self._gamma_adapted, self._kappa_adapted = gamma_adapted, kappa_adapted
+        self._prior_inverse = prior_inverse
+        self._gamma_terms, self._kappa_terms, self._prior_terms = (gamma_terms, kappa_terms,
+                                                                   prior_terms)
+        self._step, self._max_step_change = step, max_step_change
+        self._half_step = 0.5 * step
+        self._inverse_step = 1.0 / step if self._discrete else 0.0
 
     def _vector(self, name, value, size, broadcast=False):
         array = np.array(value, dtype=float).ravel()
@@ -245,10 +268,21 @@ class PhysicalAdaptation:
         """g = Y_full^T e = E^T (Y_d^T e) from the base one."""
         return base_gradient @ self.E
 
+    # the elementwise operations `rate` needs beyond arithmetic, numpy's own; the compiled
+    # backend gives a copy their symbolic forms (`with_law_inputs`, `with_operations`)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+
+    @staticmethod
+    def stop_at_floor(x, r):
+        """r, zero where x <= 0 and r < 0 (the continuous law's projection onto x >= 0)."""
+        return np.where((x <= 0.0) & (r < 0.0), 0.0, r)
+
     def rate(self, pi: np.ndarray, base_gradient: np.ndarray) -> np.ndarray:
-        """pi' of the law (module docstring) for the base gradient Y_d^T e."""
+        """pi' of the law (module docstring) for the base gradient Y_d^T e (numbers, or, on a
+        copy from `with_law_inputs`, object arrays of symbols)."""
         g = self.full_gradient(base_gradient)
-        out = np.zeros(self.n_full)
+        out = np.zeros(self.n_full, dtype=g.dtype)
         split = self._split
         if self._adapted.size:
             adapted = self._adapted
@@ -258,28 +292,77 @@ class PhysicalAdaptation:
                 g[:split].reshape(self.links, LINK_PARAMETERS)[adapted]))
             if self._use_leakage:
                 JH = JH + self._kappa_adapted * (J @ self._prior_inverse - self._identity)
-            if self.step > 0:
+            if self._discrete:
                 # the step limit: ||B||_F = T sqrt(tr(J H J H)) at most `max_step_change`
-                size = self.step * np.sqrt(np.abs(np.einsum("kij,kji->k", JH, JH)))
-                scale = np.minimum(1.0, self.max_step_change / np.maximum(size, 1e-300))
+                size = self._step * np.sqrt(np.abs(np.einsum("kij,kji->k", JH, JH)))
+                scale = self.minimum(1.0, self._max_step_change / self.maximum(size, 1e-300))
                 JH = JH * scale[:, None, None]
             JHJ = JH @ J
             rate_J = -JHJ
-            if self.step > 0:
+            if self._discrete:
                 rate_J = rate_J + self._half_step * (JH @ JHJ)
             rows = out[:split].reshape(self.links, LINK_PARAMETERS)
             rows[adapted] = link_parameters(rate_J)
         if self.n_terms:
             x = pi[split:]
-            r = -self.gamma_terms * g[split:] + self.kappa_terms * (self.prior[split:] - x)
-            if self.step > 0:
+            r = -self._gamma_terms * g[split:] + self._kappa_terms * (self._prior_terms - x)
+            if self._discrete:
                 # x + T r = max(x + T r, 0); the floor is shrunk by a few ulps so that the
                 # state's own x + T * (-x / T) cannot round to a negative number
-                r = np.maximum(r, -(x * self._inverse_step) * self._floor_shrink)
+                r = self.maximum(r, -(x * self._inverse_step) * self._floor_shrink)
             else:
-                r = np.where((x <= 0.0) & (r < 0.0), 0.0, r)
+                r = self.stop_at_floor(x, r)
             out[split:] = r
         return out
+
+    # ------------------------------------------------------------------ the law's numbers
+
+    def law_input_size(self) -> int:
+        """The length of `law_inputs()`."""
+        adapted = self._adapted.size
+        return 2 * adapted + 16 * adapted + 3 * self.n_terms + 2
+
+    def law_inputs(self) -> np.ndarray:
+        """The numbers `rate` reads, one vector: [gamma of the adapted links, their kappa, their
+        prior's inverse pseudo-inertias (16 each, row-major), gamma_terms, kappa_terms, the
+        prior's joint terms, T, max_step_change]. What `rate` compiles in is the rest: which
+        links are adapted, the regrouping E, whether there is leakage and whether T > 0
+        (`structure()`)."""
+        return np.concatenate([np.ravel(self._gamma_adapted), np.ravel(self._kappa_adapted),
+                               np.ravel(self._prior_inverse), self._gamma_terms,
+                               self._kappa_terms, self._prior_terms,
+                               [self._step, self._max_step_change]]).astype(float)
+
+    def with_law_inputs(self, values):
+        """A copy whose `rate` reads `values` (laid out as `law_inputs()`; numbers or an object
+        array of symbols) instead of its own numbers; the structure stays this law's."""
+        values = np.asarray(values)
+        if values.shape != (self.law_input_size(),):
+            raise ParameterError(f"the physical law reads {self.law_input_size()} numbers, "
+                                 f"got {values.shape}")
+        adapted, terms = self._adapted.size, self.n_terms
+        cuts = np.cumsum([adapted, adapted, 16 * adapted, terms, terms, terms, 1])
+        gamma, kappa, inverse, gamma_terms, kappa_terms, prior_terms, step, change = np.split(
+            values, cuts)
+        copy = _copy.copy(self)
+        copy._set_law_constants(gamma.reshape(adapted, 1, 1), kappa.reshape(adapted, 1, 1),
+                                inverse.reshape(adapted, 4, 4), gamma_terms, kappa_terms,
+                                prior_terms, step, change)  # T and the limit as (1,)
+        return copy
+
+    def with_operations(self, minimum, maximum, stop_at_floor):
+        """A copy whose `rate` uses these elementwise operations (the symbolic forms of
+        np.minimum, np.maximum and `stop_at_floor`)."""
+        copy = _copy.copy(self)
+        copy.minimum, copy.maximum, copy.stop_at_floor = minimum, maximum, stop_at_floor
+        return copy
+
+    def structure(self) -> dict:
+        """What `rate` compiles in (JSON-safe): the regrouping, the adapted links, the sizes
+        and the branches taken (leakage, T > 0)."""
+        return {"links": self.links, "n_terms": self.n_terms,
+                "adapted": self._adapted.tolist(), "leakage": self._use_leakage,
+                "discrete": bool(self._discrete), "regrouping": self.E.tolist()}
 
     # ------------------------------------------------------------------ analysis
 

@@ -227,6 +227,32 @@ class DynamicStructure:
     coulomb_inverse_width: float
 
 
+MOMENTUM_STEP = 1e-5  # s: the central difference of M' q' in `momentum_regressors_of`
+
+
+def momentum_regressors_of(regressor, integrate, q, dq, zero, step: float = MOMENTUM_STEP):
+    """(Y_p, Y_r) with tau = d/dt (Y_p theta) + Y_r theta along the motion, from a regressor
+    Y_d(q, q', v, a) and the configuration's integrate (numbers, or the compiled backend's
+    symbols: one formula for both):
+
+        p = (M + A) q' = Y_p theta,   Y_p = Y_d(q, 0, 0, q') - Y_d(q, 0, 0, 0)
+        tau = p' - M' q' + C q' + g + F_v q' + F_c tanh(q' / w)   (M' = C + C^T)
+        Y_r = Y_d(q, q', q', 0) - dY_p/dt|_(q' fixed)
+
+    Y_d(q, q', q', 0) holds C q' + g + the viscous and Coulomb columns at the ACTUAL velocity;
+    M' q' is the derivative of Y_p along q' with q' held fixed, a central difference over
+    `step` seconds on the configuration manifold (the armature, constant, drops out of it).
+    Six regressor calls."""
+    Y_0 = regressor(q, zero, zero, zero)
+    Y_p = regressor(q, zero, zero, dq) - Y_0
+    ahead = integrate(q, step * dq)
+    behind = integrate(q, -step * dq)
+    rate = ((regressor(ahead, zero, zero, dq) - regressor(ahead, zero, zero, zero))
+            - (regressor(behind, zero, zero, dq) - regressor(behind, zero, zero, zero))) / (
+                2.0 * step)
+    return Y_p, regressor(q, dq, dq, zero) - rate
+
+
 class DynamicRegressor:
     """Slotine-Li regressor Y_d of a constant Pinocchio model, in base parameters.
 
@@ -443,28 +469,12 @@ class DynamicRegressor:
     # ------------------------------------------------------------------ composite adaptation
 
     def momentum_regressors(self, q: np.ndarray, dq: np.ndarray,
-                            step: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
+                            step: float = MOMENTUM_STEP) -> tuple[np.ndarray, np.ndarray]:
         """(Y_p, Y_r) over the base parameters with tau = d/dt (Y_p theta) + Y_r theta along
         the motion, no joint acceleration needed (the filtered-regressor trick of composite
-        adaptation, Slotine and Li 1989):
-
-            p = (M + A) q' = Y_p theta,   Y_p = Y_d(q, 0, 0, q') - Y_d(q, 0, 0, 0)
-            tau = p' - M' q' + C q' + g + F_v q' + F_c tanh(q' / w)   (M' = C + C^T)
-            Y_r = Y_d(q, q', q', 0) - dY_p/dt|_(q' fixed)
-
-        Y_d(q, q', q', 0) holds C q' + g + the viscous and Coulomb columns at the ACTUAL
-        velocity; M' q' is the derivative of Y_p along q' with q' held fixed, a central
-        difference over `step` seconds on the configuration manifold (the armature, constant,
-        drops out of it). Six regressor calls."""
-        zero = self._zero
-        Y_0 = self.regressor(q, zero, zero, zero)
-        Y_p = self.regressor(q, zero, zero, dq) - Y_0
-        ahead = self.coordinates.integrate(q, step * dq)
-        behind = self.coordinates.integrate(q, -step * dq)
-        rate = ((self.regressor(ahead, zero, zero, dq) - self.regressor(ahead, zero, zero, zero))
-                - (self.regressor(behind, zero, zero, dq)
-                   - self.regressor(behind, zero, zero, zero))) / (2.0 * step)
-        return Y_p, self.regressor(q, dq, dq, zero) - rate
+        adaptation, Slotine and Li 1989; `momentum_regressors_of`, the formula)."""
+        return momentum_regressors_of(self.regressor, self.coordinates.integrate, q, dq,
+                                      self._zero, step)
 
     # ------------------------------------------------------------------ parameters
 
