@@ -885,8 +885,6 @@ def test_vectorized_sampling_matches_sample():
 @pytest.mark.parametrize("argv, feature", [
     (["paper", "--case", "1", "--model", "analytic", "--duration", "0.5"],
      "SpaceRobotAnalyticModel"),
-    (["run", "space_robot_2link", "--adaptation", "physical", "--duration", "0.5"],
-     "physically consistent adaptation"),
 ])
 def test_commands_refuse_before_writing_anything(interpreted, tmp_path, capsys, argv, feature):
     from adaptive_tracking.cli import main

@@ -188,9 +188,10 @@ def test_lyapunov_never_increases_under_the_physical_law_and_estimates_stay_phys
     assert np.max(np.abs(full[-1] - full[0])) > 1e-3
 
 
-def test_the_compiled_backend_refuses_the_physical_law():
+def test_the_compiled_backend_covers_the_physical_law():
+    """No refusal (tests/test_compiled_laws.py holds the compiled law to the Python one)."""
+    pytest.importorskip("casadi")
     from adaptive_tracking.compiled.laws import check_supported
-    from adaptive_tracking.exceptions import CompiledBackendUnsupported
 
     loaded = robots.load("ur5")
     model = PinocchioControlModel(loaded, samples=60)
@@ -198,8 +199,7 @@ def test_the_compiled_backend_refuses_the_physical_law():
     law = PhysicalAdaptation(model.dynamic.E, loaded.model.njoints - 1, pi, gamma_links=1.0)
     controller = ABTTC(model, ABTTCGains(), model.nominal_kinematic_parameters(), None,
                        physical=law)
-    with pytest.raises(CompiledBackendUnsupported, match="physically consistent"):
-        check_supported(controller)
+    check_supported(controller)
 
 
 # --------------------------------------------------------------------------- on a scenario

@@ -338,6 +338,13 @@ def export_c(controller, directory, prefix: str | None = None, period: float = 1
         raise CompiledBackendUnsupported("continuous joints in the C export")
     if controller.task.orientation:  # the layout and the harness hold no rotation
         raise CompiledBackendUnsupported("pose tasks in the C export")
+    # the layout names the resolved gains and starts the state from theta_d0 (base parameters):
+    # it has no entries for the physical law's numbers, its full estimate or the filters
+    if getattr(controller, "physical", None) is not None:
+        raise CompiledBackendUnsupported(
+            "the physically consistent adaptation (--adaptation physical) in the C export")
+    if getattr(controller, "composite", None) is not None:
+        raise CompiledBackendUnsupported("composite adaptation (--composite) in the C export")
     if not (np.isfinite(period) and period > 0):
         raise ParameterError(f"period={period!r} must be a positive number of seconds")
     functions = build_step_functions(controller, prefix)
