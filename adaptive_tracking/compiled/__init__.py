@@ -18,14 +18,15 @@ are what is compiled. A law changed in Python is a law changed in the compiled b
 Covered: the URDF-generic control model on position and pose tasks (continuous joints and
 square task Jacobians included), ABTTC and AJAC with RightInverse or DampedRightInverse, the
 null-space posture, the projection, the model's joint terms (armature, viscous, Coulomb
-columns), the Pinocchio plant with its armature, viscous damping, Coulomb friction (tanh, or
+columns), the physically consistent adaptation law and composite adaptation (`laws`), the
+Pinocchio plant with its armature, viscous damping, Coulomb friction (tanh, or
 soft with stiction: `friction`, a fixed number of Newton steps) and effort limits, any
 disturbance and trajectory (sampled in Python at the Python loop's times), continuous RK4 and
 sampled mode, divergence, the log and the Lyapunov monitor. Where the loop is not covered (the
 MuJoCo plant, the camera model) the Python loop runs around the compiled controller step
 (`ControllerStepRun`). Refused with CompiledBackendUnsupported naming the feature: the damped
-inverse beyond three task axes, pose tasks and continuous joints in the C export, the paper's
-analytic model, other controllers, the physically consistent and composite adaptation laws.
+inverse beyond three task axes, pose tasks, continuous joints and the physically consistent
+and composite laws in the C export, the paper's analytic model, other controllers.
 
 Modules: `symbolic` (kinematics, RNEA with symbolic inertial parameters, Cholesky forward
 dynamics, continuous joints' configuration maps), `linear_algebra` (the right inverse's LU and

@@ -22,10 +22,22 @@ partial pivoting written in SX (`linear_algebra.lu_solver`), its pivot test reco
 right inverse's; J_hat J_hat^T beyond three rows (pose tasks) is inverted by a Cholesky
 factorization in SX with LAPACK's test (`linear_algebra.spd_inverse`). Pose tasks run the
 tasks' own error formulas (controllers.task) on symbols too (a one-axis task's twist angle by
-CasADi's atan2). Refused (CompiledBackendUnsupported naming it): controllers other than ABTTC
-and AJAC, inverses other than these two, the damped inverse beyond
-three task axes, the physically consistent adaptation (controllers.physical), composite
-adaptation.
+CasADi's atan2).
+
+The physically consistent law (controllers.physical) runs its own `rate` on symbols: its
+numbers (the links' and joint terms' gains and leakages, the prior's inverse pseudo-inertias
+and joint terms, the step T, the step limit) are inputs after the gains
+(`PhysicalAdaptation.law_inputs` / `with_law_inputs`), its np.minimum, np.maximum and joint-term
+floor are if_else forms (`with_operations`; NaN passes through as in numpy), and what it
+compiles in is its structure (the regrouping E, the adapted links, whether it has leakage and
+whether T > 0: `PhysicalAdaptation.structure`). Composite adaptation (controllers.composite)
+runs its filters and prediction error on the symbolic model's momentum regressors (the numeric
+formula, `dynamics.momentum_regressors_of`), its lambda and weight inputs too, R = weight / eta
+from the symbolic gains. The Lyapunov function's log-det divergence of the physical law is not
+in the symbolic V (compiled.loop adds it in numpy).
+
+Refused (CompiledBackendUnsupported naming it): controllers other than ABTTC and AJAC, inverses
+other than these two, the damped inverse beyond three task axes.
 """
 
 from __future__ import annotations

@@ -13,6 +13,15 @@ Three functions per (plant structure, controller structure, loop mode):
                                      J_hat is singular, as the Python log records it) at
                                      LYAPUNOV_BLOCK log samples per call
 
+With the physically consistent law, V's dynamic term is the log-det divergence of each link's
+pseudo-inertia against the FULL truth (controllers.physical), NaN where either is not
+positive definite. `lyapunov` holds the rest of V, and the runner adds the divergence in numpy
+on the logged states, through the controller's own `physical_divergence` (compiled.runner):
+that is exact (the Python log's very formula: slogdet, the eigenvalue test of positive
+definiteness and its NaN), costs tens of microseconds per LOGGED sample only, and needs no
+input for the full truth; a symbolic Cholesky would have to reproduce the PD test's NaN and
+the slogdet's rounding by an if_else of its pivots, for no gain in speed.
+
 w holds the exogenous signals of a tick, sampled in Python at exactly the times the Python loop
 samples them: continuous [x_d, x_d', x_d'' at t, t + h/2, t + h; tau_d at t, t + h/2, t + h],
 sampled [x_d, x_d', x_d'' at t; tau_d at each sub-step's t, t + h/2, t + h] (on a pose task

@@ -4,8 +4,9 @@ joints for theta_k, its base-parameter selection and joint terms) and a `Pinocch
 truth's constant pin.Model, task frame, friction, effort limits).
 
 `SymbolicControlModel` answers the ControlModel calls the controllers make (kinematic_regressor,
-jacobian, jacobian_and_rate, dynamic_regressor) on numpy object arrays of SX scalars, so the
-controllers' own laws run on it unchanged. `SymbolicPlant` gives the measurement, the saturation,
+jacobian, jacobian_and_rate, dynamic_regressor, and composite adaptation's momentum_regressors,
+by the numeric model's own formula) on numpy object arrays of SX scalars, so the controllers'
+own laws run on it unchanged. `SymbolicPlant` gives the measurement, the saturation,
 the forward dynamics and M(q) with the truth's inertial parameters, armature, viscous and
 Coulomb friction (tanh, or soft with stiction: `compiled.friction`) and effort limits as INPUTS
 (one compiled function serves every payload and friction level; which Coulomb model is

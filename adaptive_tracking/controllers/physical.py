@@ -73,6 +73,12 @@ first ticks, when z2 is largest) from throwing a light link's estimate far out.
 Links whose nominal pseudo-inertia is not positive definite (a massless link) cannot start on
 the physical set: they are frozen (gamma_i = 0, not adapted) and listed by `describe()`.
 
+The compiled backend runs this very `rate` on object arrays of CasADi symbols: the formulas
+keep the entries' type (`pseudo_inertia`, `gradient_matrix`, `link_parameters`), the law's
+numbers can be given as inputs (`law_inputs`, `with_law_inputs`) and its few elementwise
+operations beyond arithmetic (np.minimum, np.maximum, `stop_at_floor`) replaced
+(`with_operations`); on numbers nothing changes, bit for bit.
+
 numpy only (controllers know no Pinocchio). Units: kg, kg m, kg m^2, N m s/rad, N m, s.
 """
 
