@@ -1,7 +1,10 @@
 """The compiled backend on what issue 18 item 1 added to it, against the Python path: the damped
 inverse (its zone crossed during the run), a square task Jacobian (a 3-joint arm on a 3-axis
 position task), continuous joints (the 5-DOF fixture) and pose tasks (issue 19's 6-DOF arm with
-three continuous joints, square; panda, redundant). For each case: the Python and compiled wall
+three continuous joints, square; panda, redundant), and on what issue 18's laws item added:
+panda with the physically consistent law (continuous and sampled at 1 kHz), with composite
+adaptation and with both (`run`'s defaults for an arm, payload and 20 % parameter error).
+For each case: the Python and compiled wall
 times (cold: graph and C compiler; warm: the loop from memory), the worst relative difference
 over the compared signals (t, q, q', x, x', x_d, tau, estimates, Lyapunov values, and the
 rotations on pose tasks) and over the float metrics of `compute_metrics`.
@@ -68,6 +71,13 @@ def scenario_of(case: str, duration: float, directory: Path):
         return build_scenario(ScenarioConfig.for_arm(
             str(FIXTURES / "arm6_offset_wrist.urdf"), frame="hand", task="pose",
             orientation_rate=0.2, **common))
+    laws = {"physical": dict(adaptation="physical"),
+            "physical-sampled": dict(adaptation="physical", rate=1000.0),
+            "composite": dict(composite=5.0),
+            "physical-composite": dict(adaptation="physical", composite=5.0)}
+    if case in laws:
+        return build_scenario(ScenarioConfig.for_arm("panda", **laws[case], **{
+            k: v for k, v in common.items() if k != "truth_friction"}))
     if case == "pose-panda":
         return build_scenario(ScenarioConfig.for_arm("panda", task="pose", orientation_rate=0.2,
                                                      **common))
@@ -90,7 +100,8 @@ def run(scenario, backend: str):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=5.0)
-    parser.add_argument("--cases", default="damped,square,continuous,pose-arm6,pose-panda")
+    parser.add_argument("--cases", default="damped,square,continuous,pose-arm6,pose-panda,"
+                        "physical,physical-sampled,composite,physical-composite")
     parser.add_argument("--cache", default=None)
     args = parser.parse_args()
     from adaptive_tracking.simulation.metrics import compute_metrics
@@ -113,11 +124,15 @@ def main() -> None:
             metric, name = max((relative_difference(v, other[k]), k) for k, v in metrics.items()
                                if isinstance(v, float) and k != "wall_time_s"
                                and np.isfinite(v))
+            torque = float(np.max(np.abs(python.tau - compiled.tau)))
+            state = max(float(np.max(np.abs(python.q - compiled.q))),
+                        float(np.max(np.abs(python.dq - compiled.dq))))
             mechanism = compiled.meta["backend"]["mechanism"]
-            print(f"{case:11s} {args.duration:g} s: python {python_s:6.2f} s, compiled "
+            print(f"{case:18s} {args.duration:g} s: python {python_s:6.2f} s, compiled "
                   f"({mechanism}) cold {cold_s:6.2f} s, warm {warm_s:5.2f} s "
                   f"({python_s / warm_s:4.0f}x); worst signal {worst:.1e}, worst metric "
-                  f"{metric:.1e} ({name}); diverged {python.diverged}/{compiled.diverged}",
+                  f"{metric:.1e} ({name}); max |tau diff| {torque:.1e} N m, |q, q' diff| "
+                  f"{state:.1e}; diverged {python.diverged}/{compiled.diverged}",
                   flush=True)
 
 
