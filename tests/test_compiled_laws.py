@@ -9,7 +9,8 @@ adaptation (controllers.composite), against the Python path.
 - Closed loops on ur5 (CasADi's interpreter: the very expressions the C code is generated from)
   agree with the Python path on every compared signal to 1e-9 relative and on every metric to
   1e-6: physical (continuous RK4 and sampled), composite, composite + physical, ABTTC and AJAC;
-  the Lyapunov log too (its log-det divergence added in numpy on the logged states).
+  the Lyapunov log too (its log-det divergence added in numpy on the logged states, all of
+  them in one call: the same numbers as one call per sample).
 - The OnlineController's compiled step with the physical law (and composite) gives the Python
   torques to 1e-9; the MuJoCo plant's Python loop around the compiled step agrees as well.
 - The law's numbers are inputs (one compiled loop for two laws of one structure), its
@@ -120,6 +121,19 @@ def test_the_law_on_its_inputs_and_on_symbols_is_the_numeric_one(rate):
                            < 5 * np.max(np.abs(expected[:split])))
     assert floored > 0  # the floor (continuous) or max(x + T r, 0) (sampled) acted
     assert rate is None or limited > 0
+
+
+def test_the_divergence_of_a_stack_is_that_of_each_estimate():
+    """The compiled loop adds V's divergence for all logged samples in one call: the same
+    numbers as one call per sample (the Python log's), NaN where a link is not physical."""
+    scenario = scenario_of("abttc", "physical")
+    law, truth = scenario.controller.physical, scenario.truth.theta_d_full
+    rng = np.random.default_rng(2)
+    estimates = law.pi0 * rng.uniform(0.995, 1.005, (40, law.n_full))
+    estimates[3, 0] = -1.0  # a negative mass
+    one_by_one = np.array([law.divergence(truth, pi) for pi in estimates])
+    np.testing.assert_array_equal(law.divergence(truth, estimates), one_by_one)
+    assert np.isnan(one_by_one[3]) and np.isfinite(one_by_one).sum() > 20
 
 
 def test_symbolic_momentum_regressors_are_the_numeric_ones():

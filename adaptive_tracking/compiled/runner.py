@@ -97,9 +97,10 @@ class _Run:
             outs.append(out.ravel())
         return np.array(states).T, np.array(outs).T
 
-    def lyapunov(self, states, references) -> np.ndarray:
+    def lyapunov(self, states, references, full_estimates=None) -> np.ndarray:
         """V at each column of `states` with the reference rows, LYAPUNOV_BLOCK per call (the
-        last block padded with its last sample)."""
+        last block padded with its last sample); with the physical law plus its divergence at
+        the full estimates (n_full, columns)."""
         from adaptive_tracking.compiled.loop import LYAPUNOV_BLOCK
 
         evaluate = self.evaluators[2]
@@ -111,10 +112,9 @@ class _Run:
                              self.parameters, self.truth)[0]
             values.append(value.ravel()[:min(LYAPUNOV_BLOCK, count - start)])
         values = np.concatenate(values)
-        if self.physical is not None:
-            full = self.controller.unpack(states[self.nq + self.n:])["full_dynamic_hat"]
-            values = values + np.array([self.controller.physical_divergence(self.truth_full, pi)
-                                        for pi in np.asarray(full).T])
+        if self.physical is not None:  # every sample in one call (a stack of them)
+            values = values + self.controller.physical_divergence(
+                self.truth_full, np.asarray(full_estimates).T)
         return values
 
     # the chunk's outputs -------------------------------------------------------------
@@ -221,10 +221,12 @@ class _Run:
         if logger.tau_d is not None:
             logger.tau_d[start:stop] = disturbances[:rows]
         controller_states = states[nq + n:, :rows]
-        for key, value in self.controller.unpack(controller_states).items():
+        estimates = self.controller.unpack(controller_states)
+        for key, value in estimates.items():
             logger.estimates[key][start:stop] = np.asarray(value).T
         if logger.lyapunov is not None:
-            logger.lyapunov[start:stop] = self.lyapunov(states[:, :rows], references[:rows])
+            logger.lyapunov[start:stop] = self.lyapunov(states[:, :rows], references[:rows],
+                                                        estimates.get("full_dynamic_hat"))
         logger.count = stop
 
 

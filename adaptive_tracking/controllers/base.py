@@ -397,8 +397,9 @@ class Controller(ABC):
         return self.composite.gradient_and_rates(q, dq, tau, theta_d_hat, state[self._f])
 
     def physical_divergence(self, theta_d_full_true, pi_hat):
-        """The physical law's V_d (its Bregman divergence) against the full truth; NaN when the
-        full truth is not known (a Truth without theta_d_full)."""
+        """The physical law's V_d (its Bregman divergence) against the full truth, for one full
+        estimate or a stack of them (`PhysicalAdaptation.divergence`); NaN when the full truth
+        is not known (a Truth without theta_d_full)."""
         if theta_d_full_true is None or np.size(theta_d_full_true) != self.physical.n_full:
             return float("nan")
         return self.physical.divergence(theta_d_full_true, pi_hat)

@@ -372,18 +372,22 @@ class PhysicalAdaptation:
 
     # ------------------------------------------------------------------ analysis
 
-    def divergence(self, pi_true: np.ndarray, pi: np.ndarray) -> float:
-        """V_d = sum_i D(J*_i||J_i) / gamma_i + sum_x (x* - x)^2 / (2 gamma_x) (adapted links)."""
+    def divergence(self, pi_true: np.ndarray, pi: np.ndarray):
+        """V_d = sum_i D(J*_i||J_i) / gamma_i + sum_x (x* - x)^2 / (2 gamma_x) (adapted links);
+        a float for one estimate pi (n_full,), an array for a stack of them (..., n_full)."""
+        pi = np.asarray(pi, dtype=float)
         adapted = self._adapted
-        total = 0.0
+        total = np.zeros(pi.shape[:-1])
         if adapted.size:
             J_true = pseudo_inertia(self._link_rows(pi_true)[adapted])
-            J = pseudo_inertia(self._link_rows(pi)[adapted])
-            total += float(np.sum(log_det_divergence(J_true, J) / self.gamma_links[adapted]))
+            rows = pi[..., :self._split].reshape(pi.shape[:-1] + (self.links, LINK_PARAMETERS))
+            J = pseudo_inertia(rows[..., adapted, :])
+            total = total + np.sum(log_det_divergence(J_true, J) / self.gamma_links[adapted],
+                                   axis=-1)
         if self.n_terms:
-            error = np.asarray(pi_true)[self._split:] - np.asarray(pi)[self._split:]
-            total += float(np.sum(error**2 / (2.0 * self.gamma_terms)))
-        return total
+            error = np.asarray(pi_true)[self._split:] - pi[..., self._split:]
+            total = total + np.sum(error**2 / (2.0 * self.gamma_terms), axis=-1)
+        return float(total) if pi.ndim == 1 else total
 
     def physical(self, pi: np.ndarray) -> bool:
         """Is every link's pseudo-inertia positive definite and every joint term >= 0?"""
