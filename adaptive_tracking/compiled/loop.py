@@ -18,8 +18,8 @@ pseudo-inertia against the FULL truth (controllers.physical), NaN where either i
 positive definite. `lyapunov` holds the rest of V, and the runner adds the divergence in numpy
 on the logged states, through the controller's own `physical_divergence` (compiled.runner):
 that is exact (the Python log's very formula: slogdet, the eigenvalue test of positive
-definiteness and its NaN), costs tens of microseconds per LOGGED sample only, and needs no
-input for the full truth; a symbolic Cholesky would have to reproduce the PD test's NaN and
+definiteness and its NaN), runs once per chunk on the LOGGED samples only (all of them in
+one stacked call), and needs no input for the full truth; a symbolic Cholesky would have to reproduce the PD test's NaN and
 the slogdet's rounding by an if_else of its pivots, for no gain in speed.
 
 w holds the exogenous signals of a tick, sampled in Python at exactly the times the Python loop

@@ -136,8 +136,8 @@ class SymbolicControlModel:
                 extra[dof, column - inertia_count] = value
         Y_d = ca.horzcat(inertia_columns, extra) if extra_count else inertia_columns
         self._Y_d = ca.Function("Y_d", [q, dq, v, a], [Y_d])
-        # composite adaptation's momentum regressors, one never-inlined function of (q, q')
-        # (six regressor calls: the C code holds them once, not once per RK4 stage)
+        # composite adaptation's momentum regressors, a never-inlined function of (q, q'):
+        # its six regressor calls are a C function of their own, apart from the stage's
         momentum = momentum_regressors_of(self._Y_d, robot.integrate, q, dq, ca.SX.zeros(n))
         self._momentum = ca.Function("at_momentum", [q, dq], list(momentum),
                                      {"never_inline": True})
