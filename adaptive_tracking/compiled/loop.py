@@ -481,12 +481,16 @@ def _say(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def cold_build_estimate(n: int, compiled: bool) -> str:
+def cold_build_estimate(n: int, compiled: bool, composite: bool = False) -> str:
     """Roughly how long a cold build of an n-joint loop takes (README's measurements: the
     2-joint space robot about a second, panda's 7 joints 5-11 s on a quiet 2-core machine and
-    minutes on a saturated one; the symbolic graph alone, for the interpreter, a fraction)."""
+    minutes on a saturated one; the symbolic graph alone, for the interpreter, a fraction).
+    Composite adaptation's filters and momentum regressors make panda's build about ten times
+    longer (71-76 s at load 6 against 7-12 s for the same loop without them)."""
     if not compiled:
         return "a few seconds" if n > 3 else "about a second"
+    if composite and n > 3:
+        return "one to a few minutes, depending on the machine's load"
     if n <= 3:
         return "a few seconds"
     if n <= 5:
@@ -528,8 +532,12 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
                             load_s=time.perf_counter() - clock, directory=str(directory))
         _LOADED[memo] = loop
         return loop
+    laws = [name for name, on in (("the physical law", getattr(controller, "physical", None) is not None),
+                                  ("composite adaptation", getattr(controller, "composite", None) is not None))
+            if on]
     what = (f"the {type(controller).__name__} closed loop of {plant.n} joints ({mode}"
-            + (f", {substeps} plant sub-steps per tick" if mode == "sampled" else "") + ")")
+            + (f", {substeps} plant sub-steps per tick" if mode == "sampled" else "")
+            + "".join(f", {law}" for law in laws) + ")")
     if compiler is None:
         if not _interpreter_noted:
             why = ("ADAPTIVE_TRACKING_COMPILER=none"
@@ -541,7 +549,7 @@ def prepare(plant, controller, mode: str, substeps: int, echo=None) -> CompiledL
     else:
         echo(f"compiled backend: building {what} as C with {os.path.basename(compiler)}, once "
              f"for this structure (cached in {root}); this takes "
-             f"{cold_build_estimate(plant.n, True)} ...")
+             f"{cold_build_estimate(plant.n, True, 'composite adaptation' in laws)} ...")
     clock = time.perf_counter()
     functions = build_functions(plant, controller, mode, substeps)
     build_s = time.perf_counter() - clock
