@@ -55,8 +55,32 @@ def run_states(scenario, duration: float) -> list[tuple]:
     return list(zip(log.q, log.dq, log.tau))
 
 
-def differences(scenario, states, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """(per step count k = 1..max_steps, per state) and the end-to-end compiled plant's."""
+def zones(a, dq, regularization, limit) -> np.ndarray:
+    """Each row's zone at q'' = a (+1 / -1 saturated, 0 quadratic or no friction)."""
+    from adaptive_tracking.simulation.friction import SOFT_VELOCITY_GAIN
+
+    r = a + SOFT_VELOCITY_GAIN * dq
+    band = regularization * limit
+    return np.where(limit > 0, np.where(r > band, 1, np.where(r < -band, -1, 0)), 0)
+
+
+def settled_after(iterates, dq, regularization, limit, cap: int) -> int:
+    """The Newton steps `friction.soft_coulomb_solver` runs: 0 when the start's pattern is
+    all-quadratic, else the first k whose step left the zone pattern unchanged (at most cap)."""
+    previous = zones(iterates[0], dq, regularization, limit)
+    if not previous.any():
+        return 0
+    for k in range(1, min(cap, len(iterates) - 1) + 1):
+        current = zones(iterates[k], dq, regularization, limit)
+        if np.array_equal(previous, current):
+            return k
+        previous = current
+    return cap
+
+
+def differences(scenario, states, max_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(per step count k = 1..max_steps, per state), the end-to-end compiled plant's (the
+    settled solve) and the Newton steps the settled solve ran, per state."""
     import casadi as ca
     import pinocchio as pin
 
@@ -69,24 +93,27 @@ def differences(scenario, states, max_steps: int) -> tuple[np.ndarray, np.ndarra
         ("M", (n, n)), ("rhs", (n, 1)), ("dq", (n, 1)), ("R", (n, 1)), ("F", (n, 1))))
     solves = [ca.Function(f"soft{k}", [M_symbol, rhs, dq, R, F], [
         friction.soft_coulomb_acceleration(M_symbol, rhs, dq, R, F, k)])
-        for k in range(1, max_steps + 1)]
+        for k in range(0, max_steps + 1)]
     symbolic = SymbolicPlant(plant)
     parameters = SymbolicPlant.parameter_vector(plant)
     per_step = np.zeros((max_steps, len(states)))
     end_to_end = np.zeros(len(states))
+    taken = np.zeros(len(states), dtype=int)
     for i, (q, v, tau) in enumerate(states):
         expected = plant.acceleration(q, v, tau)
         scale = max(1.0, np.abs(expected).max())
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
         balance = tau - plant.friction.viscous * v - pin.rnea(model, data, q, v, np.zeros(n))
-        for k, solve in enumerate(solves):
-            got = np.array(solve(M, balance, v, plant.soft_regularization,
-                                 plant.friction.coulomb)).ravel()
+        iterates = [np.array(solve(M, balance, v, plant.soft_regularization,
+                                   plant.friction.coulomb)).ravel() for solve in solves]
+        for k, got in enumerate(iterates[1:]):
             per_step[k, i] = np.abs(got - expected).max() / scale
+        taken[i] = settled_after(iterates, v, plant.soft_regularization, plant.friction.coulomb,
+                                 friction.NEWTON_STEPS)
         got = np.array(symbolic.acceleration(q, v, tau, parameters)).ravel()
         end_to_end[i] = np.abs(got - expected).max() / scale
-    return per_step, end_to_end
+    return per_step, end_to_end, taken
 
 
 def main() -> None:
@@ -106,13 +133,15 @@ def main() -> None:
         label = robot + ("" if friction_text is None else f" --friction {friction_text}")
         for source, states in (("random", states_of(scenario, args.samples, rng)),
                                ("run", run_states(scenario, args.run_duration))):
-            per_step, end_to_end = differences(scenario, states, args.max_steps)
+            per_step, end_to_end, taken = differences(scenario, states, args.max_steps)
             print(f"\n{label}, {source} states ({len(states)}): k, worst difference, "
                   "states > 1e-11")
             for k, row in enumerate(per_step, start=1):
                 print(f"  {k:2d}  {row.max():.1e}  {int((row > 1e-11).sum())}")
-            print(f"  compiled plant end to end ({NEWTON_STEPS} steps): worst "
-                  f"{end_to_end.max():.1e}")
+            print(f"  compiled plant end to end (at most {NEWTON_STEPS} steps, stopped once "
+                  f"settled): worst {end_to_end.max():.1e}; Newton steps run: mean "
+                  f"{taken.mean():.2f}, max {taken.max()}, none {np.mean(taken == 0):.0%}, "
+                  f"capped {int((taken == NEWTON_STEPS).sum())}")
 
 
 if __name__ == "__main__":

@@ -92,27 +92,87 @@ def exact_line_search(c0, curvature, r, d, regularization, limit):
     return ca.if_else(slope(0.0) >= 0, 0.0, ca.if_else(bracketed, between, beyond))
 
 
+def _zones(a, aref, band, rows):
+    """Each row's zone at q'' = a: +1 / -1 saturated at +F / -F, 0 quadratic (and 0 on a row
+    without friction), the Python plant's `zones_of`."""
+    r = a - aref
+    return ca.if_else(rows, ca.if_else(r > band, 1.0, ca.if_else(r < -band, -1.0, 0.0)), 0.0)
+
+
+def _same(first, second):
+    """1 where two zone vectors agree in every row, else 0 (an SX scalar)."""
+    agree = ca.SX(1)
+    for i in range(first.shape[0]):
+        agree = ca.logic_and(agree, first[i] == second[i])
+    return agree
+
+
+def _start(M, rhs, aref, regularization, rows):
+    """The minimizer with every friction row in its quadratic zone (one solve)."""
+    every_row = ca.if_else(rows, 1.0 / regularization, 0.0)
+    return cholesky_solve(M + ca.diag(every_row), rhs + every_row * aref)
+
+
+def _newton_step(a, M, rhs, aref, regularization, limit, rows):
+    """One Newton step from a with the Hessian of a's zone pattern and an exact line search."""
+    r = a - aref
+    quadratic = ca.logic_and(rows, ca.fabs(r) <= regularization * limit)
+    residual = ca.mtimes(M, a) - rhs  # M (a - a0)
+    gradient = residual + _clip(r / regularization, -limit, limit)
+    hessian = M + ca.diag(ca.if_else(quadratic, 1.0 / regularization, 0.0))
+    d = -cholesky_solve(hessian, gradient)
+    Md = ca.mtimes(M, d)
+    alpha = exact_line_search(ca.dot(d, residual), ca.dot(Md, d), r, d, regularization, limit)
+    return a + alpha * d
+
+
 def soft_coulomb_acceleration(M, rhs, dq, regularization, limit, steps: int = NEWTON_STEPS):
-    """q'' (SX column) of the soft model: M the true mass matrix (armature included), rhs the
-    frictionless torque balance tau - D q' - b(q, q') (so a0 = M^-1 rhs), dq the joint speeds,
-    regularization R (n, > 0) and limit F (n, >= 0) per joint. Starts at the minimizer with
-    every friction row quadratic (one solve), then `steps` Newton steps with an exact line
-    search (module docstring). M (a - a0) is M a - rhs: a0 itself is never formed."""
+    """q'' (SX column) of the soft model after exactly `steps` Newton steps: M the true mass
+    matrix (armature included), rhs the frictionless torque balance tau - D q' - b(q, q') (so
+    a0 = M^-1 rhs), dq the joint speeds, regularization R (n, > 0) and limit F (n, >= 0) per
+    joint. Starts at the minimizer with every friction row quadratic (one solve), then `steps`
+    Newton steps with an exact line search (module docstring). M (a - a0) is M a - rhs: a0
+    itself is never formed. `soft_coulomb_solver` is the same sequence stopped once settled
+    (what the compiled plant runs); this fixed form measures the convergence per step count."""
+    aref = -SOFT_VELOCITY_GAIN * dq
+    rows = limit > 0
+    a = _start(M, rhs, aref, regularization, rows)
+    for _ in range(steps):
+        a = _newton_step(a, M, rhs, aref, regularization, limit, rows)
+    return a
+
+
+def soft_coulomb_solver(n: int, steps: int = NEWTON_STEPS) -> ca.Function:
+    """The compiled plant's soft Coulomb solve for n joints, a never-inlined CasADi function
+    (M, rhs, dq, R, F) -> q'': the sequence of `soft_coulomb_acceleration` (start, then at
+    most `steps` Newton steps), each step skipped once the iterate has SETTLED. Settled: a
+    Newton step left every row in its zone (the same +1 / 0 / -1 pattern before and after it).
+    The cost is then one quadratic along the whole step (a zone is an interval, so a row in the
+    same zone at both ends stays in it between them), the step is its full Newton step and ends
+    at that quadratic's minimizer, which lies in the pattern: the gradient vanishes there, so it
+    is the unique minimizer, and every further step would only move it by rounding (the Python
+    plant stops its pattern iterations on the same test). The start is settled when its own
+    pattern is all-quadratic. Each step is a conditional call (`Function.if_else`): the
+    generated C skips the settled ones instead of computing them and discarding the result."""
+    symbols = [ca.SX.sym(name, *shape) for name, shape in (
+        ("a", (n, 1)), ("M", (n, n)), ("rhs", (n, 1)), ("dq", (n, 1)), ("R", (n, 1)),
+        ("F", (n, 1)))]
+    a, M, rhs, dq, regularization, limit = symbols
     aref = -SOFT_VELOCITY_GAIN * dq
     band = regularization * limit
     rows = limit > 0
-    inverse_regularization = 1.0 / regularization
-    every_row = ca.if_else(rows, inverse_regularization, 0.0)
-    a = cholesky_solve(M + ca.diag(every_row), rhs + every_row * aref)
+    start = _start(M, rhs, aref, regularization, rows)
+    begin = ca.Function("at_soft_start", symbols[1:], [
+        start, _same(_zones(start, aref, band, rows), ca.SX.zeros(n))])
+    moved = _newton_step(a, M, rhs, aref, regularization, limit, rows)
+    newton = ca.Function("at_soft_newton", symbols, [
+        moved, _same(_zones(a, aref, band, rows), _zones(moved, aref, band, rows))])
+    keep = ca.Function("at_soft_keep", symbols, [a, ca.SX(1)])
+    step_unless_settled = ca.Function.if_else("at_soft_step", keep, newton)
+    inputs = [ca.MX.sym(name, *shape) for name, shape in (
+        ("M", (n, n)), ("rhs", (n, 1)), ("dq", (n, 1)), ("R", (n, 1)), ("F", (n, 1)))]
+    acceleration, settled = begin(*inputs)
     for _ in range(steps):
-        r = a - aref
-        quadratic = ca.logic_and(rows, ca.fabs(r) <= band)
-        residual = ca.mtimes(M, a) - rhs  # M (a - a0)
-        gradient = residual + _clip(r / regularization, -limit, limit)
-        hessian = M + ca.diag(ca.if_else(quadratic, inverse_regularization, 0.0))
-        d = -cholesky_solve(hessian, gradient)
-        Md = ca.mtimes(M, d)
-        alpha = exact_line_search(ca.dot(d, residual), ca.dot(Md, d), r, d, regularization,
-                                  limit)
-        a = a + alpha * d
-    return a
+        acceleration, settled = step_unless_settled(settled, acceleration, *inputs)
+    return ca.Function("at_soft_coulomb", inputs, [acceleration], ["M", "rhs", "dq", "R", "F"],
+                       ["ddq"], {"never_inline": True})

@@ -168,8 +168,10 @@ def structure_of(plant, controller, mode: str, substeps: int) -> dict:
         "plant_frame": _frame_structure(plant.model, plant.frame_id, with_offset=False),
         "plant_rows": np.asarray(plant.task_rows).tolist(),
         "plant_coulomb_width": float(plant.friction.coulomb_width),
-        # the truth's soft Coulomb model is compiled in with its fixed step count
-        "plant_soft_coulomb": soft_friction.NEWTON_STEPS if plant.soft_coulomb else None,
+        # the truth's soft Coulomb model is compiled in with its step count and stopping rule
+        # (a loop cached before the settled test stopped the steps is another structure)
+        "plant_soft_coulomb": ({"steps": soft_friction.NEWTON_STEPS, "stop": "settled"}
+                               if plant.soft_coulomb else None),
     }
 
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from adaptive_tracking.compiled.friction import soft_coulomb_acceleration
+from adaptive_tracking.compiled.friction import soft_coulomb_solver
 from adaptive_tracking.compiled.symbolic import (
     JointChain,
     angular_velocity,
@@ -226,11 +226,7 @@ class SymbolicPlant:
         if self.soft:
             # one function called at every acceleration (never inlined): the generated C holds
             # the ~17k-operation solve once, not once per RK4 stage and plant sub-step
-            mass, rhs, speed, R, F = (ca.SX.sym(name, *shape) for name, shape in (
-                ("M", (n, n)), ("rhs", (n, 1)), ("dq", (n, 1)), ("R", (n, 1)), ("F", (n, 1))))
-            self._soft_solve = ca.Function(
-                "at_soft_coulomb", [mass, rhs, speed, R, F],
-                [soft_coulomb_acceleration(mass, rhs, speed, R, F)], {"never_inline": True})
+            self._soft_solve = soft_coulomb_solver(n)
         a = ca.SX.sym("a", n)
         M = ca.jacobian(self.chain.rnea(q, ca.SX.zeros(n), a, inertias, None), a)
         M = ca.substitute(M, a, ca.SX.zeros(n)) + ca.diag(armature)  # M is constant in a
