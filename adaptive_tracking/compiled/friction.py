@@ -1,6 +1,7 @@
-"""The truth's "soft" Coulomb friction (MuJoCo's frictionloss with stiction) in CasADi SX: the
-minimizer `simulation.friction.soft_coulomb_acceleration` computes for the Pinocchio plant,
-as a FIXED sequence of operations that generated C can run without data-dependent loops.
+"""The truth's "soft" Coulomb friction (MuJoCo's frictionloss with stiction) in CasADi: the
+minimizer `simulation.friction.soft_coulomb_acceleration` computes for the Pinocchio plant, as
+a bounded sequence of CasADi operations (SX steps, chained by conditional calls that stop them
+once settled) that generated C runs without data-dependent loops.
 
 The problem (the friction module's docstring): q'' minimizes the strictly convex, piecewise
 quadratic cost
@@ -12,29 +13,33 @@ a0 the frictionless q''. Here every joint is a row; a joint with F_i = 0 contrib
 (its zone is never quadratic and its force clip is [0, 0]), so the Coulomb values stay inputs.
 
 How: one solve with every friction row in its quadratic zone (a closer start than a0), then
-NEWTON_STEPS Newton steps, each with the Hessian of the current zone pattern (M + diag(1/R_i)
-on the quadratic rows, chosen per row by `if_else`) solved by the unrolled Cholesky
+at most NEWTON_STEPS Newton steps, each with the Hessian of the current zone pattern (M +
+diag(1/R_i) on the quadratic rows, chosen per row by `if_else`) solved by the unrolled Cholesky
 factorization, and an EXACT line search along the step (the cost along a ray is a convex
 piecewise quadratic: its slope is evaluated at every breakpoint at once and the root is
 interpolated between the bracketing ones, no sorting). Once the pattern is the minimizer's, a
-full step lands on the minimizer and every later step is zero (the gradient vanishes), so extra
-steps cost time but not accuracy. Why not plain pattern iterations (a full step without line
-search, the Python plant's first phase): from a cold start they never settle (cycle) in 85 %
-of the solves along xarm7's `run`; the line search makes each step decrease the cost, so the
-sequence converges.
+full step lands on the minimizer and every later step is zero (the gradient vanishes), so the
+compiled solve (`soft_coulomb_solver`) skips the remaining steps once a step left every row's
+zone unchanged (settled: the same test that ends the Python plant's pattern iterations); each
+step is a conditional call in the generated C, so a skipped step costs a branch. Why not plain
+pattern iterations (a full step without line search, the Python plant's first phase): from a
+cold start they never settle (cycle) in 85 % of the solves along xarm7's `run`; the line
+search makes each step decrease the cost, so the sequence converges.
 
 Measured (`python benchmarks/soft_friction_solve.py`: 400 configurations x 6 speed scales
 per robot): over 2400 random states each of xarm7, z1 and panda with --friction 1,0.5
 (speeds from 0 to 3 rad/s, some joints exactly at rest, torques gravity compensation plus
 0.3 to 10 times F of noise) and the 3001 logged states of each one's 3 s `run`, the worst
 difference of q'' from the Python plant's solve, max |q''_k - q''| / max(1 rad/s^2, max |q''|),
-is still up to 0.1 after k = 5 steps on random states and up to 3.7 after 4 on run states,
-and at rounding from 6 steps on (4e-14 random, 5e-13 run); NEWTON_STEPS = 10 keeps a margin
-of 4. The compiled plant end to end (its symbolic M(q) and bias, then this solve) differs by
-at most 5e-13. Cost: about 1.7k operations per Newton step, 17.7k per solve for 7 joints, so
-an xarm7 ABTTC continuous tick (four solves) evaluates ~113k operations instead of ~48k with
-the tanh model; `models.SymbolicPlant` makes the solve one never-inlined function, so the C
-code holds it once however many RK4 stages and sub-steps call it.
+is still up to 0.1 after k = 5 fixed steps on random states and up to 3.7 after 4 on run
+states, and at rounding from 6 steps on (4e-14 random, 5e-13 run); NEWTON_STEPS = 10 keeps a
+margin of 4. The settled solve runs 1.8-2.4 Newton steps on average (at most 6, none of the
+16,206 states reached the cap; 2-17 % needed none) and differs from the Python plant by at most
+5e-13, end to end with the compiled plant's symbolic M(q) and bias. Cost: about 1.7k
+operations per Newton step run; on the throughput study's soft-friction cases (panda and ur5,
+0.5 N m on every joint, 10 s) the skipped steps took the simulation from 0.8-1.4 s to 0.26-0.38 s,
+that of the frictionless truth. `models.SymbolicPlant` makes the solve one never-inlined
+function, so the C code holds it once however many RK4 stages and sub-steps call it.
 
 Units: rad/s^2, N m, kg m^2 (those of the plant).
 """
