@@ -51,7 +51,7 @@ import casadi as ca
 from adaptive_tracking.compiled.symbolic import cholesky_solve
 from adaptive_tracking.simulation.friction import SOFT_VELOCITY_GAIN
 
-NEWTON_STEPS = 10  # fixed; see the module docstring for the measured convergence
+NEWTON_STEPS = 10  # the cap; see the module docstring for the measured convergence
 
 
 def _clip(x, lower, upper):

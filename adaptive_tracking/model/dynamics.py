@@ -429,6 +429,11 @@ class DynamicRegressor:
         total = self._torque_regressor(self.model, self.data, q, p, a)
         total -= self._torque_regressor(
             self._model_without_gravity, self._data_without_gravity, q, dq - p, self._zero)
+        return self._base_columns(total, v, a)
+
+    def _base_columns(self, total: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The base-parameter regressor (a fresh array) of Pinocchio's torque regressor `total`
+        over the inertias, with the joint-term columns of reference arguments v, a."""
         if not self._has_base_extra:
             return total.take(self._take_base)
         source, n = self._source, self.n
@@ -455,16 +460,24 @@ class DynamicRegressor:
         Y_d(q, q', q', 0) holds C q' + g + the viscous and Coulomb columns at the ACTUAL
         velocity; M' q' is the derivative of Y_p along q' with q' held fixed, a central
         difference over `step` seconds on the configuration manifold (the armature, constant,
-        drops out of it). Six regressor calls."""
+        drops out of it). Four Pinocchio calls: Y_d(q, 0, 0, a) - Y_d(q, 0, 0, 0) is the
+        regressor of M(q) a and A a, one call on the gravity-free model (no gravity terms to
+        cancel), and Y_d(q, q', q', 0) is one call with gravity (its polarized second call
+        vanishes at zero speed and acceleration)."""
         zero = self._zero
-        Y_0 = self.regressor(q, zero, zero, zero)
-        Y_p = self.regressor(q, zero, zero, dq) - Y_0
+
+        def momentum_at(configuration):  # Y_d(., 0, 0, q') - Y_d(., 0, 0, 0) there
+            return self._base_columns(self._torque_regressor(
+                self._model_without_gravity, self._data_without_gravity, configuration, zero, dq),
+                zero, dq)
+
+        Y_p = momentum_at(q)
         ahead = self.coordinates.integrate(q, step * dq)
         behind = self.coordinates.integrate(q, -step * dq)
-        rate = ((self.regressor(ahead, zero, zero, dq) - self.regressor(ahead, zero, zero, zero))
-                - (self.regressor(behind, zero, zero, dq)
-                   - self.regressor(behind, zero, zero, zero))) / (2.0 * step)
-        return Y_p, self.regressor(q, dq, dq, zero) - rate
+        rate = (momentum_at(ahead) - momentum_at(behind)) / (2.0 * step)
+        moving = self._base_columns(self._torque_regressor(self.model, self.data, q, dq, zero),
+                                    dq, zero)
+        return Y_p, moving - rate
 
     # ------------------------------------------------------------------ parameters
 
