@@ -59,6 +59,8 @@ def run_measured(case, store) -> dict[str, tuple[float, float]]:
     loaded, control_model = execution.models_for(case.config)
     scenario = build_scenario(case.config, loaded, control_model)
     clock.lap("setup")
+    search = scenario.placement.search or {}
+    searched = 0.0 if search.get("cached") else float(search.get("seconds", 0.0))
     result = scenario.simulate()
     clock.lap("simulate")
     row = {"case_id": case.case_id, "study": case.study, "robot": case.robot,
@@ -70,6 +72,7 @@ def run_measured(case, store) -> dict[str, tuple[float, float]]:
     clock.lap("metrics")
     store.save(case, row)
     clock.lap("store")
+    clock.times["placement search"] = (searched, float("nan"))
     return clock.times
 
 
@@ -79,11 +82,13 @@ def summary(label: str, measured: list[dict]) -> None:
     print(f"\n{label}: {len(measured)} cases")
     print("| step | wall mean (s) | wall median | CPU mean (s) | CPU median |")
     print("|---|---|---|---|---|")
-    for step in (*STEPS, "total"):
+    for step in (*STEPS, "placement search", "total"):
         wall = [m[step][0] for m in measured]
         cpu = [m[step][1] for m in measured]
+        cpu_text = ("- | -" if step == "placement search" else
+                    f"{statistics.mean(cpu):.3f} | {statistics.median(cpu):.3f}")
         print(f"| {step} | {statistics.mean(wall):.3f} | {statistics.median(wall):.3f} | "
-              f"{statistics.mean(cpu):.3f} | {statistics.median(cpu):.3f} |")
+              f"{cpu_text} |")
 
 
 def main() -> None:
@@ -118,8 +123,8 @@ def main() -> None:
         measured = []
         for case in chosen:
             times = run_measured(case, store)
-            times["total"] = (sum(t[0] for t in times.values()),
-                              sum(t[1] for t in times.values()))
+            times["total"] = (sum(times[step][0] for step in STEPS),
+                              sum(times[step][1] for step in STEPS))
             times["friction"] = friction[case.case_id]
             measured.append(times)
     print(f"spec {args.spec}: {len(chosen)} cases ({args.draws} draws per robot x controller)")

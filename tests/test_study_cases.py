@@ -128,3 +128,25 @@ def test_a_urdf_path_robot_hashes_its_file(tmp_path):
     os.utime(urdf, ns=(urdf.stat().st_atime_ns, urdf.stat().st_mtime_ns + 10**9))
     after = expand(load_spec(tmp_path / "spec.toml"))[0].case_id
     assert before != after
+
+
+def test_the_controllers_of_a_draw_are_submitted_a_block_apart():
+    """Dask's submission order: every case once; the controllers of a draw (which share its
+    placement) at least a block of draws apart, so that two workers do not compute the same
+    placement at once; each block of draws complete (paired) before the next starts."""
+    from adaptive_tracking.study.dask_executor import SHARED_BLOCK, submission_order
+
+    cases = expand(parse_spec(SPEC))
+    ordered = submission_order(cases, threads=2)
+    assert sorted(c.case_id for c in ordered) == sorted(c.case_id for c in cases)
+    position = {c.case_id: i for i, c in enumerate(ordered)}
+    for first, second in zip(cases[::2], cases[1::2]):
+        assert (first.robot, first.draw) == (second.robot, second.draw)
+        gap = position[second.case_id] - position[first.case_id]
+        assert gap == SHARED_BLOCK  # the first controller of each draw in the block, then the second
+    block = 2 * SHARED_BLOCK
+    for start in range(0, len(ordered), block):  # 40 draws per robot: whole blocks
+        draws = {(c.robot, c.draw) for c in ordered[start:start + block]}
+        assert len(draws) == SHARED_BLOCK
+    wide = submission_order(cases, threads=16)  # many workers: blocks of 2 x 16 draws
+    assert [c.controller for c in wide[:32]] == ["abttc"] * 32

@@ -18,6 +18,14 @@ A cluster user starts the scheduler and the workers, then points the study at th
     adaptive-tracking study SPEC.toml --out DIR --scheduler tcp://127.0.0.1:8786
 
 (the workers need adaptive_tracking importable: the same environment as the driver).
+
+Submission order (`submission_order`): the controllers of one draw share its placement (the
+same true arm and path), which the first of them to run computes and stores in the placement
+cache. Submitted side by side, two workers would start them at once and both compute it; so
+the draws go in blocks of SHARED_BLOCK (at least twice the worker threads), each block's first
+controller for every draw, then its second, and so on: a draw's later controllers start a block
+after its first and read the placement from the cache, and a study cut short still holds its
+pairs but those of the last block.
 """
 
 from __future__ import annotations
@@ -34,6 +42,24 @@ from adaptive_tracking.exceptions import StudyError
 DEFAULT_DASHBOARD = "127.0.0.1:8787"
 DEFAULT_RETRIES = 2
 NO_WORKER_WARNING = 30.0  # s without a worker before saying so
+SHARED_BLOCK = 8  # draws per block of `submission_order` (module docstring)
+
+
+def submission_order(cases, threads: int = 0) -> list:
+    """`cases` reordered for submission (module docstring): per block of max(SHARED_BLOCK,
+    2 threads) consecutive draws (robot, draw), the first case of each draw, then the second,
+    ...; within that, the study's own order."""
+    block = max(SHARED_BLOCK, 2 * threads)
+    groups: dict[tuple, list] = {}
+    for case in cases:
+        groups.setdefault((case.robot, case.frame, case.draw), []).append(case)
+    draws = list(groups.values())
+    ordered = []
+    for start in range(0, len(draws), block):
+        chunk = draws[start:start + block]
+        for member in range(max(len(group) for group in chunk)):
+            ordered.extend(group[member] for group in chunk if member < len(group))
+    return ordered
 
 
 def _import_distributed():
@@ -144,7 +170,7 @@ def run_on_client(client, cases, on_result, on_failure, on_progress, retries: in
     from adaptive_tracking.study.execution import run_case
 
     case_of = {}
-    for case in cases:
+    for case in submission_order(cases, sum(client.nthreads().values())):
         future = client.submit(run_case, case, key=task_key(case), retries=retries, pure=False)
         case_of[future] = case
     pending = set(case_of)
