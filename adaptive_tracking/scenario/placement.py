@@ -56,8 +56,10 @@ class OutOfReach(TrajectoryError):
 
 class TaskKinematics:
     """Position of the true task point along the task axes and its Jacobian, for placement and
-    inverse kinematics: the position is the plant's own `measure`, the Jacobian Pinocchio's
-    frame Jacobian on the plant's model (a `PinocchioPlant`: model, frame_id, task_rows).
+    inverse kinematics: the position is the plant's `measure` (the same Pinocchio forward
+    kinematics and frame placement, without the velocities it also computes: half the cost,
+    the same floats), the Jacobian Pinocchio's frame Jacobian on the plant's model (a
+    `PinocchioPlant`: model, frame_id, task_rows).
 
     Configurations q are the model's (nq entries: a continuous joint is (cos, sin)); steps,
     posture moves and limits live in the tangent / readable coordinates of `coordinates`
@@ -78,7 +80,6 @@ class TaskKinematics:
         # position IK: the task's position rows (a pose task's orientation is set by the
         # scenario's orientation reference, see scenario.build)
         self.rows = np.asarray(plant.position_rows, dtype=int)
-        self._no_velocity = np.zeros(plant.n)
         self.coordinates = JointCoordinates(self.model)
         self.lower = np.array(self.coordinates.lower)
         self.upper = np.array(self.coordinates.upper)
@@ -89,8 +90,10 @@ class TaskKinematics:
         self._pinv_damping = 1e-12 * self._eye_task
 
     def position(self, q: np.ndarray) -> np.ndarray:
-        """x (m) of the true task point at configuration q."""
-        return self.plant.measure(q, self._no_velocity)[0]
+        """x (m) of the true task point at configuration q (a fresh array)."""
+        pin, model, data = self._pin, self.model, self.data
+        pin.forwardKinematics(model, data, q)
+        return pin.updateFramePlacement(model, data, self.frame_id).translation[self.rows]
 
     def position_3d(self, q: np.ndarray) -> np.ndarray:
         """World position (3,) of the true task point (all three axes, whatever the task's)."""
