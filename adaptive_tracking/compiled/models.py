@@ -31,7 +31,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from adaptive_tracking.compiled.friction import soft_coulomb_acceleration
+from adaptive_tracking.compiled.friction import soft_coulomb_solver
 from adaptive_tracking.compiled.symbolic import (
     JointChain,
     angular_velocity,
@@ -122,23 +122,40 @@ class SymbolicControlModel:
         columns = dynamic.structure
         model = columns.model
         half = (dq + v) * 0.5
-        regressor = robot.regressor_difference(q, (half, a, np.array(model.gravity.linear)),
-                                               (dq - half, ca.SX.zeros(n), None))
-        inertia_columns = regressor[:, [int(c) for c in columns.base_inertia]]
-        extra_count = self.n_dynamic - int(columns.base_inertia.size)
-        extra = ca.SX.zeros(n, extra_count)
+        gravity = np.array(model.gravity.linear)
+        zeros = ca.SX.zeros(n)
         inertia_count = int(columns.base_inertia.size)
-        for kind, (dofs, positions) in columns.joint_terms.items():
-            for dof, column in zip(dofs.tolist(), positions.tolist()):
-                value = {"armature": a[dof], "viscous": v[dof]}.get(kind)
-                if value is None:
-                    value = ca.tanh(v[dof] * columns.coulomb_inverse_width)
-                extra[dof, column - inertia_count] = value
-        Y_d = ca.horzcat(inertia_columns, extra) if extra_count else inertia_columns
+        extra_count = self.n_dynamic - inertia_count
+
+        def base_columns(regressor, v, a):
+            """The base-parameter regressor of a joint-torque regressor over the inertias, with
+            the joint-term columns of reference arguments v, a."""
+            inertia_columns = regressor[:, [int(c) for c in columns.base_inertia]]
+            if not extra_count:
+                return inertia_columns
+            extra = ca.SX.zeros(n, extra_count)
+            for kind, (dofs, positions) in columns.joint_terms.items():
+                for dof, column in zip(dofs.tolist(), positions.tolist()):
+                    value = {"armature": a[dof], "viscous": v[dof]}.get(kind)
+                    if value is None:
+                        value = ca.tanh(v[dof] * columns.coulomb_inverse_width)
+                    extra[dof, column - inertia_count] = value
+            return ca.horzcat(inertia_columns, extra)
+
+        Y_d = base_columns(robot.regressor_difference(q, (half, a, gravity), (dq - half, zeros,
+                                                                               None)), v, a)
         self._Y_d = ca.Function("Y_d", [q, dq, v, a], [Y_d])
-        # composite adaptation's momentum regressors, a never-inlined function of (q, q'):
-        # its six regressor calls are a C function of their own, apart from the stage's
-        momentum = momentum_regressors_of(self._Y_d, robot.integrate, q, dq, ca.SX.zeros(n))
+        # composite adaptation's momentum regressors, the numeric model's formula with the same
+        # pieces: Y_d(c, 0, 0, q') - Y_d(c, 0, 0, 0) as one gravity-free regressor, Y_d(q, q',
+        # q', 0) as one with gravity; a never-inlined function of (q, q') (its C apart from the
+        # stage's)
+        configuration = ca.SX.sym("c", self.nq)
+        momentum_at = ca.Function("momentum_at", [configuration, dq], [base_columns(
+            robot.regressor_difference(configuration, (zeros, dq, None), None), zeros, dq)])
+        moving = base_columns(robot.regressor_difference(q, (dq, zeros, gravity), None), dq,
+                              zeros)
+        momentum = momentum_regressors_of(lambda c: momentum_at(c, dq), lambda: moving,
+                                          robot.integrate, q, dq)
         self._momentum = ca.Function("at_momentum", [q, dq], list(momentum),
                                      {"never_inline": True})
 
@@ -240,11 +257,7 @@ class SymbolicPlant:
         if self.soft:
             # one function called at every acceleration (never inlined): the generated C holds
             # the ~17k-operation solve once, not once per RK4 stage and plant sub-step
-            mass, rhs, speed, R, F = (ca.SX.sym(name, *shape) for name, shape in (
-                ("M", (n, n)), ("rhs", (n, 1)), ("dq", (n, 1)), ("R", (n, 1)), ("F", (n, 1))))
-            self._soft_solve = ca.Function(
-                "at_soft_coulomb", [mass, rhs, speed, R, F],
-                [soft_coulomb_acceleration(mass, rhs, speed, R, F)], {"never_inline": True})
+            self._soft_solve = soft_coulomb_solver(n)
         a = ca.SX.sym("a", n)
         M = ca.jacobian(self.chain.rnea(q, ca.SX.zeros(n), a, inertias, None), a)
         M = ca.substitute(M, a, ca.SX.zeros(n)) + ca.diag(armature)  # M is constant in a

@@ -230,27 +230,25 @@ class DynamicStructure:
 MOMENTUM_STEP = 1e-5  # s: the central difference of M' q' in `momentum_regressors_of`
 
 
-def momentum_regressors_of(regressor, integrate, q, dq, zero, step: float = MOMENTUM_STEP):
-    """(Y_p, Y_r) with tau = d/dt (Y_p theta) + Y_r theta along the motion, from a regressor
-    Y_d(q, q', v, a) and the configuration's integrate (numbers, or the compiled backend's
-    symbols: one formula for both):
+def momentum_regressors_of(momentum_at, moving, integrate, q, dq,
+                           step: float = MOMENTUM_STEP):
+    """(Y_p, Y_r) with tau = d/dt (Y_p theta) + Y_r theta along the motion (numbers, or the
+    compiled backend's symbols: one formula for both), from momentum_at(c) = Y_d(c, 0, 0, q') -
+    Y_d(c, 0, 0, 0) at a configuration c, moving() = Y_d(q, q', q', 0) and the configuration's
+    integrate:
 
-        p = (M + A) q' = Y_p theta,   Y_p = Y_d(q, 0, 0, q') - Y_d(q, 0, 0, 0)
+        p = (M + A) q' = Y_p theta,   Y_p = momentum_at(q)
         tau = p' - M' q' + C q' + g + F_v q' + F_c tanh(q' / w)   (M' = C + C^T)
         Y_r = Y_d(q, q', q', 0) - dY_p/dt|_(q' fixed)
 
     Y_d(q, q', q', 0) holds C q' + g + the viscous and Coulomb columns at the ACTUAL velocity;
     M' q' is the derivative of Y_p along q' with q' held fixed, a central difference over
-    `step` seconds on the configuration manifold (the armature, constant, drops out of it).
-    Six regressor calls."""
-    Y_0 = regressor(q, zero, zero, zero)
-    Y_p = regressor(q, zero, zero, dq) - Y_0
+    `step` seconds on the configuration manifold (the armature, constant, drops out of it)."""
+    Y_p = momentum_at(q)
     ahead = integrate(q, step * dq)
     behind = integrate(q, -step * dq)
-    rate = ((regressor(ahead, zero, zero, dq) - regressor(ahead, zero, zero, zero))
-            - (regressor(behind, zero, zero, dq) - regressor(behind, zero, zero, zero))) / (
-                2.0 * step)
-    return Y_p, regressor(q, dq, dq, zero) - rate
+    rate = (momentum_at(ahead) - momentum_at(behind)) / (2.0 * step)
+    return Y_p, moving() - rate
 
 
 class DynamicRegressor:
@@ -455,6 +453,11 @@ class DynamicRegressor:
         total = self._torque_regressor(self.model, self.data, q, p, a)
         total -= self._torque_regressor(
             self._model_without_gravity, self._data_without_gravity, q, dq - p, self._zero)
+        return self._base_columns(total, v, a)
+
+    def _base_columns(self, total: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The base-parameter regressor (a fresh array) of Pinocchio's torque regressor `total`
+        over the inertias, with the joint-term columns of reference arguments v, a."""
         if not self._has_base_extra:
             return total.take(self._take_base)
         source, n = self._source, self.n
@@ -472,9 +475,23 @@ class DynamicRegressor:
                             step: float = MOMENTUM_STEP) -> tuple[np.ndarray, np.ndarray]:
         """(Y_p, Y_r) over the base parameters with tau = d/dt (Y_p theta) + Y_r theta along
         the motion, no joint acceleration needed (the filtered-regressor trick of composite
-        adaptation, Slotine and Li 1989; `momentum_regressors_of`, the formula)."""
-        return momentum_regressors_of(self.regressor, self.coordinates.integrate, q, dq,
-                                      self._zero, step)
+        adaptation, Slotine and Li 1989; `momentum_regressors_of`, the formula). Four Pinocchio
+        calls: Y_d(q, 0, 0, a) - Y_d(q, 0, 0, 0), the regressor of M(q) a and A a, is one call on
+        the gravity-free model (no gravity terms to cancel), and Y_d(q, q', q', 0) is one call
+        with gravity (its polarized second call vanishes at zero speed and acceleration)."""
+        zero = self._zero
+
+        def momentum_at(configuration):  # Y_d(., 0, 0, q') - Y_d(., 0, 0, 0) there
+            return self._base_columns(self._torque_regressor(
+                self._model_without_gravity, self._data_without_gravity, configuration, zero, dq),
+                zero, dq)
+
+        def moving():  # Y_d(q, q', q', 0)
+            return self._base_columns(self._torque_regressor(self.model, self.data, q, dq, zero),
+                                      dq, zero)
+
+        return momentum_regressors_of(momentum_at, moving, self.coordinates.integrate, q, dq,
+                                      step)
 
     # ------------------------------------------------------------------ parameters
 
