@@ -98,15 +98,22 @@ def test_reused_panels_draw_what_fresh_figures_draw(tmp_path, monkeypatch, runs)
             assert np.array_equal(np.asarray(first), np.asarray(second)), a.name
 
 
-def test_a_divergence_mark_at_the_right_edge_is_kept_inside(tmp_path):
-    """The " diverged" label starts at the divergence time; at the end of the axis it passes the
-    figure's right edge unless the figure is laid out again."""
+def test_a_divergence_mark_at_the_right_edge_is_drawn_inside_the_panel(tmp_path):
+    """A run stopped by its divergence ends there: the "diverged" label goes left of the line,
+    inside the panel, so the figure keeps its fixed margins (no second layout); an early
+    divergence keeps its label right of the line."""
     figure = _Figure(2)
     axes = figure.start("divergence at the end")
     for ax in axes:
         ax.plot([0.0, 13.1], [0.0, 1.0])
+    figures._mark_divergence(axes[0], replace(_run(), diverged=True, diverged_at=2.0))
     figures._mark_divergence(axes[1], replace(_run(), diverged=True, diverged_at=13.1))
     figure.canvas.draw()
-    assert not figure._fits()
-    figure.save(tmp_path / "diverged.png")
     assert figure._fits()
+    renderer = figure.canvas.get_renderer()
+    for ax, side in zip(axes, ("left", "right")):
+        label = ax.texts[0].get_window_extent(renderer)
+        line = ax.transData.transform((ax.lines[-1].get_xdata()[0], 0.0))[0]
+        panel = ax.get_window_extent(renderer)
+        assert panel.x0 <= label.x0 and label.x1 <= panel.x1
+        assert (label.x0 >= line) if side == "left" else (label.x1 <= line)

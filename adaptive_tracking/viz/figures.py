@@ -121,9 +121,15 @@ def _label(name: str) -> str:
 
 
 def _mark_divergence(ax, result) -> None:
+    """A dotted line at the divergence time labelled "diverged", the label on the side of the
+    line with more room: a run stopped by the divergence ends there, at the panel's right edge,
+    where a label to the right of the line would leave the figure (and cost a second layout)."""
     if result.diverged and result.diverged_at is not None:
         ax.axvline(result.diverged_at, color="red", lw=0.8, ls=":")
-        ax.text(result.diverged_at, ax.get_ylim()[1], " diverged", color="red", va="top", fontsize=8)
+        left, right = ax.get_xlim()
+        late = result.diverged_at > 0.5 * (left + right)
+        ax.text(result.diverged_at, ax.get_ylim()[1], "diverged " if late else " diverged",
+                color="red", va="top", ha="right" if late else "left", fontsize=8)
 
 
 def _path_axes(runs: dict) -> tuple[int, int]:
