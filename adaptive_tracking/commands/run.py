@@ -335,12 +335,15 @@ def summary_lines(name: str, metrics: dict) -> list[str]:
 
 
 def execute(config, out: Path, view: bool = False, figures: bool = True, replay: bool = True,
-            echo=print, shown: Path | None = None, progress: bool = False) -> RunWriter:
+            echo=print, shown: Path | None = None, progress: bool = False,
+            figure_process=None) -> RunWriter:
     """Build the scenario, check it can run (memory of the log, controller rate), simulate,
     and write metrics.json, the log, figures and replay into `out` (through the shared
     RunWriter); returns the writer (its `metrics` {controller: {...}} and `exit_code()`).
     `shown`: the directory's final name when `out` is a staging directory; `progress`: a
-    progress line on stderr while simulating, when stderr is a terminal (`io.progress`)."""
+    progress line on stderr while simulating, when stderr is a terminal (`io.progress`);
+    `figure_process`: a `viz.figure_process.FigureProcess` that draws the figures while this
+    process writes the replay (waited for before returning)."""
     import numpy as np
 
     from adaptive_tracking.experiments.preflight import backend_preflight, probe_sampling_rate
@@ -362,7 +365,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
                                      q0=scenario.placement.q0)
     probe_sampling_rate(lambda seconds: scenario.simulate(duration=seconds), config.rate,
                         config.duration, what=config.controller.upper())
-    writer = RunWriter(out, echo)
+    writer = RunWriter(out, echo, figure_process=figure_process)
     name = config.controller
     spec = scenario.loaded.spec
     announce_model(scenario, echo)
@@ -428,6 +431,7 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
             "theta_d": scenario.control_model.dynamic_parameter_names})
     if replay:
         write_run_replay(writer, scenario, result, robot=drawn)
+    writer.finish()
     for line in summary_lines(name, entry):
         echo(line)
     echo(f"outputs in {shown.resolve()}")
@@ -437,10 +441,20 @@ def execute(config, out: Path, view: bool = False, figures: bool = True, replay:
 def run(args: argparse.Namespace) -> int:
     from adaptive_tracking.io.outputs import OutputDirectory, sigterm_as_interrupt
 
-    config = config_from_args(args)
-    directory = OutputDirectory(args.out, args.overwrite)  # refused here, before any work
-    with sigterm_as_interrupt(), directory:
-        writer = execute(config, directory.path, view=args.view, figures=not args.no_figures,
-                         replay=not args.no_replay, shown=directory.final,
-                         progress=not args.no_progress)
+    figure_process = None
+    if not args.no_figures:
+        from adaptive_tracking.viz.figure_process import FigureProcess
+
+        # started first: its matplotlib set-up overlaps building and simulating the run
+        figure_process = FigureProcess(panels=1)
+    with contextlib.ExitStack() as stack:
+        if figure_process is not None:
+            stack.callback(figure_process.stop)  # a refusal or an error ends it at once
+        config = config_from_args(args)
+        directory = OutputDirectory(args.out, args.overwrite)  # refused here, before any work
+        with sigterm_as_interrupt(), directory, figure_process or contextlib.nullcontext():
+            writer = execute(config, directory.path, view=args.view,
+                             figures=not args.no_figures, replay=not args.no_replay,
+                             shown=directory.final, progress=not args.no_progress,
+                             figure_process=figure_process)
     return writer.exit_code()

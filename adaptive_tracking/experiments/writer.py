@@ -32,10 +32,14 @@ class RunWriter:
     """Writes one run directory. directory: where (created if missing); echo: where progress
     and summaries go (print by default)."""
 
-    def __init__(self, directory, echo: Callable[[str], None] = print) -> None:
+    def __init__(self, directory, echo: Callable[[str], None] = print,
+                 figure_process=None) -> None:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.echo = echo
+        # a viz.figure_process.FigureProcess: figures drawn there while this process goes on
+        self.figure_process = figure_process
+        self._pending: list[tuple[str, object]] = []
         self.metrics: dict = {}
         self.results: dict = {}
         self.unexpected_divergence = False
@@ -76,10 +80,25 @@ class RunWriter:
             return None
 
     def figures(self, **kwargs) -> None:
-        """The PNG figures of every run kept so far (`figures.write_figures` keywords)."""
+        """The PNG figures of every run kept so far (`figures.write_figures` keywords): drawn
+        here, or sent to the writer's figure process (then `finish` waits for them)."""
+        if self.figure_process is not None:
+            future = self.secondary(
+                "figures", lambda: self.figure_process.draw(self.directory, self.results,
+                                                            **kwargs))
+            if future is not None:
+                self._pending.append(("figures", future))
+            return
         from adaptive_tracking.viz.figures import write_figures
 
         self.secondary("figures", lambda: write_figures(self.directory, self.results, **kwargs))
+
+    def finish(self) -> None:
+        """Wait for the outputs drawn in another process; a failure there (an error in drawing,
+        the worker's death) warns as any secondary output does and loses nothing else."""
+        pending, self._pending = self._pending, []
+        for what, future in pending:
+            self.secondary(what, future.result)
 
     def replay(self, runs) -> Path | None:
         """replay.html of a list of `viz.replay.ReplayRun` (arranged by the caller, e.g.

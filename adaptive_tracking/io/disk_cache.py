@@ -5,8 +5,9 @@ in it, as before, every other kind in a sub-folder named after it), else
 $XDG_CACHE_HOME/adaptive_tracking/KIND, else ~/.cache/adaptive_tracking/KIND. Kinds: "compiled"
 (the compiled backend's loops, `adaptive_tracking.compiled.cache`), "structure" (each model's
 base-parameter selection, `adaptive_tracking.model.structure_cache`), "placement" (placements of
-repeated scenarios, `adaptive_tracking.scenario.placement_cache`) and "meshes" (a replay's mesh
-buffers, `adaptive_tracking.viz.meshes`).
+repeated scenarios, `adaptive_tracking.scenario.placement_cache`), "meshes" (a replay's mesh
+buffers, `adaptive_tracking.viz.meshes`) and "visuals" (a URDF's visual geometry model,
+`adaptive_tracking.viz.visual_cache`).
 
 `ArrayStore`: one `.npz` file per key, written to a temporary file in the same folder and renamed
 into place (a reader never sees half a file; concurrent writers of one key write the same

@@ -109,6 +109,36 @@ class _Figure:
                pil_kwargs={"compress_level": 1})
 
 
+_REUSED: dict[tuple[type, int], _Figure] = {}
+
+
+def _reused_figure(count: int) -> _Figure:
+    """The figure of `count` panels this process draws every PNG on (kept between
+    `write_figures` calls: `paper` draws two cases, and the figure worker of
+    `viz.figure_process` warms one up before the first run ends)."""
+    key = (_Figure, count)
+    if key not in _REUSED:
+        _REUSED[key] = _Figure(count)
+    return _REUSED[key]
+
+
+def warm_up(count: int = 2) -> None:
+    """Draw one throw-away figure of `count` panels (mathtext labels, a legend, a log axis): pays
+    matplotlib's one-time set-up (fonts, the mathtext parser, tick objects) before any run's
+    figures are due. The next `write_figures` call draws exactly what it would have drawn."""
+    figure = _reused_figure(count)
+    for ax in figure.start("warm-up $x_d$"):
+        ax.semilogy([0.0, 1.0], [1e-3, 1.0], lw=1, label="$e_x$")
+        ax.plot([0.0, 1.0], [0.5, 0.2], "k--", lw=1, label="$\\tau_{0}$")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("$|x - x_d|$ (m)")
+        _set_title(ax, "ABTTC")
+        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, ncol=2)
+    figure.canvas.draw()
+    figure._fits()
+
+
 def _set_title(ax, text: str) -> None:
     """A panel title at its usual place (y = 1). Given explicitly, matplotlib skips moving it
     clear of top-edge tick labels, which these panels do not have, and which costs a layout of
@@ -164,7 +194,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     axis_names = list(names) if names else [str(i + 1) for i in range(m)]
     first_axis, second_axis = _path_axes(runs)
 
-    figure = _Figure(len(runs))
+    figure = _reused_figure(len(runs))
 
     def save(figure, name):
         path = out / name

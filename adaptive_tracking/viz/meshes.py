@@ -124,6 +124,12 @@ def mesh_buffers(geometry_object, resolution: float | None) -> tuple[np.ndarray,
             _MESH_CACHE[key] = stored
             return stored
     geometry = geometry_object.geometry
+    if geometry.num_tris == 0 and geometry_object.meshPath:
+        # a placeholder of `viz.visual_cache` (the geometry model came from its disk cache)
+        import coal
+
+        geometry = coal.MeshLoader().load(geometry_object.meshPath,
+                                          np.asarray(geometry_object.meshScale, dtype=float))
     faces = np.array([[tri[0], tri[1], tri[2]] for tri in
                       (geometry.tri_indices(k) for k in range(geometry.num_tris))],
                      dtype=np.int64).reshape(-1, 3)

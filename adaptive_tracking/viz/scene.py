@@ -278,11 +278,14 @@ def _locked_joint_names(spec: RobotSpec) -> tuple[str, ...]:
 
 
 def display_robot(spec: RobotSpec) -> DisplayRobot:
-    """Build the visual model drawn for `spec` (built once per call; cheap: ~0.5 s for panda).
+    """Build the visual model drawn for `spec` (its geometry from `viz.visual_cache` when the
+    URDF was drawn before; reading panda's meshes again costs ~0.6 s).
     A URDF whose visual meshes cannot be found is drawn as a stick figure (with a warning)."""
     import sys
 
     import pinocchio as pin
+
+    from adaptive_tracking.viz import visual_cache
 
     floating = spec.display_urdf_path is not None
     if floating:
@@ -297,8 +300,7 @@ def display_robot(spec: RobotSpec) -> DisplayRobot:
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise RobotLoadError(f"{urdf}: not a valid URDF ({first})") from error
         try:
-            visual = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL,
-                                           package_dirs=[str(p) for p in spec.package_dirs])
+            visual = visual_cache.visual_geometry(model, urdf, spec.package_dirs)
         except (ValueError, RuntimeError, OSError) as error:
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             print(f"warning: {urdf}: visual geometry unavailable ({first}); drawing a stick "

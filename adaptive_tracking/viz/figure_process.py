@@ -1,0 +1,107 @@
+"""Figures drawn in a second process while this one simulates and writes the replay.
+
+The PNG figures are the largest part of what `run` and `paper` do after simulating (matplotlib's
+import, its font and mathtext set-up, then laying out and rasterizing every panel: ~1.5 s of
+CPU per set of 7 PNGs), and they need nothing but the logged results. `FigureProcess()` starts
+one worker process (spawned: forking a process that holds CasADi, Pinocchio and their threads
+is unsafe) that imports matplotlib and warms those caches at once, so that cost overlaps the
+caller's compile and simulation on the machine's other core; `draw(out_dir, runs, **keywords)`
+sends one `figures.write_figures` call and returns a `concurrent.futures.Future` of the written
+paths. The caller waits on every Future before its output directory is put in place (the
+process ends when every file is written).
+
+A failure stays visible: an exception raised while drawing comes back through the Future as
+that exception, and a worker that dies comes back as BrokenProcessPool; the caller (the
+`experiments.writer.RunWriter`) reports either as its one-line warning and keeps every other
+output. Where no process can be started, `draw` draws in this process (same files, same
+errors). `close()` waits for what was sent; `stop()` (on an interrupt) ends the worker at once.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+from concurrent.futures import Future
+from pathlib import Path
+
+
+def _warm_up(panels: int) -> None:
+    """The worker's start: ignore Ctrl-C (the parent handles it and stops this process, which
+    would otherwise print its own traceback), then import matplotlib and draw one throw-away
+    figure of `panels` panels (`figures.warm_up`), which builds the font cache entries, the
+    mathtext parser and the tick objects every later figure uses."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from adaptive_tracking.viz import figures
+
+    figures.warm_up(panels)
+
+
+def _draw(out_dir: str, runs: dict, keywords: dict) -> list[Path]:
+    from adaptive_tracking.viz.figures import write_figures
+
+    return write_figures(out_dir, runs, **keywords)
+
+
+class FigureProcess:
+    """One worker process drawing `write_figures` calls in the order they are sent. Use as a
+    context manager (`close` on success, `stop` on an error or interrupt)."""
+
+    def __init__(self, panels: int = 2) -> None:
+        """Start the worker now (its imports overlap the caller's work); `panels`: how many
+        runs the figures will show side by side (the figure it warms up)."""
+        self._pool = None
+        self._workers: list = []
+        try:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            before = set(multiprocessing.active_children())
+            self._pool = ProcessPoolExecutor(
+                max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                initializer=_warm_up, initargs=(panels,))
+            self._pool.submit(os.getpid)  # the first task starts the worker process
+            self._workers = list(set(multiprocessing.active_children()) - before)
+        except (OSError, ImportError, NotImplementedError):  # no processes here: draw inline
+            self._pool = None
+
+    @property
+    def parallel(self) -> bool:
+        """Whether figures are drawn in the worker (else in this process)."""
+        return self._pool is not None
+
+    def draw(self, out_dir, runs: dict, **keywords) -> Future:
+        """A Future of `write_figures(out_dir, runs, **keywords)`'s paths."""
+        if self._pool is not None:
+            return self._pool.submit(_draw, str(out_dir), dict(runs), keywords)
+        done: Future = Future()
+        try:
+            done.set_result(_draw(str(out_dir), runs, keywords))
+        except Exception as error:  # noqa: BLE001 - handed to the caller through the Future
+            done.set_exception(error)
+        return done
+
+    def close(self) -> None:
+        """Wait for every figure sent, then end the worker."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def stop(self) -> None:
+        """End the worker now, dropping what it has not drawn (an interrupt or an error: the
+        caller keeps its outputs as they are)."""
+        if self._pool is None:
+            return
+        pool, self._pool = self._pool, None
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in self._workers:
+            worker.terminate()
+            worker.join(timeout=2.0)
+
+    def __enter__(self) -> FigureProcess:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.stop()
