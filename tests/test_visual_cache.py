@@ -100,17 +100,30 @@ def test_a_hit_is_what_pinocchio_builds_without_reading_the_meshes(two_link, tmp
     _assert_same(_built(model, urdf), hit)
 
 
-def test_the_key_follows_the_urdf_content_and_folder(two_link, tmp_path):
+def test_the_key_follows_the_urdf_content(two_link, tmp_path, monkeypatch):
     urdf, _ = two_link
+    original = visual_cache.geometry_key(urdf, ())
+    assert visual_cache.geometry_key(urdf, ()) == original
+    mesh = str(next(tmp_path.glob("link.*")))
+    _urdf(tmp_path, mesh, color="0.2 0.4 0.6 0.5")  # one colour changed
     key = visual_cache.geometry_key(urdf, ())
-    assert visual_cache.geometry_key(urdf, ()) == key
-    _urdf(tmp_path, "link.stl", color="0.2 0.4 0.6 0.5")  # one colour changed
-    assert visual_cache.geometry_key(urdf, ()) != key
+    assert key != original
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    copy = shutil.copyfile(urdf, elsewhere / urdf.name)  # same bytes in another folder
-    assert visual_cache.geometry_key(copy, ()) != visual_cache.geometry_key(urdf, ())
-    assert visual_cache.geometry_key(urdf, (tmp_path,)) != visual_cache.geometry_key(urdf, ())
+    copy = shutil.copyfile(urdf, elsewhere / urdf.name)  # the same bytes elsewhere: one entry
+    assert visual_cache.geometry_key(copy, ()) == key
+    # absolute mesh names: the package folders and the working folder do not matter
+    assert visual_cache.geometry_key(urdf, (elsewhere,)) == key
+    monkeypatch.chdir(elsewhere)
+    assert visual_cache.geometry_key(urdf, ()) == key
+    # relative and package:// names: they do
+    relative = _urdf(elsewhere, "link.stl")
+    in_here = visual_cache.geometry_key(relative, ())
+    monkeypatch.chdir(tmp_path)
+    assert visual_cache.geometry_key(relative, ()) != in_here
+    packaged = _urdf(elsewhere, "package://two/link.stl")
+    assert visual_cache.geometry_key(packaged, (tmp_path,)) != visual_cache.geometry_key(
+        packaged, (elsewhere,))
     assert visual_cache.geometry_key(tmp_path / "missing.urdf", ()) is None
 
 

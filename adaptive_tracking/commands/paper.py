@@ -77,6 +77,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import contextlib
+
+    from adaptive_tracking.viz.figure_process import FigureProcess
+
+    controllers = ("abttc", "ajac") if args.controller == "both" else (args.controller,)
+    # started first: its matplotlib set-up overlaps the compile and the first simulations, and
+    # it draws each case's figures while this process simulates the next case and writes the
+    # replays
+    figure_process = FigureProcess(panels=len(controllers))
+    with contextlib.ExitStack() as stack:
+        stack.callback(figure_process.stop)  # a refusal or an error ends it at once
+        return _run(args, controllers, figure_process)
+
+
+def _run(args: argparse.Namespace, controllers: tuple, figure_process) -> int:
     from adaptive_tracking.experiments.paper import run_case
     from adaptive_tracking.io.outputs import OutputDirectory, sigterm_as_interrupt
 
@@ -84,14 +99,14 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--dt {args.dt} s is too coarse for the paper's dynamics (use <= 0.05)")
     if args.duration < args.dt:
         raise ParameterError(f"--duration {args.duration} s is shorter than one step --dt {args.dt}")
-    controllers = ("abttc", "ajac") if args.controller == "both" else (args.controller,)
     cases = (args.case,) if args.case is not None else (1, 2)
     # One transaction over DIR (both cases): refused before any work, renamed into place whole.
     directory = OutputDirectory(args.out, args.overwrite)
     step = args.dt if args.rate is None else 1.0 / args.rate
     log_every = 0.01 if args.log_stride is None else args.log_stride * step
     exit_code = 0
-    with sigterm_as_interrupt(), directory:
+    with sigterm_as_interrupt(), directory, figure_process:
+        writers = []
         for case in cases:
             case_dir = directory.path if args.case is not None else directory.path / f"case{case}"
             writer = run_case(case, case_dir, controllers=controllers, model_path=args.model,
@@ -101,8 +116,12 @@ def run(args: argparse.Namespace) -> int:
                               abttc_gains=args.abttc_gains, ajac_gains=args.ajac_gains,
                               shown_directory=(args.out if args.case is not None
                                                else args.out / f"case{case}"),
-                              backend=args.backend, progress=not args.no_progress)
+                              backend=args.backend, progress=not args.no_progress,
+                              figure_process=figure_process)
+            writers.append(writer)
             exit_code = max(exit_code, writer.exit_code())
             print()
+        for writer in writers:  # every figure written before DIR is put in place
+            writer.finish()
     print(f"outputs in {directory.final.resolve()}")
     return exit_code

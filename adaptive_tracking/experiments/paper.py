@@ -221,14 +221,17 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
              view: bool = False, figures: bool = True, replay: bool = True,
              rate: float | None = None, echo=print, abttc_gains: dict | None = None,
              ajac_gains: dict | None = None, shown_directory=None,
-             backend: str | None = None, progress: bool = False) -> RunWriter:
+             backend: str | None = None, progress: bool = False,
+             figure_process=None) -> RunWriter:
     """Run one case for `controllers` and write the outputs into `out_dir`; returns the
     RunWriter (its `metrics` dict, `results` and `exit_code()`). `abttc_gains` / `ajac_gains`
     override some of the paper's gains ({'eta': 400.0}); `shown_directory` is the name printed
     for `out_dir` (the final directory when the outputs are staged elsewhere); `backend`
     "compiled" runs the closed loop in generated C (adaptive_tracking.compiled), refusing what it
     does not cover before anything is written, "auto" (None: the default) where it can; `progress`: a progress line on stderr while
-    each controller simulates, when stderr is a terminal (`io.progress`)."""
+    each controller simulates, when stderr is a terminal (`io.progress`); `figure_process`: a
+    `viz.figure_process.FigureProcess` drawing the figures while this process goes on (the
+    caller then calls the writer's `finish()` before using the files)."""
     from adaptive_tracking.io.progress import simulation_progress
     from adaptive_tracking.experiments.preflight import backend_preflight, probe_sampling_rate
     from adaptive_tracking.simulation.metrics import compute_metrics
@@ -249,7 +252,7 @@ def run_case(case: int, out_dir, controllers=CONTROLLERS, model_path: str = "urd
             lambda seconds, name=name: run_controller(setup, name, seconds, dt=dt, rate=rate,
                                                       backend=backend)[1],
             rate, duration, what=name.upper())
-    writer = RunWriter(out_dir, echo)
+    writer = RunWriter(out_dir, echo, figure_process=figure_process)
     for line in dict.fromkeys(line for line in backend_lines if line):  # each choice once
         echo(f"case {case}: {line}")
     with contextlib.ExitStack() as stack:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 import signal
-from concurrent.futures import Future
+from concurrent.futures import Future, wait
 from pathlib import Path
 
 
@@ -51,6 +51,7 @@ class FigureProcess:
         runs the figures will show side by side (the figure it warms up)."""
         self._pool = None
         self._workers: list = []
+        self._sent: list[Future] = []
         try:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
@@ -72,7 +73,9 @@ class FigureProcess:
     def draw(self, out_dir, runs: dict, **keywords) -> Future:
         """A Future of `write_figures(out_dir, runs, **keywords)`'s paths."""
         if self._pool is not None:
-            return self._pool.submit(_draw, str(out_dir), dict(runs), keywords)
+            future = self._pool.submit(_draw, str(out_dir), dict(runs), keywords)
+            self._sent.append(future)
+            return future
         done: Future = Future()
         try:
             done.set_result(_draw(str(out_dir), runs, keywords))
@@ -81,10 +84,11 @@ class FigureProcess:
         return done
 
     def close(self) -> None:
-        """Wait for every figure sent, then end the worker."""
+        """Wait for every figure sent, then end the worker (at once: its files are written and
+        closed by then, and an interpreter's orderly exit with matplotlib loaded costs ~0.4 s)."""
         if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
+            wait(self._sent)
+            self.stop()
 
     def stop(self) -> None:
         """End the worker now, dropping what it has not drawn (an interrupt or an error: the

@@ -9,8 +9,10 @@ rebuilds the geometry model with the shapes as they were (boxes, spheres, cylind
 cones) and each mesh as an empty placeholder that keeps its file and scale; `mesh_buffers`
 loads a placeholder's triangles from the file when its own cache has no entry for them.
 
-Key (`geometry_key`): this format, Pinocchio's version, the URDF's bytes, its folder (relative
-mesh paths) and the folders package:// paths resolve against. An entry is used only when it
+Key (`geometry_key`): this format, Pinocchio's version, the URDF's bytes (not its place: `run`
+writes the same true_robot.urdf into a new directory every time) and, where its mesh names
+need them, the folders package:// names resolve against and the working folder (against which
+Pinocchio resolves a relative name). An entry is used only when it
 is whole and consistent (every array present with matching lengths, joints and frames inside
 the model, every mesh file still there); anything else is rebuilt from the URDF and stored
 again, never trusted. Entries live in `io.disk_cache.cache_root("visuals")` and are safe to delete.
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -36,13 +39,22 @@ def geometry_key(urdf: Path, package_dirs) -> str | None:
     import pinocchio as pin
 
     try:
-        content = hashlib.sha256(Path(urdf).read_bytes()).hexdigest()
+        content = Path(urdf).read_bytes()
     except OSError:
         return None
-    settings = repr((VISUAL_FORMAT_VERSION, pin.__version__, content,
-                     # relative mesh paths resolve against the URDF's folder
-                     str(Path(urdf).resolve().parent),
-                     tuple(str(Path(p).resolve()) for p in package_dirs)))
+    # Where the mesh files resolve matters only for the kinds of names the URDF uses: the
+    # package folders (and ROS_PACKAGE_PATH) for package:// names, the working folder for
+    # relative ones; absolute names (what `run`'s true_robot.urdf has) need neither, so the
+    # same file written into a new run directory every time is one entry.
+    names = re.findall(rb"""filename\s*=\s*["']([^"']*)["']""", content)
+    context: list = []
+    if any(name.startswith(b"package://") for name in names):
+        context += [tuple(str(Path(p).resolve()) for p in package_dirs),
+                    os.environ.get("ROS_PACKAGE_PATH")]
+    if any(not name.startswith((b"package://", b"file://", b"/")) for name in names):
+        context.append(os.getcwd())
+    settings = repr((VISUAL_FORMAT_VERSION, pin.__version__, hashlib.sha256(content).hexdigest(),
+                     context))
     return hashlib.sha256(settings.encode()).hexdigest()[:32]
 
 
