@@ -117,3 +117,68 @@ def test_a_divergence_mark_at_the_right_edge_is_drawn_inside_the_panel(tmp_path)
         panel = ax.get_window_extent(renderer)
         assert panel.x0 <= label.x0 and label.x1 <= panel.x1
         assert (label.x0 >= line) if side == "left" else (label.x1 <= line)
+
+
+def _columns_of(t, columns):
+    return np.minimum(((t - t[0]) * (columns / (t[-1] - t[0]))).astype(int), columns - 1)
+
+
+@pytest.mark.parametrize("signal", ["random walk", "spikes", "steps"])
+def test_the_envelope_keeps_every_columns_extremes_and_ends(signal):
+    """Per pixel column the kept samples have the column's smallest and largest value and its
+    first and last sample, so the line drawn covers the same pixels of every column and joins
+    the columns as the whole signal does; kept in time order."""
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 40.0, 40001)
+    y = {"random walk": np.cumsum(rng.standard_normal(t.size)),
+         "spikes": np.where(rng.random(t.size) < 0.001, 50.0, 0.0) + rng.standard_normal(t.size),
+         "steps": np.floor(t / 7.3)}[signal]
+    columns = 460
+    kept = figures.envelope(t, y, columns)
+    assert np.all(np.diff(kept) > 0) and kept.size <= 4 * columns
+    whole, drawn = _columns_of(t, columns), _columns_of(t, columns)[kept]
+    for column in range(columns):
+        inside, kept_inside = y[whole == column], y[kept][drawn == column]
+        assert kept_inside.min() == inside.min() and kept_inside.max() == inside.max()
+        indices = np.flatnonzero(whole == column)
+        assert {indices[0], indices[-1]} <= set(kept[drawn == column])
+
+
+def test_the_envelope_keeps_short_or_broken_signals_whole():
+    t = np.linspace(0.0, 40.0, 4001)  # the default 10 ms log: ~9 samples per column
+    assert np.array_equal(figures.envelope(t, np.sin(t), 460), np.arange(t.size))
+    long_t = np.linspace(0.0, 40.0, 40001)
+    broken = np.sin(long_t)
+    broken[20000:] = np.nan  # a diverged run's last samples
+    assert np.array_equal(figures.envelope(long_t, broken, 460), np.arange(long_t.size))
+
+
+def test_a_long_log_draws_the_picture_of_all_its_samples(tmp_path, monkeypatch):
+    """40,000 samples per signal: the figures drawn from the envelope are those drawn from every
+    sample but for antialiasing along the line (few pixels, by few levels)."""
+    rng = np.random.default_rng(5)
+    run = replace(_run(samples=40001), tau=np.cumsum(rng.standard_normal((40001, 3)), axis=0))
+    decimated = write_figures(tmp_path / "envelope", {"abttc": run}, case=1)
+    monkeypatch.setattr(figures, "envelope", lambda t, y, columns: np.arange(len(t)))
+    whole = write_figures(tmp_path / "whole", {"abttc": run}, case=1)
+    for a, b in zip(decimated, whole):
+        with Image.open(a) as first, Image.open(b) as second:
+            difference = np.abs(np.asarray(first.convert("RGB"), dtype=int)
+                                - np.asarray(second.convert("RGB"), dtype=int)).max(axis=2)
+        assert np.mean(difference > 0) < 0.05, a.name
+        assert np.mean(difference > 64) < 0.01, a.name
+
+
+def test_a_reused_figure_draws_the_next_call_as_a_fresh_one(tmp_path, monkeypatch):
+    """The figure kept between write_figures calls (and warmed up by the figure process) draws a
+    later call's PNGs pixel for pixel as new figures do."""
+    figures.warm_up(2)
+    write_figures(tmp_path / "before", {"abttc": _run(scale=-1.2e-4), "ajac": _diverged(_run())},
+                  case=2)
+    runs = {"abttc": _run(), "ajac": _run(lyapunov=False)}
+    reused = write_figures(tmp_path / "reused", runs, case=1)
+    monkeypatch.setattr(figures, "_Figure", _FreshEachTime)
+    fresh = write_figures(tmp_path / "fresh", runs, case=1)
+    for a, b in zip(reused, fresh):
+        with Image.open(a) as first, Image.open(b) as second:
+            assert np.array_equal(np.asarray(first), np.asarray(second)), a.name

@@ -51,6 +51,11 @@ class _Figure:
         self._panel = (self.width - _LEFT - _RIGHT - _GAP * (count - 1)) / count
         self._used = False
 
+    @property
+    def columns(self) -> int:
+        """Pixel columns of one panel at the fixed margins (a tight_layout panel has fewer)."""
+        return int(np.ceil(self._panel * DPI))
+
     def start(self, title: str, height: float = 3.6):
         """Empty panels under a new suptitle, `height` inches tall, at the fixed margins;
         returns the axes. The axes are kept (not cleared: clearing drops their tick objects,
@@ -139,6 +144,32 @@ def warm_up(count: int = 2) -> None:
     figure._fits()
 
 
+_KEPT_PER_COLUMN = 10
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> np.ndarray:
+    """The indices of the samples of a time signal that draw the same line at `columns` pixel
+    columns across its time span: in each column the first and the last sample (which join it to
+    its neighbours) and the smallest and the largest (its vertical extent), in time order. A
+    40 s run logged every step at 1 kHz has 40,000 samples per signal for ~460 columns, and
+    drawing them is half its figures' time. Every sample is kept when there are at most
+    `_KEPT_PER_COLUMN` per column (the default 10 ms log: drawing them costs little, and the
+    envelope's line, antialiased along other vertices, differs in ~1 % of the pixels), or when
+    the signal is not finite (a gap that matplotlib draws as a break)."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    count = len(t)
+    span = t[-1] - t[0] if count else 0.0
+    if (count <= _KEPT_PER_COLUMN * columns or not span > 0 or not np.all(np.isfinite(y))
+            or not np.all(np.diff(t) >= 0)):
+        return np.arange(count)
+    column = np.minimum(((t - t[0]) * (columns / span)).astype(np.int64), columns - 1)
+    first = np.flatnonzero(np.diff(column, prepend=-1))
+    last = np.append(first[1:], count) - 1
+    by_value = np.lexsort((y, column))  # per column, in increasing value
+    return np.unique(np.concatenate([first, last, by_value[first], by_value[last]]))
+
+
 def _set_title(ax, text: str) -> None:
     """A panel title at its usual place (y = 1). Given explicitly, matplotlib skips moving it
     clear of top-edge tick labels, which these panels do not have, and which costs a layout of
@@ -196,6 +227,11 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
 
     figure = _reused_figure(len(runs))
 
+    def over_time(plot, t, values, *args, **kwargs):
+        """`plot(t, values, ...)` with the samples that draw the same line (`envelope`)."""
+        kept = envelope(t, values, figure.columns)
+        return plot(np.asarray(t)[kept], np.asarray(values)[kept], *args, **kwargs)
+
     def save(figure, name):
         path = out / name
         figure.save(path)
@@ -220,7 +256,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     for ax, (name, r) in zip(axes, runs.items()):
         z1 = r.x - r.x_d
         for i, axis in enumerate(axis_names):
-            ax.plot(r.t, z1[:, i], lw=1, label=f"$e_{axis}$")
+            over_time(ax.plot, r.t, z1[:, i], lw=1, label=f"$e_{axis}$")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("$x - x_d$ (m)")
         _set_title(ax, _label(name))
@@ -235,7 +271,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         for ax, (name, r) in zip(axes, runs.items()):
             values = values_of(r)
             if values is not None:
-                ax.semilogy(r.t, np.maximum(np.asarray(values), 1e-12), lw=1)
+                over_time(ax.semilogy, r.t, np.maximum(np.asarray(values), 1e-12), lw=1)
             for level, style in levels:
                 ax.axhline(level, color="grey", lw=0.6, ls=style)
             ax.set_xlabel("t (s)")
@@ -252,7 +288,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     axes = figure.start(f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
     for ax, (name, r) in zip(axes, runs.items()):
         for j in range(r.tau.shape[1]):
-            ax.plot(r.t, r.tau[:, j], lw=0.8, label=f"$\\tau_{{{j}}}$")
+            over_time(ax.plot, r.t, r.tau[:, j], lw=0.8, label=f"$\\tau_{{{j}}}$")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("torque (N m)")
         _set_title(ax, _label(name))
@@ -271,7 +307,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
             labels = (parameter_names or {}).get(true_key)
             for i in range(values.shape[1]):
                 label = labels[i] if labels and i < len(labels) else f"{i + 1}"
-                line, = ax.plot(r.t, values[:, i], lw=1, label=label)
+                line, = over_time(ax.plot, r.t, values[:, i], lw=1, label=label)
                 if truth is not None:
                     true_values = np.asarray(getattr(truth, true_key))
                     ax.axhline(true_values[i], color=line.get_color(), lw=0.8, ls="--")
@@ -292,7 +328,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         axes = figure.start(f"Lyapunov function (ABTTC: V2, AJAC: V){suffix}")
         for ax, (name, r) in zip(axes, runs.items()):
             if r.lyapunov is not None:
-                ax.plot(r.t, r.lyapunov, lw=1)
+                over_time(ax.plot, r.t, r.lyapunov, lw=1)
             ax.set_xlabel("t (s)")
             _set_title(ax, _label(name))
             _mark_divergence(ax, r)
