@@ -88,10 +88,11 @@ def run(args: argparse.Namespace) -> int:
     figure_process = FigureProcess(panels=len(controllers))
     with contextlib.ExitStack() as stack:
         stack.callback(figure_process.stop)  # a refusal or an error ends it at once
-        return _run(args, controllers, figure_process)
+        return run_cases(args, controllers, figure_process)
 
 
-def _run(args: argparse.Namespace, controllers: tuple, figure_process) -> int:
+def run_cases(args: argparse.Namespace, controllers: tuple, figure_process) -> int:
+    """The cases of `paper` into one output directory, their figures drawn by `figure_process`."""
     from adaptive_tracking.experiments.paper import run_case
     from adaptive_tracking.io.outputs import OutputDirectory, sigterm_as_interrupt
 
