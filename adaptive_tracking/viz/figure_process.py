@@ -31,6 +31,9 @@ def _warm_up(panels: int) -> None:
     figure of `panels` panels (`figures.warm_up`), which builds the font cache entries, the
     mathtext parser and the tick objects every later figure uses."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the runs arrive pickled as SimulationResult (and Truth): their module is imported now,
+    # while the caller simulates, not when the first figures are due (~0.4 s)
+    import adaptive_tracking.simulation  # noqa: F401
     from adaptive_tracking.viz import figures
 
     figures.warm_up(panels)
