@@ -114,32 +114,47 @@ class _Figure:
                pil_kwargs={"compress_level": 1})
 
 
-_REUSED: dict[tuple[type, int], _Figure] = {}
+_REUSED: dict[tuple[type, int, float], _Figure] = {}
+PATH_HEIGHT, TIME_HEIGHT = 4.6, 3.6  # inches: the path figure, the figures over time
 
 
-def _reused_figure(count: int) -> _Figure:
-    """The figure of `count` panels this process draws every PNG on (kept between
-    `write_figures` calls: `paper` draws two cases, and the figure worker of
-    `viz.figure_process` warms one up before the first run ends)."""
-    key = (_Figure, count)
+def _reused_figure(count: int, height: float = TIME_HEIGHT) -> _Figure:
+    """The figure of `count` panels, `height` inches tall, this process draws those PNGs on,
+    kept between `write_figures` calls (`paper` draws two cases; the worker of
+    `viz.figure_process` warms them up before the first run ends). One per height: the Agg
+    canvas makes a new renderer whenever its size changes, and a renderer's mathtext parser
+    holds the parsed labels ("$e_x$", log tick labels: ~20 ms each to parse)."""
+    key = (_Figure, count, height)
     if key not in _REUSED:
         _REUSED[key] = _Figure(count)
     return _REUSED[key]
 
 
 def warm_up(count: int = 2) -> None:
-    """Draw one throw-away figure of `count` panels (mathtext labels, a legend, a log axis): pays
-    matplotlib's one-time set-up (fonts, the mathtext parser, tick objects) before any run's
-    figures are due. The next `write_figures` call draws exactly what it would have drawn."""
+    """Draw throw-away figures of `count` panels (the labels every run's figures have, a
+    legend, a log axis): pays matplotlib's one-time set-up (fonts, the mathtext parser and
+    its parses, tick objects) before any run's figures are due. The next `write_figures` call
+    draws exactly what it would have drawn."""
+    path = _reused_figure(count, PATH_HEIGHT)
+    for ax in path.start("warm-up", PATH_HEIGHT):
+        ax.plot([0.0, 1.0], [0.0, 1.0], "k--", lw=1, label="desired $x_d$")
+        ax.plot([0.0, 1.0], [0.0, 1.0], lw=1, label="actual $x$")
+        ax.set_xlabel("x (m)")
+        ax.legend(fontsize=8, loc="upper right")
+    path.canvas.draw()
+    path._fits()
     figure = _reused_figure(count)
-    for ax in figure.start("warm-up $x_d$"):
-        ax.semilogy([0.0, 1.0], [1e-3, 1.0], lw=1, label="$e_x$")
-        ax.plot([0.0, 1.0], [0.5, 0.2], "k--", lw=1, label="$\\tau_{0}$")
+    for ax in figure.start("warm-up"):
+        for axis in "xyz":
+            ax.plot([0.0, 1.0], [0.5, 0.2], lw=1, label=f"$e_{axis}$")
         ax.set_xlabel("t (s)")
-        ax.set_ylabel("$|x - x_d|$ (m)")
+        ax.set_ylabel("$x - x_d$ (m)")
         _set_title(ax, "ABTTC")
         ax.legend(fontsize=8)
-        ax.legend(fontsize=7, ncol=2)
+    figure.canvas.draw()
+    for ax in figure.start("warm-up"):
+        ax.semilogy([0.0, 1.0], [1e-6, 1.0], lw=1)
+        ax.set_ylabel("$|x - x_d|$ (m)")
     figure.canvas.draw()
     figure._fits()
 
@@ -225,7 +240,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     axis_names = list(names) if names else [str(i + 1) for i in range(m)]
     first_axis, second_axis = _path_axes(runs)
 
-    figure = _reused_figure(len(runs))
+    path_figure, figure = _reused_figure(len(runs), PATH_HEIGHT), _reused_figure(len(runs))
 
     def over_time(plot, t, values, *args, **kwargs):
         """`plot(t, values, ...)` with the samples that draw the same line (`envelope`)."""
@@ -238,7 +253,8 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         written.append(path)
 
     # Fig. 3 / 8: path of the end effector
-    axes = figure.start(f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}", 4.6)
+    axes = path_figure.start(f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}",
+                             PATH_HEIGHT)
     for ax, (name, r) in zip(axes, runs.items()):
         i, j = first_axis, second_axis
         ax.plot(r.x_d[:, i], r.x_d[:, j], "k--", lw=1, label="desired $x_d$")
@@ -249,7 +265,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         ax.set_ylabel(f"{axis_names[j]} (m)")
         _set_title(ax, _label(name) + (" (diverged)" if r.diverged else ""))
         ax.legend(fontsize=8, loc="upper right")
-    save(figure, "path.png")
+    save(path_figure, "path.png")
 
     # Fig. 4 / 9: tracking error
     axes = figure.start(f"End-effector tracking error (cf. Fig. {fig_no['error']}){suffix}")
