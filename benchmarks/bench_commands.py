@@ -11,7 +11,7 @@ their outputs (figures and replay), compiled against Python.
           all built, as after a fresh install) and warm; and warm with --no-replay
 
     python benchmarks/bench_commands.py [--only run,paper] [--repeats 3] [--source DIR]
-                                        [--before DIR]
+                                        [--before DIR] [--no-python]
 
 `--source DIR` measures another checkout (default: this one); `--before DIR` measures a second
 checkout in the same passes, alternating with the first, and prints both with their ratio (e.g.
@@ -115,6 +115,8 @@ def main() -> None:
                         help="the checkout measured (default: this one)")
     parser.add_argument("--before", type=Path, default=None,
                         help="a second checkout measured in the same passes (before/after)")
+    parser.add_argument("--no-python", action="store_true",
+                        help="skip the --backend python runs (about 10 s each)")
     args = parser.parse_args()
     sources = {"now": args.source.resolve()}
     if args.before is not None:
@@ -130,11 +132,13 @@ def main() -> None:
                 ("run panda 10 s, python, no outputs",
                  RUN + ["--backend", "python"] + NO_OUTPUTS, False),
             ]
+            if args.no_python:
+                cases = cases[:2]
             print(_load())
             results = measure(sources, cases, args.repeats, scratch)
             report(f"whole process, median of {args.repeats} (warm caches):", cases, results,
                    sources)
-            for name in sources:
+            for name in sources if not args.no_python else ():
                 compiled = results[(cases[0][0], name)][0]
                 python = results[(cases[2][0], name)][0]
                 print(f"  {name}: compiled is {python / compiled:.1f}x faster than python with "

@@ -23,20 +23,40 @@ import os
 import signal
 from concurrent.futures import Future, wait
 from pathlib import Path
+from types import SimpleNamespace
 
 
 def _warm_up(panels: int) -> None:
     """The worker's start: ignore Ctrl-C (the parent handles it and stops this process, which
-    would otherwise print its own traceback), then import matplotlib and draw one throw-away
-    figure of `panels` panels (`figures.warm_up`), which builds the font cache entries, the
-    mathtext parser and the tick objects every later figure uses."""
+    would otherwise print its own traceback), then import matplotlib and draw throw-away
+    figures of `panels` panels (`figures.warm_up`), which builds the font cache entries, the
+    mathtext parses and the tick objects every later figure uses."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # the runs arrive pickled as SimulationResult (and Truth): their module is imported now,
-    # while the caller simulates, not when the first figures are due (~0.4 s)
-    import adaptive_tracking.simulation  # noqa: F401
     from adaptive_tracking.viz import figures
 
     figures.warm_up(panels)
+
+
+# What write_figures reads of a run and of the truth: sent as plain namespaces, so the worker
+# needs no import of the simulation package (~0.3 s of CPU that a single process pays once)
+_RUN_FIELDS = ("t", "x", "x_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov", "diverged",
+               "diverged_at")
+_TRUTH_FIELDS = ("theta_k", "theta_d")
+
+
+def _plain_run(result) -> SimpleNamespace:
+    return SimpleNamespace(
+        **{name: getattr(result, name) for name in _RUN_FIELDS}, error=result.error,
+        extras={key: result.extras[key] for key in ("orientation_error",)
+                if key in result.extras})
+
+
+def _plain_keywords(keywords: dict) -> dict:
+    truth = keywords.get("truth")
+    if truth is None:
+        return keywords
+    return {**keywords, "truth": SimpleNamespace(
+        **{name: getattr(truth, name) for name in _TRUTH_FIELDS})}
 
 
 def _draw(out_dir: str, runs: dict, keywords: dict) -> list[Path]:
@@ -76,7 +96,9 @@ class FigureProcess:
     def draw(self, out_dir, runs: dict, **keywords) -> Future:
         """A Future of `write_figures(out_dir, runs, **keywords)`'s paths."""
         if self._pool is not None:
-            future = self._pool.submit(_draw, str(out_dir), dict(runs), keywords)
+            future = self._pool.submit(
+                _draw, str(out_dir), {name: _plain_run(run) for name, run in runs.items()},
+                _plain_keywords(keywords))
             self._sent.append(future)
             return future
         done: Future = Future()
