@@ -299,3 +299,31 @@ def test_stick_figure_parts_name_valid_parent_frames():
         part = figure.geometryObjects[k]
         assert part.parentFrame < model.nframes
         assert model.frames[part.parentFrame].parentJoint == part.parentJoint
+
+
+def _quaternions_frame_by_frame(rotations):
+    """The sign-continuity rule one frame at a time (what quaternions_xyzw does in one pass)."""
+    import pinocchio as pin
+
+    flat = rotations.reshape(-1, 3, 3)
+    quats = np.array([pin.Quaternion(R).coeffs() for R in flat]).reshape(rotations.shape[:-2] + (4,))
+    for k in range(1, len(quats)):
+        flip = np.sum(quats[k] * quats[k - 1], axis=-1) < 0
+        quats[k][flip] *= -1.0
+    return quats
+
+
+def test_quaternion_signs_follow_the_previous_frame_as_the_loop_does():
+    import pinocchio as pin
+
+    from adaptive_tracking.viz.scene import quaternions_xyzw
+
+    rng = np.random.default_rng(1)
+    for shape in [(400,), (150, 5)]:
+        rotations = np.array([pin.exp3(v) for v in 2.0 * rng.standard_normal(
+            (int(np.prod(shape)), 3))]).reshape(shape + (3, 3))
+        assert np.array_equal(quaternions_xyzw(rotations), _quaternions_frame_by_frame(rotations))
+    # exactly orthogonal neighbours (dot 0: never flipped) between flipped runs
+    half_turn, quarter = np.diag([1.0, -1.0, -1.0]), pin.exp3(np.array([0.0, 0.0, 3.0]))
+    rotations = np.array([np.eye(3), quarter, half_turn, quarter, np.eye(3), half_turn] * 4)
+    assert np.array_equal(quaternions_xyzw(rotations), _quaternions_frame_by_frame(rotations))

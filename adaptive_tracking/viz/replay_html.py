@@ -34,7 +34,8 @@ def _viewer_bundle_b64() -> str:
 
 def _pack_commands(commands: list[bytes]) -> str:
     blob = b"".join(len(c).to_bytes(4, "little") + c for c in commands)
-    return base64.b64encode(zlib.compress(blob, 9)).decode("ascii")
+    # level 6, not 9: on a paper replay's scene 0.02 s instead of 0.11 s, for 0.15 % more bytes
+    return base64.b64encode(zlib.compress(blob, 6)).decode("ascii")
 
 
 _LOADER_JS = r"""

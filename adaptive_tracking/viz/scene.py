@@ -481,9 +481,18 @@ def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
     flat = rotations.reshape(-1, 3, 3)
     quats = np.array([pin.Quaternion(R).coeffs() for R in flat]).reshape(rotations.shape[:-2] + (4,))
     if quats.ndim >= 2 and len(quats) > 1:
-        for k in range(1, len(quats)):
-            flip = np.sum(quats[k] * quats[k - 1], axis=-1) < 0
-            quats[k][flip] *= -1.0
+        # Frame k is flipped when it points away from frame k-1 as kept: with d_k the dot
+        # product of the quaternions as computed, its flip is the previous flip XOR d_k < 0,
+        # except that d_k == 0 (never away) keeps it unflipped. So the flips are the parity of
+        # the d < 0 counts since the last d == 0, in one pass instead of a loop over frames.
+        dots = np.sum(quats[1:] * quats[:-1], axis=-1)
+        negative = np.concatenate([np.zeros_like(dots[:1], dtype=bool), dots < 0])
+        zero = np.concatenate([np.ones_like(dots[:1], dtype=bool), dots == 0])
+        counts = np.cumsum(negative, axis=0)
+        frames = np.arange(len(quats)).reshape((-1,) + (1,) * (counts.ndim - 1))
+        last_zero = np.maximum.accumulate(np.where(zero, frames, 0), axis=0)
+        since = counts - np.take_along_axis(counts, last_zero, axis=0)
+        quats[since % 2 == 1] *= -1.0
     return quats
 
 
