@@ -51,6 +51,11 @@ class _Figure:
         self._panel = (self.width - _LEFT - _RIGHT - _GAP * (count - 1)) / count
         self._used = False
 
+    @property
+    def columns(self) -> int:
+        """Pixel columns of one panel at the fixed margins (a tight_layout panel has fewer)."""
+        return int(np.ceil(self._panel * DPI))
+
     def start(self, title: str, height: float = 3.6):
         """Empty panels under a new suptitle, `height` inches tall, at the fixed margins;
         returns the axes. The axes are kept (not cleared: clearing drops their tick objects,
@@ -109,6 +114,77 @@ class _Figure:
                pil_kwargs={"compress_level": 1})
 
 
+_REUSED: dict[tuple[type, int, float], _Figure] = {}
+PATH_HEIGHT, TIME_HEIGHT = 4.6, 3.6  # inches: the path figure, the figures over time
+
+
+def _reused_figure(count: int, height: float = TIME_HEIGHT) -> _Figure:
+    """The figure of `count` panels, `height` inches tall, this process draws those PNGs on,
+    kept between `write_figures` calls (`paper` draws two cases; the worker of
+    `viz.figure_process` warms them up before the first run ends). One per height: the Agg
+    canvas makes a new renderer whenever its size changes, and a renderer's mathtext parser
+    holds the parsed labels ("$e_x$", log tick labels: ~20 ms each to parse)."""
+    key = (_Figure, count, height)
+    if key not in _REUSED:
+        _REUSED[key] = _Figure(count)
+    return _REUSED[key]
+
+
+def warm_up(count: int = 2) -> None:
+    """Draw throw-away figures of `count` panels (the labels every run's figures have, a
+    legend, a log axis): pays matplotlib's one-time set-up (fonts, the mathtext parser and
+    its parses, tick objects) before any run's figures are due. The next `write_figures` call
+    draws exactly what it would have drawn."""
+    path = _reused_figure(count, PATH_HEIGHT)
+    for ax in path.start("warm-up", PATH_HEIGHT):
+        ax.plot([0.0, 1.0], [0.0, 1.0], "k--", lw=1, label="desired $x_d$")
+        ax.plot([0.0, 1.0], [0.0, 1.0], lw=1, label="actual $x$")
+        ax.set_xlabel("x (m)")
+        ax.legend(fontsize=8, loc="upper right")
+    path.canvas.draw()
+    path._fits()
+    figure = _reused_figure(count)
+    for ax in figure.start("warm-up"):
+        for axis in "xyz":
+            ax.plot([0.0, 1.0], [0.5, 0.2], lw=1, label=f"$e_{axis}$")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("$x - x_d$ (m)")
+        _set_title(ax, "ABTTC")
+        ax.legend(fontsize=8)
+    figure.canvas.draw()
+    for ax in figure.start("warm-up"):
+        ax.semilogy([0.0, 1.0], [1e-6, 1.0], lw=1)
+        ax.set_ylabel("$|x - x_d|$ (m)")
+    figure.canvas.draw()
+    figure._fits()
+
+
+_KEPT_PER_COLUMN = 10
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> np.ndarray:
+    """The indices of the samples of a time signal that draw the same line at `columns` pixel
+    columns across its time span: in each column the first and the last sample (which join it to
+    its neighbours) and the smallest and the largest (its vertical extent), in time order. A
+    40 s run logged every step at 1 kHz has 40,000 samples per signal for ~460 columns, and
+    drawing them is half its figures' time. Every sample is kept when there are at most
+    `_KEPT_PER_COLUMN` per column (the default 10 ms log: drawing them costs little, and the
+    envelope's line, antialiased along other vertices, differs in ~1 % of the pixels), or when
+    the signal is not finite (a gap that matplotlib draws as a break)."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    count = len(t)
+    span = t[-1] - t[0] if count else 0.0
+    if (count <= _KEPT_PER_COLUMN * columns or not span > 0 or not np.all(np.isfinite(y))
+            or not np.all(np.diff(t) >= 0)):
+        return np.arange(count)
+    column = np.minimum(((t - t[0]) * (columns / span)).astype(np.int64), columns - 1)
+    first = np.flatnonzero(np.diff(column, prepend=-1))
+    last = np.append(first[1:], count) - 1
+    by_value = np.lexsort((y, column))  # per column, in increasing value
+    return np.unique(np.concatenate([first, last, by_value[first], by_value[last]]))
+
+
 def _set_title(ax, text: str) -> None:
     """A panel title at its usual place (y = 1). Given explicitly, matplotlib skips moving it
     clear of top-edge tick labels, which these panels do not have, and which costs a layout of
@@ -121,9 +197,15 @@ def _label(name: str) -> str:
 
 
 def _mark_divergence(ax, result) -> None:
+    """A dotted line at the divergence time labelled "diverged", the label on the side of the
+    line with more room: a run stopped by the divergence ends there, at the panel's right edge,
+    where a label to the right of the line would leave the figure (and cost a second layout)."""
     if result.diverged and result.diverged_at is not None:
         ax.axvline(result.diverged_at, color="red", lw=0.8, ls=":")
-        ax.text(result.diverged_at, ax.get_ylim()[1], " diverged", color="red", va="top", fontsize=8)
+        left, right = ax.get_xlim()
+        late = result.diverged_at > 0.5 * (left + right)
+        ax.text(result.diverged_at, ax.get_ylim()[1], "diverged " if late else " diverged",
+                color="red", va="top", ha="right" if late else "left", fontsize=8)
 
 
 def _path_axes(runs: dict) -> tuple[int, int]:
@@ -158,7 +240,12 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     axis_names = list(names) if names else [str(i + 1) for i in range(m)]
     first_axis, second_axis = _path_axes(runs)
 
-    figure = _Figure(len(runs))
+    path_figure, figure = _reused_figure(len(runs), PATH_HEIGHT), _reused_figure(len(runs))
+
+    def over_time(plot, t, values, *args, **kwargs):
+        """`plot(t, values, ...)` with the samples that draw the same line (`envelope`)."""
+        kept = envelope(t, values, figure.columns)
+        return plot(np.asarray(t)[kept], np.asarray(values)[kept], *args, **kwargs)
 
     def save(figure, name):
         path = out / name
@@ -166,7 +253,8 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         written.append(path)
 
     # Fig. 3 / 8: path of the end effector
-    axes = figure.start(f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}", 4.6)
+    axes = path_figure.start(f"Path of the end effector (cf. Fig. {fig_no['path']}){suffix}",
+                             PATH_HEIGHT)
     for ax, (name, r) in zip(axes, runs.items()):
         i, j = first_axis, second_axis
         ax.plot(r.x_d[:, i], r.x_d[:, j], "k--", lw=1, label="desired $x_d$")
@@ -177,14 +265,14 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         ax.set_ylabel(f"{axis_names[j]} (m)")
         _set_title(ax, _label(name) + (" (diverged)" if r.diverged else ""))
         ax.legend(fontsize=8, loc="upper right")
-    save(figure, "path.png")
+    save(path_figure, "path.png")
 
     # Fig. 4 / 9: tracking error
     axes = figure.start(f"End-effector tracking error (cf. Fig. {fig_no['error']}){suffix}")
     for ax, (name, r) in zip(axes, runs.items()):
         z1 = r.x - r.x_d
         for i, axis in enumerate(axis_names):
-            ax.plot(r.t, z1[:, i], lw=1, label=f"$e_{axis}$")
+            over_time(ax.plot, r.t, z1[:, i], lw=1, label=f"$e_{axis}$")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("$x - x_d$ (m)")
         _set_title(ax, _label(name))
@@ -199,7 +287,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         for ax, (name, r) in zip(axes, runs.items()):
             values = values_of(r)
             if values is not None:
-                ax.semilogy(r.t, np.maximum(np.asarray(values), 1e-12), lw=1)
+                over_time(ax.semilogy, r.t, np.maximum(np.asarray(values), 1e-12), lw=1)
             for level, style in levels:
                 ax.axhline(level, color="grey", lw=0.6, ls=style)
             ax.set_xlabel("t (s)")
@@ -216,7 +304,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
     axes = figure.start(f"Control torque (cf. Fig. {fig_no['torque']}){suffix}")
     for ax, (name, r) in zip(axes, runs.items()):
         for j in range(r.tau.shape[1]):
-            ax.plot(r.t, r.tau[:, j], lw=0.8, label=f"$\\tau_{{{j}}}$")
+            over_time(ax.plot, r.t, r.tau[:, j], lw=0.8, label=f"$\\tau_{{{j}}}$")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("torque (N m)")
         _set_title(ax, _label(name))
@@ -235,7 +323,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
             labels = (parameter_names or {}).get(true_key)
             for i in range(values.shape[1]):
                 label = labels[i] if labels and i < len(labels) else f"{i + 1}"
-                line, = ax.plot(r.t, values[:, i], lw=1, label=label)
+                line, = over_time(ax.plot, r.t, values[:, i], lw=1, label=label)
                 if truth is not None:
                     true_values = np.asarray(getattr(truth, true_key))
                     ax.axhline(true_values[i], color=line.get_color(), lw=0.8, ls="--")
@@ -256,7 +344,7 @@ def write_figures(out_dir, runs: dict, truth=None, case: int | None = None,
         axes = figure.start(f"Lyapunov function (ABTTC: V2, AJAC: V){suffix}")
         for ax, (name, r) in zip(axes, runs.items()):
             if r.lyapunov is not None:
-                ax.plot(r.t, r.lyapunov, lw=1)
+                over_time(ax.plot, r.t, r.lyapunov, lw=1)
             ax.set_xlabel("t (s)")
             _set_title(ax, _label(name))
             _mark_divergence(ax, r)

@@ -278,11 +278,14 @@ def _locked_joint_names(spec: RobotSpec) -> tuple[str, ...]:
 
 
 def display_robot(spec: RobotSpec) -> DisplayRobot:
-    """Build the visual model drawn for `spec` (built once per call; cheap: ~0.5 s for panda).
+    """Build the visual model drawn for `spec` (its geometry from `viz.visual_cache` when the
+    URDF was drawn before; reading panda's meshes again costs ~0.6 s).
     A URDF whose visual meshes cannot be found is drawn as a stick figure (with a warning)."""
     import sys
 
     import pinocchio as pin
+
+    from adaptive_tracking.viz import visual_cache
 
     floating = spec.display_urdf_path is not None
     if floating:
@@ -297,8 +300,7 @@ def display_robot(spec: RobotSpec) -> DisplayRobot:
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise RobotLoadError(f"{urdf}: not a valid URDF ({first})") from error
         try:
-            visual = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL,
-                                           package_dirs=[str(p) for p in spec.package_dirs])
+            visual = visual_cache.visual_geometry(model, urdf, spec.package_dirs)
         except (ValueError, RuntimeError, OSError) as error:
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             print(f"warning: {urdf}: visual geometry unavailable ({first}); drawing a stick "
@@ -479,9 +481,18 @@ def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
     flat = rotations.reshape(-1, 3, 3)
     quats = np.array([pin.Quaternion(R).coeffs() for R in flat]).reshape(rotations.shape[:-2] + (4,))
     if quats.ndim >= 2 and len(quats) > 1:
-        for k in range(1, len(quats)):
-            flip = np.sum(quats[k] * quats[k - 1], axis=-1) < 0
-            quats[k][flip] *= -1.0
+        # Frame k is flipped when it points away from frame k-1 as kept: with d_k the dot
+        # product of the quaternions as computed, its flip is the previous flip XOR d_k < 0,
+        # except that d_k == 0 (never away) keeps it unflipped. So the flips are the parity of
+        # the d < 0 counts since the last d == 0, in one pass instead of a loop over frames.
+        dots = np.sum(quats[1:] * quats[:-1], axis=-1)
+        negative = np.concatenate([np.zeros_like(dots[:1], dtype=bool), dots < 0])
+        zero = np.concatenate([np.ones_like(dots[:1], dtype=bool), dots == 0])
+        counts = np.cumsum(negative, axis=0)
+        frames = np.arange(len(quats)).reshape((-1,) + (1,) * (counts.ndim - 1))
+        last_zero = np.maximum.accumulate(np.where(zero, frames, 0), axis=0)
+        since = counts - np.take_along_axis(counts, last_zero, axis=0)
+        quats[since % 2 == 1] *= -1.0
     return quats
 
 
