@@ -7,9 +7,9 @@
   CasADi's interpreter (the very functions the C code is generated from) with a short chunk, so
   many structures are checked in seconds; the paper's two cases run through gcc and the cache.
 - The truth's soft Coulomb friction (stiction): the compiled plant's bounded solve (Newton
-  steps stopped once settled) equals the Python plant's exact minimizer over random states (xarm7, z1, panda), and closed loops with
-  it (xarm7's URDF friction, panda --friction 1,0.5, the space robot) agree to 1e-9 on the log
-  and 1e-6 on every metric.
+  steps stopped once settled) equals the Python plant's exact minimizer over random states
+  (xarm7, z1, panda), and closed loops with it (xarm7's URDF friction, panda --friction
+  1,0.5, the space robot) agree to 1e-9 on the log and 1e-6 on every metric.
 - Refusals name the feature; the cache hits on a second build; gains are inputs (one compiled
   function, two gain sets, both equal to the Python path).
 """
@@ -655,9 +655,9 @@ def test_refusals_name_the_feature(interpreted):
                                              ("panda", "1,0.5"), ("panda", "2:0:1:0:0.5:0:1")])
 def test_soft_coulomb_acceleration_matches_the_python_plant(robot, friction):
     """The compiled plant's soft Coulomb solve (Newton steps stopped once settled) against the
-    Python plant's exact one (pattern iterations, then Newton to termination), over random states from rest (stiction)
-    to fast sliding and torques from within the friction band to many times it; joints with
-    F = 0 next to joints with friction."""
+    Python plant's exact one (pattern iterations, then Newton to termination), over random
+    states from rest (stiction) to fast sliding and torques from within the friction band to
+    many times it; joints with F = 0 next to joints with friction."""
     import pinocchio as pin
 
     from adaptive_tracking.compiled.models import SymbolicPlant
