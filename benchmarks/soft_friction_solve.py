@@ -2,7 +2,9 @@
 the worst relative difference of q'' from the Python plant's exact solve
 (`simulation.friction.soft_coulomb_acceleration`, run to termination) after k steps, over
 random states and over the states of a closed-loop run, and the compiled plant end to end
-(symbolic M(q), bias and the solve with its NEWTON_STEPS) at the same states.
+(symbolic M(q), bias and the solve: at most NEWTON_STEPS steps, stopped once settled) at the
+same states, with how many Newton steps that solve ran (mean, max, how often none, how often
+the cap).
 
     python benchmarks/soft_friction_solve.py [--samples 400] [--run-duration 3]
 
