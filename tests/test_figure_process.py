@@ -1,7 +1,7 @@
 """Figures drawn in a second process (adaptive_tracking.viz.figure_process): the worker writes
-the PNGs this process would write, pixel for pixel; a failure there (an error while drawing,
-the worker's death) reaches the RunWriter as its one-line warning with every other output kept;
-stop() ends the worker at once."""
+the PNGs this process would write, pixel for pixel; an error while drawing reaches the
+RunWriter as its one-line warning with every other output kept; a dead worker's figures are
+drawn in this process, after one note; stop() ends the worker at once."""
 
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def test_an_error_while_drawing_warns_and_keeps_the_rest(tmp_path, capsys, figur
     assert len(figure_process.draw(tmp_path / "next", {"abttc": _run()}).result(timeout=120)) == 7
 
 
-def test_a_dead_worker_is_reported_not_waited_for(tmp_path, capsys):
+def test_a_dead_worker_is_reported_and_its_figures_drawn_here(tmp_path, capsys):
     before = set(multiprocessing.active_children())
     process = FigureProcess(panels=1)
     try:
@@ -74,8 +74,11 @@ def test_a_dead_worker_is_reported_not_waited_for(tmp_path, capsys):
     finally:
         process.stop()
     err = capsys.readouterr().err
-    assert "warning: figures not written (BrokenProcessPool" in err, err
-    assert not list((tmp_path / "run").glob("*.png"))
+    assert err == ("note: the figure process ended (BrokenProcessPool); drawing the figures in "
+                   "this process\n"), err
+    drawn_here = write_figures(tmp_path / "here", {"abttc": _run()}, case=1)
+    assert sorted(p.name for p in (tmp_path / "run").glob("*.png")) == sorted(
+        p.name for p in drawn_here)
     assert (tmp_path / "run" / "metrics.json").is_file()
 
 
@@ -85,3 +88,35 @@ def test_stop_ends_the_worker_at_once():
     worker, = set(multiprocessing.active_children()) - before
     process.stop()
     assert not worker.is_alive()
+
+
+def test_a_script_read_from_stdin_still_gets_its_figures(tmp_path):
+    """A spawned worker re-imports the caller's main module, which a script fed on stdin does
+    not have: no worker is started (it would die printing a traceback), and the figures are
+    drawn in the calling process."""
+    import subprocess
+    import sys
+
+    script = f"""
+import numpy as np
+from adaptive_tracking.experiments.writer import RunWriter
+from adaptive_tracking.simulation import SimulationResult
+from adaptive_tracking.viz.figure_process import FigureProcess
+t = np.linspace(0.0, 3.0, 301)
+x_d = np.column_stack([np.cos(t), np.sin(t)])
+run = SimulationResult(t=t, q=np.zeros((301, 3)), dq=np.zeros((301, 3)), x=x_d, dx=0 * x_d,
+                       x_d=x_d, dx_d=0 * x_d, tau=np.zeros((301, 3)),
+                       theta_k_hat=np.ones((301, 3)), theta_d_hat=np.ones((301, 7)),
+                       lyapunov=np.exp(-t), duration=3.0)
+with FigureProcess(panels=1) as process:
+    assert not process.parallel
+    writer = RunWriter({str(tmp_path / "run")!r}, echo=lambda line: None, figure_process=process)
+    writer.add("abttc", run, {{"rms": 1.0}})
+    writer.figures(case=1)
+    writer.finish()
+"""
+    done = subprocess.run([sys.executable, "-"], input=script, capture_output=True, text=True,
+                          timeout=180, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == "", done.stderr
+    assert len(list((tmp_path / "run").glob("*.png"))) == 7

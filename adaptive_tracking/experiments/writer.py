@@ -39,7 +39,7 @@ class RunWriter:
         self.echo = echo
         # a viz.figure_process.FigureProcess: figures drawn there while this process goes on
         self.figure_process = figure_process
-        self._pending: list[tuple[str, object]] = []
+        self._pending: list[tuple[str, Callable[[], object]]] = []
         self.metrics: dict = {}
         self.results: dict = {}
         self.unexpected_divergence = False
@@ -87,18 +87,20 @@ class RunWriter:
                 "figures", lambda: self.figure_process.draw(self.directory, self.results,
                                                             **kwargs))
             if future is not None:
-                self._pending.append(("figures", future))
+                process = self.figure_process
+                self._pending.append(("figures", lambda: process.result(future)))
             return
         from adaptive_tracking.viz.figures import write_figures
 
         self.secondary("figures", lambda: write_figures(self.directory, self.results, **kwargs))
 
     def finish(self) -> None:
-        """Wait for the outputs drawn in another process; a failure there (an error in drawing,
-        the worker's death) warns as any secondary output does and loses nothing else."""
+        """Wait for the outputs drawn in another process; an error in drawing warns as any
+        secondary output does and loses nothing else (the worker's death: the figures are
+        drawn here, `FigureProcess.result`)."""
         pending, self._pending = self._pending, []
-        for what, future in pending:
-            self.secondary(what, future.result)
+        for what, wait_for in pending:
+            self.secondary(what, wait_for)
 
     def replay(self, runs) -> Path | None:
         """replay.html of a list of `viz.replay.ReplayRun` (arranged by the caller, e.g.

@@ -11,9 +11,11 @@ paths. The caller waits on every Future before its output directory is put in pl
 process ends when every file is written).
 
 A failure stays visible: an exception raised while drawing comes back through the Future as
-that exception, and a worker that dies comes back as BrokenProcessPool; the caller (the
-`experiments.writer.RunWriter`) reports either as its one-line warning and keeps every other
-output. Where no process can be started, `draw` draws in this process (same files, same
+that exception, which the caller (the `experiments.writer.RunWriter`) reports as its one-line
+warning, keeping every other output. A worker that dies (killed) loses no figure:
+`result(future)` then draws that call's figures in this process, after one line saying so.
+Where no process can be started (none here, or a main module a spawned process cannot
+re-import: a script read from stdin), `draw` draws in this process (same files, same
 errors). `close()` waits for what was sent; `stop()` (on an interrupt) ends the worker at once.
 """
 
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 from concurrent.futures import Future, wait
 from pathlib import Path
 from types import SimpleNamespace
@@ -65,6 +68,17 @@ def _draw(out_dir: str, runs: dict, keywords: dict) -> list[Path]:
     return write_figures(out_dir, runs, **keywords)
 
 
+def _main_module_reimportable() -> bool:
+    """Can a spawned process re-import this one's main module, as multiprocessing's spawn does
+    first? Not when it was read from stdin or a file since removed: its `__file__` names no
+    file (and the worker would die at start, printing a traceback)."""
+    main = sys.modules.get("__main__")
+    if getattr(getattr(main, "__spec__", None), "name", None):
+        return True  # `python -m module`: re-imported by name
+    path = getattr(main, "__file__", None)
+    return path is None or os.path.isfile(path)
+
+
 class FigureProcess:
     """One worker process drawing `write_figures` calls in the order they are sent. Use as a
     context manager (`close` on success, `stop` on an error or interrupt)."""
@@ -75,6 +89,10 @@ class FigureProcess:
         self._pool = None
         self._workers: list = []
         self._sent: list[Future] = []
+        self._requests: dict[int, tuple] = {}  # id(future) -> its call, for `result`
+        self._broken = False  # the worker died: draw in this process from then on
+        if not _main_module_reimportable():
+            return  # a spawned worker could not start: draw inline
         try:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
@@ -95,18 +113,47 @@ class FigureProcess:
 
     def draw(self, out_dir, runs: dict, **keywords) -> Future:
         """A Future of `write_figures(out_dir, runs, **keywords)`'s paths."""
-        if self._pool is not None:
-            future = self._pool.submit(
-                _draw, str(out_dir), {name: _plain_run(run) for name, run in runs.items()},
-                _plain_keywords(keywords))
-            self._sent.append(future)
-            return future
+        from concurrent.futures.process import BrokenProcessPool
+
+        if self._pool is not None and not self._broken:
+            try:
+                future = self._pool.submit(
+                    _draw, str(out_dir), {name: _plain_run(run) for name, run in runs.items()},
+                    _plain_keywords(keywords))
+            except BrokenProcessPool as error:
+                self._note_broken(error)
+            else:
+                self._sent.append(future)
+                self._requests[id(future)] = (str(out_dir), dict(runs), keywords)
+                return future
         done: Future = Future()
         try:
             done.set_result(_draw(str(out_dir), runs, keywords))
         except Exception as error:  # noqa: BLE001 - handed to the caller through the Future
             done.set_exception(error)
         return done
+
+    def result(self, future: Future) -> list[Path]:
+        """The paths of a `draw` call: its Future's result, or, where the worker died before
+        drawing them (BrokenProcessPool), the same figures drawn in this process. An error
+        while drawing is raised as it is."""
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return future.result()
+        except BrokenProcessPool as error:
+            request = self._requests.get(id(future))
+            if request is None:
+                raise
+            self._note_broken(error)
+            return _draw(*request)
+
+    def _note_broken(self, error: BaseException) -> None:
+        """Say once that the worker is gone; every later call draws in this process."""
+        if not self._broken:
+            print(f"note: the figure process ended ({type(error).__name__}); drawing the "
+                  "figures in this process", file=sys.stderr)
+        self._broken = True
 
     def close(self) -> None:
         """Wait for every figure sent, then end the worker (at once: its files are written and
@@ -125,6 +172,9 @@ class FigureProcess:
         for worker in self._workers:
             worker.terminate()
             worker.join(timeout=2.0)
+            if worker.is_alive():  # SIGTERM not acted on yet (a loaded machine): no waiting
+                worker.kill()
+                worker.join(timeout=5.0)
 
     def __enter__(self) -> FigureProcess:
         return self
