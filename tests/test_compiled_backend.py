@@ -29,6 +29,7 @@ from adaptive_tracking.compiled import loop as compiled_loop
 from adaptive_tracking.controllers import registry
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 from adaptive_tracking.simulation import simulate
+from equivalence_helpers import assert_metrics_agree, relative_difference
 
 ROBOTS = tuple(robots.registered_robots())
 # the 5-DOF fixture: a continuous elbow ((cos, sin), nq = n + 1), a prismatic forearm
@@ -76,16 +77,6 @@ def compiled_cache(monkeypatch, tmp_path_factory):
 def fresh_compiled_cache(monkeypatch, tmp_path):
     """gcc and an empty cache of this test's own."""
     return _use_compiler(monkeypatch, tmp_path / "cache")
-
-
-def relative_difference(a, b) -> float:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape
-    if a.size == 0:
-        return 0.0
-    scale = max(float(np.nanmax(np.abs(a))), 1e-300)
-    assert np.array_equal(np.isnan(a), np.isnan(b))
-    return float(np.nanmax(np.abs(a - b))) / scale
 
 
 def assert_equivalent(python, compiled) -> None:
@@ -695,22 +686,6 @@ def friction_scenario(robot, controller, rate=None, friction=None, duration=0.12
         robot, controller=controller, duration=duration, rate=rate, friction=friction))
     assert scenario.plant.soft_coulomb
     return scenario
-
-
-def assert_metrics_agree(python, compiled, controller, tolerance=1e-6) -> None:
-    """Every number of the run's metrics to `tolerance` relative (the issue's bar)."""
-    from adaptive_tracking.simulation.metrics import compute_metrics
-
-    expected, got = compute_metrics(python, controller), compute_metrics(compiled, controller)
-    compared = 0
-    for key, value in expected.items():
-        if isinstance(value, float) and key != "wall_time_s":
-            if np.isnan(value):
-                assert np.isnan(got[key]), key
-            else:
-                assert relative_difference(value, got[key]) <= tolerance, key
-            compared += 1
-    assert compared > 5
 
 
 def test_the_coulomb_model_is_structure_and_its_values_are_inputs():

@@ -32,7 +32,7 @@ from adaptive_tracking.compiled.symbolic import as_objects, as_sx
 from adaptive_tracking.exceptions import CompiledBackendUnsupported
 from adaptive_tracking.scenario import ScenarioConfig, build_scenario
 from adaptive_tracking.simulation import simulate
-from adaptive_tracking.simulation.metrics import compute_metrics
+from equivalence_helpers import assert_metrics_agree, relative_difference
 
 SIGNALS = ("t", "q", "dq", "x", "dx", "x_d", "tau", "theta_k_hat", "theta_d_hat", "lyapunov")
 SIGNAL_TOLERANCE = 1e-9
@@ -69,15 +69,6 @@ def scenario_of(controller="abttc", law="physical", composite=None, rate=None, r
             robot, controller=controller, duration=0.25, rate=rate, payload=0.3,
             param_error=0.2, adaptation=law, composite=composite))
     return _SCENARIOS[key]
-
-
-def relative_difference(a, b) -> float:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape
-    assert np.array_equal(np.isnan(a), np.isnan(b))
-    if a.size == 0 or np.all(np.isnan(a)):
-        return 0.0
-    return float(np.nanmax(np.abs(a - b))) / max(float(np.nanmax(np.abs(a))), 1e-300)
 
 
 # ------------------------------------------------------------------ the law on symbols
@@ -175,16 +166,7 @@ def assert_agree(python, compiled, controller) -> None:
         assert relative_difference(getattr(python, key), getattr(compiled, key)) \
             <= SIGNAL_TOLERANCE, key
     assert python.diverged == compiled.diverged
-    expected, got = compute_metrics(python, controller), compute_metrics(compiled, controller)
-    compared = 0
-    for key, value in expected.items():
-        if isinstance(value, float) and key != "wall_time_s":
-            if np.isnan(value):
-                assert np.isnan(got[key]), key
-            else:
-                assert relative_difference(value, got[key]) <= METRIC_TOLERANCE, key
-            compared += 1
-    assert compared > 5
+    assert_metrics_agree(python, compiled, controller, METRIC_TOLERANCE)
 
 
 @pytest.mark.slow
