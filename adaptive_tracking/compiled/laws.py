@@ -149,7 +149,7 @@ def symbolic_controller(controller, model):
         symbols += [bandwidth, weight]
         composite = copy.copy(controller.composite)
         composite.bandwidth, composite.weight = _one(bandwidth), _one(weight)
-        composite.set_up(model, clone.eta if hasattr(clone, "eta") else clone.k)
+        composite.set_up(model, clone.composite_damping)
         clone.composite = composite
     recorder = SingularityRecorder()
     inverse = copy.copy(controller.inverse)

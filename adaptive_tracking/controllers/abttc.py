@@ -123,9 +123,14 @@ class ABTTC(Controller):
         self._d = slice(2 * nk, 2 * nk + nd)
         self._nu = slice(2 * nk + nd, 2 * nk + nd + nn)
         self.state_size = 2 * nk + nd + nn
-        self._set_up_composite(composite, self.eta)
+        self._set_up_composite(composite)
         self._set_up_excitation(excitation, self.gamma_k)
         self._set_up_kinematic_prediction(kinematic_prediction)
+
+    @property
+    def composite_damping(self):
+        """The joint damping that weights composite adaptation's prediction error: eta."""
+        return self.eta
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedABTTCGains) and the constants derived from them.

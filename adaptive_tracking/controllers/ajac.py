@@ -90,9 +90,14 @@ class AJAC(Controller):
         self._k = slice(0, nk)
         self._d = slice(nk, nk + nd)
         self.state_size = nk + nd
-        self._set_up_composite(composite, self.k)
+        self._set_up_composite(composite)
         self._set_up_excitation(excitation, self.l_k)
         self._set_up_kinematic_prediction(kinematic_prediction)
+
+    @property
+    def composite_damping(self):
+        """The joint damping that weights composite adaptation's prediction error: K."""
+        return self.k
 
     def set_resolved_gains(self, resolved) -> None:
         """The gains the laws read (ResolvedAJACGains) and the constants derived from them;

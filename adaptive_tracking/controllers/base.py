@@ -343,16 +343,24 @@ class Controller(ABC):
                                      "full initial estimate to the law and theta_d0=None")
         return start
 
-    def _set_up_composite(self, composite, damping) -> None:
-        """The optional composite adaptation (controllers.composite.CompositeAdaptation): its
-        filter states go after the controller's own (`state_size` grows by its size)."""
+    @property
+    def composite_damping(self):
+        """The joint damping (per joint, or one number) that weights composite adaptation's
+        prediction error, R = weight / damping (controllers.composite); each controller that
+        takes composite adaptation names its own."""
+        raise ParameterError(f"{type(self).__name__} does not take composite adaptation")
+
+    def _set_up_composite(self, composite) -> None:
+        """The optional composite adaptation (controllers.composite.CompositeAdaptation),
+        weighted by the controller's `composite_damping`: its filter states go after the
+        controller's own (`state_size` grows by its size)."""
         self.composite = composite
         self._composite_start = np.zeros(0)
         if composite is None:
             return
         if not hasattr(composite, "gradient_and_rates"):
             raise ParameterError("composite must be a CompositeAdaptation")
-        composite.set_up(self.model, damping)
+        composite.set_up(self.model, self.composite_damping)
         self._f = slice(self.state_size, self.state_size + composite.size)
         self.state_size += composite.size
         self._composite_start = composite.initial_state()
